@@ -1,0 +1,43 @@
+//! The command line's shape (clap derive): global options and one variant per subcommand.
+
+use crate::cmd;
+use clap::{Args, Parser, Subcommand};
+
+/// coldforge: omnidirectional robot-image datasets — COLD ingest, unwrapping, augmentation, shards,
+/// Siamese training and localization.
+#[derive(Debug, Parser)]
+#[command(name = "coldforge", version, propagate_version = true)]
+#[command(
+    after_help = "Start with `coldforge demo`: the whole pipeline on a small synthetic building."
+)]
+pub struct Cli {
+    /// Options every subcommand takes.
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options shared by every subcommand.
+#[derive(Debug, Clone, Args)]
+pub struct GlobalArgs {
+    /// Worker threads for parallel work (default: all cores). Outputs do not depend on it.
+    #[arg(long, global = true, value_name = "N")]
+    pub threads: Option<usize>,
+    /// No progress bars and no summary table (errors are still printed).
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// Print the summary as JSON on stdout, for programs.
+    #[arg(long, global = true)]
+    pub json: bool,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Render a synthetic building in the COLD layout (omni images, places.lst, poses in names).
+    Synth(cmd::synth::SynthArgs),
+    /// Run the pipeline on a small synthetic building (the main job).
+    Demo(cmd::demo::DemoArgs),
+}

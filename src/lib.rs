@@ -1,0 +1,18 @@
+//! coldforge: a toolkit for omnidirectional robot-image datasets.
+//!
+//! It reproduces, and goes beyond, the data pipeline of Cabrera et al., "An experimental evaluation of
+//! Siamese Neural Networks for robot localization using omnidirectional imaging in indoor environments":
+//! COLD-Freiburg ingest, mirror calibration and unwrapping, the paper's augmentations, sharded training sets,
+//! pair sampling, a Siamese trainer and global localization. Each stage is one module; `docs/architecture.md`
+//! draws the picture.
+#![deny(missing_docs)]
+
+pub mod cold;
+pub mod error;
+pub mod geom;
+pub mod omni;
+pub mod progress;
+pub mod seed;
+pub mod synth;
+
+pub use error::{Error, Result};

@@ -1,0 +1,8 @@
+//! The integration tests: one binary that runs the real `coldforge` executable in scratch folders.
+
+#[macro_use]
+mod util;
+
+mod cli_demo;
+mod cli_general;
+mod cli_synth;
