@@ -27,3 +27,20 @@ fn zero_threads_is_refused() {
     let err = wd.fails(&["--threads", "0", "synth", "--out", "x", "--frames", "1"]);
     assert_contains!(err, "--threads");
 }
+
+#[test]
+fn the_schema_check_catches_violations() {
+    let good = serde_json::json!({"cx": 320.5, "cy": 240.0, "r_inner": 40.0, "r_outer": 200.0,
+        "height": 128, "width": 512, "theta0_deg": 0.0, "masks": []});
+    crate::util::assert_schema_valid("calibration.schema.json", &good);
+    let mut bad = good.clone();
+    bad.as_object_mut().unwrap().remove("r_outer");
+    bad["height"] = serde_json::json!(-3);
+    let caught = std::panic::catch_unwind(|| {
+        crate::util::assert_schema_valid("calibration.schema.json", &bad)
+    });
+    assert!(
+        caught.is_err(),
+        "a missing field and a negative height must fail validation"
+    );
+}

@@ -1,6 +1,6 @@
 //! `coldforge synth`: the layout, the names, the labels, the images, determinism, bad options.
 
-use crate::util::{Workdir, tree};
+use crate::util::{Workdir, assert_schema_valid, tree};
 use coldforge::cold::FrameName;
 use coldforge::synth::path::{Route, SEQUENCES, sequence_poses};
 use serde_json::Value;
@@ -102,6 +102,8 @@ fn labels_match_the_room_polygons_and_truth_is_complete() {
         assert!(truth["camera"].get(field).is_some(), "camera.{field}");
     }
     assert_eq!(truth["seed"], 2009);
+    assert_schema_valid("synth.schema.json", &truth);
+    assert_schema_valid("calibration.schema.json", &truth["camera"]);
     let rooms: Vec<(String, Vec<[f64; 2]>)> = truth["floor_plan"]["rooms"]
         .as_array()
         .unwrap()

@@ -97,3 +97,27 @@ macro_rules! assert_contains {
         );
     }};
 }
+
+/// Validates `instance` against `schemas/NAME`, with every schema of `schemas/` available to `$ref`.
+/// Panics listing every violation.
+pub fn assert_schema_valid(name: &str, instance: &serde_json::Value) {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("schemas");
+    let load = |p: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let mut options = jsonschema::options();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let schema = load(&entry.unwrap().path());
+        let id = schema["$id"]
+            .as_str()
+            .expect("every schema has an $id")
+            .to_string();
+        options = options.with_resource(id, jsonschema::Resource::from_contents(schema).unwrap());
+    }
+    let validator = options.build(&load(&dir.join(name))).unwrap();
+    let errors: Vec<String> = validator
+        .iter_errors(instance)
+        .map(|e| format!("{} at {}", e, e.instance_path))
+        .collect();
+    assert!(errors.is_empty(), "{name}: {errors:#?}");
+}
