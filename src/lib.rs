@@ -10,8 +10,11 @@
 pub mod cold;
 pub mod error;
 pub mod geom;
+pub mod ingest;
+pub mod manifest;
 pub mod omni;
 pub mod progress;
+pub mod report;
 pub mod seed;
 pub mod synth;
 

@@ -134,21 +134,6 @@ pub fn report(
 
 /// Frames per room (rows) and sequence (columns), like the paper's dataset table.
 pub fn room_table(truth: &SynthTruth) -> String {
-    let mut out = format!("{:<8}", "room");
-    for s in &truth.sequences {
-        out.push_str(&format!(" {:>13}", s.name));
-    }
-    out.push('\n');
-    for room in coldforge::cold::FREIBURG_A_ROOMS {
-        out.push_str(&format!("{room:<8}"));
-        for s in &truth.sequences {
-            out.push_str(&format!(" {:>13}", s.rooms.get(room).copied().unwrap_or(0)));
-        }
-        out.push('\n');
-    }
-    out.push_str(&format!("{:<8}", "total"));
-    for s in &truth.sequences {
-        out.push_str(&format!(" {:>13}", s.frames));
-    }
-    out
+    let columns: Vec<_> = truth.sequences.iter().map(|s| (s.name.clone(), s.rooms.clone())).collect();
+    coldforge::report::room_table(&columns, &coldforge::cold::FREIBURG_A_ROOMS)
 }

@@ -1,0 +1,366 @@
+//! `ingest`: COLD sequence folders → a frames manifest, a rooms manifest and a list of rejects.
+//!
+//! Every file under a sequence's `omni_cam/` ends up either as a frame or as a reject with its reason;
+//! problems in `places.lst` and unreadable folders are rejects too. Nothing is dropped silently.
+
+pub mod discover;
+pub mod places;
+
+use crate::cold::{FrameName, SequenceId};
+use crate::manifest::FrameRecord;
+use crate::{Error, Result};
+use discover::FoundSequence;
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap};
+use std::io::{Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+
+/// Something left out, and why.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Reject {
+    /// The file or folder concerned (as written in the manifests: relative to their folder).
+    pub file: String,
+    /// What is wrong, and what to do.
+    pub reason: String,
+    /// Whether `file` is a file found in an `omni_cam/` folder (these, plus the frames, are every file found).
+    #[serde(skip)]
+    pub is_image_file: bool,
+}
+
+/// What ingest found in one sequence.
+#[derive(Debug, Clone, Serialize)]
+pub struct SequenceSummary {
+    /// Lab, or empty.
+    pub lab: String,
+    /// Part, or empty.
+    pub part: String,
+    /// `seq2_cloudy3`.
+    pub seq: String,
+    /// The folder, as written in the manifests.
+    pub dir: String,
+    /// Frames written.
+    pub frames: usize,
+    /// Files of `omni_cam/` rejected.
+    pub rejected: usize,
+    /// Frames per room.
+    pub rooms: BTreeMap<String, usize>,
+}
+
+/// The result of an ingest.
+#[derive(Debug, Clone)]
+pub struct Ingest {
+    /// Frames, sorted by lab, part, sequence and time.
+    pub frames: Vec<FrameRecord>,
+    /// Everything left out.
+    pub rejects: Vec<Reject>,
+    /// Files found in `omni_cam/` folders (= frames + image-file rejects).
+    pub files_found: usize,
+    /// Per sequence.
+    pub sequences: Vec<SequenceSummary>,
+}
+
+/// The short lab and part names used in keys (`fr-a-…`).
+pub fn key_prefix(lab: &str, part: &str) -> String {
+    let lab = match lab {
+        "cold-freiburg" => "fr",
+        "cold-saarbruecken" => "sa",
+        "cold-ljubljana" => "lj",
+        _ => "",
+    };
+    let part = part.strip_prefix("part_").unwrap_or("");
+    [lab, part].iter().filter(|s| !s.is_empty()).map(|s| format!("{s}-")).collect()
+}
+
+/// The key of frame `index` (time order) of a sequence: `fr-a-seq2-cloudy3-01234`.
+pub fn frame_key(lab: &str, part: &str, id: &SequenceId, index: usize) -> String {
+    format!("{}seq{}-{}{}-{index:05}", key_prefix(lab, part), id.path, id.condition, id.repeat)
+}
+
+/// Files that operating systems leave in folders; reported, never read as images.
+fn is_junk(name: &str) -> bool {
+    name.starts_with('.') || name.eq_ignore_ascii_case("thumbs.db") || name.eq_ignore_ascii_case("desktop.ini")
+}
+
+/// Reads a JPEG's size from its header without decoding it, and checks that its end-of-image marker
+/// is there (a truncated file loses it).
+///
+/// # Errors
+/// A reason, for the rejects list.
+pub fn check_jpeg(path: &Path) -> std::result::Result<(u32, u32), String> {
+    let len = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?.len();
+    if len == 0 {
+        return Err("zero-byte file".into());
+    }
+    let mut reader = image::ImageReader::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    reader.set_format(image::ImageFormat::Jpeg);
+    let (w, h) = reader.into_dimensions().map_err(|e| format!("not a readable JPEG: {e}"))?;
+    let mut file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
+    let tail_len = len.min(64);
+    file.seek(SeekFrom::End(-(tail_len as i64))).map_err(|e| format!("cannot read: {e}"))?;
+    let mut tail = vec![0u8; tail_len as usize];
+    file.read_exact(&mut tail).map_err(|e| format!("cannot read: {e}"))?;
+    if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
+        return Err("truncated JPEG: no end-of-image marker (FF D9) at its end; re-copy or re-extract it".into());
+    }
+    Ok((w, h))
+}
+
+/// How `path` is written in the manifests: relative to the manifests' folder where possible.
+pub fn manifest_path(path: &Path, manifest_dir: &Path) -> String {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let base = std::path::absolute(manifest_dir).unwrap_or_else(|_| manifest_dir.to_path_buf());
+    pathdiff::diff_paths(&abs, &base).unwrap_or(abs).to_string_lossy().replace('\\', "/")
+}
+
+struct Candidate<'a> {
+    seq: &'a FoundSequence,
+    path: PathBuf,
+    name: String,
+    parsed: Option<FrameName>,
+}
+
+/// Ingests every sequence under `roots`. Paths in the result are relative to `manifest_dir`.
+///
+/// # Errors
+/// Only for a root that does not exist; everything else becomes a reject.
+pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) -> Result<Ingest> {
+    let rel = |p: &Path| manifest_path(p, manifest_dir);
+    let mut rejects = Vec::new();
+    let mut sequences: Vec<FoundSequence> = Vec::new();
+    for root in roots {
+        if !root.exists() {
+            return Err(Error::invalid(format!("{}: no such folder; give the folder that holds the COLD sequences", root.display())));
+        }
+        let (found, problems) = discover::find_sequences(root);
+        for p in problems {
+            rejects.push(Reject { file: rel(&p.path), reason: p.reason, is_image_file: false });
+        }
+        for f in found {
+            if let Some(first) = sequences.iter().find(|s| s.id == f.id && s.lab == f.lab && s.part == f.part) {
+                let reason = format!("duplicate of the sequence at {}: only the first is ingested", rel(&first.dir));
+                for file in list_dir(&f.dir.join("omni_cam")).unwrap_or_default() {
+                    rejects.push(Reject { file: rel(&file), reason: reason.clone(), is_image_file: true });
+                }
+                continue;
+            }
+            sequences.push(f);
+        }
+    }
+    sequences.sort_by(|a, b| (&a.lab, &a.part, a.id).cmp(&(&b.lab, &b.part, b.id)));
+
+    // Every file of every omni_cam/, with its parsed name where it parses.
+    let mut candidates: Vec<Candidate> = Vec::new();
+    for seq in &sequences {
+        let omni = seq.dir.join("omni_cam");
+        let files = match list_dir(&omni) {
+            Ok(f) => f,
+            Err(e) => {
+                rejects.push(Reject { file: rel(&omni), reason: format!("cannot read: {e}"), is_image_file: false });
+                continue;
+            }
+        };
+        for path in files {
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let reason = if path.is_dir() {
+                Some("a folder inside omni_cam/ (expected only images)".to_string())
+            } else if is_junk(&name) {
+                Some("junk file left by the operating system; ignored".to_string())
+            } else {
+                None
+            };
+            if let Some(reason) = reason {
+                rejects.push(Reject { file: rel(&path), reason, is_image_file: true });
+                continue;
+            }
+            let parsed = match FrameName::parse(&name) {
+                Ok(p) => Some(p),
+                Err(e) => {
+                    rejects.push(Reject { file: rel(&path), reason: format!("file name does not parse: {e}"), is_image_file: true });
+                    None
+                }
+            };
+            if parsed.is_some() {
+                candidates.push(Candidate { seq, path, name, parsed });
+            }
+        }
+    }
+    let files_found = candidates.len() + rejects.iter().filter(|r| r.is_image_file).count();
+
+    // Headers, in parallel.
+    progress.set_length(candidates.len() as u64);
+    let headers: Vec<std::result::Result<(u32, u32), String>> = candidates
+        .par_iter()
+        .map(|c| {
+            let r = check_jpeg(&c.path);
+            progress.inc(1);
+            r
+        })
+        .collect();
+
+    // Per sequence: index by time, label from places.lst.
+    let mut frames = Vec::with_capacity(candidates.len());
+    let mut summaries = Vec::new();
+    for seq in &sequences {
+        let mut idx: Vec<usize> = (0..candidates.len()).filter(|&i| std::ptr::eq(candidates[i].seq, seq)).collect();
+        idx.sort_by_key(|&i| (candidates[i].parsed.map(|p| p.time_us), candidates[i].name.clone()));
+        let places_path = seq.dir.join("localization").join("places.lst");
+        let places = match std::fs::read(&places_path) {
+            Ok(bytes) => match String::from_utf8(bytes) {
+                Ok(text) => Some(places::parse(&text)),
+                Err(e) => {
+                    rejects.push(Reject { file: rel(&places_path), reason: format!("not UTF-8 text (byte {}); re-export it as text", e.utf8_error().valid_up_to()), is_image_file: false });
+                    None
+                }
+            },
+            Err(e) => {
+                rejects.push(Reject { file: rel(&places_path), reason: format!("cannot read the room labels: {e}"), is_image_file: false });
+                None
+            }
+        };
+        let present: HashMap<&str, ()> = idx.iter().map(|&i| (candidates[i].name.as_str(), ())).collect();
+        let mut summary = SequenceSummary { lab: seq.lab.clone(), part: seq.part.clone(), seq: seq.id.to_string(), dir: rel(&seq.dir), frames: 0, rejected: 0, rooms: BTreeMap::new() };
+        if let Some(p) = &places {
+            for problem in &p.problems {
+                let file = rel(&places_path);
+                rejects.push(Reject { file, reason: problem.reason.clone(), is_image_file: false });
+            }
+            let all_files: Vec<String> = list_dir(&seq.dir.join("omni_cam")).unwrap_or_default().iter().filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
+            let mut listed: Vec<(&String, &(String, usize))> = p.labels.iter().collect();
+            listed.sort_by_key(|(_, (_, line))| *line);
+            for (file, (_, line)) in listed {
+                if !present.contains_key(file.as_str()) && !all_files.contains(file) {
+                    rejects.push(Reject { file: rel(&places_path), reason: format!("places.lst line {line} names {file}, but omni_cam/ has no such image"), is_image_file: false });
+                }
+            }
+        }
+        for (index, &i) in idx.iter().enumerate() {
+            let c = &candidates[i];
+            let reject = |reason: String| Reject { file: rel(&c.path), reason, is_image_file: true };
+            let (width, height) = match &headers[i] {
+                Ok(d) => *d,
+                Err(reason) => {
+                    rejects.push(reject(reason.clone()));
+                    summary.rejected += 1;
+                    continue;
+                }
+            };
+            let label = match &places {
+                None => Err("no usable localization/places.lst, so no room label".to_string()),
+                Some(p) => match (p.labels.get(&c.name), p.conflicting.get(&c.name)) {
+                    (Some((label, _)), _) => Ok(label.clone()),
+                    (None, Some(lines)) => Err(format!("places.lst gives it different labels on lines {lines:?}; fix the file")),
+                    (None, None) => Err(match p.problems.iter().find(|x| x.file.as_deref() == Some(c.name.as_str())) {
+                        Some(x) => format!("its places.lst line is unusable (line {})", x.line),
+                        None => "not listed in localization/places.lst, so no room label".to_string(),
+                    }),
+                },
+            };
+            let room = match label {
+                Ok(l) => l,
+                Err(reason) => {
+                    rejects.push(reject(reason));
+                    summary.rejected += 1;
+                    continue;
+                }
+            };
+            let parsed = c.parsed.expect("candidates have parsed names");
+            *summary.rooms.entry(room.clone()).or_insert(0) += 1;
+            summary.frames += 1;
+            frames.push(FrameRecord {
+                key: frame_key(&seq.lab, &seq.part, &seq.id, index),
+                lab: seq.lab.clone(),
+                part: seq.part.clone(),
+                seq: seq.id.to_string(),
+                condition: seq.id.condition,
+                repeat: seq.id.repeat,
+                file: rel(&c.path),
+                time_us: parsed.time_us,
+                x: parsed.x,
+                y: parsed.y,
+                yaw: parsed.yaw,
+                room,
+                width,
+                height,
+            });
+        }
+        summaries.push(summary);
+    }
+    Ok(Ingest { frames, rejects, files_found, sequences: summaries })
+}
+
+fn list_dir(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)?.map(|e| e.map(|e| e.path())).collect::<std::io::Result<_>>()?;
+    v.sort();
+    Ok(v)
+}
+
+/// The columns of the rooms manifest.
+pub const ROOM_COLUMNS: [&str; 12] =
+    ["lab", "part", "seq", "room", "count", "x_min", "x_max", "y_min", "y_max", "x_centroid", "y_centroid", "max_distance_m"];
+
+/// Per (lab, part, sequence, room): the count, the bounds, the centroid and the largest distance
+/// between two of its frames — rows of `rooms.csv`, in [`ROOM_COLUMNS`] order.
+pub fn room_rows(frames: &[FrameRecord]) -> Vec<[String; 12]> {
+    let mut groups: BTreeMap<(&str, &str, &str, &str), Vec<[f64; 2]>> = BTreeMap::new();
+    for f in frames {
+        groups.entry((&f.lab, &f.part, &f.seq, &f.room)).or_default().push([f.x, f.y]);
+    }
+    groups
+        .into_iter()
+        .map(|((lab, part, seq, room), pts)| {
+            let n = pts.len() as f64;
+            let fold = |k: usize, init: f64, f: fn(f64, f64) -> f64| pts.iter().map(|p| p[k]).fold(init, f);
+            let (cx, cy) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+            [
+                lab.to_string(),
+                part.to_string(),
+                seq.to_string(),
+                room.to_string(),
+                pts.len().to_string(),
+                fold(0, f64::INFINITY, f64::min).to_string(),
+                fold(0, f64::NEG_INFINITY, f64::max).to_string(),
+                fold(1, f64::INFINITY, f64::min).to_string(),
+                fold(1, f64::NEG_INFINITY, f64::max).to_string(),
+                format!("{cx:.6}"),
+                format!("{cy:.6}"),
+                format!("{:.6}", crate::geom::max_distance(&pts)),
+            ]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cold::Condition;
+
+    #[test]
+    fn keys_follow_the_format() {
+        let id = SequenceId::new(2, Condition::Cloudy, 3);
+        assert_eq!(frame_key("cold-freiburg", "part_a", &id, 1234), "fr-a-seq2-cloudy3-01234");
+        assert_eq!(frame_key("", "", &id, 7), "seq2-cloudy3-00007");
+        assert_eq!(frame_key("cold-ljubljana", "", &id, 123_456), "lj-seq2-cloudy3-123456");
+        assert!(crate::manifest::is_valid_key(&frame_key("cold-saarbruecken", "part_b", &id, 0)));
+    }
+
+    #[test]
+    fn jpeg_checks() {
+        let d = tempfile::tempdir().unwrap();
+        let good = d.path().join("g.jpeg");
+        let img = image::RgbImage::from_fn(200, 150, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 13 % 256) as u8, ((x ^ y) % 256) as u8]));
+        std::fs::write(&good, crate::synth::camera::encode_jpeg(&img, 90).unwrap()).unwrap();
+        assert_eq!(check_jpeg(&good), Ok((200, 150)));
+        let bytes = std::fs::read(&good).unwrap();
+        let cut = d.path().join("c.jpeg");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        assert!(check_jpeg(&cut).unwrap_err().contains("truncated"));
+        let empty = d.path().join("e.jpeg");
+        std::fs::write(&empty, b"").unwrap();
+        assert_eq!(check_jpeg(&empty), Err("zero-byte file".into()));
+        let text = d.path().join("t.jpeg");
+        std::fs::write(&text, b"hello, not a jpeg").unwrap();
+        assert!(check_jpeg(&text).unwrap_err().contains("not a readable JPEG"));
+    }
+}
