@@ -38,6 +38,10 @@ pub struct GlobalArgs {
 pub enum Command {
     /// Render a synthetic building in the COLD layout (omni images, places.lst, poses in names).
     Synth(cmd::synth::SynthArgs),
+    /// Scan COLD sequence folders into frames, rooms and rejects manifests.
+    Ingest(cmd::ingest::IngestArgs),
+    /// Build the paper's training, map and test sets (or your own) from a frames manifest.
+    Sets(cmd::sets::SetsArgs),
     /// Run the pipeline on a small synthetic building (the main job).
     Demo(cmd::demo::DemoArgs),
 }

@@ -16,6 +16,7 @@ pub mod omni;
 pub mod progress;
 pub mod report;
 pub mod seed;
+pub mod sets;
 pub mod synth;
 
 pub use error::{Error, Result};

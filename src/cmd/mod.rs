@@ -1,6 +1,8 @@
 //! One module per subcommand: argument handling, I/O and reporting over the library.
 
 pub mod demo;
+pub mod ingest;
+pub mod sets;
 pub mod synth;
 
 use crate::cli::{Cli, Command};
@@ -9,6 +11,8 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: &Cli) -> anyhow::Result<()> {
     match &cli.command {
         Command::Synth(args) => synth::run(args, &cli.global),
+        Command::Ingest(args) => ingest::run(args, &cli.global),
+        Command::Sets(args) => sets::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
     }
 }
