@@ -9,7 +9,20 @@ use std::path::Path;
 
 /// The columns of a frames manifest, in order. Set manifests add `set`.
 pub const FRAME_COLUMNS: [&str; 14] = [
-    "key", "lab", "part", "seq", "condition", "repeat", "file", "time", "x", "y", "yaw", "room", "width", "height",
+    "key",
+    "lab",
+    "part",
+    "seq",
+    "condition",
+    "repeat",
+    "file",
+    "time",
+    "x",
+    "y",
+    "yaw",
+    "room",
+    "width",
+    "height",
 ];
 
 /// One frame: where it is, when and where it was taken, and its room.
@@ -47,7 +60,10 @@ pub struct FrameRecord {
 
 /// Whether `key` is a valid sample key: non-empty, `[a-z0-9_-]` only.
 pub fn is_valid_key(key: &str) -> bool {
-    !key.is_empty() && key.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
+    !key.is_empty()
+        && key
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
 }
 
 /// Formats µs since the epoch as seconds with exactly 6 decimals.
@@ -64,10 +80,18 @@ pub fn parse_time(text: &str) -> Option<i64> {
         None => (false, text),
     };
     let (int, frac) = body.split_once('.').unwrap_or((body, ""));
-    if int.is_empty() || !int.bytes().all(|b| b.is_ascii_digit()) || frac.len() > 6 || !frac.bytes().all(|b| b.is_ascii_digit()) {
+    if int.is_empty()
+        || !int.bytes().all(|b| b.is_ascii_digit())
+        || frac.len() > 6
+        || !frac.bytes().all(|b| b.is_ascii_digit())
+    {
         return None;
     }
-    let v = int.parse::<i64>().ok()?.checked_mul(1_000_000)?.checked_add(format!("{frac:0<6}").parse::<i64>().ok()?)?;
+    let v = int
+        .parse::<i64>()
+        .ok()?
+        .checked_mul(1_000_000)?
+        .checked_add(format!("{frac:0<6}").parse::<i64>().ok()?)?;
     Some(if neg { -v } else { v })
 }
 
@@ -107,14 +131,23 @@ impl Table {
     /// Unreadable file, bad CSV (with its line), a missing column.
     pub fn read(path: &Path, required: &[&str]) -> Result<Table> {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        let mut reader = csv::ReaderBuilder::new().has_headers(true).from_reader(std::io::BufReader::new(file));
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .from_reader(std::io::BufReader::new(file));
         let headers = reader.headers().map_err(|e| csv_error(path, &e))?.clone();
-        let columns: HashMap<String, usize> = headers.iter().enumerate().map(|(i, h)| (h.trim_start_matches('\u{feff}').to_string(), i)).collect();
+        let columns: HashMap<String, usize> = headers
+            .iter()
+            .enumerate()
+            .map(|(i, h)| (h.trim_start_matches('\u{feff}').to_string(), i))
+            .collect();
         if let Some(missing) = required.iter().find(|c| !columns.contains_key(**c)) {
             return Err(Error::format(
                 path,
                 Some(1),
-                format!("missing column `{missing}` (the header must name: {})", required.join(", ")),
+                format!(
+                    "missing column `{missing}` (the header must name: {})",
+                    required.join(", ")
+                ),
             ));
         }
         let mut rows = Vec::new();
@@ -147,7 +180,10 @@ impl Table {
 
     /// The field `column` of data row `row` (0-based), as text.
     pub fn text(&self, row: usize, column: &str) -> &str {
-        self.columns.get(column).and_then(|&i| self.rows[row].1.get(i)).unwrap_or("")
+        self.columns
+            .get(column)
+            .and_then(|&i| self.rows[row].1.get(i))
+            .unwrap_or("")
     }
 
     /// The CSV line of data row `row`.
@@ -160,13 +196,23 @@ impl Table {
         Error::format(
             &self.path,
             Some(self.line(row)),
-            format!("column `{column}`: {what} (found `{}`)", self.text(row, column)),
+            format!(
+                "column `{column}`: {what} (found `{}`)",
+                self.text(row, column)
+            ),
         )
     }
 
     /// Parses field `column` of row `row` with `parse`, or names the row and field.
-    pub fn parse<T>(&self, row: usize, column: &str, expected: &str, parse: impl FnOnce(&str) -> Option<T>) -> Result<T> {
-        parse(self.text(row, column)).ok_or_else(|| self.field_error(row, column, &format!("expected {expected}")))
+    pub fn parse<T>(
+        &self,
+        row: usize,
+        column: &str,
+        expected: &str,
+        parse: impl FnOnce(&str) -> Option<T>,
+    ) -> Result<T> {
+        parse(self.text(row, column))
+            .ok_or_else(|| self.field_error(row, column, &format!("expected {expected}")))
     }
 
     /// Row `row` as a frame record, every field checked.
@@ -196,8 +242,12 @@ impl Table {
             y: self.parse(row, "y", "a finite number (m)", finite)?,
             yaw: self.parse(row, "yaw", "a finite number (rad)", finite)?,
             room: self.parse(row, "room", "a room label", nonempty)?,
-            width: self.parse(row, "width", "a positive whole number", |t| t.parse().ok().filter(|&v: &u32| v > 0))?,
-            height: self.parse(row, "height", "a positive whole number", |t| t.parse().ok().filter(|&v: &u32| v > 0))?,
+            width: self.parse(row, "width", "a positive whole number", |t| {
+                t.parse().ok().filter(|&v: &u32| v > 0)
+            })?,
+            height: self.parse(row, "height", "a positive whole number", |t| {
+                t.parse().ok().filter(|&v: &u32| v > 0)
+            })?,
         })
     }
 }
@@ -213,7 +263,11 @@ pub fn read_frames(path: &Path) -> Result<Vec<FrameRecord>> {
         .map(|row| {
             let frame = table.frame(row)?;
             if let Some(first) = seen.insert(frame.key.clone(), table.line(row)) {
-                return Err(table.field_error(row, "key", &format!("duplicate key, first on line {first}")));
+                return Err(table.field_error(
+                    row,
+                    "key",
+                    &format!("duplicate key, first on line {first}"),
+                ));
             }
             Ok(frame)
         })
@@ -311,10 +365,15 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("frames.csv");
         write_frames(&path, &[frame()], Some("map")).unwrap();
-        let text = std::fs::read_to_string(&path).unwrap().replace(",640,", ",wide,");
+        let text = std::fs::read_to_string(&path)
+            .unwrap()
+            .replace(",640,", ",wide,");
         std::fs::write(&path, text).unwrap();
         let err = read_frames(&path).unwrap_err().to_string();
-        assert!(err.contains("frames.csv:2:") && err.contains("column `width`") && err.contains("wide"), "{err}");
+        assert!(
+            err.contains("frames.csv:2:") && err.contains("column `width`") && err.contains("wide"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -322,13 +381,28 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f.csv");
         std::fs::write(&path, "key,lab\nx,y\n").unwrap();
-        assert!(read_frames(&path).unwrap_err().to_string().contains("missing column `part`"));
+        assert!(
+            read_frames(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("missing column `part`")
+        );
         let mut bad = frame();
         bad.key = "Fr.A".into();
         write_frames(&path, &[bad], None).unwrap();
-        assert!(read_frames(&path).unwrap_err().to_string().contains("column `key`"));
+        assert!(
+            read_frames(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("column `key`")
+        );
         write_frames(&path, &[frame(), frame()], None).unwrap();
-        assert!(read_frames(&path).unwrap_err().to_string().contains("duplicate key, first on line 2"));
+        assert!(
+            read_frames(&path)
+                .unwrap_err()
+                .to_string()
+                .contains("duplicate key, first on line 2")
+        );
     }
 
     #[test]

@@ -15,7 +15,12 @@ pub fn room_table(columns: &[(String, BTreeMap<String, usize>)], rooms: &[&str])
         }
     }
     all[rooms.len()..].sort();
-    let width = columns.iter().map(|(n, _)| n.len()).max().unwrap_or(0).max(6);
+    let width = columns
+        .iter()
+        .map(|(n, _)| n.len())
+        .max()
+        .unwrap_or(0)
+        .max(6);
     let label_width = all.iter().map(String::len).max().unwrap_or(0).max(6);
     let mut out = format!("{:<label_width$}", "room");
     for (name, _) in columns {
@@ -25,7 +30,10 @@ pub fn room_table(columns: &[(String, BTreeMap<String, usize>)], rooms: &[&str])
     for room in &all {
         out.push_str(&format!("{room:<label_width$}"));
         for (_, counts) in columns {
-            out.push_str(&format!(" {:>width$}", counts.get(room).copied().unwrap_or(0)));
+            out.push_str(&format!(
+                " {:>width$}",
+                counts.get(room).copied().unwrap_or(0)
+            ));
         }
         out.push('\n');
     }
@@ -44,10 +52,19 @@ mod tests {
     fn table_lists_known_rooms_first_then_others_and_totals() {
         let a: BTreeMap<String, usize> = [("CR-A".to_string(), 3), ("ZZ-A".to_string(), 1)].into();
         let b: BTreeMap<String, usize> = [("1PO-A".to_string(), 2)].into();
-        let t = room_table(&[("seq2_cloudy3".into(), a), ("seq2_night1".into(), b)], &["1PO-A", "CR-A"]);
+        let t = room_table(
+            &[("seq2_cloudy3".into(), a), ("seq2_night1".into(), b)],
+            &["1PO-A", "CR-A"],
+        );
         let lines: Vec<&str> = t.lines().collect();
-        assert!(lines[1].starts_with("1PO-A") && lines[1].ends_with(" 0            2"), "{t}");
+        assert!(
+            lines[1].starts_with("1PO-A") && lines[1].ends_with(" 0            2"),
+            "{t}"
+        );
         assert!(lines[3].starts_with("ZZ-A"));
-        assert!(lines[4].starts_with("total") && lines[4].ends_with("4            2"), "{t}");
+        assert!(
+            lines[4].starts_with("total") && lines[4].ends_with("4            2"),
+            "{t}"
+        );
     }
 }

@@ -5,4 +5,6 @@ mod util;
 
 mod cli_demo;
 mod cli_general;
+mod cli_ingest;
+mod cli_sets;
 mod cli_synth;

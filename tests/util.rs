@@ -121,3 +121,42 @@ pub fn assert_schema_valid(name: &str, instance: &serde_json::Value) {
         .collect();
     assert!(errors.is_empty(), "{name}: {errors:#?}");
 }
+
+/// Every row of a CSV as a JSON object, typed by the schema: columns the schema declares `number` or
+/// `integer` become numbers (or stay text when they do not parse, so validation reports them).
+pub fn csv_rows_as_json(path: &Path, schema: &str) -> Vec<serde_json::Value> {
+    let schema: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("schemas")
+                .join(schema),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            let mut obj = serde_json::Map::new();
+            for (h, v) in headers.iter().zip(r.iter()) {
+                let ty = schema["properties"][h]["type"].as_str().unwrap_or("string");
+                let value = match ty {
+                    "integer" => v
+                        .parse::<i64>()
+                        .map(serde_json::Value::from)
+                        .unwrap_or_else(|_| v.into()),
+                    "number" => v
+                        .parse::<f64>()
+                        .map(serde_json::Value::from)
+                        .unwrap_or_else(|_| v.into()),
+                    _ => v.into(),
+                };
+                obj.insert(h.to_string(), value);
+            }
+            serde_json::Value::Object(obj)
+        })
+        .collect()
+}

@@ -1,14 +1,14 @@
-//! `coldforge demo`: the pipeline on a small synthetic building (today: the synthetic building itself).
+//! `coldforge demo`: the pipeline, as far as it exists, on a small synthetic building.
 
 use crate::cli::GlobalArgs;
 use clap::Args;
 use coldforge::synth::{self, SynthOptions};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Run the pipeline on a small embedded synthetic building. The stages that exist today run: a
-/// synthetic COLD building (2 % of the paper's sequence sizes) is rendered into DIR/building and
-/// summarised. Later stages (ingest, unwrap, sets, augmentation, training, localization) join as they land.
+/// Run the pipeline on a small embedded synthetic building: synth (2 % of the paper's sequence sizes)
+/// → ingest → sets (the paper preset). Each stage prints its time; later stages (calibrate, unwrap,
+/// materialize, pairs, train, localize) join as they land. Results are synthetic, not COLD results.
 #[derive(Debug, Args)]
 #[command(
     after_help = "Example:\n  coldforge demo --out demo\n\nRerunning on the same folder reuses finished stages; --fresh starts over."
@@ -28,38 +28,85 @@ pub struct DemoArgs {
     pub fresh: bool,
 }
 
+/// A stage is finished when its last output exists (every stage writes that one last, atomically).
+fn finished(marker: &Path, fresh: bool) -> bool {
+    !fresh && marker.exists()
+}
+
 /// Runs `demo`.
 pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    let say = |msg: String| {
+        if !global.quiet {
+            println!("{msg}");
+        }
+    };
+    let total = Instant::now();
+    // A fresh start invalidates every later stage too.
+    let mut fresh = args.fresh;
+
+    let building = args.out.join("building");
     let opts = SynthOptions {
-        out: args.out.join("building"),
+        out: building.clone(),
         scale: args.scale,
         frames: None,
         seed: args.seed,
         mirror: None,
         force: true,
     };
-    let truth_path = opts.out.join("synth.json");
-    if truth_path.exists() && !args.fresh {
-        if !global.quiet {
-            println!(
-                "stage synth: reusing {} (pass --fresh to render it again)",
-                truth_path.display()
-            );
-        }
-        return Ok(());
-    }
-    let started = Instant::now();
-    if !global.quiet && !global.json {
-        println!(
+    if finished(&building.join("synth.json"), fresh) {
+        say(format!(
+            "stage synth: reusing {} (pass --fresh to render it again)",
+            building.display()
+        ));
+    } else {
+        say(format!(
             "stage synth: rendering a synthetic COLD building at scale {}",
             args.scale
-        );
+        ));
+        let t = Instant::now();
+        let truth = super::synth::write_building(&opts, global)?;
+        super::synth::report(&truth, &opts, t.elapsed().as_secs_f64(), global)?;
+        say(format!("stage synth: {:.1} s", t.elapsed().as_secs_f64()));
+        fresh = true;
     }
-    let truth = super::synth::write_building(&opts, global)?;
-    let elapsed = started.elapsed().as_secs_f64();
-    super::synth::report(&truth, &opts, elapsed, global)?;
-    if !global.quiet && !global.json {
-        println!("stage synth: {elapsed:.1} s");
+
+    let manifests = args.out.join("manifests");
+    let ingest_args = super::ingest::IngestArgs {
+        roots: vec![building],
+        out: manifests.clone(),
+        strict: true,
+    };
+    if finished(&manifests.join("rooms.csv"), fresh) {
+        say(format!("stage ingest: reusing {}", manifests.display()));
+    } else {
+        say("stage ingest: COLD tree → frames.csv, rooms.csv, rejects.csv".into());
+        let t = Instant::now();
+        let result = super::ingest::execute(&ingest_args, global)?;
+        super::ingest::report(&result, &ingest_args, t.elapsed().as_secs_f64(), global)?;
+        say(format!("stage ingest: {:.1} s", t.elapsed().as_secs_f64()));
+        fresh = true;
     }
+
+    let sets_dir = args.out.join("sets");
+    let sets_args = super::sets::SetsArgs {
+        manifests,
+        preset: Some("paper".into()),
+        definition: None,
+        out: sets_dir.clone(),
+    };
+    if finished(&sets_dir.join("sets.json"), fresh) {
+        say(format!("stage sets: reusing {}", sets_dir.display()));
+    } else {
+        say("stage sets: the paper's training, map and test sets".into());
+        let t = Instant::now();
+        let summary = super::sets::execute(&sets_args)?;
+        super::sets::report(&summary, &sets_args, global)?;
+        say(format!("stage sets: {:.1} s", t.elapsed().as_secs_f64()));
+    }
+    say(format!(
+        "demo: {:.1} s in all; outputs in {} (synthetic results, not COLD results)",
+        total.elapsed().as_secs_f64(),
+        args.out.display()
+    ));
     Ok(())
 }

@@ -14,8 +14,10 @@ use std::path::PathBuf;
 /// Each set is written as NAME.csv (the frames columns plus `set`); sets.json gives the counts per set and
 /// room and K_b, the largest distance between two frames of the building.
 #[derive(Debug, Args)]
-#[command(after_help = "Examples:\n  coldforge sets --manifests manifests --preset paper --out sets\n  coldforge sets --manifests manifests --definition my-sets.json --out sets\n\n\
-A definition file is JSON (schemas/setdef.schema.json); src/sets/paper.json is the paper preset, a starting point.")]
+#[command(
+    after_help = "Examples:\n  coldforge sets --manifests manifests --preset paper --out sets\n  coldforge sets --manifests manifests --definition my-sets.json --out sets\n\n\
+A definition file is JSON (schemas/setdef.schema.json); src/sets/paper.json is the paper preset, a starting point."
+)]
 pub struct SetsArgs {
     /// Folder holding frames.csv (from `coldforge ingest`).
     #[arg(long, value_name = "DIR")]
@@ -33,23 +35,39 @@ pub struct SetsArgs {
 
 /// Runs `sets`.
 pub fn run(args: &SetsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    let summary = execute(args)?;
+    report(&summary, args, global)
+}
+
+/// Builds and writes the sets (no summary); shared with `demo`.
+pub fn execute(args: &SetsArgs) -> anyhow::Result<Summary> {
     let def = match (&args.preset, &args.definition) {
         (_, Some(file)) => {
-            let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+            let text = std::fs::read_to_string(file)
+                .with_context(|| format!("cannot read {}", file.display()))?;
             Definition::parse(&text, file)?
         }
         (Some(name), None) => Definition::preset(name)?,
         (None, None) => bail!("give --preset paper or --definition FILE"),
     };
     let manifest_file = args.manifests.join("frames.csv");
-    let frames = manifest::read_frames(&manifest_file)
-        .with_context(|| format!("cannot read the frames manifest (run `coldforge ingest … --out {}` first)", args.manifests.display()))?;
+    let frames = manifest::read_frames(&manifest_file).with_context(|| {
+        format!(
+            "cannot read the frames manifest (run `coldforge ingest … --out {}` first)",
+            args.manifests.display()
+        )
+    })?;
     let built = def.build(&frames)?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
     // The set manifests' image paths are relative to their own folder.
     let rebase = |f: &manifest::FrameRecord| {
         let mut f = f.clone();
-        let image = if std::path::Path::new(&f.file).is_absolute() { PathBuf::from(&f.file) } else { args.manifests.join(&f.file) };
+        let image = if std::path::Path::new(&f.file).is_absolute() {
+            PathBuf::from(&f.file)
+        } else {
+            args.manifests.join(&f.file)
+        };
         f.file = manifest_path(&image, &args.out);
         f
     };
@@ -64,20 +82,51 @@ pub fn run(args: &SetsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
                 sequences.push(f.seq.clone());
             }
         }
-        summaries.push(SetSummary { name: set.name.clone(), file, count: set.frames.len(), rooms: sets::rooms_of(&set.frames), sequences });
+        summaries.push(SetSummary {
+            name: set.name.clone(),
+            file,
+            count: set.frames.len(),
+            rooms: sets::rooms_of(&set.frames),
+            sequences,
+        });
     }
     let (k_b, k_b_frames) = def.k_b(&frames);
-    let summary = Summary { definition: def.name.clone(), manifest: manifest_path(&manifest_file, &args.out), k_b, k_b_frames, sets: summaries };
+    let summary = Summary {
+        definition: def.name.clone(),
+        manifest: manifest_path(&manifest_file, &args.out),
+        k_b,
+        k_b_frames,
+        sets: summaries,
+    };
     let json = serde_json::to_vec_pretty(&summary)?;
     coldforge::synth::write_atomic(&args.out.join("sets.json"), &json)?;
+    Ok(summary)
+}
+
+/// Prints the summary table (or JSON).
+pub fn report(summary: &Summary, args: &SetsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     if global.json {
         return super::print_json(&summary);
     }
     if !global.quiet {
-        let columns: Vec<_> = summary.sets.iter().map(|s| (s.name.clone(), s.rooms.clone())).collect();
-        println!("{}", coldforge::report::room_table(&columns, &coldforge::cold::FREIBURG_A_ROOMS));
-        println!("K_b = {k_b:.2} m over {k_b_frames} frames of the building");
-        println!("wrote {} set(s) and sets.json to {}", summary.sets.len(), args.out.display());
+        let columns: Vec<_> = summary
+            .sets
+            .iter()
+            .map(|s| (s.name.clone(), s.rooms.clone()))
+            .collect();
+        println!(
+            "{}",
+            coldforge::report::room_table(&columns, &coldforge::cold::FREIBURG_A_ROOMS)
+        );
+        println!(
+            "K_b = {:.2} m over {} frames of the building",
+            summary.k_b, summary.k_b_frames
+        );
+        println!(
+            "wrote {} set(s) and sets.json to {}",
+            summary.sets.len(),
+            args.out.display()
+        );
     }
     Ok(())
 }

@@ -134,6 +134,10 @@ pub fn report(
 
 /// Frames per room (rows) and sequence (columns), like the paper's dataset table.
 pub fn room_table(truth: &SynthTruth) -> String {
-    let columns: Vec<_> = truth.sequences.iter().map(|s| (s.name.clone(), s.rooms.clone())).collect();
+    let columns: Vec<_> = truth
+        .sequences
+        .iter()
+        .map(|s| (s.name.clone(), s.rooms.clone()))
+        .collect();
     coldforge::report::room_table(&columns, &coldforge::cold::FREIBURG_A_ROOMS)
 }

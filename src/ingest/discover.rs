@@ -57,17 +57,26 @@ pub fn find_sequences(root: &Path) -> (Vec<FoundSequence>, Vec<WalkProblem>) {
     let mut problems = Vec::new();
     // Folders named like a sequence but without omni_cam/: a problem unless a sequence lies beneath.
     let mut candidates: Vec<PathBuf> = Vec::new();
-    let mut walk = walkdir::WalkDir::new(root).follow_links(true).sort_by_file_name().into_iter();
+    let mut walk = walkdir::WalkDir::new(root)
+        .follow_links(true)
+        .sort_by_file_name()
+        .into_iter();
     while let Some(entry) = walk.next() {
         let entry = match entry {
             Ok(e) => e,
             Err(e) => {
-                let path = e.path().map_or_else(|| root.to_path_buf(), Path::to_path_buf);
+                let path = e
+                    .path()
+                    .map_or_else(|| root.to_path_buf(), Path::to_path_buf);
                 let reason = match e.loop_ancestor() {
-                    Some(a) => format!("symbolic link loop back to {}; fix or remove the link", a.display()),
+                    Some(a) => format!(
+                        "symbolic link loop back to {}; fix or remove the link",
+                        a.display()
+                    ),
                     None => format!(
                         "cannot read: {}; check the permissions or the link",
-                        e.io_error().map_or_else(|| e.to_string(), ToString::to_string)
+                        e.io_error()
+                            .map_or_else(|| e.to_string(), ToString::to_string)
                     ),
                 };
                 problems.push(WalkProblem { path, reason });
@@ -78,7 +87,8 @@ pub fn find_sequences(root: &Path) -> (Vec<FoundSequence>, Vec<WalkProblem>) {
             continue;
         }
         let name = entry.file_name().to_string_lossy();
-        if name == "omni_cam" || name == "std_cam" || name == "localization" || name == "odom_scans" {
+        if name == "omni_cam" || name == "std_cam" || name == "localization" || name == "odom_scans"
+        {
             walk.skip_current_dir();
             continue;
         }
@@ -119,7 +129,10 @@ mod tests {
             lab_and_part(Path::new("/d/cold-freiburg_part_a_seq2_cloudy3")),
             ("cold-freiburg".into(), "part_a".into())
         );
-        assert_eq!(lab_and_part(Path::new("/d/fr_seq2_cloudy3")), (String::new(), String::new()));
+        assert_eq!(
+            lab_and_part(Path::new("/d/fr_seq2_cloudy3")),
+            (String::new(), String::new())
+        );
     }
 
     #[test]
@@ -135,6 +148,8 @@ mod tests {
         assert_eq!(names, ["seq2_cloudy3", "seq2_sunny1", "seq1_night2"]);
         assert_eq!(found[0].lab, "cold-freiburg");
         assert_eq!(problems.len(), 1, "{problems:?}");
-        assert!(problems[0].path.ends_with("seq3_cloudy1") && problems[0].reason.contains("omni_cam"));
+        assert!(
+            problems[0].path.ends_with("seq3_cloudy1") && problems[0].reason.contains("omni_cam")
+        );
     }
 }

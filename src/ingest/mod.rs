@@ -70,17 +70,29 @@ pub fn key_prefix(lab: &str, part: &str) -> String {
         _ => "",
     };
     let part = part.strip_prefix("part_").unwrap_or("");
-    [lab, part].iter().filter(|s| !s.is_empty()).map(|s| format!("{s}-")).collect()
+    [lab, part]
+        .iter()
+        .filter(|s| !s.is_empty())
+        .map(|s| format!("{s}-"))
+        .collect()
 }
 
 /// The key of frame `index` (time order) of a sequence: `fr-a-seq2-cloudy3-01234`.
 pub fn frame_key(lab: &str, part: &str, id: &SequenceId, index: usize) -> String {
-    format!("{}seq{}-{}{}-{index:05}", key_prefix(lab, part), id.path, id.condition, id.repeat)
+    format!(
+        "{}seq{}-{}{}-{index:05}",
+        key_prefix(lab, part),
+        id.path,
+        id.condition,
+        id.repeat
+    )
 }
 
 /// Files that operating systems leave in folders; reported, never read as images.
 fn is_junk(name: &str) -> bool {
-    name.starts_with('.') || name.eq_ignore_ascii_case("thumbs.db") || name.eq_ignore_ascii_case("desktop.ini")
+    name.starts_with('.')
+        || name.eq_ignore_ascii_case("thumbs.db")
+        || name.eq_ignore_ascii_case("desktop.ini")
 }
 
 /// Reads a JPEG's size from its header without decoding it, and checks that its end-of-image marker
@@ -89,20 +101,29 @@ fn is_junk(name: &str) -> bool {
 /// # Errors
 /// A reason, for the rejects list.
 pub fn check_jpeg(path: &Path) -> std::result::Result<(u32, u32), String> {
-    let len = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?.len();
+    let len = std::fs::metadata(path)
+        .map_err(|e| format!("cannot read: {e}"))?
+        .len();
     if len == 0 {
         return Err("zero-byte file".into());
     }
     let mut reader = image::ImageReader::open(path).map_err(|e| format!("cannot read: {e}"))?;
     reader.set_format(image::ImageFormat::Jpeg);
-    let (w, h) = reader.into_dimensions().map_err(|e| format!("not a readable JPEG: {e}"))?;
+    let (w, h) = reader
+        .into_dimensions()
+        .map_err(|e| format!("not a readable JPEG: {e}"))?;
     let mut file = std::fs::File::open(path).map_err(|e| format!("cannot read: {e}"))?;
     let tail_len = len.min(64);
-    file.seek(SeekFrom::End(-(tail_len as i64))).map_err(|e| format!("cannot read: {e}"))?;
+    file.seek(SeekFrom::End(-(tail_len as i64)))
+        .map_err(|e| format!("cannot read: {e}"))?;
     let mut tail = vec![0u8; tail_len as usize];
-    file.read_exact(&mut tail).map_err(|e| format!("cannot read: {e}"))?;
+    file.read_exact(&mut tail)
+        .map_err(|e| format!("cannot read: {e}"))?;
     if !tail.windows(2).any(|w| w == [0xFF, 0xD9]) {
-        return Err("truncated JPEG: no end-of-image marker (FF D9) at its end; re-copy or re-extract it".into());
+        return Err(
+            "truncated JPEG: no end-of-image marker (FF D9) at its end; re-copy or re-extract it"
+                .into(),
+        );
     }
     Ok((w, h))
 }
@@ -110,8 +131,13 @@ pub fn check_jpeg(path: &Path) -> std::result::Result<(u32, u32), String> {
 /// How `path` is written in the manifests: relative to the manifests' folder where possible.
 pub fn manifest_path(path: &Path, manifest_dir: &Path) -> String {
     let abs = normalize(&std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()));
-    let base = normalize(&std::path::absolute(manifest_dir).unwrap_or_else(|_| manifest_dir.to_path_buf()));
-    pathdiff::diff_paths(&abs, &base).unwrap_or(abs).to_string_lossy().replace('\\', "/")
+    let base = normalize(
+        &std::path::absolute(manifest_dir).unwrap_or_else(|_| manifest_dir.to_path_buf()),
+    );
+    pathdiff::diff_paths(&abs, &base)
+        .unwrap_or(abs)
+        .to_string_lossy()
+        .replace('\\', "/")
 }
 
 /// Removes `.` and `..` components lexically (without touching the disk or following links).
@@ -146,17 +172,34 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
     let mut sequences: Vec<FoundSequence> = Vec::new();
     for root in roots {
         if !root.exists() {
-            return Err(Error::invalid(format!("{}: no such folder; give the folder that holds the COLD sequences", root.display())));
+            return Err(Error::invalid(format!(
+                "{}: no such folder; give the folder that holds the COLD sequences",
+                root.display()
+            )));
         }
         let (found, problems) = discover::find_sequences(root);
         for p in problems {
-            rejects.push(Reject { file: rel(&p.path), reason: p.reason, is_image_file: false });
+            rejects.push(Reject {
+                file: rel(&p.path),
+                reason: p.reason,
+                is_image_file: false,
+            });
         }
         for f in found {
-            if let Some(first) = sequences.iter().find(|s| s.id == f.id && s.lab == f.lab && s.part == f.part) {
-                let reason = format!("duplicate of the sequence at {}: only the first is ingested", rel(&first.dir));
+            if let Some(first) = sequences
+                .iter()
+                .find(|s| s.id == f.id && s.lab == f.lab && s.part == f.part)
+            {
+                let reason = format!(
+                    "duplicate of the sequence at {}: only the first is ingested",
+                    rel(&first.dir)
+                );
                 for file in list_dir(&f.dir.join("omni_cam")).unwrap_or_default() {
-                    rejects.push(Reject { file: rel(&file), reason: reason.clone(), is_image_file: true });
+                    rejects.push(Reject {
+                        file: rel(&file),
+                        reason: reason.clone(),
+                        is_image_file: true,
+                    });
                 }
                 continue;
             }
@@ -172,12 +215,19 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
         let files = match list_dir(&omni) {
             Ok(f) => f,
             Err(e) => {
-                rejects.push(Reject { file: rel(&omni), reason: format!("cannot read: {e}"), is_image_file: false });
+                rejects.push(Reject {
+                    file: rel(&omni),
+                    reason: format!("cannot read: {e}"),
+                    is_image_file: false,
+                });
                 continue;
             }
         };
         for path in files {
-            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let name = path
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
             let reason = if path.is_dir() {
                 Some("a folder inside omni_cam/ (expected only images)".to_string())
             } else if is_junk(&name) {
@@ -186,18 +236,31 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
                 None
             };
             if let Some(reason) = reason {
-                rejects.push(Reject { file: rel(&path), reason, is_image_file: true });
+                rejects.push(Reject {
+                    file: rel(&path),
+                    reason,
+                    is_image_file: true,
+                });
                 continue;
             }
             let parsed = match FrameName::parse(&name) {
                 Ok(p) => Some(p),
                 Err(e) => {
-                    rejects.push(Reject { file: rel(&path), reason: format!("file name does not parse: {e}"), is_image_file: true });
+                    rejects.push(Reject {
+                        file: rel(&path),
+                        reason: format!("file name does not parse: {e}"),
+                        is_image_file: true,
+                    });
                     None
                 }
             };
             if parsed.is_some() {
-                candidates.push(Candidate { seq, path, name, parsed });
+                candidates.push(Candidate {
+                    seq,
+                    path,
+                    name,
+                    parsed,
+                });
             }
         }
     }
@@ -218,41 +281,88 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
     let mut frames = Vec::with_capacity(candidates.len());
     let mut summaries = Vec::new();
     for seq in &sequences {
-        let mut idx: Vec<usize> = (0..candidates.len()).filter(|&i| std::ptr::eq(candidates[i].seq, seq)).collect();
-        idx.sort_by_key(|&i| (candidates[i].parsed.map(|p| p.time_us), candidates[i].name.clone()));
+        let mut idx: Vec<usize> = (0..candidates.len())
+            .filter(|&i| std::ptr::eq(candidates[i].seq, seq))
+            .collect();
+        idx.sort_by_key(|&i| {
+            (
+                candidates[i].parsed.map(|p| p.time_us),
+                candidates[i].name.clone(),
+            )
+        });
         let places_path = seq.dir.join("localization").join("places.lst");
         let places = match std::fs::read(&places_path) {
             Ok(bytes) => match String::from_utf8(bytes) {
                 Ok(text) => Some(places::parse(&text)),
                 Err(e) => {
-                    rejects.push(Reject { file: rel(&places_path), reason: format!("not UTF-8 text (byte {}); re-export it as text", e.utf8_error().valid_up_to()), is_image_file: false });
+                    rejects.push(Reject {
+                        file: rel(&places_path),
+                        reason: format!(
+                            "not UTF-8 text (byte {}); re-export it as text",
+                            e.utf8_error().valid_up_to()
+                        ),
+                        is_image_file: false,
+                    });
                     None
                 }
             },
             Err(e) => {
-                rejects.push(Reject { file: rel(&places_path), reason: format!("cannot read the room labels: {e}"), is_image_file: false });
+                rejects.push(Reject {
+                    file: rel(&places_path),
+                    reason: format!("cannot read the room labels: {e}"),
+                    is_image_file: false,
+                });
                 None
             }
         };
-        let present: HashMap<&str, ()> = idx.iter().map(|&i| (candidates[i].name.as_str(), ())).collect();
-        let mut summary = SequenceSummary { lab: seq.lab.clone(), part: seq.part.clone(), seq: seq.id.to_string(), dir: rel(&seq.dir), frames: 0, rejected: 0, rooms: BTreeMap::new() };
+        let present: HashMap<&str, ()> = idx
+            .iter()
+            .map(|&i| (candidates[i].name.as_str(), ()))
+            .collect();
+        let mut summary = SequenceSummary {
+            lab: seq.lab.clone(),
+            part: seq.part.clone(),
+            seq: seq.id.to_string(),
+            dir: rel(&seq.dir),
+            frames: 0,
+            rejected: 0,
+            rooms: BTreeMap::new(),
+        };
         if let Some(p) = &places {
             for problem in &p.problems {
                 let file = rel(&places_path);
-                rejects.push(Reject { file, reason: problem.reason.clone(), is_image_file: false });
+                rejects.push(Reject {
+                    file,
+                    reason: problem.reason.clone(),
+                    is_image_file: false,
+                });
             }
-            let all_files: Vec<String> = list_dir(&seq.dir.join("omni_cam")).unwrap_or_default().iter().filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
+            let all_files: Vec<String> = list_dir(&seq.dir.join("omni_cam"))
+                .unwrap_or_default()
+                .iter()
+                .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
+                .collect();
             let mut listed: Vec<(&String, &(String, usize))> = p.labels.iter().collect();
             listed.sort_by_key(|(_, (_, line))| *line);
             for (file, (_, line)) in listed {
                 if !present.contains_key(file.as_str()) && !all_files.contains(file) {
-                    rejects.push(Reject { file: rel(&places_path), reason: format!("places.lst line {line} names {file}, but omni_cam/ has no such image"), is_image_file: false });
+                    rejects.push(Reject {
+                        file: rel(&places_path),
+                        reason: format!(
+                            "places.lst line {line} names {file}, but omni_cam/ has no such image"
+                        ),
+                        is_image_file: false,
+                    });
                 }
             }
         }
         for (index, &i) in idx.iter().enumerate() {
             let c = &candidates[i];
-            let reject = |reason: String| Reject { file: rel(&c.path), reason, is_image_file: true };
+            let reject = |reason: String| Reject {
+                file: rel(&c.path),
+                reason,
+                is_image_file: true,
+            };
             let (width, height) = match &headers[i] {
                 Ok(d) => *d,
                 Err(reason) => {
@@ -265,11 +375,20 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
                 None => Err("no usable localization/places.lst, so no room label".to_string()),
                 Some(p) => match (p.labels.get(&c.name), p.conflicting.get(&c.name)) {
                     (Some((label, _)), _) => Ok(label.clone()),
-                    (None, Some(lines)) => Err(format!("places.lst gives it different labels on lines {lines:?}; fix the file")),
-                    (None, None) => Err(match p.problems.iter().find(|x| x.file.as_deref() == Some(c.name.as_str())) {
-                        Some(x) => format!("its places.lst line is unusable (line {})", x.line),
-                        None => "not listed in localization/places.lst, so no room label".to_string(),
-                    }),
+                    (None, Some(lines)) => Err(format!(
+                        "places.lst gives it different labels on lines {lines:?}; fix the file"
+                    )),
+                    (None, None) => Err(
+                        match p
+                            .problems
+                            .iter()
+                            .find(|x| x.file.as_deref() == Some(c.name.as_str()))
+                        {
+                            Some(x) => format!("its places.lst line is unusable (line {})", x.line),
+                            None => "not listed in localization/places.lst, so no room label"
+                                .to_string(),
+                        },
+                    ),
                 },
             };
             let room = match label {
@@ -302,32 +421,59 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
         }
         summaries.push(summary);
     }
-    Ok(Ingest { frames, rejects, files_found, sequences: summaries })
+    Ok(Ingest {
+        frames,
+        rejects,
+        files_found,
+        sequences: summaries,
+    })
 }
 
 fn list_dir(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)?.map(|e| e.map(|e| e.path())).collect::<std::io::Result<_>>()?;
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<std::io::Result<_>>()?;
     v.sort();
     Ok(v)
 }
 
 /// The columns of the rooms manifest.
-pub const ROOM_COLUMNS: [&str; 12] =
-    ["lab", "part", "seq", "room", "count", "x_min", "x_max", "y_min", "y_max", "x_centroid", "y_centroid", "max_distance_m"];
+pub const ROOM_COLUMNS: [&str; 12] = [
+    "lab",
+    "part",
+    "seq",
+    "room",
+    "count",
+    "x_min",
+    "x_max",
+    "y_min",
+    "y_max",
+    "x_centroid",
+    "y_centroid",
+    "max_distance_m",
+];
 
 /// Per (lab, part, sequence, room): the count, the bounds, the centroid and the largest distance
 /// between two of its frames — rows of `rooms.csv`, in [`ROOM_COLUMNS`] order.
 pub fn room_rows(frames: &[FrameRecord]) -> Vec<[String; 12]> {
     let mut groups: BTreeMap<(&str, &str, &str, &str), Vec<[f64; 2]>> = BTreeMap::new();
     for f in frames {
-        groups.entry((&f.lab, &f.part, &f.seq, &f.room)).or_default().push([f.x, f.y]);
+        groups
+            .entry((&f.lab, &f.part, &f.seq, &f.room))
+            .or_default()
+            .push([f.x, f.y]);
     }
     groups
         .into_iter()
         .map(|((lab, part, seq, room), pts)| {
             let n = pts.len() as f64;
-            let fold = |k: usize, init: f64, f: fn(f64, f64) -> f64| pts.iter().map(|p| p[k]).fold(init, f);
-            let (cx, cy) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+            let fold = |k: usize, init: f64, f: fn(f64, f64) -> f64| {
+                pts.iter().map(|p| p[k]).fold(init, f)
+            };
+            let (cx, cy) = (
+                pts.iter().map(|p| p[0]).sum::<f64>() / n,
+                pts.iter().map(|p| p[1]).sum::<f64>() / n,
+            );
             [
                 lab.to_string(),
                 part.to_string(),
@@ -354,17 +500,34 @@ mod tests {
     #[test]
     fn keys_follow_the_format() {
         let id = SequenceId::new(2, Condition::Cloudy, 3);
-        assert_eq!(frame_key("cold-freiburg", "part_a", &id, 1234), "fr-a-seq2-cloudy3-01234");
+        assert_eq!(
+            frame_key("cold-freiburg", "part_a", &id, 1234),
+            "fr-a-seq2-cloudy3-01234"
+        );
         assert_eq!(frame_key("", "", &id, 7), "seq2-cloudy3-00007");
-        assert_eq!(frame_key("cold-ljubljana", "", &id, 123_456), "lj-seq2-cloudy3-123456");
-        assert!(crate::manifest::is_valid_key(&frame_key("cold-saarbruecken", "part_b", &id, 0)));
+        assert_eq!(
+            frame_key("cold-ljubljana", "", &id, 123_456),
+            "lj-seq2-cloudy3-123456"
+        );
+        assert!(crate::manifest::is_valid_key(&frame_key(
+            "cold-saarbruecken",
+            "part_b",
+            &id,
+            0
+        )));
     }
 
     #[test]
     fn jpeg_checks() {
         let d = tempfile::tempdir().unwrap();
         let good = d.path().join("g.jpeg");
-        let img = image::RgbImage::from_fn(200, 150, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 13 % 256) as u8, ((x ^ y) % 256) as u8]));
+        let img = image::RgbImage::from_fn(200, 150, |x, y| {
+            image::Rgb([
+                (x * 7 % 256) as u8,
+                (y * 13 % 256) as u8,
+                ((x ^ y) % 256) as u8,
+            ])
+        });
         std::fs::write(&good, crate::synth::camera::encode_jpeg(&img, 90).unwrap()).unwrap();
         assert_eq!(check_jpeg(&good), Ok((200, 150)));
         let bytes = std::fs::read(&good).unwrap();
@@ -376,6 +539,10 @@ mod tests {
         assert_eq!(check_jpeg(&empty), Err("zero-byte file".into()));
         let text = d.path().join("t.jpeg");
         std::fs::write(&text, b"hello, not a jpeg").unwrap();
-        assert!(check_jpeg(&text).unwrap_err().contains("not a readable JPEG"));
+        assert!(
+            check_jpeg(&text)
+                .unwrap_err()
+                .contains("not a readable JPEG")
+        );
     }
 }

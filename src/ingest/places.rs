@@ -31,7 +31,9 @@ pub fn looks_like_label(label: &str) -> bool {
         return false;
     };
     !code.is_empty()
-        && code.bytes().all(|b| b.is_ascii_uppercase() || b.is_ascii_digit() || b == b'-')
+        && code
+            .bytes()
+            .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit() || b == b'-')
         && code.bytes().any(|b| b.is_ascii_uppercase())
         && part.len() == 1
         && part.bytes().all(|b| b.is_ascii_uppercase())
@@ -82,7 +84,7 @@ pub fn parse(text: &str) -> Places {
             }
             _ => places.problems.push(PlacesProblem {
                 line,
-                file: None,
+                file: fields.first().map(|f| f.to_string()),
                 reason: format!(
                     "places.lst line {line}: expected `<image file name> <room label>`, found {} field{}: `{}`",
                     fields.len(),
@@ -112,9 +114,14 @@ mod tests {
 
     #[test]
     fn reports_bad_lines_labels_duplicates_and_conflicts() {
-        let p = parse("a.jpeg\nb.jpeg CR-A extra\nc.jpeg 1P0-A\nd.jpeg kitchen\ne.jpeg CR-A\ne.jpeg CR-A\nf.jpeg CR-A\nf.jpeg KT-A\n");
+        let p = parse(
+            "a.jpeg\nb.jpeg CR-A extra\nc.jpeg 1P0-A\nd.jpeg kitchen\ne.jpeg CR-A\ne.jpeg CR-A\nf.jpeg CR-A\nf.jpeg KT-A\n",
+        );
         let reasons: Vec<&str> = p.problems.iter().map(|x| x.reason.as_str()).collect();
-        assert!(reasons[0].contains("line 1") && reasons[0].contains("found 1 field:"), "{reasons:?}");
+        assert!(
+            reasons[0].contains("line 1") && reasons[0].contains("found 1 field:"),
+            "{reasons:?}"
+        );
         assert!(reasons[1].contains("found 3 fields"));
         assert!(reasons[2].contains("did you mean `1PO-A`"));
         assert!(reasons[3].contains("`kitchen`"));

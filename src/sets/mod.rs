@@ -105,8 +105,13 @@ impl Definition {
     /// Bad JSON or unknown fields (with line and column), bad names, a union of unknown sets, a set with
     /// neither sequences nor a union.
     pub fn parse(text: &str, origin: &Path) -> Result<Definition> {
-        let def: Definition = serde_json::from_str(text)
-            .map_err(|e| Error::format(origin, Some(e.line() as u64), format!("not a set definition: {e}")))?;
+        let def: Definition = serde_json::from_str(text).map_err(|e| {
+            Error::format(
+                origin,
+                Some(e.line() as u64),
+                format!("not a set definition: {e}"),
+            )
+        })?;
         let mut known: Vec<&str> = Vec::new();
         for s in &def.sets {
             let bad = |msg: String| Error::format(origin, None, format!("set `{}`: {msg}", s.name));
@@ -125,7 +130,9 @@ impl Definition {
                 return Err(bad("`every` must be at least 1".into()));
             }
             if let Some(u) = s.union.iter().find(|u| !known.contains(&u.as_str())) {
-                return Err(bad(format!("`union` names `{u}`, which is not a set defined before it")));
+                return Err(bad(format!(
+                    "`union` names `{u}`, which is not a set defined before it"
+                )));
             }
             known.push(&s.name);
         }
@@ -142,7 +149,9 @@ impl Definition {
     pub fn preset(name: &str) -> Result<Definition> {
         match name {
             "paper" => Definition::parse(PAPER, Path::new("<preset paper>")),
-            other => Err(Error::invalid(format!("unknown preset `{other}`; the built-in preset is `paper` (or give --definition FILE)"))),
+            other => Err(Error::invalid(format!(
+                "unknown preset `{other}`; the built-in preset is `paper` (or give --definition FILE)"
+            ))),
         }
     }
 
@@ -162,16 +171,25 @@ impl Definition {
             let mut picked: Vec<FrameRecord> = Vec::new();
             if !s.union.is_empty() {
                 for u in &s.union {
-                    let part = built.iter().find(|b| &b.name == u).expect("checked at parse");
+                    let part = built
+                        .iter()
+                        .find(|b| &b.name == u)
+                        .expect("checked at parse");
                     picked.extend(part.frames.iter().cloned());
                 }
             }
             for seq in &s.sequences {
-                let mut of_seq: Vec<&FrameRecord> = frames.iter().filter(|f| &f.seq == seq && self.in_building(f)).collect();
+                let mut of_seq: Vec<&FrameRecord> = frames
+                    .iter()
+                    .filter(|f| &f.seq == seq && self.in_building(f))
+                    .collect();
                 if of_seq.is_empty() {
                     return Err(self.missing(seq, frames));
                 }
-                let places: std::collections::BTreeSet<(&str, &str)> = of_seq.iter().map(|f| (f.lab.as_str(), f.part.as_str())).collect();
+                let places: std::collections::BTreeSet<(&str, &str)> = of_seq
+                    .iter()
+                    .map(|f| (f.lab.as_str(), f.part.as_str()))
+                    .collect();
                 if places.len() > 1 {
                     return Err(Error::invalid(format!(
                         "set `{}`: sequence {seq} is in the manifest more than once ({places:?}); set `building` to choose one",
@@ -185,7 +203,10 @@ impl Definition {
             if let Some(rooms) = &s.rooms {
                 picked.retain(|f| rooms.contains(&f.room));
             }
-            built.push(Set { name: s.name.clone(), frames: picked });
+            built.push(Set {
+                name: s.name.clone(),
+                frames: picked,
+            });
         }
         Ok(built)
     }
@@ -193,21 +214,41 @@ impl Definition {
     fn missing(&self, seq: &str, frames: &[FrameRecord]) -> Error {
         let mut have: Vec<String> = frames
             .iter()
-            .map(|f| [f.lab.as_str(), f.part.as_str(), f.seq.as_str()].iter().filter(|s| !s.is_empty()).cloned().collect::<Vec<_>>().join("/"))
+            .map(|f| {
+                [f.lab.as_str(), f.part.as_str(), f.seq.as_str()]
+                    .iter()
+                    .filter(|s| !s.is_empty())
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join("/")
+            })
             .collect();
         have.sort();
         have.dedup();
-        let want = [self.building.lab.as_str(), self.building.part.as_str(), seq].iter().filter(|s| !s.is_empty()).cloned().collect::<Vec<_>>().join("/");
+        let want = [self.building.lab.as_str(), self.building.part.as_str(), seq]
+            .iter()
+            .filter(|s| !s.is_empty())
+            .cloned()
+            .collect::<Vec<_>>()
+            .join("/");
         Error::invalid(format!(
             "definition `{}` needs sequence {want}, which the manifest does not hold (it has: {}); ingest it, or use a set definition without it",
             self.name,
-            if have.is_empty() { "nothing".to_string() } else { have.join(", ") }
+            if have.is_empty() {
+                "nothing".to_string()
+            } else {
+                have.join(", ")
+            }
         ))
     }
 
     /// K_b over every frame of the building in `frames`: (distance, number of frames).
     pub fn k_b(&self, frames: &[FrameRecord]) -> (f64, usize) {
-        let pts: Vec<[f64; 2]> = frames.iter().filter(|f| self.in_building(f)).map(|f| [f.x, f.y]).collect();
+        let pts: Vec<[f64; 2]> = frames
+            .iter()
+            .filter(|f| self.in_building(f))
+            .map(|f| [f.x, f.y])
+            .collect();
         (crate::geom::max_distance(&pts), pts.len())
     }
 }
@@ -250,13 +291,33 @@ mod tests {
     #[test]
     fn paper_preset_selects_and_samples_in_time_order() {
         let mut all = Vec::new();
-        for (s, n) in [("seq2_cloudy3", 12), ("seq2_night1", 3), ("seq2_sunny3", 4), ("seq2_cloudy2", 5), ("seq2_night2", 6), ("seq2_sunny2", 7)] {
+        for (s, n) in [
+            ("seq2_cloudy3", 12),
+            ("seq2_night1", 3),
+            ("seq2_sunny3", 4),
+            ("seq2_cloudy2", 5),
+            ("seq2_night2", 6),
+            ("seq2_sunny2", 7),
+        ] {
             all.extend(frames(s, n));
         }
         let def = Definition::preset("paper").unwrap();
         let sets = def.build(&all).unwrap();
-        let counts: Vec<(&str, usize)> = sets.iter().map(|s| (s.name.as_str(), s.frames.len())).collect();
-        assert_eq!(counts, [("training1", 19), ("map", 3), ("test1_cloudy", 5), ("test2_night", 6), ("test3_sunny", 7), ("test4", 18)]);
+        let counts: Vec<(&str, usize)> = sets
+            .iter()
+            .map(|s| (s.name.as_str(), s.frames.len()))
+            .collect();
+        assert_eq!(
+            counts,
+            [
+                ("training1", 19),
+                ("map", 3),
+                ("test1_cloudy", 5),
+                ("test2_night", 6),
+                ("test3_sunny", 7),
+                ("test4", 18)
+            ]
+        );
         // The map: every 5th in time order = the 1st, 6th and 11th earliest (time runs backwards in i).
         let xs: Vec<f64> = sets[1].frames.iter().map(|f| f.x).collect();
         assert_eq!(xs, [11.0, 6.0, 1.0]);
@@ -265,19 +326,35 @@ mod tests {
 
     #[test]
     fn a_missing_sequence_is_named() {
-        let err = Definition::preset("paper").unwrap().build(&frames("seq2_cloudy3", 3)).unwrap_err().to_string();
-        assert!(err.contains("cold-freiburg/part_a/seq2_night1") && err.contains("it has: cold-freiburg/part_a/seq2_cloudy3"), "{err}");
+        let err = Definition::preset("paper")
+            .unwrap()
+            .build(&frames("seq2_cloudy3", 3))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("cold-freiburg/part_a/seq2_night1")
+                && err.contains("it has: cold-freiburg/part_a/seq2_cloudy3"),
+            "{err}"
+        );
     }
 
     #[test]
     fn definition_errors_point_at_the_problem() {
         let p = Path::new("d.json");
         let e = |t: &str| Definition::parse(t, p).unwrap_err().to_string();
-        assert!(e(r#"{"name":"x","sets":[{"name":"a","sequences":["s"],"evry":2}]}"#).contains("unknown field `evry`"));
-        assert!(e(r#"{"name":"x","sets":[{"name":"A b","sequences":["s"]}]}"#).contains("set `A b`"));
+        assert!(
+            e(r#"{"name":"x","sets":[{"name":"a","sequences":["s"],"evry":2}]}"#)
+                .contains("unknown field `evry`")
+        );
+        assert!(
+            e(r#"{"name":"x","sets":[{"name":"A b","sequences":["s"]}]}"#).contains("set `A b`")
+        );
         assert!(e(r#"{"name":"x","sets":[{"name":"a","union":["b"]}]}"#).contains("`b`"));
         assert!(e(r#"{"name":"x","sets":[{"name":"a"}]}"#).contains("`sequences` or `union`"));
-        assert!(e(r#"{"name":"x","sets":[{"name":"a","sequences":["s"],"every":0}]}"#).contains("at least 1"));
+        assert!(
+            e(r#"{"name":"x","sets":[{"name":"a","sequences":["s"],"every":0}]}"#)
+                .contains("at least 1")
+        );
         assert!(e("{\n\"name\": 3}").starts_with("d.json:2:"));
         assert!(Definition::preset("nope").is_err());
     }
