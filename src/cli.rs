@@ -42,6 +42,10 @@ pub enum Command {
     Ingest(cmd::ingest::IngestArgs),
     /// Build the paper's training, map and test sets (or your own) from a frames manifest.
     Sets(cmd::sets::SetsArgs),
+    /// Estimate a sequence's mirror centre and radii (writes a calibration file).
+    Calibrate(cmd::calibrate::CalibrateArgs),
+    /// Unwrap omni images into panoramas.
+    Unwrap(cmd::unwrap::UnwrapArgs),
     /// Run the pipeline on a small synthetic building (the main job).
     Demo(cmd::demo::DemoArgs),
 }

@@ -5,7 +5,7 @@
 use crate::cold::Condition;
 use crate::{Error, Result};
 use std::collections::HashMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The columns of a frames manifest, in order. Set manifests add `set`.
 pub const FRAME_COLUMNS: [&str; 14] = [
@@ -274,6 +274,50 @@ pub fn read_frames(path: &Path) -> Result<Vec<FrameRecord>> {
         .collect()
 }
 
+/// How `path` is written in the manifests: relative to the manifests' folder where possible.
+pub fn manifest_path(path: &Path, manifest_dir: &Path) -> String {
+    let abs = normalize(&std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()));
+    let base = normalize(
+        &std::path::absolute(manifest_dir).unwrap_or_else(|_| manifest_dir.to_path_buf()),
+    );
+    pathdiff::diff_paths(&abs, &base)
+        .unwrap_or(abs)
+        .to_string_lossy()
+        .replace('\\', "/")
+}
+
+/// Removes `.` and `..` components lexically (without touching the disk or following links).
+fn normalize(path: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// `frame` with its `file` re-expressed relative to `to_dir`, given that it was relative to `from_dir`.
+pub fn rebase(frame: &FrameRecord, from_dir: &Path, to_dir: &Path) -> FrameRecord {
+    let mut f = frame.clone();
+    f.file = manifest_path(&resolve(&frame.file, from_dir), to_dir);
+    f
+}
+
+/// The path of a manifest's `file` entry, given the manifest's folder.
+pub fn resolve(file: &str, manifest_dir: &Path) -> std::path::PathBuf {
+    let p = Path::new(file);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        manifest_dir.join(p)
+    }
+}
+
 fn csv_error(path: &Path, e: &csv::Error) -> Error {
     let line = e.position().map(|p| p.line());
     Error::format(path, line, format!("not valid CSV: {e}"))
@@ -307,21 +351,54 @@ where
 /// # Errors
 /// Any write failure.
 pub fn write_frames(path: &Path, frames: &[FrameRecord], set: Option<&str>) -> Result<()> {
-    let mut header: Vec<&str> = FRAME_COLUMNS.to_vec();
-    if set.is_some() {
-        header.push("set");
+    match set {
+        Some(s) => write_frames_extra(path, frames, &["set"], |_| vec![s.to_string()]),
+        None => write_frames_extra(path, frames, &[], |_| Vec::new()),
     }
+}
+
+/// Writes frames with extra trailing columns, `extra(i)` giving row i's values.
+///
+/// # Errors
+/// Any write failure.
+pub fn write_frames_extra(
+    path: &Path,
+    frames: &[FrameRecord],
+    columns: &[&str],
+    extra: impl Fn(usize) -> Vec<String>,
+) -> Result<()> {
+    let mut header: Vec<&str> = FRAME_COLUMNS.to_vec();
+    header.extend_from_slice(columns);
     write_csv(
         path,
         &header,
-        frames.iter().map(|f| {
+        frames.iter().enumerate().map(|(i, f)| {
             let mut row: Vec<String> = f.to_row().into();
-            if let Some(s) = set {
-                row.push(s.to_string());
-            }
+            row.extend(extra(i));
             row
         }),
     )
+}
+
+/// Reads a frames manifest and the text of some optional extra columns (empty where absent).
+///
+/// # Errors
+/// As [`read_frames`].
+pub fn read_frames_with(
+    path: &Path,
+    extra: &[&str],
+) -> Result<(Vec<FrameRecord>, Vec<Vec<String>>)> {
+    let frames = read_frames(path)?;
+    let table = Table::read(path, &FRAME_COLUMNS)?;
+    let values = (0..table.len())
+        .map(|row| {
+            extra
+                .iter()
+                .map(|c| table.text(row, c).to_string())
+                .collect()
+        })
+        .collect();
+    Ok((frames, values))
 }
 
 #[cfg(test)]

@@ -8,3 +8,4 @@ mod cli_general;
 mod cli_ingest;
 mod cli_sets;
 mod cli_synth;
+mod cli_unwrap;

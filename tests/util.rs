@@ -27,7 +27,7 @@ impl Workdir {
     }
 
     /// A path inside the folder.
-    pub fn join(&self, p: &str) -> PathBuf {
+    pub fn join(&self, p: impl AsRef<Path>) -> PathBuf {
         self.dir.path().join(p)
     }
 

@@ -1,9 +1,11 @@
 //! One module per subcommand: argument handling, I/O and reporting over the library.
 
+pub mod calibrate;
 pub mod demo;
 pub mod ingest;
 pub mod sets;
 pub mod synth;
+pub mod unwrap;
 
 use crate::cli::{Cli, Command};
 
@@ -13,6 +15,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Synth(args) => synth::run(args, &cli.global),
         Command::Ingest(args) => ingest::run(args, &cli.global),
         Command::Sets(args) => sets::run(args, &cli.global),
+        Command::Calibrate(args) => calibrate::run(args, &cli.global),
+        Command::Unwrap(args) => unwrap::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
     }
 }
@@ -24,4 +28,18 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     serde_json::to_writer_pretty(&mut out, value)?;
     writeln!(out)?;
     Ok(())
+}
+
+/// Parses a panorama size `HxW` (e.g. `128x512`) into (height, width).
+pub fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
+    let parse = || -> Option<(u32, u32)> {
+        let (h, w) = text.split_once(['x', 'X'])?;
+        let (h, w) = (h.trim().parse().ok()?, w.trim().parse().ok()?);
+        (h >= 1 && w >= 2).then_some((h, w))
+    };
+    parse().ok_or_else(|| {
+        anyhow::anyhow!(
+            "size `{text}`: expected HEIGHTxWIDTH, e.g. 128x512 (height ≥ 1, width ≥ 2)"
+        )
+    })
 }

@@ -61,16 +61,7 @@ pub fn execute(args: &SetsArgs) -> anyhow::Result<Summary> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     // The set manifests' image paths are relative to their own folder.
-    let rebase = |f: &manifest::FrameRecord| {
-        let mut f = f.clone();
-        let image = if std::path::Path::new(&f.file).is_absolute() {
-            PathBuf::from(&f.file)
-        } else {
-            args.manifests.join(&f.file)
-        };
-        f.file = manifest_path(&image, &args.out);
-        f
-    };
+    let rebase = |f: &manifest::FrameRecord| manifest::rebase(f, &args.manifests, &args.out);
     let mut summaries = Vec::new();
     for set in &built {
         let file = format!("{}.csv", set.name);

@@ -128,32 +128,7 @@ pub fn check_jpeg(path: &Path) -> std::result::Result<(u32, u32), String> {
     Ok((w, h))
 }
 
-/// How `path` is written in the manifests: relative to the manifests' folder where possible.
-pub fn manifest_path(path: &Path, manifest_dir: &Path) -> String {
-    let abs = normalize(&std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()));
-    let base = normalize(
-        &std::path::absolute(manifest_dir).unwrap_or_else(|_| manifest_dir.to_path_buf()),
-    );
-    pathdiff::diff_paths(&abs, &base)
-        .unwrap_or(abs)
-        .to_string_lossy()
-        .replace('\\', "/")
-}
-
-/// Removes `.` and `..` components lexically (without touching the disk or following links).
-fn normalize(path: &Path) -> PathBuf {
-    let mut out = PathBuf::new();
-    for c in path.components() {
-        match c {
-            std::path::Component::CurDir => {}
-            std::path::Component::ParentDir => {
-                out.pop();
-            }
-            other => out.push(other),
-        }
-    }
-    out
-}
+pub use crate::manifest::manifest_path;
 
 struct Candidate<'a> {
     seq: &'a FoundSequence,

@@ -39,3 +39,124 @@ pub struct Calibration {
     #[serde(default)]
     pub masks: Vec<MaskRect>,
 }
+
+impl Calibration {
+    /// Reads a calibration file, or the `camera` of a `synth.json`.
+    ///
+    /// # Errors
+    /// Unreadable file, bad JSON or a missing or unknown field (with line and column).
+    pub fn load(path: &std::path::Path) -> crate::Result<Calibration> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::Error::io(path, e))?;
+        let bad = |e: serde_json::Error| {
+            crate::Error::format(
+                path,
+                Some(e.line() as u64),
+                format!("not a calibration: {e}"),
+            )
+        };
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
+        let camera = match value.get("format").and_then(|f| f.as_str()) {
+            Some(f) if f.starts_with("coldforge-synth/") => {
+                value.get("camera").cloned().unwrap_or_default()
+            }
+            _ => value,
+        };
+        serde_json::from_value(camera)
+            .map_err(|e| crate::Error::format(path, None, format!("not a calibration: {e}")))
+    }
+
+    /// The same calibration for a `height × width` panorama: mask rectangles are scaled to cover at least
+    /// what they covered.
+    pub fn resized(&self, height: u32, width: u32) -> Calibration {
+        let sx = f64::from(width) / f64::from(self.width.max(1));
+        let sy = f64::from(height) / f64::from(self.height.max(1));
+        let scale = |start: u32, len: u32, s: f64, limit: u32| {
+            let a = (f64::from(start) * s).floor() as u32;
+            let b = ((f64::from(start + len) * s).ceil() as u32).min(limit);
+            (a.min(limit), b.saturating_sub(a.min(limit)))
+        };
+        let masks = self
+            .masks
+            .iter()
+            .map(|m| {
+                let (x, w) = scale(m.x, m.w, sx, width);
+                let (y, h) = scale(m.y, m.h, sy, height);
+                MaskRect { x, y, w, h }
+            })
+            .collect();
+        Calibration {
+            height,
+            width,
+            masks,
+            ..self.clone()
+        }
+    }
+
+    /// Writes the calibration as pretty JSON, atomically.
+    ///
+    /// # Errors
+    /// Any write failure.
+    pub fn save(&self, path: &std::path::Path) -> crate::Result<()> {
+        let json = serde_json::to_vec_pretty(self).expect("a calibration serializes");
+        crate::synth::write_atomic(path, &json)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn load_names_the_missing_field() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("c.json");
+        std::fs::write(
+            &p,
+            r#"{"cx": 1, "cy": 2, "r_inner": 3, "height": 128, "width": 512, "theta0_deg": 0}"#,
+        )
+        .unwrap();
+        let e = Calibration::load(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("c.json") && e.contains("missing field `r_outer`"),
+            "{e}"
+        );
+        std::fs::write(&p, r#"{"cx": 1, "cy": 2, "r_inner": 3, "r_outer": 9, "height": 128, "width": 512, "theta0_deg": 0, "rmax": 1}"#).unwrap();
+        assert!(
+            Calibration::load(&p)
+                .unwrap_err()
+                .to_string()
+                .contains("unknown field `rmax`")
+        );
+        let c = Calibration {
+            cx: 1.5,
+            cy: 2.0,
+            r_inner: 3.0,
+            r_outer: 9.0,
+            height: 4,
+            width: 8,
+            theta0_deg: 0.0,
+            masks: vec![MaskRect {
+                x: 1,
+                y: 0,
+                w: 2,
+                h: 4,
+            }],
+        };
+        c.save(&p).unwrap();
+        assert_eq!(Calibration::load(&p).unwrap(), c);
+        let half = c.resized(2, 4);
+        assert_eq!(
+            (half.height, half.width, half.masks[0]),
+            (
+                2,
+                4,
+                MaskRect {
+                    x: 0,
+                    y: 0,
+                    w: 2,
+                    h: 2
+                }
+            )
+        );
+    }
+}
