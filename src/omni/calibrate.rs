@@ -136,8 +136,11 @@ fn otsu(values: &[f32]) -> f64 {
 const RAYS: usize = 720;
 const STEP: f64 = 0.5;
 
+/// Points in the image plane (px).
+type Points = Vec<(f64, f64)>;
+
 /// Rim points found along rays from `c`: (outer points, inner points).
-fn rim_points(m: &Mean, c: (f64, f64)) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+fn rim_points(m: &Mean, c: (f64, f64)) -> (Points, Points) {
     let mut outer = Vec::with_capacity(RAYS);
     let mut inner = Vec::with_capacity(RAYS);
     let mut profile: Vec<f64> = Vec::with_capacity(1024);
@@ -247,8 +250,9 @@ fn solve4(mut m: [[f64; 4]; 4], mut v: [f64; 4]) -> Option<[f64; 4]> {
         for r in 0..4 {
             if r != col {
                 let f = m[r][col] / m[col][col];
-                for c in col..4 {
-                    m[r][c] -= f * m[col][c];
+                let pivot_row = m[col];
+                for (x, p) in m[r].iter_mut().zip(pivot_row).skip(col) {
+                    *x -= f * p;
                 }
                 v[r] -= f * v[col];
             }
