@@ -22,7 +22,7 @@ fn paper_preset_on_a_small_building() {
         "s",
     ]);
     assert_contains!(out, "K_b = ");
-    let count = |name: &str| read_frames(&wd.join(&format!("s/{name}.csv"))).unwrap();
+    let count = |name: &str| read_frames(&wd.join(format!("s/{name}.csv"))).unwrap();
     assert_eq!(count("training1").len(), 39);
     assert_eq!(
         count("map").len(),
