@@ -12,6 +12,24 @@ fn truth_camera(dir: &Path) -> Calibration {
     Calibration::load(&dir.join("synth.json")).unwrap()
 }
 
+/// Intersection over union of the pixels two calibrations mask.
+fn mask_iou(a: &Calibration, b: &Calibration) -> f64 {
+    let masked = |c: &Calibration, x: u32, y: u32| {
+        c.masks
+            .iter()
+            .any(|m| x >= m.x && x < m.x + m.w && y >= m.y && y < m.y + m.h)
+    };
+    let (mut inter, mut union) = (0u32, 0u32);
+    for y in 0..a.height {
+        for x in 0..a.width {
+            let (p, q) = (masked(a, x, y), masked(b, x, y));
+            inter += u32::from(p && q);
+            union += u32::from(p || q);
+        }
+    }
+    f64::from(inter) / f64::from(union.max(1))
+}
+
 fn first_image(seq: &Path) -> std::path::PathBuf {
     let mut v: Vec<_> = std::fs::read_dir(seq.join("omni_cam"))
         .unwrap()
@@ -59,6 +77,11 @@ fn calibrate_recovers_the_true_mirror_for_several_seeds_and_centres() {
                 "{ctx}"
             );
             assert_eq!((got.height, got.width), (128, 512));
+            let iou = mask_iou(&got, &truth);
+            assert!(
+                iou > 0.85,
+                "{ctx}: robot-body masks overlap the truth by IoU {iou:.2}"
+            );
             let value: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(wd.join(&calib)).unwrap()).unwrap();
             assert_schema_valid("calibration.schema.json", &value);

@@ -44,6 +44,14 @@ pub struct CalibrateArgs {
     /// Use this outer radius instead of the estimate.
     #[arg(long, value_name = "PX")]
     pub r_outer: Option<f64>,
+    /// Do not look for the robot's body (parts of the panorama that never change); write no masks.
+    #[arg(long)]
+    pub no_masks: bool,
+    /// A panorama pixel is part of the robot's body when its brightness varies by less than this
+    /// standard deviation (grey levels) over the frames. Default: 3 × the sensor noise measured on the
+    /// housing outside the mirror, within 3..15.
+    #[arg(long, value_name = "STD")]
+    pub mask_threshold: Option<f64>,
 }
 
 /// The omni JPEGs of a sequence folder (or of a folder of images), sorted by name.
@@ -100,6 +108,12 @@ pub fn run(args: &CalibrateArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     calib
         .validate(w, h)
         .context("the calibration (with your overrides) is not usable")?;
+    if !args.no_masks {
+        let threshold = args
+            .mask_threshold
+            .unwrap_or_else(|| (3.0 * calibrate::housing_noise(&frames, &calib)).clamp(3.0, 15.0));
+        calib.masks = calibrate::static_masks(&frames, &calib, threshold)?;
+    }
     calib.save(&args.out)?;
     if global.json {
         return super::print_json(
@@ -120,6 +134,15 @@ pub fn run(args: &CalibrateArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             est.contrast,
             args.out.display()
         );
+        for m in &calib.masks {
+            println!(
+                "robot body mask: columns {}..{}, rows {}..{}",
+                m.x,
+                m.x + m.w,
+                m.y,
+                m.y + m.h
+            );
+        }
     }
     Ok(())
 }

@@ -392,6 +392,153 @@ pub fn estimate(frames: &[GrayImage]) -> Result<Estimate> {
     })
 }
 
+/// The sensor's temporal noise (grey levels): the median, over the housing just outside the mirror (which
+/// never changes), of each pixel's standard deviation across the frames.
+pub fn housing_noise(frames: &[GrayImage], calib: &Calibration) -> f64 {
+    let Some(first) = frames.first() else {
+        return 0.0;
+    };
+    let (w, h) = first.dimensions();
+    let n = frames.len() as f64;
+    let mut stds = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let r = (f64::from(x) - calib.cx).hypot(f64::from(y) - calib.cy);
+            if r < calib.r_outer + 5.0 || r > calib.r_outer + 20.0 {
+                continue;
+            }
+            let (s, s2) = frames.iter().fold((0.0, 0.0), |(s, s2), f| {
+                let v = f64::from(f.get_pixel(x, y).0[0]);
+                (s + v, s2 + v * v)
+            });
+            stds.push((s2 / n - (s / n).powi(2)).max(0.0).sqrt());
+        }
+    }
+    stds.sort_by(f64::total_cmp);
+    stds.get(stds.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// The parts of the panorama that do not change while the robot moves — its own body — as rectangles.
+///
+/// Each frame is unwrapped with `calib`; a pixel whose brightness varies by less than `max_std` grey
+/// levels across the frames is static. Columns static over ≥ 90 % of their rows become full-height
+/// rectangles (a mast); the remaining static pixels group into 4-connected regions of at least 0.2 % of
+/// the panorama, each giving its bounding box, and boxes separated only by a full-height rectangle merge.
+///
+/// # Errors
+/// An unusable calibration for these frames.
+pub fn static_masks(
+    frames: &[GrayImage],
+    calib: &Calibration,
+    max_std: f64,
+) -> Result<Vec<super::MaskRect>> {
+    use super::MaskRect;
+    let Some(first) = frames.first() else {
+        return Ok(Vec::new());
+    };
+    let map = super::UnwrapMap::new(
+        calib,
+        first.width(),
+        first.height(),
+        super::Filter::Bilinear,
+    )?;
+    let (w, h) = (calib.width as usize, calib.height as usize);
+    let (mut sum, mut sum2) = (vec![0f64; w * h], vec![0f64; w * h]);
+    for f in frames {
+        let rgb = image::DynamicImage::ImageLuma8(f.clone()).to_rgb8();
+        let pano = super::unwrap(&rgb, &map);
+        for (k, p) in pano.pixels().enumerate() {
+            let v = f64::from(p.0[0]);
+            sum[k] += v;
+            sum2[k] += v * v;
+        }
+    }
+    let n = frames.len() as f64;
+    let still: Vec<bool> = (0..w * h)
+        .map(|k| (sum2[k] / n - (sum[k] / n).powi(2)).max(0.0).sqrt() < max_std)
+        .collect();
+    // Full-height runs.
+    let full: Vec<bool> = (0..w)
+        .map(|x| (0..h).filter(|&y| still[y * w + x]).count() as f64 >= 0.9 * h as f64)
+        .collect();
+    let mut masks = Vec::new();
+    let mut x = 0;
+    while x < w {
+        if full[x] {
+            let start = x;
+            while x < w && full[x] {
+                x += 1;
+            }
+            if x - start >= 2 {
+                masks.push(MaskRect {
+                    x: start as u32,
+                    y: 0,
+                    w: (x - start) as u32,
+                    h: h as u32,
+                });
+            }
+        } else {
+            x += 1;
+        }
+    }
+    let columns_masked = |a: usize, b: usize| (a..b).all(|x| full[x]);
+    // Remaining static regions.
+    let mut seen = vec![false; w * h];
+    let mut boxes: Vec<(usize, usize, usize, usize)> = Vec::new();
+    let min_size = ((w * h) as f64 * 0.002).max(20.0) as usize;
+    for start in 0..w * h {
+        if seen[start] || !still[start] || full[start % w] {
+            continue;
+        }
+        let (mut stack, mut count) = (vec![start], 0usize);
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        seen[start] = true;
+        while let Some(k) = stack.pop() {
+            let (x, y) = (k % w, k / w);
+            count += 1;
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+            let mut visit = |nk: usize| {
+                if !seen[nk] && still[nk] && !full[nk % w] {
+                    seen[nk] = true;
+                    stack.push(nk);
+                }
+            };
+            if x > 0 {
+                visit(k - 1);
+            }
+            if x + 1 < w {
+                visit(k + 1);
+            }
+            if y > 0 {
+                visit(k - w);
+            }
+            if y + 1 < h {
+                visit(k + w);
+            }
+        }
+        if count >= min_size {
+            boxes.push((x0, y0, x1 + 1, y1 + 1));
+        }
+    }
+    boxes.sort();
+    let mut merged: Vec<(usize, usize, usize, usize)> = Vec::new();
+    for b in boxes {
+        match merged.last_mut() {
+            Some(m) if b.0 >= m.2 && columns_masked(m.2, b.0) && b.1 < m.3 && m.1 < b.3 => {
+                *m = (m.0, m.1.min(b.1), b.2.max(m.2), m.3.max(b.3));
+            }
+            _ => merged.push(b),
+        }
+    }
+    masks.extend(merged.into_iter().map(|(x0, y0, x1, y1)| MaskRect {
+        x: x0 as u32,
+        y: y0 as u32,
+        w: (x1 - x0) as u32,
+        h: (y1 - y0) as u32,
+    }));
+    Ok(masks)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
