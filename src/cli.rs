@@ -46,6 +46,8 @@ pub enum Command {
     Calibrate(cmd::calibrate::CalibrateArgs),
     /// Unwrap omni images into panoramas.
     Unwrap(cmd::unwrap::UnwrapArgs),
+    /// Built-in benchmarks (median µs per item on one thread).
+    Bench(cmd::bench::BenchArgs),
     /// Run the pipeline on a small synthetic building (the main job).
     Demo(cmd::demo::DemoArgs),
 }

@@ -1,5 +1,6 @@
 //! One module per subcommand: argument handling, I/O and reporting over the library.
 
+pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod ingest;
@@ -17,6 +18,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Sets(args) => sets::run(args, &cli.global),
         Command::Calibrate(args) => calibrate::run(args, &cli.global),
         Command::Unwrap(args) => unwrap::run(args, &cli.global),
+        Command::Bench(args) => bench::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
     }
 }

@@ -23,7 +23,8 @@ pub enum Filter {
 }
 
 /// Weights are fixed point with this many fractional bits; the weights of a pixel sum to exactly 1.
-const WEIGHT_BITS: u32 = 15;
+/// 14 bits keep every weight within an i16, which the vector path multiplies with.
+const WEIGHT_BITS: u32 = 14;
 const ONE: u32 = 1 << WEIGHT_BITS;
 
 /// A precomputed sampling map from a `src_width × src_height` omni image to a panorama.
@@ -34,10 +35,21 @@ pub struct UnwrapMap {
     width: u32,
     height: u32,
     filter: Filter,
-    /// Per output pixel, the range of its taps in `taps`.
+    /// Per output pixel, the range of its taps in `taps` (area filter).
     starts: Vec<u32>,
-    /// (byte offset of the source pixel, weight).
+    /// (byte offset of the source pixel, weight) (area filter).
     taps: Vec<(u32, u16)>,
+    /// Per output pixel, a 2 × 2 block of source pixels and its weights (bilinear filter).
+    quads: Vec<Quad>,
+}
+
+/// A bilinear sample: the byte offset of the top-left pixel of a 2 × 2 source block and the weights of
+/// its pixels (top-left, top-right, bottom-left, bottom-right). Near the image border the block is moved
+/// inside and the weights of pixels outside the image are zero (black).
+#[derive(Debug, Clone, Copy)]
+struct Quad {
+    base: u32,
+    w: [u16; 4],
 }
 
 impl Calibration {
@@ -122,7 +134,31 @@ impl UnwrapMap {
         filter: Filter,
     ) -> Result<UnwrapMap> {
         calib.validate(src_width, src_height)?;
+        if src_width < 2 || src_height < 2 {
+            return Err(Error::invalid(format!(
+                "a {src_width}×{src_height} source is too small to unwrap"
+            )));
+        }
         let (w, h) = (calib.width, calib.height);
+        if filter == Filter::Bilinear {
+            let mut quads = Vec::with_capacity((w * h) as usize);
+            for i in 0..h {
+                for j in 0..w {
+                    let (x, y) = calib.source_point(f64::from(j), f64::from(i));
+                    quads.push(quad(x, y, src_width, src_height));
+                }
+            }
+            return Ok(UnwrapMap {
+                src_width,
+                src_height,
+                width: w,
+                height: h,
+                filter,
+                starts: Vec::new(),
+                taps: Vec::new(),
+                quads,
+            });
+        }
         let mut starts = Vec::with_capacity((w * h + 1) as usize);
         let mut taps: Vec<(u32, u16)> = Vec::with_capacity((w * h * 4) as usize);
         let mut acc: Vec<(u32, f64)> = Vec::with_capacity(64);
@@ -167,6 +203,7 @@ impl UnwrapMap {
             filter,
             starts,
             taps,
+            quads: Vec::new(),
         })
     }
 
@@ -185,9 +222,47 @@ impl UnwrapMap {
         self.filter
     }
 
-    /// Taps per output pixel on average (4 for bilinear inside the image).
+    /// Source pixels read per output pixel on average (4 for bilinear).
     pub fn mean_taps(&self) -> f64 {
-        self.taps.len() as f64 / f64::from(self.width * self.height)
+        match self.filter {
+            Filter::Bilinear => 4.0,
+            Filter::Area => self.taps.len() as f64 / f64::from(self.width * self.height),
+        }
+    }
+}
+
+/// The bilinear quad of source point (x, y) in a `sw × sh` image (sw, sh ≥ 2).
+fn quad(x: f64, y: f64, sw: u32, sh: u32) -> Quad {
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    // Keep the block inside the image; pixels outside get no weight.
+    let bx = x0.clamp(0, i64::from(sw) - 2);
+    let by = y0.clamp(0, i64::from(sh) - 2);
+    let mut wf = [0f64; 4];
+    for (dx, dy, wgt) in [
+        (0, 0, (1.0 - fx) * (1.0 - fy)),
+        (1, 0, fx * (1.0 - fy)),
+        (0, 1, (1.0 - fx) * fy),
+        (1, 1, fx * fy),
+    ] {
+        let (px, py) = (x0 + dx, y0 + dy);
+        if px < 0 || py < 0 || px >= i64::from(sw) || py >= i64::from(sh) {
+            continue;
+        }
+        let slot = ((py - by) * 2 + (px - bx)) as usize;
+        wf[slot] += wgt;
+    }
+    let mut acc: Vec<(u32, f64)> = (0..4u32).map(|k| (k, wf[k as usize])).collect();
+    let mut fixed = Vec::with_capacity(4);
+    push_fixed(&mut acc, &mut fixed);
+    let mut w = [0u16; 4];
+    for (k, f) in fixed {
+        w[k as usize] = f;
+    }
+    Quad {
+        base: ((by as u32) * sw + bx as u32) * 3,
+        w,
     }
 }
 
@@ -263,6 +338,16 @@ pub fn unwrap_into(src: &RgbImage, map: &UnwrapMap, out: &mut RgbImage) {
     let s = src.as_raw().as_slice();
     let dst: &mut [u8] = out;
     let round = ONE / 2;
+    if map.filter == Filter::Bilinear {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("sse4.1") {
+            // SAFETY: the CPU supports SSE4.1 (checked just above).
+            unsafe { sse41::bilinear(s, map.src_width as usize * 3, &map.quads, dst) };
+            return;
+        }
+        bilinear_scalar(s, map.src_width as usize * 3, &map.quads, dst);
+        return;
+    }
     for (p, px) in dst.chunks_exact_mut(3).enumerate() {
         let (a, b) = (map.starts[p] as usize, map.starts[p + 1] as usize);
         let (mut r, mut g, mut bl) = (round, round, round);
@@ -276,6 +361,69 @@ pub fn unwrap_into(src: &RgbImage, map: &UnwrapMap, out: &mut RgbImage) {
         px[0] = (r >> WEIGHT_BITS) as u8;
         px[1] = (g >> WEIGHT_BITS) as u8;
         px[2] = (bl >> WEIGHT_BITS) as u8;
+    }
+}
+
+/// The bilinear blend, one pixel at a time; the reference the vector path must equal bit for bit.
+fn bilinear_scalar(s: &[u8], stride: usize, quads: &[Quad], dst: &mut [u8]) {
+    let round = ONE / 2;
+    for (q, px) in quads.iter().zip(dst.chunks_exact_mut(3)) {
+        let o = q.base as usize;
+        let (top, bottom) = (&s[o..o + 6], &s[o + stride..o + stride + 6]);
+        let w = q.w.map(u32::from);
+        for c in 0..3 {
+            let v = w[0] * u32::from(top[c])
+                + w[1] * u32::from(top[3 + c])
+                + w[2] * u32::from(bottom[c])
+                + w[3] * u32::from(bottom[3 + c]);
+            px[c] = ((v + round) >> WEIGHT_BITS) as u8;
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod sse41 {
+    //! The bilinear blend with SSE4.1: per pixel, two 8-byte loads (the top and bottom pixel pairs),
+    //! a shuffle that pairs each channel of the left and right pixel, and `pmaddwd` with the two weights;
+    //! the same integer arithmetic as the scalar path, so the same bytes.
+    use super::{Quad, WEIGHT_BITS};
+    use std::arch::x86_64::*;
+
+    /// # Safety
+    /// The CPU must support SSE4.1.
+    #[target_feature(enable = "sse4.1")]
+    pub(super) unsafe fn bilinear(s: &[u8], stride: usize, quads: &[Quad], dst: &mut [u8]) {
+        // Bytes r0 g0 b0 r1 g1 b1 → r0 r1 g0 g1 b0 b1 (the last two lanes are zeroed).
+        let pair = _mm_setr_epi8(0, 3, 1, 4, 2, 5, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+        let round = _mm_set1_epi32(1 << (WEIGHT_BITS - 1));
+        for (q, px) in quads.iter().zip(dst.chunks_exact_mut(3)) {
+            let o = q.base as usize;
+            let w = q.w;
+            if o + stride + 8 > s.len() {
+                super::bilinear_scalar(s, stride, std::slice::from_ref(q), px);
+                continue;
+            }
+            let top8: [u8; 8] = s[o..o + 8].try_into().expect("8 bytes");
+            let bottom8: [u8; 8] = s[o + stride..o + stride + 8].try_into().expect("8 bytes");
+            let top = _mm_cvtepu8_epi16(_mm_shuffle_epi8(
+                _mm_set_epi64x(0, i64::from_le_bytes(top8)),
+                pair,
+            ));
+            let bottom = _mm_cvtepu8_epi16(_mm_shuffle_epi8(
+                _mm_set_epi64x(0, i64::from_le_bytes(bottom8)),
+                pair,
+            ));
+            let wt = _mm_set1_epi32((i32::from(w[1]) << 16) | i32::from(w[0]));
+            let wb = _mm_set1_epi32((i32::from(w[3]) << 16) | i32::from(w[2]));
+            let sum = _mm_add_epi32(
+                _mm_add_epi32(_mm_madd_epi16(top, wt), _mm_madd_epi16(bottom, wb)),
+                round,
+            );
+            let v = _mm_srli_epi32::<{ WEIGHT_BITS as i32 }>(sum);
+            px[0] = _mm_extract_epi32::<0>(v) as u8;
+            px[1] = _mm_extract_epi32::<1>(v) as u8;
+            px[2] = _mm_extract_epi32::<2>(v) as u8;
+        }
     }
 }
 
@@ -398,6 +546,29 @@ mod tests {
         // Column W/2 looks left (θ = π): 5 − 30 < 0, outside.
         assert_eq!(pano.get_pixel(32, 0).0, [0, 0, 0]);
         assert_eq!(pano.get_pixel(0, 0).0, [255, 255, 255]);
+    }
+
+    #[test]
+    fn the_vector_path_equals_the_scalar_path() {
+        let src = RgbImage::from_fn(100, 80, |x, y| {
+            let h = crate::seed::mix64(u64::from(x * 131 + y));
+            image::Rgb([h as u8, (h >> 8) as u8, (h >> 16) as u8])
+        });
+        for c in [
+            calib(),
+            Calibration {
+                cx: 3.0,
+                cy: 77.5,
+                r_outer: 40.0,
+                ..calib()
+            },
+        ] {
+            let map = UnwrapMap::new(&c, 100, 80, Filter::Bilinear).unwrap();
+            let fast = unwrap(&src, &map);
+            let mut slow = vec![0u8; fast.as_raw().len()];
+            bilinear_scalar(src.as_raw(), 300, &map.quads, &mut slow);
+            assert_eq!(fast.as_raw(), &slow);
+        }
     }
 
     #[test]

@@ -1,0 +1,176 @@
+//! `coldforge bench`: built-in benchmarks a user can run on their own machine.
+
+use crate::cli::GlobalArgs;
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use coldforge::bench::{Timing, time};
+use coldforge::omni::{Calibration, Filter, UnwrapMap, calibrate, unwrap_into};
+use coldforge::synth::{self, camera, path::Pose, plan::FloorPlan, render};
+use std::path::PathBuf;
+
+/// Built-in benchmarks. Each reports the median time per item over repeated runs on one thread (the
+/// figures docs/performance.md records), as a table or, with --json, per item: median µs and the settings.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// What to benchmark.
+    #[command(subcommand)]
+    pub what: BenchWhat,
+}
+
+/// The benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchWhat {
+    /// Unwrapping: JPEG decode of the source, map building, applying the map (bilinear, area), PNG encode.
+    #[command(
+        after_help = "Examples:\n  coldforge bench unwrap\n  coldforge bench unwrap --image frame.jpeg --calib calib.json --export bench-out\n  python3 bench/unwrap_opencv.py bench-out   # OpenCV's cv2.remap on the same image and map"
+    )]
+    Unwrap(UnwrapBench),
+}
+
+/// Options of `bench unwrap`.
+#[derive(Debug, Args)]
+pub struct UnwrapBench {
+    /// An omni JPEG to unwrap (default: a built-in synthetic 640×480 frame).
+    #[arg(long, value_name = "FILE")]
+    pub image: Option<PathBuf>,
+    /// Its calibration (default: estimated from the image; for the built-in frame, its true mirror).
+    #[arg(long, value_name = "FILE")]
+    pub calib: Option<PathBuf>,
+    /// Timed runs per item.
+    #[arg(long, default_value_t = 300, value_name = "N")]
+    pub runs: usize,
+    /// Write the source image, the calibration and our bilinear panorama here, for bench/unwrap_opencv.py.
+    #[arg(long, value_name = "DIR")]
+    pub export: Option<PathBuf>,
+}
+
+/// Runs `bench`.
+pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    match &args.what {
+        BenchWhat::Unwrap(b) => unwrap_bench(b, global),
+    }
+}
+
+/// The built-in frame: the synthetic camera in the corridor, cloudy, as JPEG, with its true calibration.
+fn builtin_frame() -> anyhow::Result<(Vec<u8>, Calibration)> {
+    let (w, h) = synth::IMAGE_SIZE;
+    let mirror = camera::Mirror::from_seed(synth::DEFAULT_SEED, w, h);
+    let plan = FloorPlan::freiburg_a();
+    let scene = render::Scene::new(&plan);
+    let geometry = camera::render_geometry();
+    let pano = render::render_panorama(
+        &scene,
+        coldforge::cold::Condition::Cloudy,
+        &Pose {
+            time_us: 0,
+            x: -2.0,
+            y: 0.1,
+            yaw: 0.2,
+        },
+        &geometry,
+    );
+    let img = camera::MirrorWarp::new(&mirror, w, h, geometry.width, geometry.height)
+        .apply(&pano, 2.5, 1);
+    let calib = Calibration {
+        cx: mirror.cx,
+        cy: mirror.cy,
+        r_inner: mirror.r_inner,
+        r_outer: mirror.r_outer,
+        height: 128,
+        width: 512,
+        theta0_deg: 0.0,
+        masks: synth::robot_masks(512, 128),
+    };
+    Ok((camera::encode_jpeg(&img, synth::JPEG_QUALITY)?, calib))
+}
+
+fn unwrap_bench(b: &UnwrapBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    let (jpeg, calib, source) = match &b.image {
+        Some(path) => {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let calib = match &b.calib {
+                Some(c) => Calibration::load(c)?,
+                None => {
+                    let grey = image::load_from_memory(&bytes)
+                        .with_context(|| format!("cannot decode {}", path.display()))?
+                        .to_luma8();
+                    calibrate::estimate(&[grey])?.calibration(128, 512)
+                }
+            };
+            (bytes, calib, path.display().to_string())
+        }
+        None => {
+            let (bytes, calib) = builtin_frame()?;
+            (
+                bytes,
+                b.calib
+                    .as_ref()
+                    .map(|c| Calibration::load(c))
+                    .transpose()?
+                    .unwrap_or(calib),
+                "built-in synthetic frame".to_string(),
+            )
+        }
+    };
+    let decode = || {
+        image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).map(|i| i.to_rgb8())
+    };
+    let src = decode().context("cannot decode the source JPEG")?;
+    let (w, h) = src.dimensions();
+    let mut results: Vec<Timing> = vec![time("jpeg decode (image crate)", b.runs, decode)];
+    let build_runs = (b.runs / 30).max(3);
+    results.push(time("map build, bilinear", build_runs, || {
+        UnwrapMap::new(&calib, w, h, Filter::Bilinear)
+    }));
+    results.push(time("map build, area", build_runs, || {
+        UnwrapMap::new(&calib, w, h, Filter::Area)
+    }));
+    let mut out = image::RgbImage::new(calib.width, calib.height);
+    let mut taps = Vec::new();
+    for (name, filter) in [
+        ("unwrap, bilinear", Filter::Bilinear),
+        ("unwrap, area", Filter::Area),
+    ] {
+        let map = UnwrapMap::new(&calib, w, h, filter)?;
+        taps.push(map.mean_taps());
+        results.push(time(name, b.runs, || unwrap_into(&src, &map, &mut out)));
+    }
+    let map = UnwrapMap::new(&calib, w, h, Filter::Bilinear)?;
+    unwrap_into(&src, &map, &mut out);
+    results.push(time("png encode of the panorama", b.runs.min(100), || {
+        let mut buf = std::io::Cursor::new(Vec::new());
+        out.write_to(&mut buf, image::ImageFormat::Png)
+            .map(|_| buf.into_inner().len())
+    }));
+    if let Some(dir) = &b.export {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        std::fs::write(dir.join("source.jpeg"), &jpeg)?;
+        calib.save(&dir.join("calib.json"))?;
+        out.save(dir.join("pano_bilinear.png"))?;
+    }
+    let settings = serde_json::json!({
+        "source": source, "source_size": [w, h], "panorama_size": [calib.height, calib.width],
+        "threads": 1, "runs": b.runs, "taps_per_pixel": { "bilinear": taps[0], "area": taps[1] },
+    });
+    if global.json {
+        return super::print_json(
+            &serde_json::json!({ "bench": "unwrap", "settings": settings, "items": results }),
+        );
+    }
+    println!(
+        "bench unwrap: {source}, {w}×{h} → {}×{}, one thread, {} runs",
+        calib.height, calib.width, b.runs
+    );
+    for t in &results {
+        println!(
+            "  {:<32} median {:>9.1} µs   min {:>9.1} µs",
+            t.item, t.median_us, t.min_us
+        );
+    }
+    println!(
+        "  area filter: {:.1} taps per pixel on average (bilinear: {:.1})",
+        taps[1], taps[0]
+    );
+    Ok(())
+}
