@@ -427,13 +427,38 @@ fn unwrap_rejects_bad_calibrations_and_bad_images() {
 #[test]
 fn bench_unwrap_reports_every_item_and_exports_its_inputs() {
     let wd = Workdir::new();
-    let out: serde_json::Value = serde_json::from_str(&wd.ok(&["--json", "bench", "unwrap", "--runs", "3", "--export", "x"])).unwrap();
-    let items: Vec<&str> = out["items"].as_array().unwrap().iter().map(|i| i["item"].as_str().unwrap()).collect();
-    assert!(items.contains(&"unwrap, bilinear") && items.contains(&"unwrap, area") && items.contains(&"jpeg decode (image crate)"));
-    assert!(out["items"].as_array().unwrap().iter().all(|i| i["median_us"].as_f64().unwrap() > 0.0));
+    let out: serde_json::Value = serde_json::from_str(
+        &wd.ok(&["--json", "bench", "unwrap", "--runs", "3", "--export", "x"]),
+    )
+    .unwrap();
+    let items: Vec<&str> = out["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["item"].as_str().unwrap())
+        .collect();
+    assert!(
+        items.contains(&"unwrap, bilinear")
+            && items.contains(&"unwrap, area")
+            && items.contains(&"jpeg decode (image crate)")
+    );
+    assert!(
+        out["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|i| i["median_us"].as_f64().unwrap() > 0.0)
+    );
     // The exported panorama is what unwrap gives for the exported image and calibration.
     let calib = Calibration::load(&wd.join("x/calib.json")).unwrap();
     let src = image::open(wd.join("x/source.jpeg")).unwrap().to_rgb8();
-    let pano = unwrap(&src, &UnwrapMap::new(&calib, src.width(), src.height(), Filter::Bilinear).unwrap());
-    assert!(pano == image::open(wd.join("x/pano_bilinear.png")).unwrap().to_rgb8());
+    let pano = unwrap(
+        &src,
+        &UnwrapMap::new(&calib, src.width(), src.height(), Filter::Bilinear).unwrap(),
+    );
+    assert!(
+        pano == image::open(wd.join("x/pano_bilinear.png"))
+            .unwrap()
+            .to_rgb8()
+    );
 }

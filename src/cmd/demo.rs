@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Run the pipeline on a small embedded synthetic building: synth (2 % of the paper's sequence sizes)
-/// → ingest → sets (the paper preset). Each stage prints its time; later stages (calibrate, unwrap,
-/// materialize, pairs, train, localize) join as they land. Results are synthetic, not COLD results.
+/// → ingest → sets (the paper preset) → calibrate (on seq2_cloudy3) → unwrap (every frame, 128×512).
+/// Each stage prints its time; later stages (materialize, pairs, train, localize) join as they land.
+/// Results are synthetic, not COLD results.
 #[derive(Debug, Args)]
 #[command(
     after_help = "Example:\n  coldforge demo --out demo\n\nRerunning on the same folder reuses finished stages; --fresh starts over."
@@ -102,6 +103,60 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         let summary = super::sets::execute(&sets_args)?;
         super::sets::report(&summary, &sets_args, global)?;
         say(format!("stage sets: {:.1} s", t.elapsed().as_secs_f64()));
+        fresh = true;
+    }
+
+    let calib = args.out.join("calib.json");
+    let seq = args.out.join("building/cold-freiburg/part_a/seq2_cloudy3");
+    let calibrate_args = super::calibrate::CalibrateArgs {
+        seqdir: seq,
+        out: calib.clone(),
+        frames: 40,
+        size: "128x512".into(),
+        theta0: 0.0,
+        cx: None,
+        cy: None,
+        r_inner: None,
+        r_outer: None,
+        no_masks: false,
+        mask_threshold: None,
+    };
+    if finished(&calib, fresh) {
+        say(format!("stage calibrate: reusing {}", calib.display()));
+    } else {
+        say("stage calibrate: the mirror of seq2_cloudy3".into());
+        let t = Instant::now();
+        super::calibrate::run(&calibrate_args, global)?;
+        let truth = coldforge::omni::Calibration::load(&args.out.join("building/synth.json"))?;
+        let got = coldforge::omni::Calibration::load(&calib)?;
+        say(format!(
+            "stage calibrate: {:.1} s; error against the synthetic truth: centre {:.2} px, radii {:.2} / {:.2} px",
+            t.elapsed().as_secs_f64(),
+            (got.cx - truth.cx).hypot(got.cy - truth.cy),
+            (got.r_inner - truth.r_inner).abs(),
+            (got.r_outer - truth.r_outer).abs()
+        ));
+        fresh = true;
+    }
+
+    let panoramas = args.out.join("panoramas");
+    let unwrap_args = super::unwrap::UnwrapArgs {
+        manifest: Some(args.out.join("manifests/frames.csv")),
+        images: Vec::new(),
+        calib,
+        out: panoramas.clone(),
+        size: None,
+        filter: super::unwrap::FilterArg::Area,
+        apply_masks: false,
+        force: fresh,
+    };
+    if finished(&panoramas.join("panoramas.csv"), fresh) {
+        say(format!("stage unwrap: reusing {}", panoramas.display()));
+    } else {
+        say("stage unwrap: every frame → a 128×512 panorama (area filter)".into());
+        let t = Instant::now();
+        super::unwrap::run(&unwrap_args, global)?;
+        say(format!("stage unwrap: {:.1} s", t.elapsed().as_secs_f64()));
     }
     say(format!(
         "demo: {:.1} s in all; outputs in {} (synthetic results, not COLD results)",
