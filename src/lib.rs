@@ -7,6 +7,7 @@
 //! draws the picture.
 #![deny(missing_docs)]
 
+pub mod augment;
 pub mod bench;
 pub mod cold;
 pub mod error;

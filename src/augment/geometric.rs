@@ -1,0 +1,47 @@
+//! Circular rotation of a panorama about the vertical axis.
+
+use image::RgbImage;
+
+/// The column shift of a rotation by `deg` on a `width`-column panorama: `round(deg·W/360) mod W`.
+pub fn rotation_shift(deg: f64, width: u32) -> u32 {
+    let w = i64::from(width);
+    ((deg * f64::from(width) / 360.0).round() as i64).rem_euclid(w) as u32
+}
+
+/// Rotates by `deg` degrees: `out(x, y) = I((x − shift) mod W, y)` (as `numpy.roll(img, shift, axis=1)`).
+#[must_use = "the function does not modify the original image"]
+pub fn rotate(image: &RgbImage, deg: f64) -> RgbImage {
+    let mut out = image.clone();
+    rotate_mut(&mut out, deg);
+    out
+}
+
+/// [`rotate`] in place.
+pub fn rotate_mut(image: &mut RgbImage, deg: f64) {
+    let w = image.width() as usize;
+    let shift = rotation_shift(deg, image.width()) as usize * 3;
+    if shift == 0 {
+        return;
+    }
+    let data: &mut [u8] = image;
+    // Moving columns right by `shift`: each row rotated right.
+    for row in data.chunks_exact_mut(w * 3) {
+        row.rotate_right(shift);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_is_numpy_roll() {
+        let img = RgbImage::from_fn(8, 2, |x, y| image::Rgb([x as u8, y as u8, 0]));
+        let out = rotate(&img, 90.0); // shift 2
+        assert_eq!(out.get_pixel(2, 0).0[0], 0);
+        assert_eq!(out.get_pixel(0, 1).0[0], 6);
+        assert_eq!(rotation_shift(-45.0, 8), 7);
+        assert_eq!(rotation_shift(360.0, 8), 0);
+        assert_eq!(rotation_shift(22.5, 8), 1, "0.5 rounds away from zero");
+    }
+}
