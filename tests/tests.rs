@@ -9,3 +9,4 @@ mod cli_ingest;
 mod cli_sets;
 mod cli_synth;
 mod cli_unwrap;
+mod golden;

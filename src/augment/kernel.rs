@@ -19,7 +19,11 @@ pub fn sharpen(image: &RgbImage) -> RgbImage {
             let right = if x + 1 == w { 0 } else { x + 1 } * 3;
             for c in 0..3 {
                 let i = x * 3 + c;
-                let v = 5 * i32::from(mid[i]) - i32::from(mid[left + c]) - i32::from(mid[right + c]) - i32::from(up[i]) - i32::from(down[i]);
+                let v = 5 * i32::from(mid[i])
+                    - i32::from(mid[left + c])
+                    - i32::from(mid[right + c])
+                    - i32::from(up[i])
+                    - i32::from(down[i]);
                 dst[i] = v.clamp(0, 255) as u8;
             }
         }
@@ -59,11 +63,15 @@ pub fn blur(image: &RgbImage) -> RgbImage {
     let mut acc: Vec<u16> = vec![0; row];
     for dy in -2..=2 {
         let r = rowsum(dy);
-        acc.iter_mut().zip(&hsum[r..r + row]).for_each(|(a, &v)| *a += v);
+        acc.iter_mut()
+            .zip(&hsum[r..r + row])
+            .for_each(|(a, &v)| *a += v);
     }
     for y in 0..h {
         let dst = &mut out[y * row..][..row];
-        dst.iter_mut().zip(&acc).for_each(|(o, &s)| *o = ((u32::from(s) + 12) / 25) as u8);
+        dst.iter_mut()
+            .zip(&acc)
+            .for_each(|(o, &s)| *o = ((u32::from(s) + 12) / 25) as u8);
         let (add, sub) = (rowsum(y as isize + 3), rowsum(y as isize - 2));
         for i in 0..row {
             acc[i] = acc[i] + hsum[add + i] - hsum[sub + i];
@@ -101,7 +109,13 @@ mod tests {
     #[test]
     fn running_sums_equal_the_definition() {
         for (w, h) in [(2, 1), (3, 2), (7, 5), (16, 9)] {
-            let img = RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 37 + y * 11) as u8, (x * y * 5) as u8, 255 - (x * 9) as u8]));
+            let img = RgbImage::from_fn(w, h, |x, y| {
+                image::Rgb([
+                    (x * 37 + y * 11) as u8,
+                    (x * y * 5) as u8,
+                    255 - (x * 9) as u8,
+                ])
+            });
             assert_eq!(blur(&img), blur_direct(&img), "{w}×{h}");
         }
     }
@@ -115,6 +129,10 @@ mod tests {
         assert_eq!(out.get_pixel(0, 0).0[0], 255);
         // Column 3: 5·10 − 10 − 100 − 10 − 10 = −80 → 0.
         assert_eq!(out.get_pixel(3, 0).0[0], 0);
-        assert_eq!(out.get_pixel(2, 0).0[0], 10, "5·10 − 10 − 10 − 10 − 10 = 10");
+        assert_eq!(
+            out.get_pixel(2, 0).0[0],
+            10,
+            "5·10 − 10 − 10 − 10 − 10 = 10"
+        );
     }
 }

@@ -60,7 +60,11 @@ impl Light {
         if bottom < 0 || top >= i64::from(height) {
             return None;
         }
-        Some((top.max(0) as u32, bottom.min(i64::from(height) - 1) as u32, reach))
+        Some((
+            top.max(0) as u32,
+            bottom.min(i64::from(height) - 1) as u32,
+            reach,
+        ))
     }
 
     /// The normalised distance t of offset (dx, dy) from the centre (inside when t ≤ 1).
@@ -91,7 +95,9 @@ pub fn light(image: &RgbImage, l: &Light) -> RgbImage {
 /// [`light`] in place: touches only the patch's bounding box.
 pub fn light_mut(image: &mut RgbImage, l: &Light) {
     let (w, h) = (i64::from(image.width()), image.height());
-    let Some((top, bottom, reach)) = l.bounds(h) else { return };
+    let Some((top, bottom, reach)) = l.bounds(h) else {
+        return;
+    };
     let a = f64::from(l.peak);
     let cx = i64::from(l.cx);
     // The columns the box covers, each once (all of them when the patch is wider than the panorama).
@@ -121,7 +127,15 @@ mod tests {
     use super::*;
 
     fn lamp(shape: Shape, cx: i32, cy: i32) -> Light {
-        Light { shape, cx, cy, size: 10, peak: 100, sign: 1, flipped: false }
+        Light {
+            shape,
+            cx,
+            cy,
+            size: 10,
+            peak: 100,
+            sign: 1,
+            flipped: false,
+        }
     }
 
     #[test]
@@ -129,7 +143,11 @@ mod tests {
         let img = RgbImage::new(40, 20);
         let out = light(&img, &lamp(Shape::Circle, 20, 10));
         assert_eq!(out.get_pixel(20, 10).0, [100; 3]);
-        assert_eq!(out.get_pixel(25, 10).0, [5; 3], "t = 1 at the edge: delta 5");
+        assert_eq!(
+            out.get_pixel(25, 10).0,
+            [5; 3],
+            "t = 1 at the edge: delta 5"
+        );
         assert_eq!(out.get_pixel(26, 10).0, [0; 3]);
     }
 

@@ -92,3 +92,105 @@ impl Effect {
         out
     }
 }
+
+#[cfg(test)]
+mod proptests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn arbitrary_image() -> impl Strategy<Value = RgbImage> {
+        (2u32..24, 1u32..12).prop_flat_map(|(w, h)| {
+            proptest::collection::vec(any::<u8>(), (w * h * 3) as usize)
+                .prop_map(move |data| RgbImage::from_raw(w, h, data).expect("sized"))
+        })
+    }
+
+    fn global_effect() -> impl Strategy<Value = Effect> {
+        prop_oneof![
+            (-255i32..=255).prop_map(|c| Effect::Brightness { c }),
+            (0.05f64..4.0).prop_map(|c| Effect::Contrast { c }),
+            Just(Effect::Equalize),
+            Just(Effect::Sharpen),
+            Just(Effect::Blur),
+            (0.0f64..3.0).prop_map(|c| Effect::Saturation { c }),
+            (-720.0f64..720.0).prop_map(|deg| Effect::Rotate { deg }),
+        ]
+    }
+
+    fn light_effect() -> impl Strategy<Value = Light> {
+        (
+            0usize..3,
+            -30i32..60,
+            -10i32..20,
+            1u32..45,
+            5u32..=255,
+            any::<bool>(),
+            any::<bool>(),
+        )
+            .prop_map(|(s, cx, cy, size, peak, up, flipped)| Light {
+                shape: [Shape::Circle, Shape::Square, Shape::Trapezoid][s],
+                cx,
+                cy,
+                size,
+                peak,
+                sign: if up { 1 } else { -1 },
+                flipped,
+            })
+    }
+
+    proptest! {
+        #[test]
+        fn identities(img in arbitrary_image()) {
+            for e in [Effect::Brightness { c: 0 }, Effect::Contrast { c: 1.0 }, Effect::Saturation { c: 1.0 }, Effect::Rotate { deg: 0.0 }, Effect::Rotate { deg: 360.0 }] {
+                prop_assert_eq!(&e.apply(&img), &img, "{}", e);
+            }
+        }
+
+        #[test]
+        fn global_effects_commute_with_rotation(img in arbitrary_image(), e in global_effect(), deg in -400.0f64..400.0) {
+            let r = Effect::Rotate { deg };
+            prop_assert_eq!(e.apply(&r.apply(&img)), r.apply(&e.apply(&img)), "{}", e);
+        }
+
+        #[test]
+        fn outputs_keep_the_size(img in arbitrary_image(), e in global_effect()) {
+            let out = e.apply(&img);
+            prop_assert_eq!(out.dimensions(), img.dimensions());
+        }
+
+        #[test]
+        fn light_touches_only_its_bounding_box(img in arbitrary_image(), l in light_effect()) {
+            let out = light::light(&img, &l);
+            let w = i64::from(img.width());
+            let reach = i64::from(l.size.div_ceil(2));
+            for (x, y, p) in out.enumerate_pixels() {
+                let dx = light::circular_dx(i64::from(x), i64::from(l.cx), w);
+                let dy = i64::from(y) - i64::from(l.cy);
+                if dx.abs() > reach || dy.abs() > reach {
+                    prop_assert_eq!(p, img.get_pixel(x, y), "({}, {}) is outside the box", x, y);
+                }
+                // And inside, a light never darkens, a shadow never brightens.
+                let before = img.get_pixel(x, y).0;
+                for c in 0..3 {
+                    let monotone = if l.sign > 0 { p.0[c] >= before[c] } else { p.0[c] <= before[c] };
+                    prop_assert!(monotone, "({}, {}) moved the wrong way", x, y);
+                }
+            }
+        }
+
+        #[test]
+        fn equalizing_twice_changes_nothing_more(img in arbitrary_image()) {
+            // Holds whenever no grey level but the first maps to 0, which is always the case below 510 pixels.
+            let once = photometric::equalize(&img);
+            prop_assert_eq!(photometric::equalize(&once), once);
+        }
+
+        #[test]
+        fn recipe_text_round_trips(effects in proptest::collection::vec(prop_oneof![global_effect(), light_effect().prop_map(Effect::Light)], 0..5)) {
+            let r = Recipe(effects);
+            let back = Recipe::parse(&r.to_string()).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            prop_assert_eq!(&back, &r);
+            prop_assert_eq!(Recipe::from_json(&r.to_json()).map_err(TestCaseError::fail)?, r);
+        }
+    }
+}

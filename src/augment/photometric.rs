@@ -123,7 +123,12 @@ mod tests {
     use super::*;
 
     fn img(pixels: &[[u8; 3]], w: u32) -> RgbImage {
-        RgbImage::from_raw(w, pixels.len() as u32 / w, pixels.iter().flatten().copied().collect()).unwrap()
+        RgbImage::from_raw(
+            w,
+            pixels.len() as u32 / w,
+            pixels.iter().flatten().copied().collect(),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -156,7 +161,10 @@ mod tests {
         assert_eq!((lut[10], lut[20], lut[30]), (0, 128, 255)); // (510 + 2) div 4 = 128
         h = [0; 256];
         h[7] = 9;
-        assert!(equalize_lut(&h).is_none(), "a constant channel is unchanged");
+        assert!(
+            equalize_lut(&h).is_none(),
+            "a constant channel is unchanged"
+        );
     }
 
     #[test]
@@ -166,6 +174,10 @@ mod tests {
         assert_eq!(out.as_raw(), &[200, 200, 200, 90, 90, 90]);
         let out = saturation(&i, 10.0);
         // S = 0.75 → S2 = 1, k = 4/3: G = 200 − 100·4/3 = 66.7 → 67, B = 200 − 150·4/3 = 0 (hue kept).
-        assert_eq!(out.get_pixel(0, 0).0, [200, 67, 0], "fully saturated, value and hue kept");
+        assert_eq!(
+            out.get_pixel(0, 0).0,
+            [200, 67, 0],
+            "fully saturated, value and hue kept"
+        );
     }
 }

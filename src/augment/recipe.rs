@@ -26,14 +26,31 @@ impl fmt::Display for RecipeError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let col = self.text[..self.span.0].chars().count();
         let len = self.text[self.span.0..self.span.1].chars().count().max(1);
-        write!(f, "invalid recipe at column {}: {}\n  {}\n  {}{}", col + 1, self.message, self.text, " ".repeat(col), "^".repeat(len))
+        write!(
+            f,
+            "invalid recipe at column {}: {}\n  {}\n  {}{}",
+            col + 1,
+            self.message,
+            self.text,
+            " ".repeat(col),
+            "^".repeat(len)
+        )
     }
 }
 
 impl std::error::Error for RecipeError {}
 
 /// The effects a recipe may name.
-pub const EFFECTS: [&str; 8] = ["brightness", "contrast", "equalize", "sharpen", "blur", "saturation", "rotate", "light"];
+pub const EFFECTS: [&str; 8] = [
+    "brightness",
+    "contrast",
+    "equalize",
+    "sharpen",
+    "blur",
+    "saturation",
+    "rotate",
+    "light",
+];
 
 struct Parser<'a> {
     text: &'a str,
@@ -41,7 +58,11 @@ struct Parser<'a> {
 
 impl Parser<'_> {
     fn err(&self, span: (usize, usize), message: impl Into<String>) -> RecipeError {
-        RecipeError { text: self.text.to_string(), span, message: message.into() }
+        RecipeError {
+            text: self.text.to_string(),
+            span,
+            message: message.into(),
+        }
     }
 }
 
@@ -110,14 +131,25 @@ impl Recipe {
 /// Checks an effect's parameters against their ranges.
 fn validate(e: &Effect) -> Result<(), String> {
     match *e {
-        Effect::Brightness { c } if !(-255..=255).contains(&c) => Err(format!("c = {c} is outside −255..=255")),
-        Effect::Contrast { c } if !(c.is_finite() && c > 0.0) => Err(format!("c = {c} must be a positive number")),
-        Effect::Saturation { c } if !(c.is_finite() && c >= 0.0) => Err(format!("c = {c} must be a number ≥ 0")),
+        Effect::Brightness { c } if !(-255..=255).contains(&c) => {
+            Err(format!("c = {c} is outside −255..=255"))
+        }
+        Effect::Contrast { c } if !(c.is_finite() && c > 0.0) => {
+            Err(format!("c = {c} must be a positive number"))
+        }
+        Effect::Saturation { c } if !(c.is_finite() && c >= 0.0) => {
+            Err(format!("c = {c} must be a number ≥ 0"))
+        }
         Effect::Rotate { deg } if !deg.is_finite() => Err("deg must be a finite number".into()),
         Effect::Light(l) if l.size == 0 => Err("size must be at least 1 pixel".into()),
-        Effect::Light(l) if l.peak < 5 => Err(format!("peak = {} must be at least 5 (the fade floor)", l.peak)),
+        Effect::Light(l) if l.peak < 5 => Err(format!(
+            "peak = {} must be at least 5 (the fade floor)",
+            l.peak
+        )),
         Effect::Light(l) if l.peak > 255 => Err(format!("peak = {} must be at most 255", l.peak)),
-        Effect::Light(l) if l.sign != 1 && l.sign != -1 => Err(format!("sign = {} must be +1 or -1", l.sign)),
+        Effect::Light(l) if l.sign != 1 && l.sign != -1 => {
+            Err(format!("sign = {} must be +1 or -1", l.sign))
+        }
         _ => Ok(()),
     }
 }
@@ -128,7 +160,11 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
             if !item.ends_with(')') {
                 return Err(p.err((start + open, start + item.len()), "missing `)`"));
             }
-            (item[..open].trim(), &item[open + 1..item.len() - 1], start + open + 1)
+            (
+                item[..open].trim(),
+                &item[open + 1..item.len() - 1],
+                start + open + 1,
+            )
         }
         None => (item, "", start + item.len()),
     };
@@ -154,15 +190,22 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
     let whole = (start, start + item.len());
     let number = |text: &str, span: (usize, usize), what: &str| -> Result<f64, RecipeError> {
         let t = text.strip_prefix('+').unwrap_or(text);
-        t.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| p.err(span, format!("{what}: `{text}` is not a number")))
+        t.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| p.err(span, format!("{what}: `{text}` is not a number")))
     };
     let integer = |text: &str, span: (usize, usize), what: &str| -> Result<i64, RecipeError> {
         let t = text.strip_prefix('+').unwrap_or(text);
-        t.parse::<i64>().map_err(|_| p.err(span, format!("{what}: `{text}` is not a whole number")))
+        t.parse::<i64>()
+            .map_err(|_| p.err(span, format!("{what}: `{text}` is not a whole number")))
     };
     let one_value = |what: &str| -> Result<(&str, (usize, usize)), RecipeError> {
         if let Some((k, _, span)) = named.first() {
-            return Err(p.err(*span, format!("{name} takes one value, `{name}({what})`, not `{k}=`")));
+            return Err(p.err(
+                *span,
+                format!("{name} takes one value, `{name}({what})`, not `{k}=`"),
+            ));
         }
         match positional[..] {
             [one] => Ok(one),
@@ -172,26 +215,36 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
     };
     let none = || -> Result<(), RecipeError> {
         match (positional.first(), named.first()) {
-            (Some((_, span)), _) | (_, Some((_, _, span))) => Err(p.err(*span, format!("{name} takes no parameters"))),
+            (Some((_, span)), _) | (_, Some((_, _, span))) => {
+                Err(p.err(*span, format!("{name} takes no parameters")))
+            }
             _ => Ok(()),
         }
     };
     let effect = match name {
         "brightness" => {
             let (v, s) = one_value("C")?;
-            Effect::Brightness { c: i32::try_from(integer(v, s, "C")?).map_err(|_| p.err(s, "C is out of range"))? }
+            Effect::Brightness {
+                c: i32::try_from(integer(v, s, "C")?).map_err(|_| p.err(s, "C is out of range"))?,
+            }
         }
         "contrast" => {
             let (v, s) = one_value("C")?;
-            Effect::Contrast { c: number(v, s, "C")? }
+            Effect::Contrast {
+                c: number(v, s, "C")?,
+            }
         }
         "saturation" => {
             let (v, s) = one_value("C")?;
-            Effect::Saturation { c: number(v, s, "C")? }
+            Effect::Saturation {
+                c: number(v, s, "C")?,
+            }
         }
         "rotate" => {
             let (v, s) = one_value("DEG")?;
-            Effect::Rotate { deg: number(v, s, "DEG")? }
+            Effect::Rotate {
+                deg: number(v, s, "DEG")?,
+            }
         }
         "equalize" => {
             none()?;
@@ -209,18 +262,32 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
             if let Some((_, span)) = positional.first() {
                 return Err(p.err(*span, "light takes named parameters: light(shape=circle, cx=X, cy=Y, size=S, peak=A, sign=+1)"));
             }
-            let get = |key: &str| named.iter().find(|(k, _, _)| *k == key).map(|(_, v, s)| (*v, *s));
+            let get = |key: &str| {
+                named
+                    .iter()
+                    .find(|(k, _, _)| *k == key)
+                    .map(|(_, v, s)| (*v, *s))
+            };
             const KEYS: [&str; 7] = ["shape", "cx", "cy", "size", "peak", "sign", "flipped"];
             if let Some((k, _, span)) = named.iter().find(|(k, _, _)| !KEYS.contains(k)) {
-                return Err(p.err(*span, format!("unknown parameter `{k}` (light takes: {})", KEYS.join(", "))));
+                return Err(p.err(
+                    *span,
+                    format!("unknown parameter `{k}` (light takes: {})", KEYS.join(", ")),
+                ));
             }
-            let need = |key: &str| get(key).ok_or_else(|| p.err(whole, format!("light needs `{key}=`")));
+            let need =
+                |key: &str| get(key).ok_or_else(|| p.err(whole, format!("light needs `{key}=`")));
             let (shape, ss) = need("shape")?;
             let shape = match shape {
                 "circle" => Shape::Circle,
                 "square" => Shape::Square,
                 "trapezoid" => Shape::Trapezoid,
-                other => return Err(p.err(ss, format!("shape `{other}` is not circle, square or trapezoid"))),
+                other => {
+                    return Err(p.err(
+                        ss,
+                        format!("shape `{other}` is not circle, square or trapezoid"),
+                    ));
+                }
             };
             let int = |key: &str| -> Result<(i64, (usize, usize)), RecipeError> {
                 let (v, s) = need(key)?;
@@ -234,29 +301,46 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
             let flipped = match get("flipped") {
                 None | Some(("false", _)) => false,
                 Some(("true", _)) => true,
-                Some((v, s)) => return Err(p.err(s, format!("flipped: `{v}` is not true or false"))),
+                Some((v, s)) => {
+                    return Err(p.err(s, format!("flipped: `{v}` is not true or false")));
+                }
             };
-            let fits = |v: i64, s: (usize, usize), what: &str| i32::try_from(v).map_err(|_| p.err(s, format!("{what} is out of range")));
+            let fits = |v: i64, s: (usize, usize), what: &str| {
+                i32::try_from(v).map_err(|_| p.err(s, format!("{what} is out of range")))
+            };
             if size < 1 {
                 return Err(p.err(sizes, "size must be at least 1 pixel"));
             }
             if !(5..=255).contains(&peak) {
-                return Err(p.err(peaks, format!("peak must be within 5..=255 (it fades to 5 at the edge), not {peak}")));
+                return Err(p.err(
+                    peaks,
+                    format!("peak must be within 5..=255 (it fades to 5 at the edge), not {peak}"),
+                ));
             }
             if sign != 1 && sign != -1 {
-                return Err(p.err(signs, format!("sign must be +1 (light) or -1 (shadow), not {sign}")));
+                return Err(p.err(
+                    signs,
+                    format!("sign must be +1 (light) or -1 (shadow), not {sign}"),
+                ));
             }
             Effect::Light(Light {
                 shape,
                 cx: fits(cx, cxs, "cx")?,
                 cy: fits(cy, cys, "cy")?,
-                size: u32::try_from(size).map_err(|_| p.err(sizes, "size is out of range"))?.min(1 << 16),
+                size: u32::try_from(size)
+                    .map_err(|_| p.err(sizes, "size is out of range"))?
+                    .min(1 << 16),
                 peak: peak as u32,
                 sign: sign as i32,
                 flipped,
             })
         }
-        other => return Err(p.err(name_span, format!("unknown effect `{other}` (known: {})", EFFECTS.join(", ")))),
+        other => {
+            return Err(p.err(
+                name_span,
+                format!("unknown effect `{other}` (known: {})", EFFECTS.join(", ")),
+            ));
+        }
     };
     validate(&effect).map_err(|m| p.err(whole, m))?;
     Ok(effect)
@@ -271,7 +355,16 @@ impl fmt::Display for Effect {
             Effect::Rotate { deg } => write!(f, "rotate({deg})"),
             Effect::Equalize | Effect::Sharpen | Effect::Blur => f.write_str(self.name()),
             Effect::Light(l) => {
-                write!(f, "light(shape={}, cx={}, cy={}, size={}, peak={}, sign={}", l.shape.as_str(), l.cx, l.cy, l.size, l.peak, if l.sign > 0 { "+1" } else { "-1" })?;
+                write!(
+                    f,
+                    "light(shape={}, cx={}, cy={}, size={}, peak={}, sign={}",
+                    l.shape.as_str(),
+                    l.cx,
+                    l.cy,
+                    l.size,
+                    l.peak,
+                    if l.sign > 0 { "+1" } else { "-1" }
+                )?;
                 if l.flipped {
                     f.write_str(", flipped=true")?;
                 }
@@ -306,7 +399,13 @@ mod tests {
         assert_eq!(r.0[0], Effect::Brightness { c: -50 });
         assert_eq!(r.to_string(), EXAMPLE);
         assert_eq!(Recipe::from_json(&r.to_json()).unwrap(), r);
-        assert!(r.to_json().starts_with(r#"[{"effect":"brightness","c":-50},{"effect":"light","shape":"circle""#), "{}", r.to_json());
+        assert!(
+            r.to_json().starts_with(
+                r#"[{"effect":"brightness","c":-50},{"effect":"light","shape":"circle""#
+            ),
+            "{}",
+            r.to_json()
+        );
     }
 
     #[test]
@@ -325,7 +424,10 @@ mod tests {
         let err = |t: &str| Recipe::parse(t).unwrap_err();
         let e = err("brightness(-50); blurr");
         assert_eq!(&e.text[e.span.0..e.span.1], "blurr");
-        assert!(e.to_string().contains("unknown effect `blurr`") && e.to_string().contains("column 18"), "{e}");
+        assert!(
+            e.to_string().contains("unknown effect `blurr`") && e.to_string().contains("column 18"),
+            "{e}"
+        );
         let e = err("light(shape=circle, cx=1, cy=2, size=0, peak=100, sign=1)");
         assert_eq!(&e.text[e.span.0..e.span.1], "size=0");
         let e = err("light(shape=circle, cx=1, cy=2, size=20, peak=4, sign=1)");
@@ -345,7 +447,11 @@ mod tests {
         assert!(err("blur(3)").message.contains("no parameters"));
         assert!(err("rotate(10").message.contains("missing `)`"));
         assert!(err("blur;; sharpen").message.contains("empty effect"));
-        assert!(Recipe::from_json(r#"[{"effect":"blurr"}]"#).unwrap_err().contains("unknown variant"));
+        assert!(
+            Recipe::from_json(r#"[{"effect":"blurr"}]"#)
+                .unwrap_err()
+                .contains("unknown variant")
+        );
         assert!(Recipe::from_json(r#"[{"effect":"light","shape":"circle","cx":1,"cy":1,"size":0,"peak":100,"sign":1,"flipped":false}]"#).unwrap_err().contains("size"));
     }
 }
