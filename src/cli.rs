@@ -46,6 +46,10 @@ pub enum Command {
     Calibrate(cmd::calibrate::CalibrateArgs),
     /// Unwrap omni images into panoramas.
     Unwrap(cmd::unwrap::UnwrapArgs),
+    /// Apply a recipe of effects to one image.
+    Apply(cmd::apply::ApplyArgs),
+    /// A labelled contact sheet of every effect on one image.
+    Preview(cmd::preview::PreviewArgs),
     /// Built-in benchmarks (median µs per item on one thread).
     Bench(cmd::bench::BenchArgs),
     /// Run the pipeline on a small synthetic building (the main job).

@@ -10,6 +10,7 @@
 pub mod augment;
 pub mod bench;
 pub mod cold;
+pub mod draw;
 pub mod error;
 pub mod geom;
 pub mod ingest;

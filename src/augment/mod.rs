@@ -8,6 +8,7 @@ pub mod geometric;
 pub mod kernel;
 pub mod light;
 pub mod photometric;
+pub mod preview;
 pub mod recipe;
 
 pub use light::{Light, Shape};

@@ -1,9 +1,11 @@
 //! One module per subcommand: argument handling, I/O and reporting over the library.
 
+pub mod apply;
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod ingest;
+pub mod preview;
 pub mod sets;
 pub mod synth;
 pub mod unwrap;
@@ -18,6 +20,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Sets(args) => sets::run(args, &cli.global),
         Command::Calibrate(args) => calibrate::run(args, &cli.global),
         Command::Unwrap(args) => unwrap::run(args, &cli.global),
+        Command::Apply(args) => apply::run(args, &cli.global),
+        Command::Preview(args) => preview::run(args, &cli.global),
         Command::Bench(args) => bench::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
     }

@@ -1,0 +1,45 @@
+//! `coldforge preview`: a labelled contact sheet of every effect on one image.
+
+use crate::cli::GlobalArgs;
+use anyhow::Context;
+use clap::Args;
+use coldforge::augment::preview;
+use std::path::PathBuf;
+
+/// Draw a contact sheet: the original and every effect — brightness up and down, contrast low and high,
+/// equalize, sharpen, blur, saturation low and high, rotation, the three light shapes as lights and
+/// shadows — and a few combinations, with parameters drawn from the paper's ranges by --seed and each
+/// tile's recipe written under it, so a person can see the augmentations at a glance.
+#[derive(Debug, Args)]
+#[command(after_help = "Example:\n  coldforge preview panoramas/fr-a-seq2-cloudy3-00012.png --out sheet.png --seed 7")]
+pub struct PreviewArgs {
+    /// The image (a panorama).
+    #[arg(value_name = "IN")]
+    pub input: PathBuf,
+    /// The sheet to write (.png or .jpg).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Seed of the drawn parameters.
+    #[arg(long, default_value_t = 1, value_name = "S")]
+    pub seed: u64,
+    /// Tiles per row.
+    #[arg(long, default_value_t = 3, value_name = "N")]
+    pub columns: u32,
+}
+
+/// Runs `preview`.
+pub fn run(args: &PreviewArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    let img = image::open(&args.input).with_context(|| format!("cannot read the image {}", args.input.display()))?.to_rgb8();
+    let recipes = preview::preview_recipes(img.width(), img.height(), args.seed);
+    let sheet = preview::contact_sheet(&img, &recipes, args.columns);
+    super::apply::save_by_extension(&sheet, &args.out)?;
+    if global.json {
+        return super::print_json(&serde_json::json!({
+            "out": args.out, "seed": args.seed, "tiles": recipes.iter().map(|r| r.to_string()).collect::<Vec<_>>(),
+        }));
+    }
+    if !global.quiet {
+        println!("{} tiles ({}×{} each) → {}", recipes.len(), img.width(), img.height(), args.out.display());
+    }
+    Ok(())
+}
