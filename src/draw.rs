@@ -8,7 +8,11 @@ use image::{Rgb, RgbImage};
 pub fn draw_text(image: &mut RgbImage, x: i64, y: i64, text: &str, colour: Rgb<u8>, scale: u32) {
     let scale = i64::from(scale.max(1));
     for (k, ch) in text.chars().enumerate() {
-        let code = if ch.is_ascii() { ch as usize } else { '?' as usize };
+        let code = if ch.is_ascii() {
+            ch as usize
+        } else {
+            '?' as usize
+        };
         let glyph = font8x8::legacy::BASIC_LEGACY[code];
         let gx = x + k as i64 * 8 * scale;
         for (row, bits) in glyph.iter().enumerate() {
@@ -19,7 +23,11 @@ pub fn draw_text(image: &mut RgbImage, x: i64, y: i64, text: &str, colour: Rgb<u
                 for dy in 0..scale {
                     for dx in 0..scale {
                         let (px, py) = (gx + col * scale + dx, y + row as i64 * scale + dy);
-                        if px >= 0 && py >= 0 && px < i64::from(image.width()) && py < i64::from(image.height()) {
+                        if px >= 0
+                            && py >= 0
+                            && px < i64::from(image.width())
+                            && py < i64::from(image.height())
+                        {
                             image.put_pixel(px as u32, py as u32, colour);
                         }
                     }
@@ -61,14 +69,24 @@ mod tests {
     fn text_sets_pixels_within_the_glyph_box_only() {
         let mut img = RgbImage::new(40, 12);
         draw_text(&mut img, 2, 2, "Hi", Rgb([255, 255, 255]), 1);
-        let lit: Vec<(u32, u32)> = img.enumerate_pixels().filter(|p| p.2.0[0] > 0).map(|p| (p.0, p.1)).collect();
+        let lit: Vec<(u32, u32)> = img
+            .enumerate_pixels()
+            .filter(|p| p.2.0[0] > 0)
+            .map(|p| (p.0, p.1))
+            .collect();
         assert!(!lit.is_empty());
-        assert!(lit.iter().all(|&(x, y)| (2..18).contains(&x) && (2..10).contains(&y)));
+        assert!(
+            lit.iter()
+                .all(|&(x, y)| (2..18).contains(&x) && (2..10).contains(&y))
+        );
     }
 
     #[test]
     fn wraps_at_spaces() {
-        assert_eq!(wrap("brightness(-50); rotate(115)", 16), vec!["brightness(-50);", "rotate(115)"]);
+        assert_eq!(
+            wrap("brightness(-50); rotate(115)", 16),
+            vec!["brightness(-50);", "rotate(115)"]
+        );
         assert_eq!(wrap("abcdefghij", 4), vec!["abcd", "efgh", "ij"]);
     }
 }

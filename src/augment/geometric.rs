@@ -11,22 +11,24 @@ pub fn rotation_shift(deg: f64, width: u32) -> u32 {
 /// Rotates by `deg` degrees: `out(x, y) = I((x − shift) mod W, y)` (as `numpy.roll(img, shift, axis=1)`).
 #[must_use = "the function does not modify the original image"]
 pub fn rotate(image: &RgbImage, deg: f64) -> RgbImage {
-    let mut out = image.clone();
-    rotate_mut(&mut out, deg);
-    out
+    let row = image.width() as usize * 3;
+    let shift = rotation_shift(deg, image.width()) as usize * 3;
+    let mut out = vec![0u8; image.as_raw().len()];
+    // Each row: its last `shift` bytes move to the front (two copies per row).
+    for (dst, src) in out
+        .chunks_exact_mut(row)
+        .zip(image.as_raw().chunks_exact(row))
+    {
+        dst[..shift].copy_from_slice(&src[row - shift..]);
+        dst[shift..].copy_from_slice(&src[..row - shift]);
+    }
+    RgbImage::from_raw(image.width(), image.height(), out).expect("same size")
 }
 
 /// [`rotate`] in place.
 pub fn rotate_mut(image: &mut RgbImage, deg: f64) {
-    let w = image.width() as usize;
-    let shift = rotation_shift(deg, image.width()) as usize * 3;
-    if shift == 0 {
-        return;
-    }
-    let data: &mut [u8] = image;
-    // Moving columns right by `shift`: each row rotated right.
-    for row in data.chunks_exact_mut(w * 3) {
-        row.rotate_right(shift);
+    if rotation_shift(deg, image.width()) != 0 {
+        *image = rotate(image, deg);
     }
 }
 

@@ -2,30 +2,72 @@
 
 use image::RgbImage;
 
+/// A row with `pad` pixels of wrap-around on each side: columns −pad..W+pad as one contiguous slice, so
+/// that the kernels below are plain sums of shifted slices, which the compiler vectorizes.
+#[inline(always)]
+fn wrapped_row(row: &[u8], pad: usize, out: &mut Vec<u8>) {
+    let n = row.len();
+    out.clear();
+    for k in (1..=pad).rev() {
+        let x = (n / 3 * pad - k).rem_euclid(n / 3) * 3;
+        out.extend_from_slice(&row[x..x + 3]);
+    }
+    out.extend_from_slice(row);
+    for k in 0..pad {
+        let x = (k % (n / 3)) * 3;
+        out.extend_from_slice(&row[x..x + 3]);
+    }
+}
+
+/// Calls `$body` compiled for the widest vector extension the CPU has (AVX-512 BW, AVX2, or the baseline):
+/// the same integer code, so the same bytes, only faster.
+macro_rules! dispatch_wide {
+    ($impl:ident($($arg:expr),*)) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx512f,avx512bw")]
+            unsafe fn wide512(image: &RgbImage) -> RgbImage { $impl(image) }
+            #[target_feature(enable = "avx2")]
+            unsafe fn wide256(image: &RgbImage) -> RgbImage { $impl(image) }
+            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw") {
+                // SAFETY: the CPU supports AVX-512 F and BW (checked just above).
+                return unsafe { wide512($($arg),*) };
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                return unsafe { wide256($($arg),*) };
+            }
+        }
+        $impl($($arg),*)
+    }};
+}
+
 /// Sharpen with `[[0,−1,0],[−1,5,−1],[0,−1,0]]` in integers, clamped.
 #[must_use = "the function does not modify the original image"]
 pub fn sharpen(image: &RgbImage) -> RgbImage {
+    dispatch_wide!(sharpen_impl(image))
+}
+
+#[inline(always)]
+fn sharpen_impl(image: &RgbImage) -> RgbImage {
     let (w, h) = (image.width() as usize, image.height() as usize);
     let src = image.as_raw();
-    let mut out = vec![0u8; src.len()];
     let row = w * 3;
+    let mut out = vec![0u8; src.len()];
+    let mut mid = Vec::with_capacity(row + 6);
     for y in 0..h {
         let up = &src[y.saturating_sub(1) * row..][..row];
-        let mid = &src[y * row..][..row];
         let down = &src[(y + 1).min(h - 1) * row..][..row];
+        wrapped_row(&src[y * row..][..row], 1, &mut mid);
+        let (left, centre, right) = (&mid[..row], &mid[3..3 + row], &mid[6..6 + row]);
         let dst = &mut out[y * row..][..row];
-        for x in 0..w {
-            let left = if x == 0 { w - 1 } else { x - 1 } * 3;
-            let right = if x + 1 == w { 0 } else { x + 1 } * 3;
-            for c in 0..3 {
-                let i = x * 3 + c;
-                let v = 5 * i32::from(mid[i])
-                    - i32::from(mid[left + c])
-                    - i32::from(mid[right + c])
-                    - i32::from(up[i])
-                    - i32::from(down[i]);
-                dst[i] = v.clamp(0, 255) as u8;
-            }
+        for i in 0..row {
+            let v = 5 * i16::from(centre[i])
+                - i16::from(left[i])
+                - i16::from(right[i])
+                - i16::from(up[i])
+                - i16::from(down[i]);
+            dst[i] = v.clamp(0, 255) as u8;
         }
     }
     RgbImage::from_raw(w as u32, h as u32, out).expect("same size")
@@ -36,46 +78,71 @@ pub fn sharpen_mut(image: &mut RgbImage) {
     *image = sharpen(image);
 }
 
-/// Box blur over 5 × 5: `out = (S + 12) div 25`, S the sum of the 25 neighbours. Separable: a circular
-/// running sum along each row, then a replicated running sum down each column.
+/// Box blur over 5 × 5: `out = (S + 12) div 25`, S the sum of the 25 neighbours. Separable: sums of 5 along
+/// each (wrapped) row, then sums of 5 of those down each column (rows replicated at the edges). Five-term
+/// sums of shifted slices vectorize, which running sums do not; the integer sums are the same.
 #[must_use = "the function does not modify the original image"]
 pub fn blur(image: &RgbImage) -> RgbImage {
+    dispatch_wide!(blur_impl(image))
+}
+
+#[inline(always)]
+fn blur_impl(image: &RgbImage) -> RgbImage {
     let (w, h) = (image.width() as usize, image.height() as usize);
     let src = image.as_raw();
     let row = w * 3;
-    // Horizontal sums of 5 (≤ 1275, fits u16).
-    let mut hsum = vec![0u16; src.len()];
-    for y in 0..h {
-        let s = &src[y * row..][..row];
-        let d = &mut hsum[y * row..][..row];
-        for c in 0..3 {
-            let at = |x: isize| u16::from(s[x.rem_euclid(w as isize) as usize * 3 + c]);
-            let mut acc: u16 = (-2..=2).map(at).sum();
-            for x in 0..w {
-                d[x * 3 + c] = acc;
-                acc = acc + at(x as isize + 3) - at(x as isize - 2);
-            }
-        }
-    }
-    // Vertical sums of 5 (≤ 6375, fits u16).
-    let mut out = vec![0u8; src.len()];
-    let rowsum = |y: isize| y.clamp(0, h as isize - 1) as usize * row;
-    let mut acc: Vec<u16> = vec![0; row];
-    for dy in -2..=2 {
-        let r = rowsum(dy);
-        acc.iter_mut()
-            .zip(&hsum[r..r + row])
-            .for_each(|(a, &v)| *a += v);
-    }
-    for y in 0..h {
-        let dst = &mut out[y * row..][..row];
-        dst.iter_mut()
-            .zip(&acc)
-            .for_each(|(o, &s)| *o = ((u32::from(s) + 12) / 25) as u8);
-        let (add, sub) = (rowsum(y as isize + 3), rowsum(y as isize - 2));
+    let mut ext = Vec::with_capacity(row + 12);
+    // Horizontal sums of 5 along a (wrapped) row: ≤ 1275, fits u16. A function, not a closure, so that it
+    // inlines into the wide builds.
+    #[inline(always)]
+    fn hsum(src: &[u8], row: usize, h: usize, y: isize, ext: &mut Vec<u8>, out: &mut Vec<u16>) {
+        let y = y.clamp(0, h as isize - 1) as usize;
+        wrapped_row(&src[y * row..][..row], 2, ext);
+        let (a, b, c, e, f) = (
+            &ext[..row],
+            &ext[3..3 + row],
+            &ext[6..6 + row],
+            &ext[9..9 + row],
+            &ext[12..12 + row],
+        );
+        out.resize(row, 0);
         for i in 0..row {
-            acc[i] = acc[i] + hsum[add + i] - hsum[sub + i];
+            out[i] = u16::from(a[i])
+                + u16::from(b[i])
+                + u16::from(c[i])
+                + u16::from(e[i])
+                + u16::from(f[i]);
         }
+    }
+    let mut hsum_row = |y: isize, out: &mut Vec<u16>| hsum(src, row, h, y, &mut ext, out);
+    // The five rows of horizontal sums in the window, oldest first, and their running sum (≤ 6375).
+    let mut window: std::collections::VecDeque<Vec<u16>> = (-2..=2)
+        .map(|dy| {
+            let mut r = Vec::with_capacity(row);
+            hsum_row(dy, &mut r);
+            r
+        })
+        .collect();
+    let mut acc = vec![0u16; row];
+    for r in &window {
+        acc.iter_mut().zip(r).for_each(|(a, &v)| *a += v);
+    }
+    let mut out: Vec<u8> = Vec::with_capacity(src.len());
+    for y in 0..h as isize {
+        // u16 all the way, so the division by 25 vectorizes as a multiply-high.
+        out.extend(acc.iter().map(|&s| ((s + 12) / 25) as u8));
+        if y + 1 == h as isize {
+            break;
+        }
+        let mut leaving = window.pop_front().expect("five rows");
+        for (a, &v) in acc.iter_mut().zip(&leaving) {
+            *a -= v;
+        }
+        hsum_row(y + 3, &mut leaving);
+        for (a, &v) in acc.iter_mut().zip(&leaving) {
+            *a += v;
+        }
+        window.push_back(leaving);
     }
     RgbImage::from_raw(w as u32, h as u32, out).expect("same size")
 }
@@ -118,6 +185,19 @@ mod tests {
             });
             assert_eq!(blur(&img), blur_direct(&img), "{w}×{h}");
         }
+    }
+
+    #[test]
+    fn wide_and_baseline_builds_agree() {
+        let img = RgbImage::from_fn(61, 9, |x, y| {
+            image::Rgb([
+                (x * 37 + y * 11) as u8,
+                (x * y * 5) as u8,
+                255 - (x * 9) as u8,
+            ])
+        });
+        assert_eq!(blur(&img), blur_impl(&img));
+        assert_eq!(sharpen(&img), sharpen_impl(&img));
     }
 
     #[test]

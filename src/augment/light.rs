@@ -113,7 +113,7 @@ pub fn light_mut(image: &mut RgbImage, l: &Light) {
             if t > 1.0 {
                 continue;
             }
-            let delta = (a - (a - 5.0) * t).round() as i32 * l.sign;
+            let delta = super::photometric::round_half_away(a - (a - 5.0) * t) as i32 * l.sign;
             let px = image.get_pixel_mut(x as u32, y);
             for v in px.0.iter_mut() {
                 *v = (i32::from(*v) + delta).clamp(0, 255) as u8;

@@ -172,8 +172,8 @@ mod proptests {
                 }
                 // And inside, a light never darkens, a shadow never brightens.
                 let before = img.get_pixel(x, y).0;
-                for c in 0..3 {
-                    let monotone = if l.sign > 0 { p.0[c] >= before[c] } else { p.0[c] <= before[c] };
+                for (after, was) in p.0.iter().zip(before) {
+                    let monotone = if l.sign > 0 { *after >= was } else { *after <= was };
                     prop_assert!(monotone, "({}, {}) moved the wrong way", x, y);
                 }
             }

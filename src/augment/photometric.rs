@@ -2,6 +2,15 @@
 
 use image::RgbImage;
 
+/// `v.round()` (half away from zero) as truncation plus a correction by the (exact) remainder: the
+/// same values, but a form that vectorizes (`trunc` is one instruction on SSE4.1 and AVX).
+#[inline(always)]
+pub fn round_half_away(v: f64) -> f64 {
+    let t = v.trunc();
+    let r = v - t;
+    t + f64::from(u8::from(r >= 0.5)) - f64::from(u8::from(r <= -0.5))
+}
+
 /// Global brightness: `out = clamp(I + c)` on every channel.
 #[must_use = "the function does not modify the original image"]
 pub fn brightness(image: &RgbImage, c: i32) -> RgbImage {
@@ -102,20 +111,109 @@ pub fn saturation(image: &RgbImage, c: f64) -> RgbImage {
 /// [`saturation`] in place.
 pub fn saturation_mut(image: &mut RgbImage, c: f64) {
     let data: &mut [u8] = image;
-    for px in data.chunks_exact_mut(3) {
-        let mx = px[0].max(px[1]).max(px[2]);
-        let mn = px[0].min(px[1]).min(px[2]);
-        if mx == mn {
-            continue;
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+        {
+            // SAFETY: the CPU supports AVX-512 F and BW (checked just above).
+            unsafe { saturation_all_avx512(data, c) };
+            return;
         }
-        let m = f64::from(mx);
-        let s = (m - f64::from(mn)) / m;
-        let s2 = (c * s).min(1.0);
-        let k = s2 / s;
-        for v in px.iter_mut() {
-            *v = (m - (m - f64::from(*v)) * k).round().clamp(0.0, 255.0) as u8;
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { saturation_all_avx2(data, c) };
+            return;
         }
     }
+    saturation_all(data, c);
+}
+
+#[inline(always)]
+fn saturation_all(data: &mut [u8], c: f64) {
+    let mut blocks = data.chunks_exact_mut(3 * LANES);
+    for block in &mut blocks {
+        saturation_block(block, c);
+    }
+    for px in blocks.into_remainder().chunks_exact_mut(3) {
+        saturation_pixel(px, c);
+    }
+}
+
+/// Pixels per block of the vectorized saturation loop.
+const LANES: usize = 8;
+
+/// One pixel, exactly as the spec writes it.
+fn saturation_pixel(px: &mut [u8], c: f64) {
+    let mx = px[0].max(px[1]).max(px[2]);
+    let mn = px[0].min(px[1]).min(px[2]);
+    if mx == mn {
+        return;
+    }
+    let m = f64::from(mx);
+    let s = (m - f64::from(mn)) / m;
+    let k = (c * s).min(1.0) / s;
+    for v in px.iter_mut() {
+        *v = round_half_away(m - (m - f64::from(*v)) * k).clamp(0.0, 255.0) as u8;
+    }
+}
+
+/// `LANES` pixels at once with the same arithmetic as [`saturation_pixel`], written as straight-line
+/// array code so that the compiler can vectorize the divisions; grey pixels are kept by a select.
+#[inline(always)]
+fn saturation_block(block: &mut [u8], c: f64) {
+    // Planar copies of the channels, so that every loop below runs over contiguous lanes.
+    let mut bytes = [[0u8; LANES]; 3];
+    for p in 0..LANES {
+        for (k, plane) in bytes.iter_mut().enumerate() {
+            plane[p] = block[3 * p + k];
+        }
+    }
+    let mut mx = [0f64; LANES];
+    let mut mn = [0f64; LANES];
+    let mut k = [0f64; LANES];
+    for p in 0..LANES {
+        mx[p] = f64::from(bytes[0][p].max(bytes[1][p]).max(bytes[2][p]));
+        mn[p] = f64::from(bytes[0][p].min(bytes[1][p]).min(bytes[2][p]));
+        // A grey pixel (mx = mn) gives s = 0 and k = NaN here; it is kept as it is below.
+        let s = (mx[p] - mn[p]) / mx[p].max(1.0);
+        k[p] = (c * s).min(1.0) / s;
+    }
+    // 2^52: adding it to an integer-valued f64 in 0..=255 puts the integer in the low mantissa bits,
+    // an exact conversion that vectorizes (a saturating `as u8` does not).
+    const MAGIC: f64 = 4_503_599_627_370_496.0;
+    for plane in bytes.iter_mut() {
+        for p in 0..LANES {
+            let v = round_half_away(mx[p] - (mx[p] - f64::from(plane[p])) * k[p]).clamp(0.0, 255.0);
+            let out = (v + MAGIC).to_bits() as u8;
+            plane[p] = if mx[p] == mn[p] { plane[p] } else { out };
+        }
+    }
+    for p in 0..LANES {
+        for (k, plane) in bytes.iter().enumerate() {
+            block[3 * p + k] = plane[p];
+        }
+    }
+}
+
+/// [`saturation_all`] compiled for AVX2 (four f64 lanes instead of two); the same results.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn saturation_all_avx2(data: &mut [u8], c: f64) {
+    saturation_all(data, c);
+}
+
+/// [`saturation_all`] compiled for AVX-512 (eight f64 lanes); the same results.
+///
+/// # Safety
+/// The CPU must support AVX-512 F and BW.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn saturation_all_avx512(data: &mut [u8], c: f64) {
+    saturation_all(data, c);
 }
 
 #[cfg(test)]
@@ -129,6 +227,28 @@ mod tests {
             pixels.iter().flatten().copied().collect(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn round_half_away_is_f64_round() {
+        let mut values = vec![
+            0.5,
+            1.5,
+            2.5,
+            -0.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            254.5,
+            255.49999,
+            0.0,
+            -0.0,
+            1e15 + 0.5,
+        ];
+        values.extend((0..20_000).map(|k| (k as f64) * 0.0137 - 60.0));
+        for v in values {
+            assert_eq!(round_half_away(v), v.round(), "{v}");
+        }
     }
 
     #[test]
@@ -165,6 +285,23 @@ mod tests {
             equalize_lut(&h).is_none(),
             "a constant channel is unchanged"
         );
+    }
+
+    #[test]
+    fn vector_blocks_equal_single_pixels() {
+        let data: Vec<u8> = (0..3 * 1000u32)
+            .map(|k| (crate::seed::mix64(u64::from(k)) % 256) as u8)
+            .collect();
+        let mut grey = data.clone();
+        grey[30..33].copy_from_slice(&[7, 7, 7]);
+        for c in [0.0, 0.3, 1.0, 1.7, 2.0, 5.0] {
+            let img = RgbImage::from_raw(1000, 1, grey.clone()).unwrap();
+            let fast = saturation(&img, c);
+            let mut slow = grey.clone();
+            slow.chunks_exact_mut(3)
+                .for_each(|px| saturation_pixel(px, c));
+            assert_eq!(fast.as_raw(), &slow, "c = {c}");
+        }
     }
 
     #[test]

@@ -60,7 +60,11 @@ pub fn preview_recipes(width: u32, height: u32, seed_value: u64) -> Vec<Recipe> 
         Recipe(vec![lights[0], lights[2]]),
         Recipe(vec![lights[1], lights[4]]),
         Recipe(vec![lights[6], lights[7], lights[8]]),
-        Recipe(vec![Effect::Brightness { c: c_down }, lights[1], Effect::Rotate { deg }]),
+        Recipe(vec![
+            Effect::Brightness { c: c_down },
+            lights[1],
+            Effect::Rotate { deg },
+        ]),
     ]);
     recipes
 }
@@ -73,7 +77,11 @@ pub fn contact_sheet(image: &RgbImage, recipes: &[Recipe], columns: u32) -> RgbI
     let labels: Vec<Vec<String>> = recipes
         .iter()
         .map(|r| {
-            let text = if r.0.is_empty() { "original".to_string() } else { r.to_string() };
+            let text = if r.0.is_empty() {
+                "original".to_string()
+            } else {
+                r.to_string()
+            };
             crate::draw::wrap(&text, chars)
         })
         .collect();
@@ -81,14 +89,25 @@ pub fn contact_sheet(image: &RgbImage, recipes: &[Recipe], columns: u32) -> RgbI
     let columns = columns.clamp(1, recipes.len().max(1) as u32);
     let rows = (recipes.len() as u32).div_ceil(columns);
     let (tile_w, tile_h) = (w + pad, h + label_h + pad);
-    let mut sheet = RgbImage::from_pixel(columns * tile_w + pad, rows * tile_h + pad, Rgb([24, 24, 28]));
+    let mut sheet = RgbImage::from_pixel(
+        columns * tile_w + pad,
+        rows * tile_h + pad,
+        Rgb([24, 24, 28]),
+    );
     for (k, (recipe, lines)) in recipes.iter().zip(&labels).enumerate() {
         let (col, row) = (k as u32 % columns, k as u32 / columns);
         let (x0, y0) = (pad + col * tile_w, pad + row * tile_h);
         let tile = recipe.apply(image);
         image::imageops::replace(&mut sheet, &tile, i64::from(x0), i64::from(y0));
         for (n, line) in lines.iter().enumerate() {
-            crate::draw::draw_text(&mut sheet, i64::from(x0), i64::from(y0 + h + 3 + n as u32 * 10), line, Rgb([230, 230, 230]), 1);
+            crate::draw::draw_text(
+                &mut sheet,
+                i64::from(x0),
+                i64::from(y0 + h + 3 + n as u32 * 10),
+                line,
+                Rgb([230, 230, 230]),
+                1,
+            );
         }
     }
     sheet
@@ -101,7 +120,10 @@ mod tests {
     #[test]
     fn every_effect_is_on_the_sheet_and_draws_are_seeded() {
         let recipes = preview_recipes(512, 128, 3);
-        let names: std::collections::BTreeSet<&str> = recipes.iter().flat_map(|r| r.0.iter().map(Effect::name)).collect();
+        let names: std::collections::BTreeSet<&str> = recipes
+            .iter()
+            .flat_map(|r| r.0.iter().map(Effect::name))
+            .collect();
         assert_eq!(names.len(), 8, "{names:?}");
         assert_eq!(recipes, preview_recipes(512, 128, 3));
         assert_ne!(recipes, preview_recipes(512, 128, 4));

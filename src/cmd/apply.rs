@@ -11,10 +11,17 @@ use std::path::{Path, PathBuf};
 /// sharpen, blur, saturation(C), rotate(DEG) and light(shape=circle|square|trapezoid, cx=X, cy=Y, size=S,
 /// peak=A, sign=+1|-1[, flipped=true]).
 #[derive(Debug, Args)]
-#[command(after_help = "Examples:\n  coldforge apply --recipe 'brightness(-50); light(shape=circle, cx=100, cy=60, size=40, peak=160, sign=-1); rotate(115)' pano.png out.png\n  coldforge apply --recipe-json recipe.json pano.png out.png")]
+#[command(
+    after_help = "Examples:\n  coldforge apply --recipe 'brightness(-50); light(shape=circle, cx=100, cy=60, size=40, peak=160, sign=-1); rotate(115)' pano.png out.png\n  coldforge apply --recipe-json recipe.json pano.png out.png"
+)]
 pub struct ApplyArgs {
     /// The recipe, as text.
-    #[arg(long, value_name = "TEXT", required_unless_present = "recipe_json", conflicts_with = "recipe_json")]
+    #[arg(
+        long,
+        value_name = "TEXT",
+        required_unless_present = "recipe_json",
+        conflicts_with = "recipe_json"
+    )]
     pub recipe: Option<String>,
     /// The recipe, as a JSON file (schemas/recipe.schema.json).
     #[arg(long, value_name = "FILE")]
@@ -29,14 +36,24 @@ pub struct ApplyArgs {
 
 /// Saves `img` as PNG or JPEG (quality 95) by `path`'s extension.
 pub fn save_by_extension(img: &image::RgbImage, path: &Path) -> anyhow::Result<()> {
-    let ext = path.extension().map(|e| e.to_string_lossy().to_lowercase()).unwrap_or_default();
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
     match ext.as_str() {
         "png" => img.save_with_format(path, image::ImageFormat::Png),
         "jpg" | "jpeg" => {
-            let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
-            img.write_with_encoder(image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 95))
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            img.write_with_encoder(image::codecs::jpeg::JpegEncoder::new_with_quality(
+                std::io::BufWriter::new(file),
+                95,
+            ))
         }
-        _ => bail!("{}: give the output a .png, .jpg or .jpeg extension", path.display()),
+        _ => bail!(
+            "{}: give the output a .png, .jpg or .jpeg extension",
+            path.display()
+        ),
     }
     .with_context(|| format!("cannot write {}", path.display()))
 }
@@ -46,19 +63,28 @@ pub fn run(args: &ApplyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let recipe = match (&args.recipe, &args.recipe_json) {
         (Some(text), _) => Recipe::parse(text)?,
         (None, Some(file)) => {
-            let json = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+            let json = std::fs::read_to_string(file)
+                .with_context(|| format!("cannot read {}", file.display()))?;
             Recipe::from_json(&json).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?
         }
         (None, None) => bail!("give --recipe TEXT or --recipe-json FILE"),
     };
-    let img = image::open(&args.input).with_context(|| format!("cannot read the image {}", args.input.display()))?.to_rgb8();
+    let img = image::open(&args.input)
+        .with_context(|| format!("cannot read the image {}", args.input.display()))?
+        .to_rgb8();
     let out = recipe.apply(&img);
     save_by_extension(&out, &args.output)?;
     if global.json {
-        return super::print_json(&serde_json::json!({ "recipe": recipe, "text": recipe.to_string(), "out": args.output }));
+        return super::print_json(
+            &serde_json::json!({ "recipe": recipe, "text": recipe.to_string(), "out": args.output }),
+        );
     }
     if !global.quiet {
-        println!("{} → {}: {recipe}", args.input.display(), args.output.display());
+        println!(
+            "{} → {}: {recipe}",
+            args.input.display(),
+            args.output.display()
+        );
     }
     Ok(())
 }

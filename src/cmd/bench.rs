@@ -25,6 +25,25 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench unwrap\n  coldforge bench unwrap --image frame.jpeg --calib calib.json --export bench-out\n  python3 bench/unwrap_opencv.py bench-out   # OpenCV's cv2.remap on the same image and map"
     )]
     Unwrap(UnwrapBench),
+    /// Every effect on one 128×512 panorama, one thread.
+    #[command(
+        after_help = "Examples:\n  coldforge bench effects\n  coldforge bench effects --image pano.png --export bench-fx\n  python3 bench/effects_opencv.py bench-fx   # the OpenCV equivalents on the same image"
+    )]
+    Effects(EffectsBench),
+}
+
+/// Options of `bench effects`.
+#[derive(Debug, Args)]
+pub struct EffectsBench {
+    /// A panorama (default: a built-in synthetic 128×512 panorama).
+    #[arg(long, value_name = "FILE")]
+    pub image: Option<PathBuf>,
+    /// Timed runs per effect.
+    #[arg(long, default_value_t = 300, value_name = "N")]
+    pub runs: usize,
+    /// Write the panorama here (pano.png), for bench/effects_opencv.py.
+    #[arg(long, value_name = "DIR")]
+    pub export: Option<PathBuf>,
 }
 
 /// Options of `bench unwrap`.
@@ -48,6 +67,7 @@ pub struct UnwrapBench {
 pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     match &args.what {
         BenchWhat::Unwrap(b) => unwrap_bench(b, global),
+        BenchWhat::Effects(b) => effects_bench(b, global),
     }
 }
 
@@ -172,5 +192,92 @@ fn unwrap_bench(b: &UnwrapBench, global: &GlobalArgs) -> anyhow::Result<()> {
         "  area filter: {:.1} taps per pixel on average (bilinear: {:.1})",
         taps[1], taps[0]
     );
+    Ok(())
+}
+
+/// The recipes `bench effects` times, one per effect (and the light shapes), with the paper's parameters.
+pub const EFFECT_RECIPES: [&str; 11] = [
+    "brightness(50)",
+    "brightness(-50)",
+    "contrast(1.35)",
+    "equalize",
+    "sharpen",
+    "blur",
+    "saturation(1.7)",
+    "rotate(115)",
+    "light(shape=circle, cx=100, cy=60, size=40, peak=160, sign=-1)",
+    "light(shape=square, cx=510, cy=30, size=40, peak=100, sign=+1)",
+    "light(shape=trapezoid, cx=300, cy=90, size=40, peak=160, sign=+1)",
+];
+
+fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    let (img, source) = match &b.image {
+        Some(p) => (
+            image::open(p)
+                .with_context(|| format!("cannot read {}", p.display()))?
+                .to_rgb8(),
+            p.display().to_string(),
+        ),
+        None => {
+            let plan = FloorPlan::freiburg_a();
+            let scene = render::Scene::new(&plan);
+            let g = render::PanoramaGeometry::standard(512, 128);
+            (
+                render::render_panorama(
+                    &scene,
+                    coldforge::cold::Condition::Cloudy,
+                    &Pose {
+                        time_us: 0,
+                        x: 5.0,
+                        y: 2.2,
+                        yaw: 1.0,
+                    },
+                    &g,
+                ),
+                "built-in synthetic panorama".to_string(),
+            )
+        }
+    };
+    let mut results = Vec::new();
+    let mut work = img.clone();
+    for text in EFFECT_RECIPES {
+        let recipe = coldforge::augment::Recipe::parse(text)?;
+        // In place on a copy refreshed each run, so every run starts from the same image; the copy's cost
+        // is timed alone below and is not part of any effect.
+        results.push(time(text, b.runs, || {
+            work.copy_from_slice(&img);
+            recipe.apply_mut(&mut work);
+        }));
+    }
+    let copy = time("(copy of the image, included above)", b.runs, || {
+        work.copy_from_slice(&img)
+    });
+    for t in &mut results {
+        t.median_us = (t.median_us - copy.median_us).max(0.0);
+        t.min_us = (t.min_us - copy.min_us).max(0.0);
+    }
+    results.push(copy);
+    if let Some(dir) = &b.export {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        img.save(dir.join("pano.png"))?;
+    }
+    let settings = serde_json::json!({ "source": source, "size": [img.height(), img.width()], "threads": 1, "runs": b.runs, "copy_subtracted": true });
+    if global.json {
+        return super::print_json(
+            &serde_json::json!({ "bench": "effects", "settings": settings, "items": results }),
+        );
+    }
+    println!(
+        "bench effects: {source}, {}×{}, one thread, {} runs (the image copy before each run subtracted)",
+        img.height(),
+        img.width(),
+        b.runs
+    );
+    for t in &results {
+        println!(
+            "  {:<66} median {:>8.1} µs   min {:>8.1} µs",
+            t.item, t.median_us, t.min_us
+        );
+    }
     Ok(())
 }

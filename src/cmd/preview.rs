@@ -11,7 +11,9 @@ use std::path::PathBuf;
 /// shadows — and a few combinations, with parameters drawn from the paper's ranges by --seed and each
 /// tile's recipe written under it, so a person can see the augmentations at a glance.
 #[derive(Debug, Args)]
-#[command(after_help = "Example:\n  coldforge preview panoramas/fr-a-seq2-cloudy3-00012.png --out sheet.png --seed 7")]
+#[command(
+    after_help = "Example:\n  coldforge preview panoramas/fr-a-seq2-cloudy3-00012.png --out sheet.png --seed 7"
+)]
 pub struct PreviewArgs {
     /// The image (a panorama).
     #[arg(value_name = "IN")]
@@ -29,7 +31,9 @@ pub struct PreviewArgs {
 
 /// Runs `preview`.
 pub fn run(args: &PreviewArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let img = image::open(&args.input).with_context(|| format!("cannot read the image {}", args.input.display()))?.to_rgb8();
+    let img = image::open(&args.input)
+        .with_context(|| format!("cannot read the image {}", args.input.display()))?
+        .to_rgb8();
     let recipes = preview::preview_recipes(img.width(), img.height(), args.seed);
     let sheet = preview::contact_sheet(&img, &recipes, args.columns);
     super::apply::save_by_extension(&sheet, &args.out)?;
@@ -39,7 +43,13 @@ pub fn run(args: &PreviewArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         }));
     }
     if !global.quiet {
-        println!("{} tiles ({}×{} each) → {}", recipes.len(), img.width(), img.height(), args.out.display());
+        println!(
+            "{} tiles ({}×{} each) → {}",
+            recipes.len(),
+            img.width(),
+            img.height(),
+            args.out.display()
+        );
     }
     Ok(())
 }
