@@ -8,11 +8,21 @@ fn help_lists_subcommands_and_exits_zero() {
     let out = wd.ok(&["--help"]);
     assert_contains!(out, "synth");
     assert_contains!(out, "demo");
-    for sub in ["synth", "ingest", "sets", "calibrate", "unwrap", "demo"] {
+    for sub in [
+        "synth",
+        "ingest",
+        "sets",
+        "calibrate",
+        "unwrap",
+        "apply",
+        "preview",
+        "demo",
+    ] {
         let help = wd.ok(&[sub, "--help"]);
         assert_contains!(help, "Example");
     }
     assert_contains!(wd.ok(&["bench", "unwrap", "--help"]), "Example");
+    assert_contains!(wd.ok(&["bench", "effects", "--help"]), "Example");
 }
 
 #[test]

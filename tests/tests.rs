@@ -4,6 +4,7 @@
 mod util;
 
 mod cli_demo;
+mod cli_effects;
 mod cli_general;
 mod cli_ingest;
 mod cli_sets;

@@ -7,8 +7,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Run the pipeline on a small embedded synthetic building: synth (2 % of the paper's sequence sizes)
-/// → ingest → sets (the paper preset) → calibrate (on seq2_cloudy3) → unwrap (every frame, 128×512).
-/// Each stage prints its time; later stages (materialize, pairs, train, localize) join as they land.
+/// → ingest → sets (the paper preset) → calibrate (on seq2_cloudy3) → unwrap (every frame, 128×512) →
+/// effects (a contact sheet of every augmentation on one panorama). Each stage prints its time; later
+/// stages (materialize, pairs, train, localize) join as they land.
 /// Results are synthetic, not COLD results.
 #[derive(Debug, Args)]
 #[command(
@@ -157,6 +158,28 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         let t = Instant::now();
         super::unwrap::run(&unwrap_args, global)?;
         say(format!("stage unwrap: {:.1} s", t.elapsed().as_secs_f64()));
+        fresh = true;
+    }
+
+    let sheet = args.out.join("effects-sheet.png");
+    if finished(&sheet, fresh) {
+        say(format!("stage effects: reusing {}", sheet.display()));
+    } else {
+        let frames = coldforge::manifest::read_frames(&panoramas.join("panoramas.csv"))?;
+        let first = frames
+            .iter()
+            .find(|f| f.seq == "seq2_cloudy3")
+            .unwrap_or(&frames[0]);
+        let preview_args = super::preview::PreviewArgs {
+            input: panoramas.join(format!("{}.png", first.key)),
+            out: sheet.clone(),
+            seed: args.seed,
+            columns: 3,
+        };
+        say("stage effects: a contact sheet of every augmentation".into());
+        let t = Instant::now();
+        super::preview::run(&preview_args, global)?;
+        say(format!("stage effects: {:.1} s", t.elapsed().as_secs_f64()));
     }
     say(format!(
         "demo: {:.1} s in all; outputs in {} (synthetic results, not COLD results)",
