@@ -78,48 +78,73 @@ pub fn sharpen_mut(image: &mut RgbImage) {
     *image = sharpen(image);
 }
 
-/// Box blur over 5 × 5: `out = (S + 12) div 25`, S the sum of the 25 neighbours. Separable: sums of 5 along
-/// each (wrapped) row, then sums of 5 of those down each column (rows replicated at the edges). Five-term
-/// sums of shifted slices vectorize, which running sums do not; the integer sums are the same.
+/// Box blur over 5 × 5: `out = (S + 12) div 25`, S the sum of the 25 neighbours.
 #[must_use = "the function does not modify the original image"]
 pub fn blur(image: &RgbImage) -> RgbImage {
-    dispatch_wide!(blur_impl(image))
+    let mut out = image.clone();
+    blur_mut(&mut out);
+    out
+}
+
+/// [`blur`] in place, with no image-sized allocation: sums of 5 along each (wrapped) row, then a running
+/// sum of 5 of those down the columns (rows replicated at the edges). Row y is written once the rows it
+/// needs have entered the window, and no later row needs it, so it can be overwritten.
+pub fn blur_mut(image: &mut RgbImage) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f,avx512bw")]
+        unsafe fn wide512(image: &mut RgbImage) {
+            blur_in_place(image)
+        }
+        #[target_feature(enable = "avx2")]
+        unsafe fn wide256(image: &mut RgbImage) {
+            blur_in_place(image)
+        }
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+        {
+            // SAFETY: the CPU supports AVX-512 F and BW (checked just above).
+            return unsafe { wide512(image) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { wide256(image) };
+        }
+    }
+    blur_in_place(image)
+}
+
+/// Horizontal sums of 5 along one row, wrapped: ≤ 1275, fits u16.
+#[inline(always)]
+fn hsum5(row: &[u8], ext: &mut Vec<u8>, out: &mut Vec<u16>) {
+    let n = row.len();
+    wrapped_row(row, 2, ext);
+    let (a, b, c, e, f) = (
+        &ext[..n],
+        &ext[3..3 + n],
+        &ext[6..6 + n],
+        &ext[9..9 + n],
+        &ext[12..12 + n],
+    );
+    out.resize(n, 0);
+    for i in 0..n {
+        out[i] =
+            u16::from(a[i]) + u16::from(b[i]) + u16::from(c[i]) + u16::from(e[i]) + u16::from(f[i]);
+    }
 }
 
 #[inline(always)]
-fn blur_impl(image: &RgbImage) -> RgbImage {
+fn blur_in_place(image: &mut RgbImage) {
     let (w, h) = (image.width() as usize, image.height() as usize);
-    let src = image.as_raw();
     let row = w * 3;
+    let data: &mut [u8] = image;
     let mut ext = Vec::with_capacity(row + 12);
-    // Horizontal sums of 5 along a (wrapped) row: ≤ 1275, fits u16. A function, not a closure, so that it
-    // inlines into the wide builds.
-    #[inline(always)]
-    fn hsum(src: &[u8], row: usize, h: usize, y: isize, ext: &mut Vec<u8>, out: &mut Vec<u16>) {
-        let y = y.clamp(0, h as isize - 1) as usize;
-        wrapped_row(&src[y * row..][..row], 2, ext);
-        let (a, b, c, e, f) = (
-            &ext[..row],
-            &ext[3..3 + row],
-            &ext[6..6 + row],
-            &ext[9..9 + row],
-            &ext[12..12 + row],
-        );
-        out.resize(row, 0);
-        for i in 0..row {
-            out[i] = u16::from(a[i])
-                + u16::from(b[i])
-                + u16::from(c[i])
-                + u16::from(e[i])
-                + u16::from(f[i]);
-        }
-    }
-    let mut hsum_row = |y: isize, out: &mut Vec<u16>| hsum(src, row, h, y, &mut ext, out);
+    let clamp = |y: isize| y.clamp(0, h as isize - 1) as usize;
     // The five rows of horizontal sums in the window, oldest first, and their running sum (≤ 6375).
     let mut window: std::collections::VecDeque<Vec<u16>> = (-2..=2)
         .map(|dy| {
             let mut r = Vec::with_capacity(row);
-            hsum_row(dy, &mut r);
+            hsum5(&data[clamp(dy) * row..][..row], &mut ext, &mut r);
             r
         })
         .collect();
@@ -127,29 +152,28 @@ fn blur_impl(image: &RgbImage) -> RgbImage {
     for r in &window {
         acc.iter_mut().zip(r).for_each(|(a, &v)| *a += v);
     }
-    let mut out: Vec<u8> = Vec::with_capacity(src.len());
-    for y in 0..h as isize {
+    for y in 0..h {
+        let (head, tail) = data.split_at_mut((y + 1) * row);
         // u16 all the way, so the division by 25 vectorizes as a multiply-high.
-        out.extend(acc.iter().map(|&s| ((s + 12) / 25) as u8));
-        if y + 1 == h as isize {
+        head[y * row..]
+            .iter_mut()
+            .zip(&acc)
+            .for_each(|(o, &s)| *o = ((s + 12) / 25) as u8);
+        if y + 1 == h {
             break;
         }
         let mut leaving = window.pop_front().expect("five rows");
         for (a, &v) in acc.iter_mut().zip(&leaving) {
             *a -= v;
         }
-        hsum_row(y + 3, &mut leaving);
+        // The entering row is below y (or the last row, replicated), so not yet overwritten.
+        let entering = clamp(y as isize + 3) - (y + 1);
+        hsum5(&tail[entering * row..][..row], &mut ext, &mut leaving);
         for (a, &v) in acc.iter_mut().zip(&leaving) {
             *a += v;
         }
         window.push_back(leaving);
     }
-    RgbImage::from_raw(w as u32, h as u32, out).expect("same size")
-}
-
-/// [`blur`] in place.
-pub fn blur_mut(image: &mut RgbImage) {
-    *image = blur(image);
 }
 
 #[cfg(test)]
@@ -196,7 +220,9 @@ mod tests {
                 255 - (x * 9) as u8,
             ])
         });
-        assert_eq!(blur(&img), blur_impl(&img));
+        let mut base = img.clone();
+        blur_in_place(&mut base);
+        assert_eq!(blur(&img), base);
         assert_eq!(sharpen(&img), sharpen_impl(&img));
     }
 
