@@ -12,23 +12,12 @@ and cv2.remap, and compares OpenCV's panorama with coldforge's. Needs: pip insta
 import argparse
 import json
 import math
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
-
-
-def median_us(fn, runs):
-    fn()
-    samples = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        samples.append((time.perf_counter() - t) * 1e6)
-    return statistics.median(samples), min(samples)
+from timing import median_us
 
 
 def main():

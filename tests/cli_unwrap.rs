@@ -265,7 +265,7 @@ fn unwrapped_frames_match_the_renderers_panorama_at_their_pose() {
 #[test]
 fn unwrap_command_writes_panoramas_and_a_manifest_and_is_reproducible() {
     let wd = Workdir::new();
-    wd.ok(&["synth", "--out", "b", "--frames", "4"]);
+    crate::util::building_with_sets(&wd, "4");
     wd.ok(&["ingest", "b", "--out", "m"]);
     wd.ok(&[
         "sets",
