@@ -50,6 +50,12 @@ pub enum Command {
     Apply(cmd::apply::ApplyArgs),
     /// A labelled contact sheet of every effect on one image.
     Preview(cmd::preview::PreviewArgs),
+    /// Plan × set → sharded training archives.
+    Materialize(cmd::materialize::MaterializeArgs),
+    /// Check a shard folder against its index.
+    Verify(cmd::verify::VerifyArgs),
+    /// Write one sample of a shard folder by key.
+    Get(cmd::get::GetArgs),
     /// Built-in benchmarks (median µs per item on one thread).
     Bench(cmd::bench::BenchArgs),
     /// Run the pipeline on a small synthetic building (the main job).

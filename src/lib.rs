@@ -15,11 +15,14 @@ pub mod error;
 pub mod geom;
 pub mod ingest;
 pub mod manifest;
+pub mod materialize;
 pub mod omni;
+pub mod plan;
 pub mod progress;
 pub mod report;
 pub mod seed;
 pub mod sets;
+pub mod shard;
 pub mod synth;
 
 pub use error::{Error, Result};

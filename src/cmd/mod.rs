@@ -4,11 +4,14 @@ pub mod apply;
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
+pub mod get;
 pub mod ingest;
+pub mod materialize;
 pub mod preview;
 pub mod sets;
 pub mod synth;
 pub mod unwrap;
+pub mod verify;
 
 use crate::cli::{Cli, Command};
 
@@ -22,6 +25,9 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Unwrap(args) => unwrap::run(args, &cli.global),
         Command::Apply(args) => apply::run(args, &cli.global),
         Command::Preview(args) => preview::run(args, &cli.global),
+        Command::Materialize(args) => materialize::run(args, &cli.global),
+        Command::Verify(args) => verify::run(args, &cli.global),
+        Command::Get(args) => get::run(args, &cli.global),
         Command::Bench(args) => bench::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
     }

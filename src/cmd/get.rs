@@ -1,0 +1,92 @@
+//! `coldforge get`: one sample of a shard folder, by key.
+
+use crate::cli::GlobalArgs;
+use anyhow::{Context, bail};
+use clap::Args;
+use coldforge::{materialize, shard};
+use std::path::PathBuf;
+
+/// Write one sample of a shard folder by key: its image as FILE and its metadata beside it
+/// (FILE with the extension .json). Reads only that sample's zstd frame.
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Example:\n  coldforge get shards fr-a-seq2-cloudy3-00012-v117 --out sample.jpg"
+)]
+pub struct GetArgs {
+    /// The shard folder.
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+    /// The sample's key.
+    #[arg(value_name = "KEY")]
+    pub key: String,
+    /// Where to write the image (its metadata goes to the same name with .json).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Regenerate the sample from its source in this manifest (the one materialize read) and check that
+    /// the result is the stored bytes.
+    #[arg(long, value_name = "CSV")]
+    pub regenerate: Option<PathBuf>,
+}
+
+/// Runs `get`.
+pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    let index = materialize::read_index(&args.dir)?;
+    let Some(&(s, offset, length)) = index.samples.get(&args.key) else {
+        bail!(
+            "{}: no sample with key `{}` in index.json ({} samples)",
+            args.dir.display(),
+            args.key,
+            index.total
+        );
+    };
+    let info = index
+        .shards
+        .get(s)
+        .with_context(|| format!("index.json names shard #{s}, which it does not list"))?;
+    let (_, image, json) = shard::read_sample(&args.dir.join(&info.name), offset, length)
+        .map_err(|e| anyhow::anyhow!("{} (sample {}): {e}", info.name, args.key))?;
+    std::fs::write(&args.out, &image)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let meta = args.out.with_extension("json");
+    std::fs::write(&meta, &json).with_context(|| format!("cannot write {}", meta.display()))?;
+    if !global.quiet {
+        println!(
+            "{} → {} and {}",
+            args.key,
+            args.out.display(),
+            meta.display()
+        );
+    }
+    if let Some(set) = &args.regenerate {
+        let meta: shard::SampleMeta =
+            serde_json::from_slice(&json).context("the stored metadata does not parse")?;
+        let sources = super::materialize::load_sources(
+            set,
+            None,
+            &GlobalArgs {
+                quiet: true,
+                ..global.clone()
+            },
+        )?;
+        let source = sources
+            .iter()
+            .find(|s| s.frame.key == meta.source)
+            .with_context(|| format!("{}: no source `{}`", set.display(), meta.source))?;
+        let again = materialize::regenerate(&index.config, source, meta.variant)?;
+        if again != image {
+            bail!(
+                "regenerating {} from {} gives other bytes than the stored sample",
+                args.key,
+                set.display()
+            );
+        }
+        if !global.quiet {
+            println!(
+                "regenerated from {}: identical to the stored bytes ({} bytes)",
+                set.display(),
+                image.len()
+            );
+        }
+    }
+    Ok(())
+}

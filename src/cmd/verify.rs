@@ -1,0 +1,57 @@
+//! `coldforge verify`: check a shard folder against its index.
+
+use crate::cli::GlobalArgs;
+use anyhow::bail;
+use clap::Args;
+use coldforge::materialize;
+use std::path::PathBuf;
+
+/// Check every shard of a folder against its index.json: present, size and SHA-256, sample counts; every
+/// sample's zstd frame decompresses (its checksum catches a flipped byte), its members are KEY.<ext> and
+/// KEY.json, its image decodes and its metadata matches the schema. Reports every problem with the shard
+/// and key; exit 1 if there is any.
+#[derive(Debug, Args)]
+#[command(after_help = "Example:\n  coldforge verify shards")]
+pub struct VerifyArgs {
+    /// The shard folder.
+    #[arg(value_name = "DIR")]
+    pub dir: PathBuf,
+}
+
+/// Runs `verify`.
+pub fn run(args: &VerifyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    let index = materialize::read_index(&args.dir)?;
+    let bar = coldforge::progress::bar(0, "verify", global.quiet);
+    let problems = materialize::verify(&args.dir, &index, &bar);
+    bar.finish_and_clear();
+    if global.json {
+        super::print_json(
+            &serde_json::json!({ "shards": index.shards.len(), "samples": index.total, "problems": problems }),
+        )?;
+    } else {
+        for p in &problems {
+            eprintln!(
+                "{}{}: {}",
+                p.shard,
+                p.key.as_ref().map(|k| format!(" {k}")).unwrap_or_default(),
+                p.problem
+            );
+        }
+        if !global.quiet && problems.is_empty() {
+            println!(
+                "{}: {} shards, {} samples, all verified",
+                args.dir.display(),
+                index.shards.len(),
+                index.total
+            );
+        }
+    }
+    if !problems.is_empty() {
+        bail!(
+            "{}: {} problem(s) found (listed above)",
+            args.dir.display(),
+            problems.len()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,477 @@
+//! `materialize`: plan × set → sharded archives, deterministic, resumable and splittable across workers.
+//!
+//! Every (source, variant) pair is a sample; a seeded permutation spreads them over shards so each shard
+//! mixes sources, rooms and variants. Shard `s` holds samples `perm[s·size .. (s+1)·size]`, so its bytes
+//! depend only on the plan, the seed and the sources: worker K of N writes the shards `s ≡ K (mod N)`, a
+//! resumed run skips shards already complete, and either gives the bytes one uninterrupted run would.
+//! Each shard is renamed into place only when complete, with a sidecar `NAME-XXXXXX.idx.json` of its
+//! samples' locations; `index.json` is assembled from the sidecars last, atomically.
+
+use crate::manifest::FrameRecord;
+use crate::plan::Plan;
+use crate::shard::{self, Codec, Location, SampleMeta, ShardInfo};
+use crate::{Error, Result, seed};
+use indicatif::ProgressBar;
+use rand::Rng as _;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A source image with what its samples inherit.
+#[derive(Debug, Clone)]
+pub struct Source {
+    /// Its frame.
+    pub frame: FrameRecord,
+    /// Its set name.
+    pub set: String,
+    /// The panorama.
+    pub image: image::RgbImage,
+}
+
+/// What a dataset is: everything its bytes depend on (`materialize.json`, checked on every run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Format tag.
+    pub format: String,
+    /// Shard name prefix.
+    pub name: String,
+    /// The plan.
+    pub plan: Plan,
+    /// The plan seed.
+    pub seed: u64,
+    /// Image codec.
+    pub codec: Codec,
+    /// JPEG quality.
+    pub quality: u8,
+    /// Samples per shard.
+    pub shard_size: usize,
+    /// zstd level of the sample frames.
+    pub zstd_level: i32,
+    /// Source keys, in order.
+    pub sources: Vec<String>,
+}
+
+impl Config {
+    /// Samples in all.
+    pub fn total(&self) -> usize {
+        self.sources.len() * self.plan.variants()
+    }
+
+    /// Shards in all.
+    pub fn shards(&self) -> usize {
+        self.total().div_ceil(self.shard_size.max(1))
+    }
+
+    /// The file name of shard `s`.
+    pub fn shard_name(&self, s: usize) -> String {
+        format!("{}-{s:06}.tar.zst", self.name)
+    }
+
+    /// The seeded order of all samples: `order[j]` = source × variants + variant.
+    pub fn order(&self) -> Vec<u32> {
+        let total = self.total();
+        let mut order: Vec<u32> = (0..total as u32).collect();
+        let mut rng = seed::rng(seed::derive(self.seed, "shard-order", total as u64));
+        for i in (1..total).rev() {
+            order.swap(i, rng.random_range(0..=i));
+        }
+        order
+    }
+}
+
+/// A shard's sidecar: its summary and its samples' (key, offset, length).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sidecar {
+    /// The shard.
+    pub shard: ShardInfo,
+    /// Its samples, in file order.
+    pub samples: Vec<(String, u64, u64)>,
+}
+
+/// `index.json` (`schemas/index.schema.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Index {
+    /// The dataset.
+    pub config: Config,
+    /// Samples in all.
+    pub total: usize,
+    /// The shards, in order.
+    pub shards: Vec<ShardInfo>,
+    /// Every key: shard index, byte offset and length of its frame.
+    pub samples: BTreeMap<String, Location>,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Shards written now.
+    pub written: usize,
+    /// Shards found complete and kept.
+    pub kept: usize,
+    /// Samples written now.
+    pub samples_written: usize,
+    /// Whether index.json was written.
+    pub indexed: bool,
+}
+
+/// The sample key of variant `v` of `source`.
+pub fn sample_key(source: &str, v: usize) -> String {
+    format!("{source}-v{v:03}")
+}
+
+fn sidecar_path(out: &Path, config: &Config, s: usize) -> PathBuf {
+    out.join(format!("{}-{s:06}.idx.json", config.name))
+}
+
+/// Checks or writes `materialize.json`: a folder holds one dataset.
+fn claim(out: &Path, config: &Config) -> Result<()> {
+    let path = out.join("materialize.json");
+    if path.exists() {
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let old: Config = serde_json::from_str(&text)
+            .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))?;
+        if &old != config {
+            return Err(Error::invalid(format!(
+                "{} holds another dataset (its materialize.json differs: plan, seed, codec, shard size or sources); use another --out or remove it",
+                out.display()
+            )));
+        }
+        return Ok(());
+    }
+    crate::synth::write_atomic(
+        &path,
+        &serde_json::to_vec_pretty(config).expect("a config serializes"),
+    )
+}
+
+/// The encoded image of variant `v` of `source`, computed alone, as it is stored.
+///
+/// # Errors
+/// A plan or encoder failure.
+pub fn regenerate(config: &Config, source: &Source, v: usize) -> Result<Vec<u8>> {
+    let (w, h) = source.image.dimensions();
+    let recipe = config
+        .plan
+        .recipe(config.seed, &source.frame.key, v, w, h)
+        .map_err(Error::invalid)?;
+    config
+        .codec
+        .encode(&recipe.apply(&source.image), config.quality)
+}
+
+/// One sample's frame.
+fn make_sample(config: &Config, sources: &[Source], i: u32) -> Result<(String, Vec<u8>)> {
+    let variants = config.plan.variants();
+    let (src, v) = (&sources[i as usize / variants], i as usize % variants);
+    let (w, h) = src.image.dimensions();
+    let recipe = config
+        .plan
+        .recipe(config.seed, &src.frame.key, v, w, h)
+        .map_err(Error::invalid)?;
+    let img = recipe.apply(&src.image);
+    let key = sample_key(&src.frame.key, v);
+    let meta = SampleMeta {
+        key: key.clone(),
+        source: src.frame.key.clone(),
+        room: src.frame.room.clone(),
+        x: src.frame.x,
+        y: src.frame.y,
+        yaw: src.frame.yaw,
+        set: src.set.clone(),
+        recipe_text: recipe.to_string(),
+        recipe,
+        plan: config.plan.name.clone(),
+        seed: config.seed,
+        variant: v,
+    };
+    let json = serde_json::to_vec(&meta).expect("metadata serializes");
+    let data = config.codec.encode(&img, config.quality)?;
+    Ok((
+        key.clone(),
+        shard::sample_frame(&key, config.codec.ext(), &data, &json, config.zstd_level)?,
+    ))
+}
+
+/// Writes the shards of `worker` (k, n) — all of them for (0, 1) — skipping complete ones, and, when every
+/// shard is there, `index.json`.
+///
+/// # Errors
+/// Another dataset in `out`, a source or encoder failure, a write failure (naming the file).
+pub fn materialize(
+    out: &Path,
+    config: &Config,
+    sources: &[Source],
+    worker: (usize, usize),
+    progress: &ProgressBar,
+) -> Result<Report> {
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    claim(out, config)?;
+    let order = config.order();
+    let (k, n) = worker;
+    let mine: Vec<usize> = (0..config.shards()).filter(|s| s % n == k).collect();
+    progress.set_length((mine.len() * config.shard_size).min(config.total()) as u64);
+    let mut report = Report {
+        written: 0,
+        kept: 0,
+        samples_written: 0,
+        indexed: false,
+    };
+    for s in mine {
+        let range = s * config.shard_size..((s + 1) * config.shard_size).min(config.total());
+        let (shard_path, side) = (out.join(config.shard_name(s)), sidecar_path(out, config, s));
+        if shard_path.exists() && side.exists() {
+            report.kept += 1;
+            progress.inc(range.len() as u64);
+            continue;
+        }
+        let samples: Vec<(String, Vec<u8>)> = order[range.clone()]
+            .par_iter()
+            .map(|&i| {
+                let r = make_sample(config, sources, i);
+                progress.inc(1);
+                r
+            })
+            .collect::<Result<_>>()?;
+        let frames: Vec<Vec<u8>> = samples.iter().map(|(_, f)| f.clone()).collect();
+        // Written under a temporary name; the sidecar goes into place first, then the shard, so a shard
+        // under its final name always has its sidecar.
+        let building = out.join(format!("{}.building", config.shard_name(s)));
+        let (bytes, sha256, spans) = shard::write_shard(&building, &frames)?;
+        let sidecar = Sidecar {
+            shard: ShardInfo {
+                name: config.shard_name(s),
+                samples: samples.len(),
+                bytes,
+                sha256,
+            },
+            samples: samples
+                .iter()
+                .zip(&spans)
+                .map(|((key, _), &(o, l))| (key.clone(), o, l))
+                .collect(),
+        };
+        crate::synth::write_atomic(
+            &side,
+            &serde_json::to_vec(&sidecar).expect("a sidecar serializes"),
+        )?;
+        std::fs::rename(&building, &shard_path).map_err(|e| Error::io(&shard_path, e))?;
+        report.written += 1;
+        report.samples_written += samples.len();
+    }
+    if (0..config.shards())
+        .all(|s| out.join(config.shard_name(s)).exists() && sidecar_path(out, config, s).exists())
+    {
+        write_index(out, config)?;
+        report.indexed = true;
+    }
+    Ok(report)
+}
+
+/// Assembles `index.json` from the sidecars (the `--merge` of a distributed run).
+///
+/// # Errors
+/// A missing or unreadable sidecar (naming the shard), duplicate keys, a write failure.
+pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
+    let mut shards = Vec::with_capacity(config.shards());
+    let mut samples = BTreeMap::new();
+    for s in 0..config.shards() {
+        let side = sidecar_path(out, config, s);
+        let text = std::fs::read_to_string(&side).map_err(|e| {
+            Error::invalid(format!(
+                "shard {} is not complete ({}: {e}); run the missing workers first",
+                config.shard_name(s),
+                side.display()
+            ))
+        })?;
+        let sc: Sidecar = serde_json::from_str(&text)
+            .map_err(|e| Error::format(&side, Some(e.line() as u64), e.to_string()))?;
+        for (key, offset, length) in sc.samples {
+            if samples.insert(key.clone(), (s, offset, length)).is_some() {
+                return Err(Error::format(
+                    &side,
+                    None,
+                    format!("key {key} appears twice"),
+                ));
+            }
+        }
+        shards.push(sc.shard);
+    }
+    let index = Index {
+        config: config.clone(),
+        total: samples.len(),
+        shards,
+        samples,
+    };
+    crate::synth::write_atomic(
+        &out.join("index.json"),
+        &serde_json::to_vec(&index).expect("an index serializes"),
+    )?;
+    Ok(index)
+}
+
+/// Reads `index.json`.
+///
+/// # Errors
+/// A missing or malformed index (naming the field).
+pub fn read_index(dir: &Path) -> Result<Index> {
+    let path = dir.join("index.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    serde_json::from_str(&text).map_err(|e| {
+        Error::format(
+            &path,
+            Some(e.line() as u64),
+            format!("not a shard index: {e}"),
+        )
+    })
+}
+
+/// Reads `materialize.json` (for `--merge`).
+///
+/// # Errors
+/// A missing or malformed file.
+pub fn read_config(dir: &Path) -> Result<Config> {
+    let path = dir.join("materialize.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    serde_json::from_str(&text)
+        .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))
+}
+
+/// One problem `verify` found.
+#[derive(Debug, Clone, Serialize)]
+pub struct Problem {
+    /// The shard.
+    pub shard: String,
+    /// The key, where one sample is concerned.
+    pub key: Option<String>,
+    /// What is wrong.
+    pub problem: String,
+}
+
+/// Checks every shard against the index: present, size, SHA-256, sample count; every sample's frame
+/// decompresses, its members are `KEY.<ext>` and `KEY.json`, its image decodes, its metadata parses and
+/// names its key. Returns every problem found.
+pub fn verify(dir: &Path, index: &Index, progress: &ProgressBar) -> Vec<Problem> {
+    use sha2::Digest;
+    let mut by_shard: Vec<Vec<(&String, u64, u64)>> = vec![Vec::new(); index.shards.len()];
+    let mut problems = Vec::new();
+    for (key, &(s, o, l)) in &index.samples {
+        match by_shard.get_mut(s) {
+            Some(v) => v.push((key, o, l)),
+            None => problems.push(Problem {
+                shard: format!("#{s}"),
+                key: Some(key.clone()),
+                problem: "the index names a shard that does not exist".into(),
+            }),
+        }
+    }
+    progress.set_length(index.samples.len() as u64);
+    let per_shard: Vec<Vec<Problem>> = index
+        .shards
+        .par_iter()
+        .zip(by_shard.par_iter())
+        .map(|(info, keys)| {
+            let path = dir.join(&info.name);
+            let p = |key: Option<&String>, problem: String| Problem {
+                shard: info.name.clone(),
+                key: key.cloned(),
+                problem,
+            };
+            let mut found = Vec::new();
+            let bytes = match std::fs::read(&path) {
+                Ok(b) => b,
+                Err(e) => return vec![p(None, format!("missing or unreadable: {e}"))],
+            };
+            if bytes.len() as u64 != info.bytes {
+                found.push(p(
+                    None,
+                    format!("{} bytes, the index says {}", bytes.len(), info.bytes),
+                ));
+            }
+            let sha = format!("{:x}", sha2::Sha256::digest(&bytes));
+            if sha != info.sha256 {
+                found.push(p(
+                    None,
+                    "SHA-256 differs from the index: the shard is damaged or was replaced".into(),
+                ));
+            }
+            if keys.len() != info.samples {
+                found.push(p(
+                    None,
+                    format!(
+                        "the index lists {} samples for it, its summary {}",
+                        keys.len(),
+                        info.samples
+                    ),
+                ));
+            }
+            for &(key, o, l) in keys {
+                progress.inc(1);
+                let check = || -> std::result::Result<(), String> {
+                    let (img_name, img, json) = shard::read_sample(&path, o, l)?;
+                    let want = format!("{key}.{}", index.config.codec.ext());
+                    if img_name != want {
+                        return Err(format!("image member is {img_name}, expected {want}"));
+                    }
+                    index
+                        .config
+                        .codec
+                        .decode(&img)
+                        .map_err(|e| format!("image does not decode: {e}"))?;
+                    let meta: SampleMeta = serde_json::from_slice(&json)
+                        .map_err(|e| format!("metadata does not match its schema: {e}"))?;
+                    if &meta.key != key {
+                        return Err(format!("metadata names key {}", meta.key));
+                    }
+                    Ok(())
+                };
+                if let Err(e) = check() {
+                    found.push(p(Some(key), e));
+                }
+            }
+            found
+        })
+        .collect();
+    problems.extend(per_shard.into_iter().flatten());
+    problems
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn order_is_a_seeded_permutation() {
+        let config = Config {
+            format: "x".into(),
+            name: "t".into(),
+            plan: Plan::paper(),
+            seed: 5,
+            codec: Codec::Png,
+            quality: 95,
+            shard_size: 100,
+            zstd_level: 3,
+            sources: (0..7).map(|k| format!("s{k}")).collect(),
+        };
+        let o = config.order();
+        let mut sorted = o.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..7 * 352).collect::<Vec<u32>>());
+        assert_eq!(o, config.order());
+        assert_ne!(
+            o,
+            Config {
+                seed: 6,
+                ..config.clone()
+            }
+            .order()
+        );
+        assert_eq!(config.shards(), 25);
+        // The first shard mixes sources.
+        let first: std::collections::BTreeSet<u32> = o[..100].iter().map(|i| i / 352).collect();
+        assert!(first.len() >= 5);
+    }
+}

@@ -1,0 +1,364 @@
+//! Sharded archives in WebDataset layout (`shared/spec/formats.md`): each shard a POSIX tar compressed
+//! with zstd, where every sample (`KEY.<ext>` + `KEY.json`) is its own zstd frame, so a sample can be read
+//! by seeking to its frame; a final frame holds the tar's end-of-archive blocks.
+
+use crate::augment::Recipe;
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use sha2::Digest;
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::Path;
+
+/// How sample images are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Codec {
+    /// Baseline JPEG (4:2:0) at the index's quality.
+    Jpg,
+    /// PNG (fast compression).
+    Png,
+    /// NumPy `.npy`: raw uint8 H × W × 3 (compressed by the shard's zstd).
+    Npy,
+}
+
+impl Codec {
+    /// The member extension.
+    pub fn ext(self) -> &'static str {
+        match self {
+            Codec::Jpg => "jpg",
+            Codec::Png => "png",
+            Codec::Npy => "npy",
+        }
+    }
+
+    /// Encodes an image.
+    ///
+    /// # Errors
+    /// An encoder failure.
+    pub fn encode(self, img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
+        match self {
+            Codec::Jpg => crate::synth::camera::encode_jpeg(img, quality),
+            Codec::Png => {
+                let mut out = Vec::with_capacity(img.as_raw().len() / 2);
+                image::codecs::png::PngEncoder::new_with_quality(
+                    &mut out,
+                    image::codecs::png::CompressionType::Fast,
+                    image::codecs::png::FilterType::Adaptive,
+                )
+                .write_image(
+                    img.as_raw(),
+                    img.width(),
+                    img.height(),
+                    image::ExtendedColorType::Rgb8,
+                )
+                .map_err(|e| Error::invalid(format!("PNG encoding failed: {e}")))?;
+                Ok(out)
+            }
+            Codec::Npy => Ok(npy(img)),
+        }
+    }
+
+    /// Decodes an image of this codec.
+    ///
+    /// # Errors
+    /// Bytes that are not a valid image of the codec.
+    pub fn decode(self, bytes: &[u8]) -> std::result::Result<image::RgbImage, String> {
+        match self {
+            Codec::Jpg | Codec::Png => {
+                let format = if self == Codec::Jpg {
+                    image::ImageFormat::Jpeg
+                } else {
+                    image::ImageFormat::Png
+                };
+                image::load_from_memory_with_format(bytes, format)
+                    .map(|i| i.to_rgb8())
+                    .map_err(|e| e.to_string())
+            }
+            Codec::Npy => from_npy(bytes),
+        }
+    }
+}
+
+use image::ImageEncoder as _;
+
+/// A `.npy` (format 1.0) of an RGB image: uint8, shape (H, W, 3), C order.
+pub fn npy(img: &image::RgbImage) -> Vec<u8> {
+    let mut header = format!(
+        "{{'descr': '|u1', 'fortran_order': False, 'shape': ({}, {}, 3), }}",
+        img.height(),
+        img.width()
+    );
+    // Pad with spaces so that magic + length + header + newline is a multiple of 64.
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let mut out = Vec::with_capacity(10 + header.len() + img.as_raw().len());
+    out.extend_from_slice(b"\x93NUMPY\x01\x00");
+    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(img.as_raw());
+    out
+}
+
+fn from_npy(bytes: &[u8]) -> std::result::Result<image::RgbImage, String> {
+    if bytes.len() < 10 || &bytes[..8] != b"\x93NUMPY\x01\x00" {
+        return Err("not a .npy 1.0 file".into());
+    }
+    let hlen = usize::from(u16::from_le_bytes([bytes[8], bytes[9]]));
+    let header = std::str::from_utf8(bytes.get(10..10 + hlen).ok_or("truncated .npy header")?)
+        .map_err(|_| "bad .npy header")?;
+    let shape = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .ok_or("no shape in the .npy header")?;
+    let dims: Vec<u32> = shape
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse().map_err(|_| "bad shape"))
+        .collect::<std::result::Result<_, _>>()?;
+    let [h, w, 3] = dims[..] else {
+        return Err(format!("shape ({shape}) is not (H, W, 3)"));
+    };
+    if !header.contains("'|u1'") {
+        return Err("dtype is not uint8".into());
+    }
+    let data = &bytes[10 + hlen..];
+    image::RgbImage::from_raw(w, h, data.to_vec())
+        .ok_or_else(|| format!("{} data bytes for shape ({h}, {w}, 3)", data.len()))
+}
+
+/// A sample's metadata, `KEY.json` (`schemas/sample.schema.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SampleMeta {
+    /// The sample's key.
+    pub key: String,
+    /// The source image's key.
+    pub source: String,
+    /// Room label.
+    pub room: String,
+    /// Pose x (m).
+    pub x: f64,
+    /// Pose y (m).
+    pub y: f64,
+    /// Heading (rad).
+    pub yaw: f64,
+    /// The set the source came from.
+    pub set: String,
+    /// The drawn recipe.
+    pub recipe: Recipe,
+    /// The same recipe as text.
+    pub recipe_text: String,
+    /// Plan name.
+    pub plan: String,
+    /// Plan seed.
+    pub seed: u64,
+    /// Variant index within the plan.
+    pub variant: usize,
+}
+
+/// Where a sample lies: shard index, byte offset and length of its zstd frame.
+pub type Location = (usize, u64, u64);
+
+/// A shard's summary in the index.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardInfo {
+    /// File name (`NAME-000000.tar.zst`).
+    pub name: String,
+    /// Samples in it.
+    pub samples: usize,
+    /// File size.
+    pub bytes: u64,
+    /// SHA-256 of the file, hex.
+    pub sha256: String,
+}
+
+/// A 512-byte-aligned tar member (ustar header, data, padding).
+fn tar_member(name: &str, data: &[u8]) -> Vec<u8> {
+    let mut header = tar::Header::new_ustar();
+    header
+        .set_path(name)
+        .expect("sample member names are short and plain");
+    header.set_size(data.len() as u64);
+    header.set_mode(0o644);
+    header.set_mtime(0);
+    header.set_uid(0);
+    header.set_gid(0);
+    header.set_entry_type(tar::EntryType::Regular);
+    header.set_cksum();
+    let mut out = Vec::with_capacity(512 + data.len() + 512);
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(data);
+    out.resize(out.len().div_ceil(512) * 512, 0);
+    out
+}
+
+/// One sample as a zstd frame (with its content size and checksum) holding its two tar members.
+///
+/// # Errors
+/// A compressor failure.
+pub fn sample_frame(
+    key: &str,
+    ext: &str,
+    image: &[u8],
+    meta_json: &[u8],
+    level: i32,
+) -> Result<Vec<u8>> {
+    let mut tar = tar_member(&format!("{key}.{ext}"), image);
+    tar.extend(tar_member(&format!("{key}.json"), meta_json));
+    compress(&tar, level)
+}
+
+fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
+    let err = |e: std::io::Error| Error::invalid(format!("zstd: {e}"));
+    let mut enc =
+        zstd::Encoder::new(Vec::with_capacity(data.len() / 2 + 64), level).map_err(err)?;
+    enc.include_checksum(true).map_err(err)?;
+    enc.include_contentsize(true).map_err(err)?;
+    enc.set_pledged_src_size(Some(data.len() as u64))
+        .map_err(err)?;
+    enc.write_all(data).map_err(err)?;
+    enc.finish().map_err(err)
+}
+
+/// The last frame of every shard: the tar's two zero blocks.
+pub fn end_frame() -> Result<Vec<u8>> {
+    compress(&[0u8; 1024], 3)
+}
+
+/// Writes `frames` (in order) and the end frame to `path` under a temporary name, then renames it into
+/// place. Returns the shard's size, SHA-256 and each frame's (offset, length).
+///
+/// # Errors
+/// Any write failure, naming the file (a full disk included); the temporary file is removed.
+pub fn write_shard(path: &Path, frames: &[Vec<u8>]) -> Result<(u64, String, Vec<(u64, u64)>)> {
+    let tmp = path.with_extension("zst.tmp-coldforge");
+    let result = (|| -> Result<(u64, String, Vec<(u64, u64)>)> {
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+        let mut hasher = sha2::Sha256::new();
+        let mut offset = 0u64;
+        let mut spans = Vec::with_capacity(frames.len());
+        let end = end_frame()?;
+        for f in frames.iter().chain(std::iter::once(&end)) {
+            w.write_all(f).map_err(|e| Error::io(&tmp, e))?;
+            hasher.update(f);
+            spans.push((offset, f.len() as u64));
+            offset += f.len() as u64;
+        }
+        spans.pop();
+        let file = w
+            .into_inner()
+            .map_err(|e| Error::io(&tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        Ok((offset, format!("{:x}", hasher.finalize()), spans))
+    })();
+    match result {
+        Ok(r) => {
+            std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+            Ok(r)
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// The two members of a sample read back: (image member name, image bytes, json bytes).
+pub type SampleBytes = (String, Vec<u8>, Vec<u8>);
+
+/// Reads and decompresses the frame at `offset..offset+length` of a shard and splits its tar members.
+///
+/// # Errors
+/// A read failure, a frame that does not decompress (a flipped byte fails its checksum), or members that
+/// are not `KEY.<ext>` then `KEY.json`.
+pub fn read_sample(
+    shard: &Path,
+    offset: u64,
+    length: u64,
+) -> std::result::Result<SampleBytes, String> {
+    let mut f = std::fs::File::open(shard).map_err(|e| format!("cannot open: {e}"))?;
+    f.seek(SeekFrom::Start(offset))
+        .map_err(|e| format!("cannot seek: {e}"))?;
+    let mut frame = vec![0u8; usize::try_from(length).map_err(|_| "length too large")?];
+    f.read_exact(&mut frame)
+        .map_err(|e| format!("cannot read {length} bytes at {offset}: {e}"))?;
+    let tar =
+        zstd::decode_all(&frame[..]).map_err(|e| format!("the frame does not decompress: {e}"))?;
+    let mut archive = tar::Archive::new(&tar[..]);
+    let mut members = Vec::new();
+    for entry in archive.entries().map_err(|e| format!("not a tar: {e}"))? {
+        let mut entry = entry.map_err(|e| format!("bad tar member: {e}"))?;
+        let name = entry
+            .path()
+            .map_err(|e| format!("bad member name: {e}"))?
+            .to_string_lossy()
+            .into_owned();
+        let mut data = Vec::new();
+        entry
+            .read_to_end(&mut data)
+            .map_err(|e| format!("cannot read member {name}: {e}"))?;
+        members.push((name, data));
+    }
+    match <[(String, Vec<u8>); 2]>::try_from(members) {
+        Ok([(img_name, img), (json_name, json)]) if json_name.ends_with(".json") => {
+            Ok((img_name, img, json))
+        }
+        Ok(_) => Err("members are not KEY.<ext> then KEY.json".into()),
+        Err(m) => Err(format!("{} members, not 2", m.len())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn npy_round_trips_and_has_an_aligned_header() {
+        let img = image::RgbImage::from_fn(5, 3, |x, y| image::Rgb([x as u8, y as u8, 7]));
+        let bytes = npy(&img);
+        let hlen = usize::from(u16::from_le_bytes([bytes[8], bytes[9]]));
+        assert_eq!((10 + hlen) % 64, 0);
+        assert_eq!(from_npy(&bytes).unwrap(), img);
+        assert!(from_npy(b"junk").is_err());
+    }
+
+    #[test]
+    fn a_shard_reads_back_by_offset_and_as_one_tar() {
+        let d = tempfile::tempdir().unwrap();
+        let path = d.path().join("t-000000.tar.zst");
+        let frames: Vec<Vec<u8>> = (0..3)
+            .map(|k| sample_frame(&format!("k{k}"), "jpg", &[k as u8; 700], b"{}", 3).unwrap())
+            .collect();
+        let (bytes, sha, spans) = write_shard(&path, &frames).unwrap();
+        assert_eq!(std::fs::metadata(&path).unwrap().len(), bytes);
+        assert_eq!(sha.len(), 64);
+        let (name, img, json) = read_sample(&path, spans[1].0, spans[1].1).unwrap();
+        assert_eq!(
+            (name.as_str(), img, json),
+            ("k1.jpg", vec![1u8; 700], b"{}".to_vec())
+        );
+        // The whole file is one zstd stream holding one tar.
+        let all = zstd::decode_all(std::fs::File::open(&path).unwrap()).unwrap();
+        let names: Vec<String> = tar::Archive::new(&all[..])
+            .entries()
+            .unwrap()
+            .map(|e| e.unwrap().path().unwrap().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(
+            names,
+            [
+                "k0.jpg", "k0.json", "k1.jpg", "k1.json", "k2.jpg", "k2.json"
+            ]
+        );
+        // A flipped byte inside a frame is caught by its checksum.
+        let mut raw = std::fs::read(&path).unwrap();
+        raw[(spans[2].0 + spans[2].1 / 2) as usize] ^= 0x40;
+        std::fs::write(&path, raw).unwrap();
+        assert!(read_sample(&path, spans[2].0, spans[2].1).is_err());
+    }
+}
