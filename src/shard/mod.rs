@@ -229,14 +229,17 @@ pub fn end_frame() -> Result<Vec<u8>> {
     compress(&[0u8; 1024], 3)
 }
 
+/// A written shard: its size, its SHA-256 (hex) and each sample frame's (offset, length).
+pub type Written = (u64, String, Vec<(u64, u64)>);
+
 /// Writes `frames` (in order) and the end frame to `path` under a temporary name, then renames it into
 /// place. Returns the shard's size, SHA-256 and each frame's (offset, length).
 ///
 /// # Errors
 /// Any write failure, naming the file (a full disk included); the temporary file is removed.
-pub fn write_shard(path: &Path, frames: &[Vec<u8>]) -> Result<(u64, String, Vec<(u64, u64)>)> {
+pub fn write_shard(path: &Path, frames: &[Vec<u8>]) -> Result<Written> {
     let tmp = path.with_extension("zst.tmp-coldforge");
-    let result = (|| -> Result<(u64, String, Vec<(u64, u64)>)> {
+    let result = (|| -> Result<Written> {
         let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         let mut hasher = sha2::Sha256::new();
