@@ -30,6 +30,32 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench effects\n  coldforge bench effects --image pano.png --export bench-fx\n  python3 bench/effects_opencv.py bench-fx   # the OpenCV equivalents on the same image"
     )]
     Effects(EffectsBench),
+    /// Materialize the paper plan end to end: N sources × 352 variants (977,856 images for the default
+    /// 2778), reporting images/s, bytes per image and peak memory.
+    #[command(
+        after_help = "Examples:\n  coldforge bench materialize                       # the paper's full 2778 × 352\n  coldforge bench materialize --sources 200 --codec png --json"
+    )]
+    Materialize(MaterializeBench),
+}
+
+/// Options of `bench materialize`.
+#[derive(Debug, Args)]
+pub struct MaterializeBench {
+    /// Sources: shifted copies of the panorama (2778 = the paper's seq2_cloudy3).
+    #[arg(long, default_value_t = 2778, value_name = "N")]
+    pub sources: usize,
+    /// The panorama to copy (default: a built-in synthetic 128×512 panorama).
+    #[arg(long, value_name = "FILE")]
+    pub image: Option<PathBuf>,
+    /// Image codec.
+    #[arg(long, value_enum, default_value_t = super::materialize::CodecArg::Jpg)]
+    pub codec: super::materialize::CodecArg,
+    /// JPEG quality.
+    #[arg(long, default_value_t = 95, value_name = "Q")]
+    pub quality: u8,
+    /// Where to write the shards (default: a temporary folder under --out's parent, removed afterwards).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// Options of `bench effects`.
@@ -68,6 +94,7 @@ pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     match &args.what {
         BenchWhat::Unwrap(b) => unwrap_bench(b, global),
         BenchWhat::Effects(b) => effects_bench(b, global),
+        BenchWhat::Materialize(b) => materialize_bench(b, global),
     }
 }
 
@@ -210,8 +237,9 @@ pub const EFFECT_RECIPES: [&str; 11] = [
     "light(shape=trapezoid, cx=300, cy=90, size=40, peak=160, sign=+1)",
 ];
 
-fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
-    let (img, source) = match &b.image {
+/// The panorama a bench works on: the given file, or a built-in synthetic one (128×512, cloudy, large office).
+fn bench_panorama(image: Option<&PathBuf>) -> anyhow::Result<(image::RgbImage, String)> {
+    Ok(match image {
         Some(p) => (
             image::open(p)
                 .with_context(|| format!("cannot read {}", p.display()))?
@@ -222,22 +250,131 @@ fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
             let plan = FloorPlan::freiburg_a();
             let scene = render::Scene::new(&plan);
             let g = render::PanoramaGeometry::standard(512, 128);
+            let pose = Pose {
+                time_us: 0,
+                x: 5.0,
+                y: 2.2,
+                yaw: 1.0,
+            };
             (
-                render::render_panorama(
-                    &scene,
-                    coldforge::cold::Condition::Cloudy,
-                    &Pose {
-                        time_us: 0,
-                        x: 5.0,
-                        y: 2.2,
-                        yaw: 1.0,
-                    },
-                    &g,
-                ),
+                render::render_panorama(&scene, coldforge::cold::Condition::Cloudy, &pose, &g),
                 "built-in synthetic panorama".to_string(),
             )
         }
+    })
+}
+
+/// Peak resident memory of this process (Linux: VmHWM), in MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    use coldforge::materialize::{Config, Source};
+    let (img, source) = bench_panorama(b.image.as_ref())?;
+    if b.sources == 0 {
+        anyhow::bail!("--sources must be at least 1");
+    }
+    let w = img.width();
+    // Shifted copies: each source a different rotation of the panorama.
+    let sources: Vec<Source> = (0..b.sources)
+        .map(|k| {
+            let key = format!("bench-{k:05}");
+            let shifted = coldforge::augment::geometric::rotate(
+                &img,
+                360.0 * (k % w as usize) as f64 / f64::from(w),
+            );
+            let frame = coldforge::manifest::FrameRecord {
+                key,
+                lab: String::new(),
+                part: String::new(),
+                seq: "seq2_cloudy3".into(),
+                condition: coldforge::cold::Condition::Cloudy,
+                repeat: 3,
+                file: String::new(),
+                time_us: k as i64,
+                x: k as f64 * 0.01,
+                y: 0.0,
+                yaw: 0.0,
+                room: "CR-A".into(),
+                width: w,
+                height: img.height(),
+            };
+            Source {
+                frame,
+                set: "bench".into(),
+                image: shifted,
+            }
+        })
+        .collect();
+    let codec = match b.codec {
+        super::materialize::CodecArg::Jpg => coldforge::shard::Codec::Jpg,
+        super::materialize::CodecArg::Png => coldforge::shard::Codec::Png,
+        super::materialize::CodecArg::Npy => coldforge::shard::Codec::Npy,
     };
+    let config = Config {
+        format: "coldforge-shards/1".into(),
+        name: "bench".into(),
+        plan: coldforge::plan::Plan::paper(),
+        seed: 1,
+        codec,
+        quality: b.quality,
+        shard_size: 4096,
+        zstd_level: 3,
+        sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
+    };
+    let temp = match &b.out {
+        Some(_) => None,
+        None => Some(
+            tempfile::Builder::new()
+                .prefix("coldforge-bench-")
+                .tempdir_in(".")
+                .context("cannot create a temporary folder here")?,
+        ),
+    };
+    let out = b
+        .out
+        .clone()
+        .unwrap_or_else(|| temp.as_ref().expect("made above").path().to_path_buf());
+    let bar = coldforge::progress::bar(0, "materialize", global.quiet);
+    let started = std::time::Instant::now();
+    let report = coldforge::materialize::materialize(&out, &config, &sources, (0, 1), &bar)?;
+    let seconds = started.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let index = coldforge::materialize::read_index(&out)?;
+    let bytes: u64 = index.shards.iter().map(|s| s.bytes).sum();
+    let rate = report.samples_written as f64 / seconds;
+    let per_image = bytes as f64 / config.total() as f64;
+    let rss = peak_rss_mib();
+    if global.json {
+        return super::print_json(&serde_json::json!({
+            "bench": "materialize", "source": source, "sources": b.sources, "variants": config.plan.variants(),
+            "images": config.total(), "codec": codec, "quality": b.quality, "threads": rayon::current_num_threads(),
+            "seconds": seconds, "images_per_second": rate, "bytes_per_image": per_image, "peak_rss_mib": rss,
+        }));
+    }
+    println!(
+        "bench materialize: {} sources × {} = {} images ({codec:?}, q{}), {} threads: {seconds:.1} s, {rate:.0} images/s, {per_image:.0} bytes/image, peak RSS {:.0} MiB",
+        b.sources,
+        config.plan.variants(),
+        config.total(),
+        b.quality,
+        rayon::current_num_threads(),
+        rss.unwrap_or(f64::NAN)
+    );
+    Ok(())
+}
+
+fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    let (img, source) = bench_panorama(b.image.as_ref())?;
     let mut results = Vec::new();
     let mut work = img.clone();
     for text in EFFECT_RECIPES {
