@@ -8,8 +8,9 @@ use std::time::Instant;
 
 /// Run the pipeline on a small embedded synthetic building: synth (2 % of the paper's sequence sizes)
 /// → ingest → sets (the paper preset) → calibrate (on seq2_cloudy3) → unwrap (every frame, 128×512) →
-/// effects (a contact sheet of every augmentation on one panorama). Each stage prints its time; later
-/// stages (materialize, pairs, train, localize) join as they land.
+/// effects (a contact sheet of every augmentation on one panorama) → materialize (seq2_cloudy3 × the
+/// `small` plan, 12 variants, verified). Each stage prints its time; later stages (pairs, train, localize)
+/// join as they land.
 /// Results are synthetic, not COLD results.
 #[derive(Debug, Args)]
 #[command(
@@ -180,6 +181,57 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         let t = Instant::now();
         super::preview::run(&preview_args, global)?;
         say(format!("stage effects: {:.1} s", t.elapsed().as_secs_f64()));
+        fresh = true;
+    }
+
+    // Training set 2: seq2_cloudy3's panoramas × a reduced plan (`small`, 12 variants; the paper's has 352).
+    let shards = args.out.join("shards");
+    if finished(&shards.join("index.json"), fresh) {
+        say(format!("stage materialize: reusing {}", shards.display()));
+    } else {
+        say(
+            "stage materialize: seq2_cloudy3 panoramas × the `small` plan (12 variants) → shards"
+                .into(),
+        );
+        let t = Instant::now();
+        let (frames, extra) =
+            coldforge::manifest::read_frames_with(&panoramas.join("panoramas.csv"), &["panorama"])?;
+        let keep: Vec<usize> = (0..frames.len())
+            .filter(|&i| frames[i].seq == "seq2_cloudy3")
+            .collect();
+        let rows: Vec<_> = keep.iter().map(|&i| frames[i].clone()).collect();
+        let sources = panoramas.join("training2-sources.csv");
+        coldforge::manifest::write_frames_extra(&sources, &rows, &["set", "panorama"], |k| {
+            vec!["training2".into(), extra[keep[k]][0].clone()]
+        })?;
+        if shards.exists() {
+            std::fs::remove_dir_all(&shards)?;
+        }
+        let m = super::materialize::MaterializeArgs {
+            plan: Some("small".into()),
+            set: Some(sources),
+            out: shards.clone(),
+            calib: None,
+            codec: super::materialize::CodecArg::Jpg,
+            quality: 95,
+            shard_size: 256,
+            seed: args.seed,
+            name: "train".into(),
+            zstd_level: 3,
+            worker: None,
+            merge: false,
+        };
+        super::materialize::run(&m, global)?;
+        super::verify::run(
+            &super::verify::VerifyArgs {
+                dir: shards.clone(),
+            },
+            global,
+        )?;
+        say(format!(
+            "stage materialize: {:.1} s",
+            t.elapsed().as_secs_f64()
+        ));
     }
     say(format!(
         "demo: {:.1} s in all; outputs in {} (synthetic results, not COLD results)",

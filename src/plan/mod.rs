@@ -59,7 +59,9 @@ fn draw_value(
         if options.iter().any(|o| o.is_empty()) {
             return Err(format!("`{t}`: an empty choice"));
         }
-        return Ok(options[rng.random_range(0..options.len())].to_string());
+        // One of the options, itself drawn: `0.5..0.8|1.2..1.5` is a mixture of two ranges.
+        let chosen = options[rng.random_range(0..options.len())];
+        return draw_value(chosen, key, width, height, rng);
     }
     if let Some((lo, hi)) = t.split_once("..=") {
         let (lo, hi) = (lo.trim().parse::<i64>(), hi.trim().parse::<i64>());
@@ -196,9 +198,41 @@ impl Plan {
     pub fn preset(name: &str) -> Result<Plan> {
         match name {
             "paper" => Ok(Plan::paper()),
+            "small" => Ok(Plan::small()),
             other => Err(Error::invalid(format!(
-                "unknown plan `{other}`; the built-in plan is `paper` (or give a plan file)"
+                "unknown plan `{other}`; the built-in plans are `paper` and `small` (or give a plan file)"
             ))),
+        }
+    }
+
+    /// A reduced plan for demos and quick runs: 12 variants per source, one of each effect family
+    /// (global light and dark, the three shapes, sharpen, blur, contrast, equalization, saturation,
+    /// rotation, and a global × local × rotation combination).
+    pub fn small() -> Plan {
+        let groups = [
+            "brightness(35..=75)",
+            "brightness(-75..=-35)",
+            "light(shape=circle, cx=any, cy=any, size=15..=40, peak=100|160, sign=+1)",
+            "light(shape=square, cx=any, cy=any, size=15..=40, peak=100|160, sign=-1)",
+            "light(shape=trapezoid, cx=any, cy=any, size=15..=40, peak=100|160, sign=+1, flipped=true|false)",
+            "sharpen",
+            "blur",
+            "contrast(0.5..0.8|1.2..1.5)",
+            "equalize",
+            "saturation(0.3..0.7)",
+            "rotate(10..350)",
+            "brightness(-75..=-35); light(shape=circle, cx=any, cy=any, size=15..=40, peak=160, sign=-1); rotate(10..350)",
+        ];
+        Plan {
+            name: "small".into(),
+            description: "one variant of each effect family (docs/plans.md)".into(),
+            groups: groups
+                .iter()
+                .map(|r| Group {
+                    recipe: r.to_string(),
+                    count: 1,
+                })
+                .collect(),
         }
     }
 
