@@ -108,32 +108,9 @@ fn shards_verify_read_by_key_and_regenerate() {
 fn bytes_do_not_depend_on_threads_and_other_codecs_decode() {
     let wd = Workdir::new();
     sources(&wd);
-    wd.ok(&[
-        "--threads",
-        "1",
-        "materialize",
-        "--plan",
-        "plan.json",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "a",
-        "--shard-size",
-        "16",
-    ]);
-    wd.ok(&[
-        "--threads",
-        "2",
-        "materialize",
-        "--plan",
-        "plan.json",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "b2",
-        "--shard-size",
-        "16",
-    ]);
+    // --threads is global: it may follow the subcommand.
+    materialize(&wd, "a", &["--threads", "1"]);
+    materialize(&wd, "b2", &["--threads", "2"]);
     assert!(
         tree(&wd.join("a")) == tree(&wd.join("b2")),
         "1 and 2 threads give the same bytes"

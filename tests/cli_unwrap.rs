@@ -318,29 +318,18 @@ fn unwrap_command_writes_panoramas_and_a_manifest_and_is_reproducible() {
         assert_eq!((img.width(), img.height()), (512, 128));
     }
     // Existing outputs are skipped, --force rewrites, --size and image paths work.
+    let training = [
+        "unwrap",
+        "--manifest",
+        "s/training1.csv",
+        "--calib",
+        "b/synth.json",
+        "--out",
+        "p1",
+    ];
+    assert_contains!(wd.ok(&training), "12 already there");
     assert_contains!(
-        wd.ok(&[
-            "unwrap",
-            "--manifest",
-            "s/training1.csv",
-            "--calib",
-            "b/synth.json",
-            "--out",
-            "p1"
-        ]),
-        "12 already there"
-    );
-    assert_contains!(
-        wd.ok(&[
-            "unwrap",
-            "--manifest",
-            "s/training1.csv",
-            "--calib",
-            "b/synth.json",
-            "--out",
-            "p1",
-            "--force"
-        ]),
+        wd.ok(&[&training[..], &["--force"]].concat()),
         "12 panorama(s)"
     );
     let one = wd.join("p1").join(&rows[0].file);
