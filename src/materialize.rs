@@ -4,8 +4,9 @@
 //! mixes sources, rooms and variants. Shard `s` holds samples `perm[s·size .. (s+1)·size]`, so its bytes
 //! depend only on the plan, the seed and the sources: worker K of N writes the shards `s ≡ K (mod N)`, a
 //! resumed run skips shards already complete, and either gives the bytes one uninterrupted run would.
-//! Each shard is renamed into place only when complete, with a sidecar `NAME-XXXXXX.idx.json` of its
-//! samples' locations; `index.json` is assembled from the sidecars last, atomically.
+//! Each shard is renamed into place only when complete, then gets a sidecar `NAME-XXXXXX.idx.json` of its
+//! samples' locations (a shard is done only with both); `index.json` is assembled from the sidecars last,
+//! atomically.
 
 use crate::manifest::FrameRecord;
 use crate::plan::Plan;
@@ -237,10 +238,9 @@ pub fn materialize(
             })
             .collect::<Result<_>>()?;
         let frames: Vec<Vec<u8>> = samples.iter().map(|(_, f)| f.clone()).collect();
-        // Written under a temporary name; the sidecar goes into place first, then the shard, so a shard
-        // under its final name always has its sidecar.
-        let building = out.join(format!("{}.building", config.shard_name(s)));
-        let (bytes, sha256, spans) = shard::write_shard(&building, &frames)?;
+        // The shard goes into place (from a temporary name) complete; its sidecar follows. A shard counts
+        // as done only with its sidecar, so a run killed between the two rewrites it, identically.
+        let (bytes, sha256, spans) = shard::write_shard(&shard_path, &frames)?;
         let sidecar = Sidecar {
             shard: ShardInfo {
                 name: config.shard_name(s),
@@ -258,7 +258,6 @@ pub fn materialize(
             &side,
             &serde_json::to_vec(&sidecar).expect("a sidecar serializes"),
         )?;
-        std::fs::rename(&building, &shard_path).map_err(|e| Error::io(&shard_path, e))?;
         report.written += 1;
         report.samples_written += samples.len();
     }

@@ -313,3 +313,46 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
     );
     assert_contains!(String::from_utf8_lossy(&py.stdout), "read 90 samples");
 }
+
+#[test]
+fn a_full_disk_fails_clearly_and_the_next_run_completes() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "clean", &[]);
+    // Shard 2's temporary file leads to /dev/full: every write to it fails with "no space left".
+    std::fs::create_dir_all(wd.join("full")).unwrap();
+    std::os::unix::fs::symlink(
+        "/dev/full",
+        wd.join("full/train-000002.tar.zst.tmp-coldforge"),
+    )
+    .unwrap();
+    let err = wd.fails(&[
+        "materialize",
+        "--plan",
+        "plan.json",
+        "--set",
+        "p/panoramas.csv",
+        "--out",
+        "full",
+        "--shard-size",
+        "16",
+    ]);
+    assert_contains!(err, "train-000002.tar.zst.tmp-coldforge");
+    assert_contains!(err.to_lowercase(), "no space left");
+    assert!(
+        !wd.join("full/index.json").exists(),
+        "no index after a failed run"
+    );
+    assert!(
+        !wd.join("full/train-000002.tar.zst").exists(),
+        "no shard 2 under its final name"
+    );
+    assert!(
+        !wd.join("full/train-000002.tar.zst.tmp-coldforge").exists(),
+        "the temporary file is cleaned up"
+    );
+    // With space again, the same command completes, and the result is the clean run's.
+    materialize(&wd, "full", &[]);
+    wd.ok(&["verify", "full"]);
+    assert!(tree(&wd.join("full")) == tree(&wd.join("clean")));
+}
