@@ -46,6 +46,8 @@ pub struct Config {
     pub codec: Codec,
     /// JPEG quality.
     pub quality: u8,
+    /// The JPEG encoder of the build that wrote the shards (another one writes other bytes).
+    pub encoder: String,
     /// Samples per shard.
     pub shard_size: usize,
     /// zstd level of the sample frames.
@@ -137,7 +139,7 @@ fn claim(out: &Path, config: &Config) -> Result<()> {
             .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))?;
         if &old != config {
             return Err(Error::invalid(format!(
-                "{} holds another dataset (its materialize.json differs: plan, seed, codec, shard size or sources); use another --out or remove it",
+                "{} holds another dataset (its materialize.json differs: plan, seed, codec, encoder, shard size or sources); use another --out or remove it",
                 out.display()
             )));
         }
@@ -221,46 +223,40 @@ pub fn materialize(
         samples_written: 0,
         indexed: false,
     };
-    for s in mine {
-        let range = s * config.shard_size..((s + 1) * config.shard_size).min(config.total());
-        let (shard_path, side) = (out.join(config.shard_name(s)), sidecar_path(out, config, s));
-        if shard_path.exists() && side.exists() {
-            report.kept += 1;
-            progress.inc(range.len() as u64);
-            continue;
+    // Writing a shard (hashing, writing, syncing) runs on its own thread while the next shard's samples
+    // are made, so both cores stay busy; at most one shard waits to be written.
+    std::thread::scope(|scope| -> Result<()> {
+        let mut pending: Option<std::thread::ScopedJoinHandle<'_, Result<()>>> = None;
+        for s in mine {
+            let range = s * config.shard_size..((s + 1) * config.shard_size).min(config.total());
+            let (shard_path, side) = (out.join(config.shard_name(s)), sidecar_path(out, config, s));
+            if shard_path.exists() && side.exists() {
+                report.kept += 1;
+                progress.inc(range.len() as u64);
+                continue;
+            }
+            let samples: Vec<(String, Vec<u8>)> = order[range.clone()]
+                .par_iter()
+                .map(|&i| {
+                    let r = make_sample(config, sources, i);
+                    progress.inc(1);
+                    r
+                })
+                .collect::<Result<_>>()?;
+            if let Some(previous) = pending.take() {
+                previous.join().expect("the shard writer does not panic")?;
+            }
+            report.written += 1;
+            report.samples_written += samples.len();
+            let name = config.shard_name(s);
+            pending =
+                Some(scope.spawn(move || write_with_sidecar(&shard_path, &side, name, &samples)));
         }
-        let samples: Vec<(String, Vec<u8>)> = order[range.clone()]
-            .par_iter()
-            .map(|&i| {
-                let r = make_sample(config, sources, i);
-                progress.inc(1);
-                r
-            })
-            .collect::<Result<_>>()?;
-        let frames: Vec<Vec<u8>> = samples.iter().map(|(_, f)| f.clone()).collect();
-        // The shard goes into place (from a temporary name) complete; its sidecar follows. A shard counts
-        // as done only with its sidecar, so a run killed between the two rewrites it, identically.
-        let (bytes, sha256, spans) = shard::write_shard(&shard_path, &frames)?;
-        let sidecar = Sidecar {
-            shard: ShardInfo {
-                name: config.shard_name(s),
-                samples: samples.len(),
-                bytes,
-                sha256,
-            },
-            samples: samples
-                .iter()
-                .zip(&spans)
-                .map(|((key, _), &(o, l))| (key.clone(), o, l))
-                .collect(),
-        };
-        crate::synth::write_atomic(
-            &side,
-            &serde_json::to_vec(&sidecar).expect("a sidecar serializes"),
-        )?;
-        report.written += 1;
-        report.samples_written += samples.len();
-    }
+        if let Some(last) = pending.take() {
+            last.join().expect("the shard writer does not panic")?;
+        }
+        Ok(())
+    })?;
     if (0..config.shards())
         .all(|s| out.join(config.shard_name(s)).exists() && sidecar_path(out, config, s).exists())
     {
@@ -268,6 +264,35 @@ pub fn materialize(
         report.indexed = true;
     }
     Ok(report)
+}
+
+/// Writes a shard and then its sidecar. The shard goes into place (from a temporary name) complete; a
+/// shard counts as done only with its sidecar, so a run killed between the two rewrites it, identically.
+fn write_with_sidecar(
+    shard_path: &Path,
+    side: &Path,
+    name: String,
+    samples: &[(String, Vec<u8>)],
+) -> Result<()> {
+    let (bytes, sha256, spans) =
+        shard::write_shard(shard_path, samples.iter().map(|(_, f)| f.as_slice()))?;
+    let sidecar = Sidecar {
+        shard: ShardInfo {
+            name,
+            samples: samples.len(),
+            bytes,
+            sha256,
+        },
+        samples: samples
+            .iter()
+            .zip(&spans)
+            .map(|((key, _), &(o, l))| (key.clone(), o, l))
+            .collect(),
+    };
+    crate::synth::write_atomic(
+        side,
+        &serde_json::to_vec(&sidecar).expect("a sidecar serializes"),
+    )
 }
 
 /// Assembles `index.json` from the sidecars (the `--merge` of a distributed run).
@@ -451,6 +476,7 @@ mod tests {
             seed: 5,
             codec: Codec::Png,
             quality: 95,
+            encoder: shard::jpeg_encoder_name().into(),
             shard_size: 100,
             zstd_level: 3,
             sources: (0..7).map(|k| format!("s{k}")).collect(),

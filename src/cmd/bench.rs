@@ -53,6 +53,9 @@ pub struct MaterializeBench {
     /// JPEG quality.
     #[arg(long, default_value_t = 95, value_name = "Q")]
     pub quality: u8,
+    /// zstd level of the sample frames.
+    #[arg(long, default_value_t = 3, value_name = "L")]
+    pub zstd_level: i32,
     /// Where to write the shards (default: a temporary folder under --out's parent, removed afterwards).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -327,8 +330,9 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
         seed: 1,
         codec,
         quality: b.quality,
+        encoder: coldforge::shard::jpeg_encoder_name().into(),
         shard_size: 4096,
-        zstd_level: 3,
+        zstd_level: b.zstd_level,
         sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
     };
     let temp = match &b.out {
@@ -357,7 +361,7 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
     if global.json {
         return super::print_json(&serde_json::json!({
             "bench": "materialize", "source": source, "sources": b.sources, "variants": config.plan.variants(),
-            "images": config.total(), "codec": codec, "quality": b.quality, "threads": rayon::current_num_threads(),
+            "images": config.total(), "codec": codec, "quality": b.quality, "encoder": config.encoder, "threads": rayon::current_num_threads(),
             "seconds": seconds, "images_per_second": rate, "bytes_per_image": per_image, "peak_rss_mib": rss,
         }));
     }

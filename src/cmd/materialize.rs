@@ -194,6 +194,7 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             CodecArg::Npy => Codec::Npy,
         },
         quality: args.quality,
+        encoder: coldforge::shard::jpeg_encoder_name().into(),
         shard_size: args.shard_size,
         zstd_level: args.zstd_level,
         sources: sources.iter().map(|s| s.frame.key.clone()).collect(),

@@ -37,7 +37,7 @@ impl Codec {
     /// An encoder failure.
     pub fn encode(self, img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
         match self {
-            Codec::Jpg => crate::synth::camera::encode_jpeg(img, quality),
+            Codec::Jpg => encode_jpg(img, quality),
             Codec::Png => {
                 let mut out = Vec::with_capacity(img.as_raw().len() / 2);
                 image::codecs::png::PngEncoder::new_with_quality(
@@ -80,6 +80,48 @@ impl Codec {
 }
 
 use image::ImageEncoder as _;
+
+/// The JPEG encoder this build uses; recorded in every dataset, since the two write different bytes.
+pub fn jpeg_encoder_name() -> &'static str {
+    if cfg!(feature = "turbojpeg") {
+        "libjpeg-turbo (turbojpeg 0.5), 4:2:0"
+    } else {
+        "jpeg-encoder 0.6 (scalar), 4:2:0"
+    }
+}
+
+#[cfg(not(feature = "turbojpeg"))]
+fn encode_jpg(img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
+    crate::synth::camera::encode_jpeg(img, quality)
+}
+
+#[cfg(feature = "turbojpeg")]
+fn encode_jpg(img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
+    use std::cell::RefCell;
+    thread_local! {
+        // One compressor per thread: creating one per image costs more than some encodes.
+        static COMPRESSOR: RefCell<Option<turbojpeg::Compressor>> = const { RefCell::new(None) };
+    }
+    let err = |e: turbojpeg::Error| Error::invalid(format!("libjpeg-turbo: {e}"));
+    COMPRESSOR.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        if slot.is_none() {
+            *slot = Some(turbojpeg::Compressor::new().map_err(err)?);
+        }
+        let c = slot.as_mut().expect("set just above");
+        c.set_quality(i32::from(quality));
+        c.set_subsamp(turbojpeg::Subsamp::Sub2x2);
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let image = turbojpeg::Image {
+            pixels: img.as_raw().as_slice(),
+            width: w,
+            pitch: w * 3,
+            height: h,
+            format: turbojpeg::PixelFormat::RGB,
+        };
+        c.compress_to_vec(image).map_err(err)
+    })
+}
 
 /// A `.npy` (format 1.0) of an RGB image: uint8, shape (H, W, 3), C order.
 pub fn npy(img: &image::RgbImage) -> Vec<u8> {
@@ -237,21 +279,26 @@ pub type Written = (u64, String, Vec<(u64, u64)>);
 ///
 /// # Errors
 /// Any write failure, naming the file (a full disk included); the temporary file is removed.
-pub fn write_shard(path: &Path, frames: &[Vec<u8>]) -> Result<Written> {
+pub fn write_shard<'a>(path: &Path, frames: impl IntoIterator<Item = &'a [u8]>) -> Result<Written> {
     let tmp = path.with_extension("zst.tmp-coldforge");
     let result = (|| -> Result<Written> {
         let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         let mut hasher = sha2::Sha256::new();
         let mut offset = 0u64;
-        let mut spans = Vec::with_capacity(frames.len());
+        let mut spans = Vec::new();
         let end = end_frame()?;
-        for f in frames.iter().chain(std::iter::once(&end)) {
+        let mut put = |f: &[u8]| -> Result<()> {
             w.write_all(f).map_err(|e| Error::io(&tmp, e))?;
             hasher.update(f);
             spans.push((offset, f.len() as u64));
             offset += f.len() as u64;
+            Ok(())
+        };
+        for f in frames {
+            put(f)?;
         }
+        put(&end)?;
         spans.pop();
         let file = w
             .into_inner()
@@ -321,6 +368,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn jpg_encodes_close_to_the_image_and_deterministically() {
+        let img = image::RgbImage::from_fn(128, 32, |x, y| {
+            image::Rgb([(x * 2) as u8, (y * 8) as u8, 128])
+        });
+        let a = Codec::Jpg.encode(&img, 95).unwrap();
+        assert_eq!(a, Codec::Jpg.encode(&img, 95).unwrap());
+        let back = Codec::Jpg.decode(&a).unwrap();
+        let err: f64 = back
+            .as_raw()
+            .iter()
+            .zip(img.as_raw())
+            .map(|(&p, &q)| (f64::from(p) - f64::from(q)).abs())
+            .sum::<f64>()
+            / img.as_raw().len() as f64;
+        // q95 with 4:2:0 chroma on a colour ramp: a few grey levels at most.
+        assert!(err < 4.0, "{} mean error {err}", jpeg_encoder_name());
+    }
+
+    #[test]
     fn npy_round_trips_and_has_an_aligned_header() {
         let img = image::RgbImage::from_fn(5, 3, |x, y| image::Rgb([x as u8, y as u8, 7]));
         let bytes = npy(&img);
@@ -337,7 +403,7 @@ mod tests {
         let frames: Vec<Vec<u8>> = (0..3)
             .map(|k| sample_frame(&format!("k{k}"), "jpg", &[k as u8; 700], b"{}", 3).unwrap())
             .collect();
-        let (bytes, sha, spans) = write_shard(&path, &frames).unwrap();
+        let (bytes, sha, spans) = write_shard(&path, frames.iter().map(Vec::as_slice)).unwrap();
         assert_eq!(std::fs::metadata(&path).unwrap().len(), bytes);
         assert_eq!(sha.len(), 64);
         let (name, img, json) = read_sample(&path, spans[1].0, spans[1].1).unwrap();
