@@ -356,3 +356,39 @@ fn a_full_disk_fails_clearly_and_the_next_run_completes() {
     wd.ok(&["verify", "full"]);
     assert!(tree(&wd.join("full")) == tree(&wd.join("clean")));
 }
+
+#[test]
+fn omni_frames_are_unwrapped_on_the_fly_with_calib() {
+    let wd = Workdir::new();
+    wd.ok(&["synth", "--out", "b", "--frames", "2"]);
+    wd.ok(&["ingest", "b", "--out", "m"]);
+    std::fs::write(wd.join("plan.json"), PLAN).unwrap();
+    let out = wd.ok(&[
+        "materialize",
+        "--plan",
+        "plan.json",
+        "--set",
+        "m/frames.csv",
+        "--calib",
+        "b/synth.json",
+        "--out",
+        "s",
+        "--shard-size",
+        "16",
+    ]);
+    assert_contains!(out, "12 sources × 5 variants = 60 samples");
+    wd.ok(&["verify", "s"]);
+    // The samples are of the calibration's panorama size.
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wd.join("s/index.json")).unwrap()).unwrap();
+    let key = index["samples"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .next()
+        .unwrap()
+        .clone();
+    wd.ok(&["get", "s", &key, "--out", "one.jpg"]);
+    let img = image::open(wd.join("one.jpg")).unwrap();
+    assert_eq!((img.width(), img.height()), (512, 128));
+}
