@@ -392,3 +392,64 @@ fn omni_frames_are_unwrapped_on_the_fly_with_calib() {
     let img = image::open(wd.join("one.jpg")).unwrap();
     assert_eq!((img.width(), img.height()), (512, 128));
 }
+
+#[test]
+fn plan_files_validate_and_bad_ones_are_clear_errors() {
+    let wd = Workdir::new();
+    sources(&wd);
+    let plan: serde_json::Value = serde_json::from_str(PLAN).unwrap();
+    assert_schema_valid("plan.schema.json", &plan);
+    assert_schema_valid(
+        "plan.schema.json",
+        &serde_json::to_value(coldforge::plan::Plan::paper()).unwrap(),
+    );
+    let try_plan = |name: &str, text: &str| {
+        std::fs::write(wd.join(name), text).unwrap();
+        wd.fails(&[
+            "materialize",
+            "--plan",
+            name,
+            "--set",
+            "p/panoramas.csv",
+            "--out",
+            "x",
+        ])
+    };
+    assert_contains!(
+        try_plan(
+            "a.json",
+            "{\"name\": \"a\",\n \"groups\": [{\"recipe\": \"blur\", \"cnt\": 1}]}"
+        ),
+        "a.json:2:"
+    );
+    assert_contains!(
+        try_plan(
+            "b.json",
+            r#"{"name": "b", "groups": [{"recipe": "blurr", "count": 1}]}"#
+        ),
+        "group 1 `blurr`: drawn recipe is invalid: unknown effect"
+    );
+    assert_contains!(
+        try_plan(
+            "c.json",
+            r#"{"name": "c", "groups": [{"recipe": "brightness(9..=1)", "count": 1}]}"#
+        ),
+        "lo ≤ hi"
+    );
+    assert_contains!(
+        try_plan("d.json", r#"{"name": "d", "groups": []}"#),
+        "no variants"
+    );
+    assert_contains!(
+        wd.fails(&[
+            "materialize",
+            "--plan",
+            "nope",
+            "--set",
+            "p/panoramas.csv",
+            "--out",
+            "x"
+        ]),
+        "unknown plan `nope`"
+    );
+}
