@@ -1,6 +1,6 @@
 //! `coldforge sets`: the paper preset, definition files, errors.
 
-use crate::util::{Workdir, assert_schema_valid, csv_rows_as_json};
+use crate::util::{PAPER_SETS, Workdir, assert_schema_valid, csv_rows_as_json};
 use coldforge::manifest::read_frames;
 
 fn building(wd: &Workdir, frames: &str) {
@@ -12,15 +12,7 @@ fn building(wd: &Workdir, frames: &str) {
 fn paper_preset_on_a_small_building() {
     let wd = Workdir::new();
     building(&wd, "13");
-    let out = wd.ok(&[
-        "sets",
-        "--manifests",
-        "m",
-        "--preset",
-        "paper",
-        "--out",
-        "s",
-    ]);
+    let out = wd.ok(&PAPER_SETS);
     assert_contains!(out, "K_b = ");
     let count = |name: &str| read_frames(&wd.join(format!("s/{name}.csv"))).unwrap();
     assert_eq!(count("training1").len(), 39);
@@ -169,15 +161,7 @@ fn a_missing_sequence_is_an_error_naming_it() {
     building(&wd, "3");
     std::fs::remove_dir_all(wd.join("b/cold-freiburg/part_a/seq2_night2")).unwrap();
     wd.ok(&["ingest", "b", "--out", "m"]);
-    let err = wd.fails(&[
-        "sets",
-        "--manifests",
-        "m",
-        "--preset",
-        "paper",
-        "--out",
-        "s",
-    ]);
+    let err = wd.fails(&PAPER_SETS);
     assert_contains!(err, "cold-freiburg/part_a/seq2_night2");
 }
 
@@ -189,15 +173,7 @@ fn paper_counts_on_a_full_size_building() {
     let wd = Workdir::new();
     wd.ok(&["synth", "--out", "b", "--scale", "1.0"]);
     wd.ok(&["ingest", "b", "--out", "m"]);
-    wd.ok(&[
-        "sets",
-        "--manifests",
-        "m",
-        "--preset",
-        "paper",
-        "--out",
-        "s",
-    ]);
+    wd.ok(&PAPER_SETS);
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(wd.join("s/sets.json")).unwrap()).unwrap();
     let counts: Vec<u64> = summary["sets"]

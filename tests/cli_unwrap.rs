@@ -266,16 +266,6 @@ fn unwrapped_frames_match_the_renderers_panorama_at_their_pose() {
 fn unwrap_command_writes_panoramas_and_a_manifest_and_is_reproducible() {
     let wd = Workdir::new();
     crate::util::building_with_sets(&wd, "4");
-    wd.ok(&["ingest", "b", "--out", "m"]);
-    wd.ok(&[
-        "sets",
-        "--manifests",
-        "m",
-        "--preset",
-        "paper",
-        "--out",
-        "s",
-    ]);
     let out = wd.ok(&[
         "--threads",
         "1",

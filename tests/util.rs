@@ -161,18 +161,21 @@ pub fn csv_rows_as_json(path: &Path, schema: &str) -> Vec<serde_json::Value> {
         .collect()
 }
 
+/// `coldforge sets` with the paper preset, from `m/` into `s/`.
+pub const PAPER_SETS: [&str; 7] = [
+    "sets",
+    "--manifests",
+    "m",
+    "--preset",
+    "paper",
+    "--out",
+    "s",
+];
+
 /// A synthetic building with `frames` frames per sequence in `b/`, ingested into `m/`, with the paper's
 /// sets in `s/`.
 pub fn building_with_sets(wd: &Workdir, frames: &str) {
     wd.ok(&["synth", "--out", "b", "--frames", frames]);
     wd.ok(&["ingest", "b", "--out", "m"]);
-    wd.ok(&[
-        "sets",
-        "--manifests",
-        "m",
-        "--preset",
-        "paper",
-        "--out",
-        "s",
-    ]);
+    wd.ok(&PAPER_SETS);
 }
