@@ -86,9 +86,10 @@ pub fn blur(image: &RgbImage) -> RgbImage {
     out
 }
 
-/// [`blur`] in place, with no image-sized allocation: sums of 5 along each (wrapped) row, then a running
-/// sum of 5 of those down the columns (rows replicated at the edges). Row y is written once the rows it
-/// needs have entered the window, and no later row needs it, so it can be overwritten.
+/// [`blur`] in place, with no image-sized allocation: sums of 5 along each (wrapped) row, kept for the five
+/// rows of the window, and their running sum down the columns (rows replicated at the edges). Row y is
+/// written once the rows it needs have entered the window, and no later row needs it, so it can be
+/// overwritten; writing it and sliding the window is one pass over the row.
 pub fn blur_mut(image: &mut RgbImage) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -140,39 +141,78 @@ fn blur_in_place(image: &mut RgbImage) {
     let data: &mut [u8] = image;
     let mut ext = Vec::with_capacity(row + 12);
     let clamp = |y: isize| y.clamp(0, h as isize - 1) as usize;
-    // The five rows of horizontal sums in the window, oldest first, and their running sum (≤ 6375).
-    let mut window: std::collections::VecDeque<Vec<u16>> = (-2..=2)
-        .map(|dy| {
-            let mut r = Vec::with_capacity(row);
-            hsum5(&data[clamp(dy) * row..][..row], &mut ext, &mut r);
-            r
-        })
-        .collect();
+    // The five rows of horizontal sums in the window (a ring, slot y mod 5 holds row y − 2), and their
+    // running sum (≤ 6375).
+    let mut ring = vec![0u16; 5 * row];
     let mut acc = vec![0u16; row];
-    for r in &window {
-        acc.iter_mut().zip(r).for_each(|(a, &v)| *a += v);
+    for (slot, dy) in (-2..=2).enumerate() {
+        let mut r = Vec::with_capacity(row);
+        hsum5(&data[clamp(dy) * row..][..row], &mut ext, &mut r);
+        ring[slot * row..][..row].copy_from_slice(&r);
+        acc.iter_mut().zip(&r).for_each(|(a, &v)| *a += v);
     }
     for y in 0..h {
         let (head, tail) = data.split_at_mut((y + 1) * row);
-        // u16 all the way, so the division by 25 vectorizes as a multiply-high.
-        head[y * row..]
-            .iter_mut()
-            .zip(&acc)
-            .for_each(|(o, &s)| *o = ((s + 12) / 25) as u8);
+        let dst = &mut head[y * row..];
         if y + 1 == h {
+            dst.iter_mut()
+                .zip(&acc)
+                .for_each(|(o, &s)| *o = ((s + 12) / 25) as u8);
             break;
         }
-        let mut leaving = window.pop_front().expect("five rows");
-        for (a, &v) in acc.iter_mut().zip(&leaving) {
-            *a -= v;
-        }
-        // The entering row is below y (or the last row, replicated), so not yet overwritten.
+        // One pass: write row y, then slide the window down a row, the leaving row's sums replaced by
+        // the entering row's (below y, or the last row replicated, so not yet overwritten). The
+        // entering row is read in place; only its first and last two pixels need the wrap-around.
         let entering = clamp(y as isize + 3) - (y + 1);
-        hsum5(&tail[entering * row..][..row], &mut ext, &mut leaving);
-        for (a, &v) in acc.iter_mut().zip(&leaving) {
-            *a += v;
+        let src = &tail[entering * row..][..row];
+        let slot = &mut ring[(y % 5) * row..][..row];
+        let (dst, acc) = (&mut dst[..row], &mut acc[..row]);
+        let mut slide = |i: usize, new: u16| {
+            let s = acc[i];
+            dst[i] = ((s + 12) / 25) as u8;
+            acc[i] = s - slot[i] + new;
+            slot[i] = new;
+        };
+        if w < 5 {
+            for i in 0..row {
+                let x = i / 3;
+                let new = (-2..=2)
+                    .map(|d: isize| {
+                        u16::from(src[(x as isize + d).rem_euclid(w as isize) as usize * 3 + i % 3])
+                    })
+                    .sum();
+                slide(i, new);
+            }
+            continue;
         }
-        window.push_back(leaving);
+        for i in (0..6).chain(row - 6..row) {
+            let new = (-2..=2)
+                .map(|d: isize| {
+                    u16::from(src[(i as isize + 3 * d).rem_euclid(row as isize) as usize])
+                })
+                .sum();
+            slide(i, new);
+        }
+        let n = row - 12;
+        let (a, b, c, e, f) = (
+            &src[..n],
+            &src[3..3 + n],
+            &src[6..6 + n],
+            &src[9..9 + n],
+            &src[12..12 + n],
+        );
+        let (dst, acc, slot) = (&mut dst[6..6 + n], &mut acc[6..6 + n], &mut slot[6..6 + n]);
+        for i in 0..n {
+            let s = acc[i];
+            dst[i] = ((s + 12) / 25) as u8;
+            let new = u16::from(a[i])
+                + u16::from(b[i])
+                + u16::from(c[i])
+                + u16::from(e[i])
+                + u16::from(f[i]);
+            acc[i] = s - slot[i] + new;
+            slot[i] = new;
+        }
     }
 }
 
@@ -199,7 +239,7 @@ mod tests {
 
     #[test]
     fn running_sums_equal_the_definition() {
-        for (w, h) in [(2, 1), (3, 2), (7, 5), (16, 9)] {
+        for (w, h) in [(2, 1), (3, 2), (4, 3), (5, 6), (6, 1), (7, 5), (16, 9)] {
             let img = RgbImage::from_fn(w, h, |x, y| {
                 image::Rgb([
                     (x * 37 + y * 11) as u8,
