@@ -52,6 +52,8 @@ pub enum Command {
     Preview(cmd::preview::PreviewArgs),
     /// Plan × set → sharded training archives.
     Materialize(cmd::materialize::MaterializeArgs),
+    /// Sample labelled image pairs (room or pose task) into a pair list.
+    Pairs(cmd::pairs::PairsArgs),
     /// Check a shard folder against its index.
     Verify(cmd::verify::VerifyArgs),
     /// Write one sample of a shard folder by key.

@@ -17,6 +17,7 @@ pub mod ingest;
 pub mod manifest;
 pub mod materialize;
 pub mod omni;
+pub mod pairs;
 pub mod plan;
 pub mod progress;
 pub mod report;

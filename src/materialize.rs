@@ -126,6 +126,47 @@ pub fn sample_key(source: &str, v: usize) -> String {
     format!("{source}-v{v:03}")
 }
 
+/// The source key of a sample key (`SOURCE-vNNN`), or None for another shape.
+pub fn source_of(key: &str) -> Option<&str> {
+    let (source, v) = key.rsplit_once("-v")?;
+    (!source.is_empty() && !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit())).then_some(source)
+}
+
+/// The file in a shard folder giving each source's set, sequence, room and pose
+/// (`schemas/sources.schema.json`): what a sample inherits, for readers that need labels without opening
+/// every sample (the pair sampler, the trainer).
+pub const SOURCES_FILE: &str = "sources.csv";
+
+/// The columns of [`SOURCES_FILE`].
+pub const SOURCE_COLUMNS: [&str; 8] = ["key", "set", "seq", "condition", "room", "x", "y", "yaw"];
+
+/// Writes [`SOURCES_FILE`] (atomically; the same bytes on every run, and every worker, over the same
+/// sources).
+fn write_sources(out: &Path, sources: &[Source]) -> Result<()> {
+    let path = out.join(SOURCES_FILE);
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let failed = |e: csv::Error| Error::format(&path, None, format!("cannot write: {e}"));
+    w.write_record(SOURCE_COLUMNS).map_err(failed)?;
+    for s in sources {
+        let f = &s.frame;
+        w.write_record([
+            f.key.as_str(),
+            &s.set,
+            &f.seq,
+            f.condition.as_str(),
+            &f.room,
+            &f.x.to_string(),
+            &f.y.to_string(),
+            &f.yaw.to_string(),
+        ])
+        .map_err(failed)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| Error::format(&path, None, e.to_string()))?;
+    crate::synth::write_atomic(&path, &bytes)
+}
+
 fn sidecar_path(out: &Path, config: &Config, s: usize) -> PathBuf {
     out.join(format!("{}-{s:06}.idx.json", config.name))
 }
@@ -213,6 +254,7 @@ pub fn materialize(
 ) -> Result<Report> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     claim(out, config)?;
+    write_sources(out, sources)?;
     let order = config.order();
     let (k, n) = worker;
     let mine: Vec<usize> = (0..config.shards()).filter(|s| s % n == k).collect();

@@ -8,6 +8,7 @@ mod cli_effects;
 mod cli_general;
 mod cli_ingest;
 mod cli_materialize;
+mod cli_pairs;
 mod cli_sets;
 mod cli_synth;
 mod cli_unwrap;

@@ -36,6 +36,27 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench materialize                       # the paper's full 2778 × 352\n  coldforge bench materialize --sources 200 --codec png --json"
     )]
     Materialize(MaterializeBench),
+    /// Pair sampling: a million pairs (room and pose task) over a pool of the paper's training size, alone
+    /// and with their CSV rows formatted (written to nowhere), reporting pairs/s.
+    #[command(
+        after_help = "Examples:\n  coldforge bench pairs\n  coldforge bench pairs --from sets/training1.csv --count 977856 --json"
+    )]
+    Pairs(PairsBench),
+}
+
+/// Options of `bench pairs`.
+#[derive(Debug, Args)]
+pub struct PairsBench {
+    /// Pairs per timed run.
+    #[arg(long, default_value_t = 1_000_000, value_name = "N")]
+    pub count: usize,
+    /// A set manifest or shard folder to draw from (default: 8486 images in 9 rooms at random positions,
+    /// the size of the paper's training set 1).
+    #[arg(long, value_name = "CSV|DIR")]
+    pub from: Option<PathBuf>,
+    /// Timed runs per item.
+    #[arg(long, default_value_t = 5, value_name = "N")]
+    pub runs: usize,
 }
 
 /// Options of `bench materialize`.
@@ -98,7 +119,100 @@ pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         BenchWhat::Unwrap(b) => unwrap_bench(b, global),
         BenchWhat::Effects(b) => effects_bench(b, global),
         BenchWhat::Materialize(b) => materialize_bench(b, global),
+        BenchWhat::Pairs(b) => pairs_bench(b, global),
     }
+}
+
+/// A pool the size of the paper's training set 1 (8486 images, 9 rooms), at seeded random positions.
+fn builtin_pool() -> anyhow::Result<coldforge::pairs::Pool> {
+    use rand::Rng as _;
+    let mut rng = coldforge::seed::rng(coldforge::seed::derive(1, "bench-pairs", 0));
+    let rooms = coldforge::cold::FREIBURG_A_ROOMS;
+    let rows = (0..8486)
+        .map(|i| {
+            let room = rooms[rng.random_range(0..rooms.len())];
+            let (x, y) = (rng.random_range(-10.0..10.0), rng.random_range(-5.0..5.0));
+            (format!("bench-{i:05}"), room.to_string(), x, y)
+        })
+        .collect();
+    Ok(coldforge::pairs::Pool::new("built-in pool", rows)?)
+}
+
+fn pairs_bench(b: &PairsBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    use coldforge::pairs::{PairConfig, PairSampler, Task};
+    let pool = match &b.from {
+        Some(path) => coldforge::pairs::Pool::open(path)?,
+        None => builtin_pool()?,
+    };
+    let source = b
+        .from
+        .as_ref()
+        .map_or("built-in pool (8486 images, 9 rooms)".to_string(), |p| {
+            p.display().to_string()
+        });
+    let images = pool.len();
+    let mut results = Vec::new();
+    for task in [Task::Room, Task::Pose] {
+        let config = PairConfig {
+            task,
+            same: 0.5,
+            k_b: 2.0 * pool.max_distance().max(1.0),
+            count: b.count,
+            seed: 1,
+            allow_self: false,
+        };
+        let sampler = PairSampler::new(pool.clone(), None, config)?;
+        let mut epoch = 0;
+        results.push(time(
+            &format!("{} task: sample {} pairs", task.as_str(), b.count),
+            b.runs,
+            || {
+                epoch += 1;
+                sampler.epoch(epoch).map(|p| p.label).sum::<f64>()
+            },
+        ));
+        results.push(time(
+            &format!(
+                "{} task: sample {} pairs and format their CSV rows",
+                task.as_str(),
+                b.count
+            ),
+            b.runs,
+            || {
+                epoch += 1;
+                let mut w = csv::Writer::from_writer(std::io::sink());
+                for p in sampler.epoch(epoch) {
+                    w.write_record(sampler.row(epoch, &p))
+                        .expect("a sink takes anything");
+                }
+            },
+        ));
+    }
+    let per_s = |t: &Timing| b.count as f64 / (t.median_us * 1e-6);
+    if global.json {
+        let items: Vec<serde_json::Value> = results
+            .iter()
+            .map(|t| serde_json::json!({ "item": t.item, "median_us": t.median_us, "min_us": t.min_us, "runs": t.runs, "pairs_per_s": per_s(t) }))
+            .collect();
+        return super::print_json(&serde_json::json!({
+            "bench": "pairs",
+            "settings": { "source": source, "images": images, "count": b.count, "same": 0.5, "threads": 1, "runs": b.runs },
+            "items": items,
+        }));
+    }
+    println!(
+        "bench pairs: {source}, {images} images, {} pairs per run, one thread, {} runs",
+        b.count, b.runs
+    );
+    for t in &results {
+        println!(
+            "  {:<62} median {:>8.3} s   {:>12.0} pairs/s",
+            t.item,
+            t.median_us * 1e-6,
+            per_s(t)
+        );
+    }
+    Ok(())
 }
 
 /// The built-in frame: the synthetic camera in the corridor, cloudy, as JPEG, with its true calibration.

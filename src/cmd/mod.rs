@@ -7,6 +7,7 @@ pub mod demo;
 pub mod get;
 pub mod ingest;
 pub mod materialize;
+pub mod pairs;
 pub mod preview;
 pub mod sets;
 pub mod synth;
@@ -26,6 +27,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Apply(args) => apply::run(args, &cli.global),
         Command::Preview(args) => preview::run(args, &cli.global),
         Command::Materialize(args) => materialize::run(args, &cli.global),
+        Command::Pairs(args) => pairs::run(args, &cli.global),
         Command::Verify(args) => verify::run(args, &cli.global),
         Command::Get(args) => get::run(args, &cli.global),
         Command::Bench(args) => bench::run(args, &cli.global),

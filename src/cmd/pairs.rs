@@ -1,0 +1,229 @@
+//! `coldforge pairs`: labelled pairs for the Siamese trainer, written as a CSV pair list.
+
+use crate::cli::GlobalArgs;
+use anyhow::Context;
+use clap::{Args, ValueEnum};
+use coldforge::pairs::{PAIR_COLUMNS, PairConfig, PairSampler, Pool, Task};
+use std::cell::Cell;
+use std::path::{Path, PathBuf};
+
+/// Sample labelled pairs of images. The first image of a pair is uniform over the set; the second is from
+/// the same room with probability --same, else uniform over the other rooms' images. Room task: label 0 =
+/// same room, 1 = different rooms. Pose task: distance / K_b within a room, 1 across rooms. A shard folder's
+/// augmented samples inherit their source's room and pose. Deterministic for a seed; each epoch differs.
+#[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  coldforge pairs --from sets/training1.csv --task room --same 0.5 --out pairs.csv\n  coldforge pairs --from shards --task pose --count 977856 --epochs 2 --out pairs.csv\n  coldforge pairs --from shards --with sets/map.csv --same 0.1 --out anchors-vs-map.csv\n\n\
+Columns: epoch, a_key, b_key, label, a_room, b_room, distance_m (schemas/pairs.schema.json, docs/pairs.md)."
+)]
+pub struct PairsArgs {
+    /// Where the images come from: a set manifest (frames or panoramas CSV) or a shard folder.
+    #[arg(long, value_name = "CSV|DIR")]
+    pub from: PathBuf,
+    /// Draw the second image of each pair from here instead (e.g. augmented anchors against the map).
+    #[arg(long, value_name = "CSV|DIR")]
+    pub with: Option<PathBuf>,
+    /// What the label means.
+    #[arg(long, value_enum, default_value = "room")]
+    pub task: TaskArg,
+    /// Share of pairs whose second image is from the first image's room (0 to 1).
+    #[arg(long, default_value_t = 0.5, value_name = "P")]
+    pub same: f64,
+    /// Pairs per epoch (default: the number of images in --from, as the paper does).
+    #[arg(long, value_name = "N")]
+    pub count: Option<usize>,
+    /// Epochs (each a different draw).
+    #[arg(long, default_value_t = 1, value_name = "E")]
+    pub epochs: u64,
+    /// Seed.
+    #[arg(long, default_value_t = 1, value_name = "S")]
+    pub seed: u64,
+    /// K_b in metres for the pose task (default: sets.json beside --from, else the largest distance
+    /// between two images of the pools).
+    #[arg(long, value_name = "M")]
+    pub kb: Option<f64>,
+    /// Allow pairing an image with itself.
+    #[arg(long)]
+    pub allow_self: bool,
+    /// The pair list to write (CSV).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+/// The `--task` values.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum TaskArg {
+    /// Same room (0) or not (1).
+    Room,
+    /// Distance / K_b within a room, 1 across rooms.
+    Pose,
+}
+
+impl From<TaskArg> for Task {
+    fn from(t: TaskArg) -> Task {
+        match t {
+            TaskArg::Room => Task::Room,
+            TaskArg::Pose => Task::Pose,
+        }
+    }
+}
+
+/// What one epoch drew.
+#[derive(Debug, serde::Serialize)]
+struct EpochSummary {
+    epoch: u64,
+    pairs: usize,
+    same_room: usize,
+    same_room_share: f64,
+}
+
+/// Runs `pairs`.
+pub fn run(args: &PairsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
+    let first = Pool::open(&args.from)?;
+    let second = args.with.as_deref().map(Pool::open).transpose()?;
+    let (k_b, k_b_from) = resolve_k_b(args, &first, second.as_ref())?;
+    let config = PairConfig {
+        task: args.task.into(),
+        same: args.same,
+        k_b,
+        count: args.count.unwrap_or(first.len()),
+        seed: args.seed,
+        allow_self: args.allow_self,
+    };
+    let sampler = PairSampler::new(first, second, config)?;
+    let count = sampler.config().count;
+    let bar = coldforge::progress::bar(count as u64 * args.epochs, "pairs", global.quiet);
+    let summaries = write_pairs(&sampler, args.epochs, &args.out, &bar)?;
+    bar.finish_and_clear();
+    let expected = sampler.expected_same_share();
+    if global.json {
+        return super::print_json(&serde_json::json!({
+            "out": args.out,
+            "task": sampler.config().task,
+            "same": args.same,
+            "expected_same_share": expected,
+            "lonely_images": sampler.lonely(),
+            "k_b": k_b,
+            "k_b_from": k_b_from,
+            "first": { "origin": sampler.first().origin, "images": sampler.first().len(), "rooms": sampler.first().room_counts() },
+            "second": { "origin": sampler.second().origin, "images": sampler.second().len(), "rooms": sampler.second().room_counts() },
+            "seed": args.seed,
+            "epochs": summaries,
+        }));
+    }
+    let (a, b) = (sampler.first(), sampler.second());
+    println!(
+        "pairs: {} × {} epoch(s) → {} (task {}, seed {})",
+        count,
+        args.epochs,
+        args.out.display(),
+        sampler.config().task.as_str(),
+        args.seed
+    );
+    println!(
+        "  first image:  {} ({} images, {} rooms)",
+        a.origin,
+        a.len(),
+        a.rooms.len()
+    );
+    if args.with.is_some() {
+        println!(
+            "  second image: {} ({} images, {} rooms)",
+            b.origin,
+            b.len(),
+            b.rooms.len()
+        );
+    }
+    if sampler.config().task == Task::Pose {
+        println!("  K_b = {k_b} m ({k_b_from})");
+    }
+    for s in &summaries {
+        println!(
+            "  epoch {}: same-room share {:.4} ({} of {}; asked {}, expected {:.4})",
+            s.epoch, s.same_room_share, s.same_room, s.pairs, args.same, expected
+        );
+    }
+    if sampler.lonely() > 0 {
+        let whom = if args.with.is_some() {
+            format!("have no image of their room in {}", b.origin)
+        } else {
+            "are alone in their room".to_string()
+        };
+        println!(
+            "  note: {} image(s) of {} {whom}, so their same-room draws became different-room pairs (hence the expected share)",
+            sampler.lonely(),
+            a.origin
+        );
+    }
+    Ok(())
+}
+
+/// Streams every epoch's pairs into `out` (atomically), counting each epoch's same-room pairs.
+fn write_pairs(
+    sampler: &PairSampler,
+    epochs: u64,
+    out: &Path,
+    bar: &indicatif::ProgressBar,
+) -> anyhow::Result<Vec<EpochSummary>> {
+    let count = sampler.config().count;
+    let same: Vec<Cell<usize>> = (0..epochs).map(|_| Cell::new(0)).collect();
+    let rows = (0..epochs).flat_map(|e| {
+        let same = &same[e as usize];
+        sampler.epoch(e).enumerate().map(move |(i, pair)| {
+            if i % 4096 == 0 {
+                bar.inc(4096.min((count - i) as u64));
+            }
+            same.set(same.get() + usize::from(pair.same_room));
+            sampler.row(e, &pair)
+        })
+    });
+    coldforge::manifest::write_csv(out, &PAIR_COLUMNS, rows)
+        .with_context(|| format!("cannot write the pair list {}", out.display()))?;
+    Ok(same
+        .iter()
+        .enumerate()
+        .map(|(e, s)| EpochSummary {
+            epoch: e as u64,
+            pairs: count,
+            same_room: s.get(),
+            same_room_share: s.get() as f64 / count as f64,
+        })
+        .collect())
+}
+
+/// K_b: given, else from sets.json beside the first set, else computed over both pools.
+fn resolve_k_b(
+    args: &PairsArgs,
+    first: &Pool,
+    second: Option<&Pool>,
+) -> anyhow::Result<(f64, String)> {
+    if let Some(k) = args.kb {
+        return Ok((k, "--kb".into()));
+    }
+    let sets_json = args.from.parent().map(|d| d.join("sets.json"));
+    if let Some(path) = sets_json.filter(|p| args.from.is_file() && p.is_file()) {
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{} is not JSON (expected the sets summary of `coldforge sets`)",
+                path.display()
+            )
+        })?;
+        let k = v["k_b"].as_f64().with_context(|| {
+            format!(
+                "{}: no number `k_b` (expected the sets summary of `coldforge sets`); give --kb",
+                path.display()
+            )
+        })?;
+        return Ok((k, format!("from {}", path.display())));
+    }
+    let mut all = first.items.iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
+    if let Some(b) = second {
+        all.extend(b.items.iter().map(|i| [i.x, i.y]));
+    }
+    Ok((
+        coldforge::geom::max_distance(&all),
+        "the largest distance between two images of the pools; give --kb for the building's".into(),
+    ))
+}
