@@ -54,6 +54,10 @@ pub enum Command {
     Materialize(cmd::materialize::MaterializeArgs),
     /// Sample labelled image pairs (room or pose task) into a pair list.
     Pairs(cmd::pairs::PairsArgs),
+    /// Train the Siamese network (burn, on the CPU).
+    Train(cmd::train::TrainArgs),
+    /// Room-discrimination accuracy of a trained model on a pair list.
+    Evaluate(cmd::train::EvaluateArgs),
     /// Check a shard folder against its index.
     Verify(cmd::verify::VerifyArgs),
     /// Write one sample of a shard folder by key.

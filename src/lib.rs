@@ -25,5 +25,6 @@ pub mod seed;
 pub mod sets;
 pub mod shard;
 pub mod synth;
+pub mod train;
 
 pub use error::{Error, Result};

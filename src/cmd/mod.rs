@@ -11,6 +11,7 @@ pub mod pairs;
 pub mod preview;
 pub mod sets;
 pub mod synth;
+pub mod train;
 pub mod unwrap;
 pub mod verify;
 
@@ -28,6 +29,8 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Preview(args) => preview::run(args, &cli.global),
         Command::Materialize(args) => materialize::run(args, &cli.global),
         Command::Pairs(args) => pairs::run(args, &cli.global),
+        Command::Train(args) => train::run(args, &cli.global),
+        Command::Evaluate(args) => train::run_evaluate(args, &cli.global),
         Command::Verify(args) => verify::run(args, &cli.global),
         Command::Get(args) => get::run(args, &cli.global),
         Command::Bench(args) => bench::run(args, &cli.global),

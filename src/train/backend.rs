@@ -1,0 +1,32 @@
+//! The one place the CPU backend is chosen. Everything else uses [`Device`] values from here, so the
+//! model code has no backend in it.
+//!
+//! Measured here (docs/performance.md, shared/spec/burn.md): `flex` is the fastest CPU backend that builds
+//! on this machine, about 10× `ndarray`; the default. `--features backend-ndarray` selects ndarray
+//! instead, for comparison.
+
+use burn::prelude::Device;
+
+/// The backend's name, recorded in config.json and the benchmarks.
+pub const NAME: &str = if cfg!(feature = "backend-ndarray") {
+    "ndarray"
+} else {
+    "flex"
+};
+
+/// The device for inference (no autodiff).
+pub fn inference() -> Device {
+    #[cfg(feature = "backend-ndarray")]
+    {
+        Device::ndarray()
+    }
+    #[cfg(not(feature = "backend-ndarray"))]
+    {
+        Device::flex()
+    }
+}
+
+/// The device for training (autodiff on the inference backend).
+pub fn training() -> Device {
+    inference().autodiff()
+}

@@ -1,0 +1,343 @@
+//! Where the trainer's images come from, and the loader that turns pairs into batches on its own threads.
+//!
+//! Three sources, one interface ([`Images::load`] by key): a shard folder (random access through
+//! `index.json`, one seek per sample), a panorama manifest (`panoramas.csv` from `coldforge unwrap`), or a
+//! panorama manifest with a plan, where sample `SOURCE-vNNN` is made on the fly exactly as `materialize`
+//! would make it (so an epoch of 977,856 pairs needs no materialized set).
+
+use crate::materialize::{Index, read_index, sample_key, source_of};
+use crate::pairs::{Pair, PairSampler, Pool};
+use crate::plan::Plan;
+use crate::{Error, Result};
+use image::RgbImage;
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::time::{Duration, Instant};
+
+/// A source of images by key.
+pub enum Images {
+    /// A shard folder.
+    Shards {
+        /// The folder.
+        dir: PathBuf,
+        /// Its index.
+        index: Box<Index>,
+    },
+    /// Panorama files by key.
+    Files(HashMap<String, PathBuf>),
+    /// Samples made on the fly: panorama files by source key, and the plan and seed that make variants.
+    Plan {
+        /// Panorama files by source key.
+        files: HashMap<String, PathBuf>,
+        /// The plan.
+        plan: Box<Plan>,
+        /// The plan's seed.
+        seed: u64,
+    },
+}
+
+/// The panorama file of every row of a panorama manifest (column `panorama`, relative to the manifest),
+/// and the pool of its rows.
+fn panorama_files(set: &Path) -> Result<(HashMap<String, PathBuf>, Pool)> {
+    let table = crate::manifest::Table::read(set, &["key", "room", "x", "y", "panorama"])?;
+    let dir = set.parent().unwrap_or(Path::new("."));
+    let mut files = HashMap::with_capacity(table.len());
+    for row in 0..table.len() {
+        let file = table.text(row, "panorama");
+        if file.is_empty() {
+            return Err(table.field_error(row, "panorama", "a panorama file"));
+        }
+        files.insert(table.text(row, "key").to_string(), dir.join(file));
+    }
+    Ok((files, Pool::from_csv(set)?))
+}
+
+impl Images {
+    /// The images of a shard folder, with their pool.
+    ///
+    /// # Errors
+    /// A missing or malformed index or `sources.csv`.
+    pub fn shards(dir: &Path) -> Result<(Images, Pool)> {
+        let pool = Pool::from_shards(dir)?;
+        let index = Box::new(read_index(dir)?);
+        Ok((
+            Images::Shards {
+                dir: dir.to_path_buf(),
+                index,
+            },
+            pool,
+        ))
+    }
+
+    /// The panoramas of a manifest with a `panorama` column, with their pool.
+    ///
+    /// # Errors
+    /// A bad manifest (naming the line and column).
+    pub fn panoramas(set: &Path) -> Result<(Images, Pool)> {
+        let (files, pool) = panorama_files(set)?;
+        Ok((Images::Files(files), pool))
+    }
+
+    /// Every variant of `plan` of every panorama of `set`, made on the fly, with their pool (keys
+    /// `SOURCE-vNNN`, each with its source's room and position).
+    ///
+    /// # Errors
+    /// A bad manifest.
+    pub fn planned(set: &Path, plan: Plan, seed: u64) -> Result<(Images, Pool)> {
+        let (files, sources) = panorama_files(set)?;
+        let variants = plan.variants();
+        let rows = sources
+            .items
+            .iter()
+            .flat_map(|it| {
+                let room = sources.rooms[it.room].clone();
+                (0..variants).map(move |v| (sample_key(&it.key, v), room.clone(), it.x, it.y))
+            })
+            .collect();
+        let pool = Pool::new(&format!("{} × plan {}", set.display(), plan.name), rows)?;
+        Ok((
+            Images::Plan {
+                files,
+                plan: Box::new(plan),
+                seed,
+            },
+            pool,
+        ))
+    }
+
+    /// The image of `key`.
+    ///
+    /// # Errors
+    /// An unknown key, an unreadable or corrupt image (naming the file and key).
+    pub fn load(&self, key: &str) -> Result<RgbImage> {
+        let open = |path: &Path| -> Result<RgbImage> {
+            Ok(image::open(path)
+                .map_err(|e| Error::image(path, format!("key {key}: {e}")))?
+                .to_rgb8())
+        };
+        match self {
+            Images::Files(files) => open(
+                files
+                    .get(key)
+                    .ok_or_else(|| unknown(key, "the panorama manifest"))?,
+            ),
+            Images::Shards { dir, index } => {
+                let &(s, offset, length) = index
+                    .samples
+                    .get(key)
+                    .ok_or_else(|| unknown(key, "index.json"))?;
+                let shard = dir.join(&index.shards[s].name);
+                let (_, bytes, _) = crate::shard::read_sample(&shard, offset, length)
+                    .map_err(|e| Error::image(&shard, format!("sample {key}: {e}")))?;
+                index
+                    .config
+                    .codec
+                    .decode(&bytes)
+                    .map_err(|e| Error::image(&shard, format!("sample {key}: {e}")))
+            }
+            Images::Plan { files, plan, seed } => {
+                let (source, v) = source_of(key)
+                    .and_then(|s| Some((s, key[s.len() + 2..].parse::<usize>().ok()?)))
+                    .ok_or_else(|| unknown(key, "the plan's samples (SOURCE-vNNN)"))?;
+                let img = open(
+                    files
+                        .get(source)
+                        .ok_or_else(|| unknown(key, "the panorama manifest"))?,
+                )?;
+                let recipe = plan
+                    .recipe(*seed, source, v, img.width(), img.height())
+                    .map_err(Error::invalid)?;
+                Ok(recipe.apply(&img))
+            }
+        }
+    }
+}
+
+fn unknown(key: &str, what: &str) -> Error {
+    Error::invalid(format!("image key {key} is not in {what}"))
+}
+
+/// An image as CHW floats in [0, 1] at `h × w`, area-averaged (each output pixel the mean of the source
+/// area it covers, fractional at the edges), optionally normalised with ImageNet's mean and deviation.
+pub fn to_input(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> {
+    let (sw, sh) = (img.width() as usize, img.height() as usize);
+    // Separable: first along x into [sh][w][3], then along y.
+    let taps = |n_in: usize, n_out: usize| -> Vec<Vec<(usize, f32)>> {
+        let scale = n_in as f64 / n_out as f64;
+        (0..n_out)
+            .map(|o| {
+                let (a, b) = (o as f64 * scale, (o + 1) as f64 * scale);
+                let mut t = Vec::new();
+                let mut i = a.floor() as usize;
+                while (i as f64) < b && i < n_in {
+                    let cover = (b.min(i as f64 + 1.0) - a.max(i as f64)) / scale;
+                    if cover > 0.0 {
+                        t.push((i, cover as f32));
+                    }
+                    i += 1;
+                }
+                t
+            })
+            .collect()
+    };
+    let (tx, ty) = (taps(sw, w), taps(sh, h));
+    let raw = img.as_raw();
+    let mut rows = vec![0f32; sh * w * 3];
+    for y in 0..sh {
+        for (x, t) in tx.iter().enumerate() {
+            for c in 0..3 {
+                rows[(y * w + x) * 3 + c] = t
+                    .iter()
+                    .map(|&(i, k)| k * f32::from(raw[(y * sw + i) * 3 + c]))
+                    .sum();
+            }
+        }
+    }
+    const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+    const STD: [f32; 3] = [0.229, 0.224, 0.225];
+    let mut out = vec![0f32; 3 * h * w];
+    for (y, t) in ty.iter().enumerate() {
+        for x in 0..w {
+            for c in 0..3 {
+                let v: f32 = t
+                    .iter()
+                    .map(|&(i, k)| k * rows[(i * w + x) * 3 + c])
+                    .sum::<f32>()
+                    / 255.0;
+                out[(c * h + y) * w + x] = if imagenet { (v - MEAN[c]) / STD[c] } else { v };
+            }
+        }
+    }
+    out
+}
+
+/// A batch ready for the model: both images of each pair as CHW floats, and the labels.
+pub struct Batch {
+    /// First images, `n × 3 × h × w`.
+    pub a: Vec<f32>,
+    /// Second images.
+    pub b: Vec<f32>,
+    /// Labels.
+    pub labels: Vec<f32>,
+    /// Pairs in the batch.
+    pub len: usize,
+}
+
+/// How the loader prepares inputs.
+#[derive(Debug, Clone, Copy)]
+pub struct InputSpec {
+    /// Height.
+    pub h: usize,
+    /// Width.
+    pub w: usize,
+    /// Normalise with ImageNet's mean and deviation.
+    pub imagenet: bool,
+}
+
+/// Prepares one batch of pairs (images decoded, resized, in parallel).
+///
+/// # Errors
+/// An image that cannot be loaded.
+pub fn make_batch(
+    sampler: &PairSampler,
+    first: &Images,
+    second: &Images,
+    pairs: &[Pair],
+    input: InputSpec,
+) -> Result<Batch> {
+    let one = |images: &Images, key: &str| -> Result<Vec<f32>> {
+        Ok(to_input(
+            &images.load(key)?,
+            input.h,
+            input.w,
+            input.imagenet,
+        ))
+    };
+    let prepared: Vec<(Vec<f32>, Vec<f32>)> = pairs
+        .par_iter()
+        .map(|p| {
+            Ok((
+                one(first, &sampler.first().items[p.a].key)?,
+                one(second, &sampler.second().items[p.b].key)?,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let mut batch = Batch {
+        a: Vec::with_capacity(pairs.len() * 3 * input.h * input.w),
+        b: Vec::with_capacity(pairs.len() * 3 * input.h * input.w),
+        labels: pairs.iter().map(|p| p.label as f32).collect(),
+        len: pairs.len(),
+    };
+    for (a, b) in prepared {
+        batch.a.extend_from_slice(&a);
+        batch.b.extend_from_slice(&b);
+    }
+    Ok(batch)
+}
+
+/// Batches made ahead on a thread of their own, a few at a time; the loader's idle time (blocked on a
+/// full queue) is counted, so a run can show that the model did not wait for data.
+pub struct Loader {
+    receiver: Receiver<Result<Batch>>,
+    handle: Option<std::thread::JoinHandle<Duration>>,
+    /// Time the consumer spent waiting for a batch.
+    pub waited: Duration,
+}
+
+impl Loader {
+    /// Starts drawing epoch `epoch` of `sampler` (after its first `skip` pairs) and preparing its batches
+    /// of `batch` pairs, at most `ahead` batches ahead of the consumer.
+    pub fn start(
+        sampler: std::sync::Arc<PairSampler>,
+        images: std::sync::Arc<(Images, Option<Images>)>,
+        epoch: u64,
+        skip: usize,
+        batch: usize,
+        input: InputSpec,
+        ahead: usize,
+    ) -> Loader {
+        let (sender, receiver): (SyncSender<Result<Batch>>, _) = sync_channel(ahead.max(1));
+        let handle = std::thread::spawn(move || {
+            let mut idle = Duration::ZERO;
+            let (first, second) = (&images.0, images.1.as_ref().unwrap_or(&images.0));
+            let mut pairs = sampler.epoch(epoch).skip(skip).peekable();
+            while pairs.peek().is_some() {
+                let chunk: Vec<Pair> = pairs.by_ref().take(batch.max(1)).collect();
+                let made = make_batch(&sampler, first, second, &chunk, input);
+                let failed = made.is_err();
+                let t = Instant::now();
+                if sender.send(made).is_err() || failed {
+                    break;
+                }
+                idle += t.elapsed();
+            }
+            idle
+        });
+        Loader {
+            receiver,
+            handle: Some(handle),
+            waited: Duration::ZERO,
+        }
+    }
+
+    /// The next batch, or None at the end.
+    ///
+    /// # Errors
+    /// The loader's error (an image that cannot be loaded).
+    pub fn next_batch(&mut self) -> Option<Result<Batch>> {
+        let t = Instant::now();
+        let b = self.receiver.recv().ok();
+        self.waited += t.elapsed();
+        b
+    }
+
+    /// Stops the loader and returns the time it spent idle (blocked because the queue was full).
+    pub fn finish(mut self) -> Duration {
+        drop(std::mem::replace(&mut self.receiver, sync_channel(1).1));
+        self.handle
+            .take()
+            .map_or(Duration::ZERO, |h| h.join().unwrap_or_default())
+    }
+}

@@ -1,0 +1,195 @@
+//! Room discrimination: descriptors of both images of each pair, their distance, and "same room" when the
+//! distance is under a threshold (the paper uses 0.5). Accuracy on same-room pairs, different-room pairs
+//! and overall (the paper's tables), the threshold that maximises overall accuracy, and ROC AUC.
+
+use super::data::{Images, InputSpec, to_input};
+use super::model::Branch;
+use crate::Result;
+use burn::prelude::*;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// Descriptors of `keys`' images, in order, `batch` images per forward pass.
+///
+/// # Errors
+/// An image that cannot be loaded.
+pub fn descriptors(
+    model: &Branch,
+    images: &Images,
+    keys: &[String],
+    input: InputSpec,
+    batch: usize,
+    mut progress: impl FnMut(usize),
+) -> Result<Vec<Vec<f32>>> {
+    let device = super::backend::inference();
+    let mut out = Vec::with_capacity(keys.len());
+    for chunk in keys.chunks(batch.max(1)) {
+        let pixels: Vec<Vec<f32>> = chunk
+            .par_iter()
+            .map(|k| Ok(to_input(&images.load(k)?, input.h, input.w, input.imagenet)))
+            .collect::<Result<_>>()?;
+        let flat: Vec<f32> = pixels.concat();
+        let x = Tensor::<4>::from_data(
+            TensorData::new(flat, [chunk.len(), 3, input.h, input.w]),
+            &device,
+        );
+        let d = model.forward(x);
+        let n = d.dims()[1];
+        let values: Vec<f32> = d.into_data().try_to_vec().expect("f32 descriptors");
+        out.extend(values.chunks(n).map(<[f32]>::to_vec));
+        progress(chunk.len());
+    }
+    Ok(out)
+}
+
+/// Euclidean distance of two descriptors.
+pub fn distance(a: &[f32], b: &[f32]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from(x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Accuracy of "same room iff d < threshold".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Accuracy {
+    /// The threshold.
+    pub threshold: f64,
+    /// Share of same-room pairs called same.
+    pub same_room: f64,
+    /// Share of different-room pairs called different.
+    pub different_room: f64,
+    /// Share of all pairs called right.
+    pub overall: f64,
+}
+
+/// The room-discrimination results of a set of pairs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RoomEval {
+    /// Same-room pairs.
+    pub same_pairs: usize,
+    /// Different-room pairs.
+    pub different_pairs: usize,
+    /// At the given threshold (0.5, the paper's).
+    pub at_threshold: Accuracy,
+    /// At the threshold that maximises overall accuracy.
+    pub best: Accuracy,
+    /// Area under the ROC curve of −d as a same-room score (1 = perfect, 0.5 = chance).
+    pub roc_auc: f64,
+}
+
+fn accuracy(d: &[f64], same: &[bool], threshold: f64) -> Accuracy {
+    let (mut ss, mut sn, mut dd, mut dn) = (0usize, 0usize, 0usize, 0usize);
+    for (&d, &s) in d.iter().zip(same) {
+        if s {
+            sn += 1;
+            ss += usize::from(d < threshold);
+        } else {
+            dn += 1;
+            dd += usize::from(d >= threshold);
+        }
+    }
+    let share = |a: usize, n: usize| {
+        if n == 0 {
+            f64::NAN
+        } else {
+            a as f64 / n as f64
+        }
+    };
+    Accuracy {
+        threshold,
+        same_room: share(ss, sn),
+        different_room: share(dd, dn),
+        overall: share(ss + dd, sn + dn),
+    }
+}
+
+/// Evaluates distances `d` of pairs whose rooms agree where `same` is true.
+pub fn room_eval(d: &[f64], same: &[bool], threshold: f64) -> RoomEval {
+    let same_pairs = same.iter().filter(|&&s| s).count();
+    let different_pairs = same.len() - same_pairs;
+    // Candidate thresholds: just above each distinct distance, and 0.
+    let mut order: Vec<usize> = (0..d.len()).collect();
+    order.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
+    let mut best = accuracy(d, same, 0.0);
+    // Sweep: calling pairs with d ≤ order[k] "same".
+    let (mut ss, mut dd) = (0usize, different_pairs);
+    let mut k = 0;
+    while k < order.len() {
+        let v = d[order[k]];
+        while k < order.len() && d[order[k]] == v {
+            if same[order[k]] {
+                ss += 1;
+            } else {
+                dd -= 1;
+            }
+            k += 1;
+        }
+        let overall = (ss + dd) as f64 / d.len() as f64;
+        if overall > best.overall {
+            let next = order.get(k).map_or(v + 1.0, |&i| d[i]);
+            best = accuracy(d, same, (v + next) / 2.0);
+        }
+    }
+    RoomEval {
+        same_pairs,
+        different_pairs,
+        at_threshold: accuracy(d, same, threshold),
+        best,
+        roc_auc: roc_auc(d, same),
+    }
+}
+
+/// ROC AUC: the probability that a random same-room pair is closer than a random different-room pair
+/// (ties count half), by ranks (Mann–Whitney).
+pub fn roc_auc(d: &[f64], same: &[bool]) -> f64 {
+    let mut order: Vec<usize> = (0..d.len()).collect();
+    order.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
+    let n_same = same.iter().filter(|&&s| s).count() as f64;
+    let n_diff = d.len() as f64 - n_same;
+    if n_same == 0.0 || n_diff == 0.0 {
+        return f64::NAN;
+    }
+    // For each same-room pair: different-room pairs farther away, plus half the ties.
+    let (mut wins, mut diff_seen, mut k) = (0.0f64, 0.0f64, 0);
+    while k < order.len() {
+        let v = d[order[k]];
+        let (mut s_tie, mut d_tie) = (0.0, 0.0);
+        while k < order.len() && d[order[k]] == v {
+            if same[order[k]] {
+                s_tie += 1.0;
+            } else {
+                d_tie += 1.0;
+            }
+            k += 1;
+        }
+        wins += s_tie * (n_diff - diff_seen - d_tie) + 0.5 * s_tie * d_tie;
+        diff_seen += d_tie;
+    }
+    wins / (n_same * n_diff)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn accuracy_auc_and_best_threshold_on_a_hand_made_case() {
+        // Same-room pairs at 0.1, 0.3, 0.7; different-room at 0.4, 0.9, 1.2.
+        let d = [0.1, 0.3, 0.7, 0.4, 0.9, 1.2];
+        let same = [true, true, true, false, false, false];
+        let e = room_eval(&d, &same, 0.5);
+        assert_eq!((e.same_pairs, e.different_pairs), (3, 3));
+        assert_eq!(e.at_threshold.same_room, 2.0 / 3.0);
+        assert_eq!(e.at_threshold.different_room, 2.0 / 3.0);
+        assert_eq!(e.at_threshold.overall, 4.0 / 6.0);
+        // Pairs (same, diff) ordered right: 0.1 beats all 3, 0.3 all 3, 0.7 beats 0.9 and 1.2 → 8 of 9.
+        assert!((e.roc_auc - 8.0 / 9.0).abs() < 1e-12);
+        // Best: threshold between 0.7 and 0.9 gets 5 of 6 (or between 0.3 and 0.4: also 5); first found wins.
+        assert!((e.best.overall - 5.0 / 6.0).abs() < 1e-12, "{e:?}");
+        // Ties count half.
+        assert_eq!(roc_auc(&[1.0, 1.0], &[true, false]), 0.5);
+        assert_eq!(roc_auc(&[0.0, 1.0], &[false, true]), 0.0);
+    }
+}

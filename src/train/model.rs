@@ -1,0 +1,616 @@
+//! The Siamese branch: a feature extractor of the paper's table (Simple 1/2, AlexNet, VGG11–19 with and
+//! without batch norm, DenseNet-121), an adaptive average pool to 4 × 16 (as the authors' code does), and a
+//! flattening head of fully connected layers with ReLU between. Both images of a pair go through the same
+//! module, so the branches share their weights by construction.
+
+use crate::{Error, Result};
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::pool::{AdaptiveAvgPool2d, AdaptiveAvgPool2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use burn::tensor::module::{avg_pool2d, max_pool2d};
+use burn::tensor::ops::{AvgPoolOptions, MaxPoolOptions};
+use serde::{Deserialize, Serialize};
+
+/// The pooled feature map the head sees: 4 × 16 cells per channel.
+pub const POOLED: [usize; 2] = [4, 16];
+
+/// A feature extractor of the paper's table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Arch {
+    /// Three 3 × 3 convolutions with 3, 8 and 16 channels, then a max pool.
+    Simple1,
+    /// Three 3 × 3 convolutions with 3, 16 and 32 channels, then a max pool.
+    Simple2,
+    /// torchvision's AlexNet features.
+    Alexnet,
+    /// VGG configuration A.
+    Vgg11,
+    /// VGG configuration B.
+    Vgg13,
+    /// VGG configuration D.
+    Vgg16,
+    /// VGG configuration E.
+    Vgg19,
+    /// VGG11 with batch norm after each convolution.
+    Vgg11Bn,
+    /// VGG13 with batch norm.
+    Vgg13Bn,
+    /// VGG16 with batch norm.
+    Vgg16Bn,
+    /// VGG19 with batch norm.
+    Vgg19Bn,
+    /// DenseNet-121 features (blocks of 6, 12, 24, 16 layers, growth 32): the paper's "DenseNet".
+    Densenet,
+}
+
+impl Arch {
+    /// Every architecture, in the paper's order.
+    pub const ALL: [Arch; 12] = [
+        Arch::Simple1,
+        Arch::Simple2,
+        Arch::Alexnet,
+        Arch::Vgg11,
+        Arch::Vgg13,
+        Arch::Vgg16,
+        Arch::Vgg19,
+        Arch::Vgg11Bn,
+        Arch::Vgg13Bn,
+        Arch::Vgg16Bn,
+        Arch::Vgg19Bn,
+        Arch::Densenet,
+    ];
+
+    /// The name on the command line and in config.json.
+    pub fn name(self) -> &'static str {
+        match self {
+            Arch::Simple1 => "simple1",
+            Arch::Simple2 => "simple2",
+            Arch::Alexnet => "alexnet",
+            Arch::Vgg11 => "vgg11",
+            Arch::Vgg13 => "vgg13",
+            Arch::Vgg16 => "vgg16",
+            Arch::Vgg19 => "vgg19",
+            Arch::Vgg11Bn => "vgg11_bn",
+            Arch::Vgg13Bn => "vgg13_bn",
+            Arch::Vgg16Bn => "vgg16_bn",
+            Arch::Vgg19Bn => "vgg19_bn",
+            Arch::Densenet => "densenet",
+        }
+    }
+
+    /// Parses a name of [`Arch::name`].
+    ///
+    /// # Errors
+    /// An unknown name (listing the known ones).
+    pub fn parse(text: &str) -> Result<Arch> {
+        Arch::ALL
+            .into_iter()
+            .find(|a| a.name() == text)
+            .ok_or_else(|| {
+                Error::invalid(format!(
+                    "unknown architecture `{text}` (known: {})",
+                    Arch::ALL.map(Arch::name).join(", ")
+                ))
+            })
+    }
+
+    /// Channels of the feature map the pool sees.
+    pub fn channels(self) -> usize {
+        match self {
+            Arch::Simple1 => 16,
+            Arch::Simple2 => 32,
+            Arch::Alexnet => 256,
+            Arch::Densenet => 1024,
+            _ => 512,
+        }
+    }
+
+    /// Whether torchvision-layout weights (`features.N.*`) can be loaded into it.
+    pub fn has_torchvision_features(self) -> bool {
+        !matches!(self, Arch::Simple1 | Arch::Simple2 | Arch::Densenet)
+    }
+
+    /// The layer sequence of the sequential architectures (all but DenseNet).
+    fn ops(self) -> Vec<Op> {
+        let conv = |out, k, s, p| Op::Conv { out, k, s, p };
+        match self {
+            Arch::Simple1 | Arch::Simple2 => {
+                let c = if self == Arch::Simple1 {
+                    [3, 8, 16]
+                } else {
+                    [3, 16, 32]
+                };
+                let mut ops: Vec<Op> = c
+                    .iter()
+                    .flat_map(|&o| [conv(o, 3, 1, 1), Op::Relu])
+                    .collect();
+                ops.push(Op::MaxPool { k: 2, s: 2 });
+                ops
+            }
+            Arch::Alexnet => vec![
+                conv(64, 11, 4, 2),
+                Op::Relu,
+                Op::MaxPool { k: 3, s: 2 },
+                conv(192, 5, 1, 2),
+                Op::Relu,
+                Op::MaxPool { k: 3, s: 2 },
+                conv(384, 3, 1, 1),
+                Op::Relu,
+                conv(256, 3, 1, 1),
+                Op::Relu,
+                conv(256, 3, 1, 1),
+                Op::Relu,
+                Op::MaxPool { k: 3, s: 2 },
+            ],
+            Arch::Densenet => Vec::new(),
+            vgg => {
+                // torchvision's VGG configurations: channels, 0 = max pool.
+                let cfg: &[usize] = match vgg {
+                    Arch::Vgg11 | Arch::Vgg11Bn => {
+                        &[64, 0, 128, 0, 256, 256, 0, 512, 512, 0, 512, 512, 0]
+                    }
+                    Arch::Vgg13 | Arch::Vgg13Bn => &[
+                        64, 64, 0, 128, 128, 0, 256, 256, 0, 512, 512, 0, 512, 512, 0,
+                    ],
+                    Arch::Vgg16 | Arch::Vgg16Bn => &[
+                        64, 64, 0, 128, 128, 0, 256, 256, 256, 0, 512, 512, 512, 0, 512, 512, 512,
+                        0,
+                    ],
+                    _ => &[
+                        64, 64, 0, 128, 128, 0, 256, 256, 256, 256, 0, 512, 512, 512, 512, 0, 512,
+                        512, 512, 512, 0,
+                    ],
+                };
+                let bn = matches!(
+                    vgg,
+                    Arch::Vgg11Bn | Arch::Vgg13Bn | Arch::Vgg16Bn | Arch::Vgg19Bn
+                );
+                let mut ops = Vec::new();
+                for &c in cfg {
+                    if c == 0 {
+                        ops.push(Op::MaxPool { k: 2, s: 2 });
+                    } else {
+                        ops.push(conv(c, 3, 1, 1));
+                        if bn {
+                            ops.push(Op::Norm);
+                        }
+                        ops.push(Op::Relu);
+                    }
+                }
+                ops
+            }
+        }
+    }
+
+    /// The feature map's size for an input of `h × w`, or an error naming the layer where it vanishes.
+    ///
+    /// # Errors
+    /// An input too small for the architecture.
+    pub fn feature_size(self, h: usize, w: usize) -> Result<[usize; 2]> {
+        let too_small = |what: &str| {
+            Error::invalid(format!(
+                "input {h}x{w} is too small for {}: the feature map vanishes at {what}; use a larger --input",
+                self.name()
+            ))
+        };
+        let mut size = [h, w];
+        let mut step = |k: usize, s: usize, p: usize, what: &str| -> Result<()> {
+            for n in &mut size {
+                if *n + 2 * p < k {
+                    return Err(too_small(what));
+                }
+                *n = (*n + 2 * p - k) / s + 1;
+            }
+            Ok(())
+        };
+        if self == Arch::Densenet {
+            step(7, 2, 3, "conv0")?;
+            step(3, 2, 1, "pool0")?;
+            for t in 1..=3 {
+                step(2, 2, 0, &format!("transition{t}"))?;
+            }
+            return Ok(size);
+        }
+        for (i, op) in self.ops().iter().enumerate() {
+            match *op {
+                Op::Conv { k, s, p, .. } => step(k, s, p, &format!("layer {i} (conv {k}x{k})"))?,
+                Op::MaxPool { k, s } => step(k, s, 0, &format!("layer {i} (max pool {k}x{k})"))?,
+                Op::Relu | Op::Norm => {}
+            }
+        }
+        Ok(size)
+    }
+}
+
+/// One step of a sequential feature extractor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Op {
+    Conv {
+        out: usize,
+        k: usize,
+        s: usize,
+        p: usize,
+    },
+    Norm,
+    Relu,
+    MaxPool {
+        k: usize,
+        s: usize,
+    },
+}
+
+/// A layer with parameters, in torchvision's order (so `features.N` weights map onto it).
+#[derive(Module, Debug)]
+pub enum Layer {
+    /// A convolution.
+    Conv(Conv2d),
+    /// A batch norm.
+    Norm(BatchNorm),
+}
+
+/// The sequential extractors: the parameterised layers and the op list that interleaves them with ReLU
+/// and pooling.
+#[derive(Module, Debug)]
+pub struct Sequential {
+    /// The convolutions and norms, in order.
+    pub features: Vec<Layer>,
+    #[module(skip)]
+    ops: Vec<Op>,
+}
+
+impl Sequential {
+    fn new(arch: Arch, device: &Device) -> Sequential {
+        let ops = arch.ops();
+        let mut channels = 3;
+        let mut features = Vec::new();
+        for op in &ops {
+            match *op {
+                Op::Conv { out, k, s, p } => {
+                    features.push(Layer::Conv(
+                        Conv2dConfig::new([channels, out], [k, k])
+                            .with_stride([s, s])
+                            .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+                            .init(device),
+                    ));
+                    channels = out;
+                }
+                Op::Norm => features.push(Layer::Norm(BatchNormConfig::new(channels).init(device))),
+                Op::Relu | Op::MaxPool { .. } => {}
+            }
+        }
+        Sequential { features, ops }
+    }
+
+    fn forward(&self, mut x: Tensor<4>) -> Tensor<4> {
+        let mut layers = self.features.iter();
+        for op in &self.ops {
+            x = match *op {
+                Op::Conv { .. } | Op::Norm => {
+                    match layers.next().expect("one layer per conv and norm") {
+                        Layer::Conv(c) => c.forward(x),
+                        Layer::Norm(n) => n.forward(x),
+                    }
+                }
+                Op::Relu => relu(x),
+                Op::MaxPool { k, s } => {
+                    max_pool2d(x, MaxPoolOptions::new([k, k]).with_stride([s, s]))
+                }
+            };
+        }
+        x
+    }
+}
+
+/// One DenseNet layer: BN-ReLU-conv 1×1 (4 × growth) then BN-ReLU-conv 3×3 (growth), concatenated.
+#[derive(Module, Debug)]
+pub struct DenseLayer {
+    norm1: BatchNorm,
+    conv1: Conv2d,
+    norm2: BatchNorm,
+    conv2: Conv2d,
+}
+
+/// A transition: BN-ReLU-conv 1×1 halving the channels, then a 2 × 2 average pool.
+#[derive(Module, Debug)]
+pub struct Transition {
+    norm: BatchNorm,
+    conv: Conv2d,
+}
+
+/// DenseNet-121's features (torchvision's layout).
+#[derive(Module, Debug)]
+pub struct DenseNet {
+    conv0: Conv2d,
+    norm0: BatchNorm,
+    blocks: Vec<Vec<DenseLayer>>,
+    transitions: Vec<Transition>,
+    norm5: BatchNorm,
+}
+
+impl DenseNet {
+    const GROWTH: usize = 32;
+    const BLOCKS: [usize; 4] = [6, 12, 24, 16];
+
+    fn new(device: &Device) -> DenseNet {
+        let conv = |i: usize, o: usize, k: usize, p: usize| {
+            Conv2dConfig::new([i, o], [k, k])
+                .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
+                .with_bias(false)
+                .init(device)
+        };
+        let bn = |c| BatchNormConfig::new(c).init(device);
+        let mut channels = 64;
+        let (mut blocks, mut transitions) = (Vec::new(), Vec::new());
+        for (b, &n) in Self::BLOCKS.iter().enumerate() {
+            let mut layers = Vec::new();
+            for _ in 0..n {
+                layers.push(DenseLayer {
+                    norm1: bn(channels),
+                    conv1: conv(channels, 4 * Self::GROWTH, 1, 0),
+                    norm2: bn(4 * Self::GROWTH),
+                    conv2: conv(4 * Self::GROWTH, Self::GROWTH, 3, 1),
+                });
+                channels += Self::GROWTH;
+            }
+            blocks.push(layers);
+            if b + 1 < Self::BLOCKS.len() {
+                transitions.push(Transition {
+                    norm: bn(channels),
+                    conv: conv(channels, channels / 2, 1, 0),
+                });
+                channels /= 2;
+            }
+        }
+        DenseNet {
+            conv0: Conv2dConfig::new([3, 64], [7, 7])
+                .with_stride([2, 2])
+                .with_padding(PaddingConfig2d::Explicit(3, 3, 3, 3))
+                .with_bias(false)
+                .init(device),
+            norm0: bn(64),
+            blocks,
+            transitions,
+            norm5: bn(channels),
+        }
+    }
+
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = relu(self.norm0.forward(self.conv0.forward(x)));
+        let mut x = max_pool2d(
+            x,
+            MaxPoolOptions::new([3, 3])
+                .with_stride([2, 2])
+                .with_padding([1, 1]),
+        );
+        for (b, layers) in self.blocks.iter().enumerate() {
+            for l in layers {
+                let y = l.conv1.forward(relu(l.norm1.forward(x.clone())));
+                let y = l.conv2.forward(relu(l.norm2.forward(y)));
+                x = Tensor::cat(vec![x, y], 1);
+            }
+            if let Some(t) = self.transitions.get(b) {
+                let y = t.conv.forward(relu(t.norm.forward(x)));
+                x = avg_pool2d(y, AvgPoolOptions::new([2, 2]));
+            }
+        }
+        // torchvision ends the features with norm5; its classifier applies the ReLU.
+        relu(self.norm5.forward(x))
+    }
+}
+
+/// The feature extractor: one of the two kinds.
+#[derive(Module, Debug)]
+pub struct Backbone {
+    seq: Option<Sequential>,
+    dense: Option<DenseNet>,
+}
+
+impl Backbone {
+    fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        match (&self.seq, &self.dense) {
+            (Some(s), _) => s.forward(x),
+            (None, Some(d)) => d.forward(x),
+            (None, None) => unreachable!("a backbone has one extractor"),
+        }
+    }
+}
+
+/// What a model is: everything needed to rebuild it (config.json holds it).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// The feature extractor.
+    pub arch: Arch,
+    /// The head's layer sizes, e.g. [500, 500, 5]; the last is the descriptor's size.
+    pub head: Vec<usize>,
+    /// Input height and width.
+    pub input: [usize; 2],
+}
+
+impl ModelSpec {
+    /// Checks the head and that the input survives the extractor.
+    ///
+    /// # Errors
+    /// An empty head, a zero layer, an input too small.
+    pub fn validate(&self) -> Result<()> {
+        if self.head.is_empty() || self.head.contains(&0) {
+            return Err(Error::invalid(format!(
+                "head {:?}: give layer sizes like 500-500-5 (each at least 1)",
+                self.head
+            )));
+        }
+        self.arch
+            .feature_size(self.input[0], self.input[1])
+            .map(|_| ())
+    }
+
+    /// The descriptor's size (the head's last layer).
+    pub fn descriptor_size(&self) -> usize {
+        *self.head.last().expect("a validated head is not empty")
+    }
+}
+
+/// Parses a head like `500-500-5`.
+///
+/// # Errors
+/// Text that is not sizes separated by `-`.
+pub fn parse_head(text: &str) -> Result<Vec<usize>> {
+    let sizes: Option<Vec<usize>> = text
+        .split('-')
+        .map(|s| s.trim().parse().ok().filter(|&n| n > 0))
+        .collect();
+    sizes.filter(|s| !s.is_empty()).ok_or_else(|| {
+        Error::invalid(format!(
+            "head `{text}`: expected layer sizes separated by `-`, e.g. 500-500-5, 500-100-10, 1000-1000-10, 4096-4096-1000"
+        ))
+    })
+}
+
+/// One branch of the Siamese network (both images go through it).
+#[derive(Module, Debug)]
+pub struct Branch {
+    backbone: Backbone,
+    pool: AdaptiveAvgPool2d,
+    head: Vec<Linear>,
+}
+
+impl Branch {
+    /// A freshly initialised branch.
+    ///
+    /// # Errors
+    /// An invalid spec.
+    pub fn new(spec: &ModelSpec, device: &Device) -> Result<Branch> {
+        spec.validate()?;
+        let backbone = if spec.arch == Arch::Densenet {
+            Backbone {
+                seq: None,
+                dense: Some(DenseNet::new(device)),
+            }
+        } else {
+            Backbone {
+                seq: Some(Sequential::new(spec.arch, device)),
+                dense: None,
+            }
+        };
+        let mut inputs = spec.arch.channels() * POOLED[0] * POOLED[1];
+        let mut head = Vec::new();
+        for &n in &spec.head {
+            head.push(LinearConfig::new(inputs, n).init(device));
+            inputs = n;
+        }
+        Ok(Branch {
+            backbone,
+            pool: AdaptiveAvgPool2dConfig::new(POOLED).init(),
+            head,
+        })
+    }
+
+    /// Descriptors `[batch, descriptor]` of images `[batch, 3, h, w]`.
+    pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
+        let x = self.pool.forward(self.backbone.forward(images));
+        let mut x: Tensor<2> = x.flatten(1, 3);
+        let last = self.head.len() - 1;
+        for (i, fc) in self.head.iter().enumerate() {
+            x = fc.forward(x);
+            if i < last {
+                x = relu(x);
+            }
+        }
+        x
+    }
+
+    /// Descriptors of both images of each pair, through the same weights in one batch.
+    pub fn forward_pair(&self, a: Tensor<4>, b: Tensor<4>) -> (Tensor<2>, Tensor<2>) {
+        let n = a.dims()[0];
+        let both = self.forward(Tensor::cat(vec![a, b], 0));
+        let d = both.dims()[1];
+        (
+            both.clone().slice([0..n, 0..d]),
+            both.slice([n..2 * n, 0..d]),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_architecture_and_head_gives_a_descriptor_of_the_heads_size() {
+        let device = crate::train::backend::inference();
+        // The smallest inputs each extractor survives keep this quick; DenseNet and AlexNet need more.
+        for arch in Arch::ALL {
+            let input = match arch {
+                Arch::Simple1 | Arch::Simple2 => [8, 32],
+                Arch::Alexnet => [64, 64],
+                _ => [32, 32],
+            };
+            for head in [
+                vec![500, 500, 5],
+                vec![500, 100, 10],
+                vec![1000, 1000, 10],
+                vec![4096, 4096, 1000],
+            ] {
+                if arch == Arch::Densenet && head[0] == 4096 {
+                    continue; // 1024·64 × 4096 weights: a quarter of a GiB, for nothing a smaller head misses
+                }
+                let spec = ModelSpec {
+                    arch,
+                    head: head.clone(),
+                    input,
+                };
+                let model = Branch::new(&spec, &device).unwrap();
+                let x = Tensor::<4>::zeros([2, 3, input[0], input[1]], &device);
+                assert_eq!(
+                    model.forward(x).dims(),
+                    [2, *head.last().unwrap()],
+                    "{arch:?} {head:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn feature_sizes_follow_the_layers_and_refuse_inputs_too_small() {
+        assert_eq!(Arch::Vgg16.feature_size(128, 512).unwrap(), [4, 16]);
+        assert_eq!(Arch::Simple2.feature_size(32, 128).unwrap(), [16, 64]);
+        // torchvision's AlexNet on 128×512: 31×127 → 15×63 → 7×31 → 3×15.
+        assert_eq!(Arch::Alexnet.feature_size(128, 512).unwrap(), [3, 15]);
+        assert_eq!(Arch::Densenet.feature_size(128, 512).unwrap(), [4, 16]);
+        let e = Arch::Alexnet.feature_size(32, 128).unwrap_err().to_string();
+        assert!(e.contains("too small for alexnet"), "{e}");
+        assert!(parse_head("500-x").is_err());
+        assert_eq!(parse_head("1000-1000-10").unwrap(), [1000, 1000, 10]);
+        assert!(
+            Arch::parse("vgg17")
+                .unwrap_err()
+                .to_string()
+                .contains("vgg16_bn")
+        );
+    }
+
+    #[test]
+    fn the_two_branches_share_weights() {
+        let device = crate::train::backend::inference();
+        let spec = ModelSpec {
+            arch: Arch::Simple1,
+            head: vec![8, 4],
+            input: [8, 32],
+        };
+        let model = Branch::new(&spec, &device).unwrap();
+        let x = Tensor::<4>::random([3, 3, 8, 32], burn::tensor::Distribution::Default, &device);
+        let (a, b) = model.forward_pair(x.clone(), x.clone());
+        let (a, b, c): (Vec<f32>, Vec<f32>, Vec<f32>) = (
+            a.into_data().try_to_vec().unwrap(),
+            b.into_data().try_to_vec().unwrap(),
+            model.forward(x).into_data().try_to_vec().unwrap(),
+        );
+        assert_eq!(a, b);
+        for (u, v) in a.iter().zip(&c) {
+            assert!((u - v).abs() < 1e-5);
+        }
+    }
+}

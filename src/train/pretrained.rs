@@ -1,0 +1,93 @@
+//! torchvision-layout feature weights (`features.N.weight`, `features.N.bias`, and for batch norm
+//! `running_mean`, `running_var`) from a PyTorch `.pth` or a safetensors file, into a branch's extractor
+//! (burn-store's importers). torchvision numbers every layer of `features`, ReLU and pooling included;
+//! the indices are mapped onto our parameterised layers in order, and batch-norm names onto burn's.
+//! The classifier (`classifier.*`) is not used: the head is the paper's, trained from scratch.
+
+use super::model::{Arch, Branch};
+use crate::{Error, Result};
+use burn::store::{ModuleSnapshot, PyTorchToBurnAdapter, PytorchStore, SafetensorsStore};
+use std::path::Path;
+
+/// Loads the feature weights of `file` into `model`; returns what was loaded.
+///
+/// # Errors
+/// An architecture without torchvision features, an unreadable file, a missing or misshapen tensor
+/// (naming it).
+pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
+    if !arch.has_torchvision_features() {
+        return Err(Error::invalid(format!(
+            "{} has no torchvision feature layout; pretrained weights load into alexnet and the vggs",
+            arch.name()
+        )));
+    }
+    if !file.is_file() {
+        return Err(Error::invalid(format!(
+            "pretrained weights {}: no such file",
+            file.display()
+        )));
+    }
+    let from = r"^features\.";
+    let to = "backbone.seq.features.";
+    let only_features = r"^backbone\.seq\.features\.";
+    let is_safetensors = file.extension().is_some_and(|e| e == "safetensors");
+    let result = if is_safetensors {
+        let mut store = SafetensorsStore::from_file(file)
+            .with_from_adapter(PyTorchToBurnAdapter)
+            .with_key_remapping(from, to)
+            .with_regex(only_features)
+            .skip_enum_variants(true)
+            .map_indices_contiguous(true)
+            .allow_partial(true);
+        model
+            .load_from(&mut store)
+            .map_err(|e| bad(file, format!("{e:?}")))?
+    } else {
+        let mut store = PytorchStore::from_file(file)
+            .with_key_remapping(from, to)
+            .with_regex(only_features)
+            .allow_partial(true);
+        model
+            .load_from(&mut store)
+            .map_err(|e| bad(file, format!("{e:?}")))?
+    };
+    if let Some(e) = result.errors.first() {
+        return Err(bad(
+            file,
+            format!("{e:?} (is it the weights of {}?)", arch.name()),
+        ));
+    }
+    let missing: Vec<&str> = result
+        .missing
+        .iter()
+        .map(|(p, _)| p.as_str())
+        .filter(|p| p.starts_with("backbone."))
+        .collect();
+    if !missing.is_empty() {
+        return Err(bad(
+            file,
+            format!(
+                "{} feature tensor(s) of {} are not in the file, e.g. {} (is it the weights of {}?)",
+                missing.len(),
+                arch.name(),
+                missing[0],
+                arch.name()
+            ),
+        ));
+    }
+    Ok(format!(
+        "{} feature tensors of {} from {} ({} other tensors of the file not used)",
+        result.applied.len(),
+        arch.name(),
+        file.display(),
+        result.unused.len()
+    ))
+}
+
+fn bad(file: &Path, what: String) -> Error {
+    Error::format(
+        file,
+        None,
+        format!("cannot load pretrained weights: {what}"),
+    )
+}

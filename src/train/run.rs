@@ -1,0 +1,531 @@
+//! A training run: the step (forward both images, contrastive loss, backward, SGD with momentum), the
+//! epoch loop over the pair sampler with the loader ahead of it, and the run folder — config.json,
+//! metrics.csv, checkpoints, state.json (for --resume and Ctrl-C), loss.png.
+
+use super::data::{Batch, Images, InputSpec, Loader};
+use super::loss::contrastive;
+use super::model::{Branch, ModelSpec};
+use crate::pairs::{PairConfig, PairSampler, Pool, Task};
+use crate::{Error, Result};
+use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig, momentum::MomentumConfig};
+use burn::prelude::*;
+use burn::store::{BurnpackStore, ModuleSnapshot};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// Where the training images come from (recorded in config.json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataSpec {
+    /// A shard folder, or a panorama manifest.
+    pub path: PathBuf,
+    /// For a panorama manifest: make the plan's variants on the fly (plan name or file).
+    pub plan: Option<String>,
+    /// The plan's seed.
+    pub plan_seed: u64,
+}
+
+impl DataSpec {
+    /// Opens the images and their pool.
+    ///
+    /// # Errors
+    /// A missing or malformed source.
+    pub fn open(&self) -> Result<(Images, Pool)> {
+        match &self.plan {
+            Some(plan) => {
+                let plan = if Path::new(plan).is_file() {
+                    crate::plan::Plan::load(Path::new(plan))?
+                } else {
+                    crate::plan::Plan::preset(plan)?
+                };
+                Images::planned(&self.path, plan, self.plan_seed)
+            }
+            None if self.path.is_dir() => Images::shards(&self.path),
+            None => Images::panoramas(&self.path),
+        }
+    }
+}
+
+/// Everything a run depends on (config.json): rebuilds the model and replays the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// "coldforge-train/1".
+    pub format: String,
+    /// The network.
+    pub model: ModelSpec,
+    /// The images.
+    pub data: DataSpec,
+    /// Room or pose labels.
+    pub task: Task,
+    /// Share of same-room pairs.
+    pub same: f64,
+    /// K_b for the pose task (m).
+    pub k_b: f64,
+    /// Pairs per epoch.
+    pub pairs_per_epoch: usize,
+    /// Epochs to train in all.
+    pub epochs: usize,
+    /// Pairs per step.
+    pub batch: usize,
+    /// SGD learning rate.
+    pub lr: f64,
+    /// SGD momentum (dampening 0, as PyTorch's SGD).
+    pub momentum: f64,
+    /// The contrastive loss's margin α.
+    pub margin: f64,
+    /// Seed of the weights and the pairs.
+    pub seed: u64,
+    /// ImageNet normalisation of the inputs (for pretrained weights).
+    pub imagenet: bool,
+    /// Pretrained feature weights loaded at the start (a .pth or .safetensors file).
+    pub pretrained: Option<PathBuf>,
+    /// The backend that trained it.
+    pub backend: String,
+}
+
+impl TrainConfig {
+    /// The loader's input spec.
+    pub fn input(&self) -> InputSpec {
+        InputSpec {
+            h: self.model.input[0],
+            w: self.model.input[1],
+            imagenet: self.imagenet,
+        }
+    }
+}
+
+/// The model and its optimizer, and one training step.
+pub struct Trainer {
+    model: Option<Branch>,
+    optim: ModuleOptimizer,
+    device: Device,
+    lr: f64,
+    margin: f64,
+}
+
+impl Trainer {
+    /// A fresh model (weights drawn from `seed`) and its SGD optimizer.
+    ///
+    /// # Errors
+    /// An invalid model spec.
+    pub fn new(
+        spec: &ModelSpec,
+        lr: f64,
+        momentum: f64,
+        margin: f64,
+        seed: u64,
+    ) -> Result<Trainer> {
+        let device = super::backend::training();
+        device.seed(seed);
+        let model = Branch::new(spec, &device)?;
+        let optim = SgdConfig::new()
+            .with_momentum(Some(
+                MomentumConfig::new()
+                    .with_momentum(momentum)
+                    .with_dampening(0.0),
+            ))
+            .init();
+        Ok(Trainer {
+            model: Some(model),
+            optim,
+            device,
+            lr,
+            margin,
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Branch {
+        self.model
+            .as_ref()
+            .expect("the model is present between steps")
+    }
+
+    /// One step on a batch; returns the batch's mean loss.
+    pub fn step(&mut self, batch: &Batch, input: InputSpec) -> f32 {
+        let shape = [batch.len, 3, input.h, input.w];
+        let a = Tensor::<4>::from_data(TensorData::new(batch.a.clone(), shape), &self.device);
+        let b = Tensor::<4>::from_data(TensorData::new(batch.b.clone(), shape), &self.device);
+        let y = Tensor::<1>::from_data(
+            TensorData::new(batch.labels.clone(), [batch.len]),
+            &self.device,
+        );
+        let model = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let (da, db) = model.forward_pair(a, b);
+        let loss = contrastive(da, db, y, self.margin);
+        let value = loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        self.model = Some(self.optim.step(self.lr, model, grads));
+        value
+    }
+
+    /// Saves the weights and the optimizer state.
+    ///
+    /// # Errors
+    /// A write failure.
+    pub fn save(&self, model: &Path, optim: &Path) -> Result<()> {
+        save_model(self.model(), model)?;
+        self.optim.to_record().save(optim).map_err(|e| {
+            Error::format(
+                optim,
+                None,
+                format!("cannot save the optimizer state: {e:?}"),
+            )
+        })
+    }
+
+    /// Loads weights and optimizer state saved by [`Trainer::save`].
+    ///
+    /// # Errors
+    /// A missing or mismatched file.
+    pub fn load(&mut self, model: &Path, optim: &Path) -> Result<()> {
+        let mut m = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let loaded = load_model_into(&mut m, model);
+        self.model = Some(m);
+        loaded?;
+        let record = burn::optim::OptimizerRecord::load(optim).map_err(|e| {
+            Error::format(
+                optim,
+                None,
+                format!("cannot read the optimizer state: {e:?}"),
+            )
+        })?;
+        let optim = std::mem::replace(&mut self.optim, SgdConfig::new().init());
+        self.optim = optim.load_record(record);
+        Ok(())
+    }
+
+    /// Loads torchvision-layout feature weights into the model (see [`super::pretrained`]).
+    ///
+    /// # Errors
+    /// As [`super::pretrained::load`].
+    pub fn load_pretrained(&mut self, arch: super::model::Arch, file: &Path) -> Result<String> {
+        let mut m = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let r = super::pretrained::load(&mut m, arch, file);
+        self.model = Some(m);
+        r
+    }
+
+    /// The model without autodiff, for descriptors.
+    pub fn inference_model(&self) -> Branch {
+        self.model().valid()
+    }
+}
+
+/// Saves a model's weights (burnpack).
+///
+/// # Errors
+/// A write failure.
+pub fn save_model(model: &Branch, path: &Path) -> Result<()> {
+    let mut store = BurnpackStore::from_file(path)
+        .overwrite(true)
+        .auto_extension(false);
+    model
+        .save_into(&mut store)
+        .map_err(|e| Error::format(path, None, format!("cannot save the model: {e:?}")))
+}
+
+/// Loads weights saved by [`save_model`] into a model of the same spec.
+///
+/// # Errors
+/// A missing file or one for another model.
+pub fn load_model_into(model: &mut Branch, path: &Path) -> Result<()> {
+    if !path.exists() {
+        return Err(Error::invalid(format!("{} does not exist", path.display())));
+    }
+    let mut store = BurnpackStore::from_file(path).auto_extension(false);
+    model.load_from(&mut store).map(|_| ()).map_err(|e| {
+        Error::format(
+            path,
+            None,
+            format!("cannot load the weights (another architecture or head?): {e:?}"),
+        )
+    })
+}
+
+/// Where a run stands (state.json): epochs finished, and steps into the next one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RunState {
+    /// Epochs finished.
+    pub epochs_done: usize,
+    /// Steps of the next epoch already taken (after a Ctrl-C).
+    pub steps_done: usize,
+}
+
+/// One metrics.csv row.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpochMetrics {
+    /// The epoch (1-based).
+    pub epoch: usize,
+    /// Mean loss of its steps.
+    pub loss: f64,
+    /// Pairs trained on in this row.
+    pub pairs: usize,
+    /// Pairs per second.
+    pub pairs_per_s: f64,
+    /// Seconds.
+    pub seconds: f64,
+    /// Share of the time the model waited for the loader.
+    pub data_wait_share: f64,
+    /// Share of the time the loader was idle (ahead of the model, its queue full).
+    pub loader_idle_share: f64,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ended {
+    /// Every epoch done.
+    Finished,
+    /// Stopped by the flag (Ctrl-C) after this state was saved.
+    Interrupted(RunState),
+}
+
+/// The files of a run folder.
+pub struct RunDir {
+    /// The folder.
+    pub dir: PathBuf,
+}
+
+impl RunDir {
+    /// config.json.
+    pub fn config(&self) -> PathBuf {
+        self.dir.join("config.json")
+    }
+    /// state.json.
+    pub fn state(&self) -> PathBuf {
+        self.dir.join("state.json")
+    }
+    /// The newest weights (the model descriptors come from).
+    pub fn model(&self) -> PathBuf {
+        self.dir.join("model.bpk")
+    }
+    /// The newest optimizer state.
+    pub fn optim(&self) -> PathBuf {
+        self.dir.join("optim.bpk")
+    }
+    /// The weights after epoch `e`.
+    pub fn checkpoint(&self, e: usize) -> PathBuf {
+        self.dir
+            .join("checkpoints")
+            .join(format!("epoch-{e:03}.bpk"))
+    }
+    /// metrics.csv.
+    pub fn metrics(&self) -> PathBuf {
+        self.dir.join("metrics.csv")
+    }
+    /// loss.png.
+    pub fn loss_plot(&self) -> PathBuf {
+        self.dir.join("loss.png")
+    }
+
+    /// Reads config.json.
+    ///
+    /// # Errors
+    /// A missing or malformed file.
+    pub fn read_config(&self) -> Result<TrainConfig> {
+        let path = self.config();
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))
+    }
+
+    /// Reads state.json (a fresh state when absent).
+    ///
+    /// # Errors
+    /// A malformed file.
+    pub fn read_state(&self) -> Result<RunState> {
+        let path = self.state();
+        if !path.exists() {
+            return Ok(RunState::default());
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        serde_json::from_str(&text)
+            .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))
+    }
+
+    /// Reads metrics.csv's rows (none when absent).
+    ///
+    /// # Errors
+    /// A malformed file.
+    pub fn read_losses(&self) -> Result<Vec<(usize, f64)>> {
+        let path = self.metrics();
+        if !path.exists() {
+            return Ok(Vec::new());
+        }
+        let table = crate::manifest::Table::read(&path, &["epoch", "loss"])?;
+        (0..table.len())
+            .map(|r| {
+                Ok((
+                    table.parse(r, "epoch", "an epoch number", |t| t.parse().ok())?,
+                    table.parse(r, "loss", "a number", |t| t.parse().ok())?,
+                ))
+            })
+            .collect()
+    }
+}
+
+/// The sampler of a config over its pool.
+///
+/// # Errors
+/// As [`PairSampler::new`].
+pub fn sampler(config: &TrainConfig, pool: Pool) -> Result<PairSampler> {
+    PairSampler::new(
+        pool,
+        None,
+        PairConfig {
+            task: config.task,
+            same: config.same,
+            k_b: config.k_b,
+            count: config.pairs_per_epoch,
+            seed: config.seed,
+            allow_self: false,
+        },
+    )
+}
+
+/// Trains (or resumes) the run in `run`, epoch by epoch, until every epoch is done or `stop` is set.
+///
+/// # Errors
+/// A data, model or write failure.
+pub fn train(
+    run: &RunDir,
+    config: &TrainConfig,
+    images: Images,
+    sampler: PairSampler,
+    mut trainer: Trainer,
+    stop: &AtomicBool,
+    mut on_step: impl FnMut(usize, usize, f32),
+) -> Result<Ended> {
+    std::fs::create_dir_all(run.dir.join("checkpoints")).map_err(|e| Error::io(&run.dir, e))?;
+    let mut state = run.read_state()?;
+    if state != RunState::default() {
+        trainer.load(&run.model(), &run.optim())?;
+    }
+    let sampler = Arc::new(sampler);
+    let images = Arc::new((images, None));
+    let steps_per_epoch = config.pairs_per_epoch.div_ceil(config.batch);
+    while state.epochs_done < config.epochs {
+        let epoch = state.epochs_done;
+        let started = Instant::now();
+        let skip = state.steps_done * config.batch;
+        let mut loader = Loader::start(
+            Arc::clone(&sampler),
+            Arc::clone(&images),
+            epoch as u64,
+            skip,
+            config.batch,
+            config.input(),
+            3,
+        );
+        let (mut loss_sum, mut steps, mut pairs) = (0.0f64, 0usize, 0usize);
+        let mut interrupted = false;
+        while let Some(batch) = loader.next_batch() {
+            let batch = batch?;
+            let loss = trainer.step(&batch, config.input());
+            if !loss.is_finite() {
+                return Err(Error::invalid(format!(
+                    "the loss became {loss} at epoch {} step {}: lower --lr",
+                    epoch + 1,
+                    state.steps_done + steps + 1
+                )));
+            }
+            loss_sum += f64::from(loss);
+            steps += 1;
+            pairs += batch.len;
+            on_step(epoch + 1, state.steps_done + steps, loss);
+            if stop.load(Ordering::SeqCst) && state.steps_done + steps < steps_per_epoch {
+                interrupted = true;
+                break;
+            }
+        }
+        let waited = loader.waited;
+        let idle = loader.finish();
+        let seconds = started.elapsed().as_secs_f64();
+        trainer.save(&run.model(), &run.optim())?;
+        if interrupted {
+            state.steps_done += steps;
+            write_json(&run.state(), &state)?;
+            return Ok(Ended::Interrupted(state));
+        }
+        save_model(trainer.model(), &run.checkpoint(epoch + 1))?;
+        append_metrics(
+            run,
+            &EpochMetrics {
+                epoch: epoch + 1,
+                loss: loss_sum / steps.max(1) as f64,
+                pairs,
+                pairs_per_s: pairs as f64 / seconds,
+                seconds,
+                data_wait_share: waited.as_secs_f64() / seconds,
+                loader_idle_share: idle.as_secs_f64() / seconds,
+            },
+        )?;
+        state = RunState {
+            epochs_done: epoch + 1,
+            steps_done: 0,
+        };
+        write_json(&run.state(), &state)?;
+        super::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
+        if stop.load(Ordering::SeqCst) && state.epochs_done < config.epochs {
+            return Ok(Ended::Interrupted(state));
+        }
+    }
+    Ok(Ended::Finished)
+}
+
+/// Writes a value as pretty JSON, atomically.
+///
+/// # Errors
+/// A write failure.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    crate::synth::write_atomic(
+        path,
+        &serde_json::to_vec_pretty(value).expect("serializable"),
+    )
+}
+
+/// The columns of metrics.csv.
+pub const METRICS_COLUMNS: [&str; 7] = [
+    "epoch",
+    "loss",
+    "pairs",
+    "pairs_per_s",
+    "seconds",
+    "data_wait_share",
+    "loader_idle_share",
+];
+
+fn append_metrics(run: &RunDir, m: &EpochMetrics) -> Result<()> {
+    use std::io::Write;
+    let path = run.metrics();
+    let new = !path.exists();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| Error::io(&path, e))?;
+    let mut text = String::new();
+    if new {
+        text.push_str(&METRICS_COLUMNS.join(","));
+        text.push('\n');
+    }
+    text.push_str(&format!(
+        "{},{},{},{:.3},{:.3},{:.4},{:.4}\n",
+        m.epoch, m.loss, m.pairs, m.pairs_per_s, m.seconds, m.data_wait_share, m.loader_idle_share
+    ));
+    f.write_all(text.as_bytes())
+        .map_err(|e| Error::io(&path, e))
+}
