@@ -411,8 +411,12 @@ pub fn train(
 ) -> Result<Ended> {
     std::fs::create_dir_all(run.dir.join("checkpoints")).map_err(|e| Error::io(&run.dir, e))?;
     let mut state = run.read_state()?;
-    if state != RunState::default() {
+    if run.model().exists() {
         trainer.load(&run.model(), &run.optim())?;
+    } else {
+        // The initial weights: `--epochs 0` gives an untrained baseline to evaluate.
+        trainer.save(&run.model(), &run.optim())?;
+        save_model(trainer.model(), &run.checkpoint(0))?;
     }
     let sampler = Arc::new(sampler);
     let images = Arc::new((images, None));
