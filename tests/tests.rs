@@ -11,5 +11,6 @@ mod cli_materialize;
 mod cli_pairs;
 mod cli_sets;
 mod cli_synth;
+mod cli_train;
 mod cli_unwrap;
 mod golden;

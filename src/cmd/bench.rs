@@ -42,6 +42,36 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench pairs\n  coldforge bench pairs --from sets/training1.csv --count 977856 --json"
     )]
     Pairs(PairsBench),
+    /// The training step (forward both branches, contrastive loss, backward, SGD) per architecture and
+    /// input size: step time, pairs/s and peak memory, each configuration in a process of its own.
+    #[command(
+        after_help = "Examples:\n  coldforge bench train                                   # simple1, simple2, alexnet, vgg16 at 128x512 and 32x128\n  coldforge bench train --arch simple2 --input 32x128 --steps 5 --json\n  python3 bench/train_torch.py                            # PyTorch on the CPU, same networks and batch"
+    )]
+    Train(TrainBench),
+}
+
+/// Options of `bench train`.
+#[derive(Debug, Args)]
+pub struct TrainBench {
+    /// Architectures, comma separated.
+    #[arg(
+        long,
+        default_value = "simple1,simple2,alexnet,vgg16",
+        value_name = "ARCHS"
+    )]
+    pub arch: String,
+    /// Input sizes, comma separated.
+    #[arg(long, default_value = "128x512,32x128", value_name = "SIZES")]
+    pub input: String,
+    /// Pairs per step.
+    #[arg(long, default_value_t = 16, value_name = "B")]
+    pub batch: usize,
+    /// Timed steps per configuration (after one untimed).
+    #[arg(long, default_value_t = 3, value_name = "N")]
+    pub steps: usize,
+    /// Run one configuration `ARCH@HxW` in this process (what the benchmark starts for each).
+    #[arg(long, hide = true, value_name = "ARCH@HxW")]
+    pub one: Option<String>,
 }
 
 /// Options of `bench pairs`.
@@ -120,6 +150,7 @@ pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         BenchWhat::Effects(b) => effects_bench(b, global),
         BenchWhat::Materialize(b) => materialize_bench(b, global),
         BenchWhat::Pairs(b) => pairs_bench(b, global),
+        BenchWhat::Train(b) => train_bench(b, global),
     }
 }
 
@@ -533,6 +564,125 @@ fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
             "  {:<66} median {:>8.1} µs   min {:>8.1} µs",
             t.item, t.median_us, t.min_us
         );
+    }
+    Ok(())
+}
+
+/// One training-step configuration, timed in this process.
+fn train_one(
+    arch: &str,
+    input: &str,
+    batch: usize,
+    steps: usize,
+) -> anyhow::Result<serde_json::Value> {
+    use coldforge::train::data::{Batch, InputSpec};
+    use coldforge::train::model::{Arch, ModelSpec};
+    use rand::Rng as _;
+    let (h, w) = super::parse_size(input)?;
+    let (h, w) = (h as usize, w as usize);
+    let spec = ModelSpec {
+        arch: Arch::parse(arch)?,
+        head: vec![500, 500, 5],
+        input: [h, w],
+    };
+    let mut trainer = coldforge::train::run::Trainer::new(&spec, 0.001, 0.9, 2.0, 1)?;
+    let mut rng = coldforge::seed::rng(1);
+    let mut pixels = || {
+        (0..batch * 3 * h * w)
+            .map(|_| rng.random::<f32>())
+            .collect::<Vec<f32>>()
+    };
+    let data = Batch {
+        a: pixels(),
+        b: pixels(),
+        labels: (0..batch).map(|i| (i % 2) as f32).collect(),
+        len: batch,
+    };
+    let input = InputSpec {
+        h,
+        w,
+        imagenet: false,
+    };
+    let t = time(&format!("{arch} {input:?}"), steps, || {
+        trainer.step(&data, input)
+    });
+    Ok(serde_json::json!({
+        "arch": arch, "input": [h, w], "batch": batch, "steps": t.runs,
+        "step_s": t.median_us * 1e-6, "min_step_s": t.min_us * 1e-6,
+        "pairs_per_s": batch as f64 / (t.median_us * 1e-6),
+        "peak_rss_mib": peak_rss_mib(),
+        "backend": coldforge::train::backend::NAME,
+    }))
+}
+
+fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    if let Some(one) = &b.one {
+        let (arch, input) = one.split_once('@').context("--one ARCH@HxW")?;
+        let result = match train_one(arch, input, b.batch, b.steps) {
+            Ok(v) => v,
+            Err(e) => {
+                serde_json::json!({ "arch": arch, "input": input, "error": format!("{e:#}") })
+            }
+        };
+        return super::print_json(&result);
+    }
+    let exe = std::env::current_exe().context("cannot find the coldforge executable")?;
+    let mut results = Vec::new();
+    if !global.json {
+        println!(
+            "bench train: batch {} pairs (2 × {} images), {} timed steps, backend {}, {} threads",
+            b.batch,
+            b.batch,
+            b.steps,
+            coldforge::train::backend::NAME,
+            rayon::current_num_threads()
+        );
+    }
+    for input in b.input.split(',') {
+        for arch in b.arch.split(',') {
+            let out = std::process::Command::new(&exe)
+                .args([
+                    "--threads",
+                    &rayon::current_num_threads().to_string(),
+                    "bench",
+                    "train",
+                ])
+                .args(["--one", &format!("{arch}@{input}")])
+                .args([
+                    "--batch",
+                    &b.batch.to_string(),
+                    "--steps",
+                    &b.steps.to_string(),
+                ])
+                .output()
+                .context("cannot start the benchmark process")?;
+            let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+                serde_json::json!({ "arch": arch, "input": input,
+                    "error": format!("the benchmark process failed: {}", String::from_utf8_lossy(&out.stderr).trim()) })
+            });
+            if !global.json {
+                match v.get("error") {
+                    Some(e) => println!(
+                        "  {arch:<10} {input:<8} skipped: {}",
+                        e.as_str().unwrap_or("")
+                    ),
+                    None => println!(
+                        "  {arch:<10} {input:<8} step {:>8.3} s   {:>8.2} pairs/s   peak RSS {:>7.0} MiB",
+                        v["step_s"].as_f64().unwrap_or(f64::NAN),
+                        v["pairs_per_s"].as_f64().unwrap_or(f64::NAN),
+                        v["peak_rss_mib"].as_f64().unwrap_or(f64::NAN)
+                    ),
+                }
+            }
+            results.push(v);
+        }
+    }
+    if global.json {
+        return super::print_json(&serde_json::json!({
+            "bench": "train",
+            "settings": { "batch": b.batch, "steps": b.steps, "backend": coldforge::train::backend::NAME, "threads": rayon::current_num_threads() },
+            "items": results,
+        }));
     }
     Ok(())
 }

@@ -1,0 +1,212 @@
+//! `coldforge train` and `evaluate`: a short run learns, runs resume and survive Ctrl-C, bad input fails.
+
+use crate::util::{Workdir, assert_schema_valid, building_with_sets, csv_rows_as_json};
+
+/// Training panoramas at 16 × 64 in `p/`, and 300 evaluation pairs over them in `pairs.csv`.
+fn panoramas(wd: &Workdir) {
+    building_with_sets(wd, "20");
+    wd.ok(&[
+        "unwrap",
+        "--manifest",
+        "s/training1.csv",
+        "--calib",
+        "b/synth.json",
+        "--out",
+        "p",
+        "--size",
+        "16x64",
+    ]);
+    wd.ok(&[
+        "pairs",
+        "--from",
+        "p/panoramas.csv",
+        "--count",
+        "300",
+        "--seed",
+        "9",
+        "--out",
+        "pairs.csv",
+    ]);
+}
+
+const QUICK: [&str; 12] = [
+    "--data",
+    "p/panoramas.csv",
+    "--arch",
+    "simple2",
+    "--input",
+    "16x64",
+    "--lr",
+    "0.01",
+    "--pairs-per-epoch",
+    "160",
+    "--seed",
+    "3",
+];
+
+fn train(wd: &Workdir, out: &str, extra: &[&str]) -> String {
+    let mut args = vec!["train", "--out", out];
+    args.extend_from_slice(&QUICK);
+    args.extend_from_slice(extra);
+    wd.ok(&args)
+}
+
+fn auc(wd: &Workdir, run: &str) -> f64 {
+    let out = wd.ok(&[
+        "evaluate",
+        "--model",
+        run,
+        "--pairs",
+        "pairs.csv",
+        "--data",
+        "p/panoramas.csv",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_schema_valid("eval.schema.json", &v);
+    v["result"]["roc_auc"].as_f64().unwrap()
+}
+
+#[test]
+fn a_short_run_lowers_the_loss_and_separates_rooms_better_than_untrained() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    train(&wd, "untrained", &["--epochs", "0"]);
+    let out = train(&wd, "run", &["--epochs", "20"]);
+    assert!(out.contains("epoch 20: loss"), "{out}");
+    for f in [
+        "config.json",
+        "model.bpk",
+        "optim.bpk",
+        "state.json",
+        "metrics.csv",
+        "loss.png",
+        "checkpoints/epoch-000.bpk",
+        "checkpoints/epoch-020.bpk",
+    ] {
+        assert!(wd.join("run").join(f).exists(), "{f}");
+    }
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wd.join("run/config.json")).unwrap()).unwrap();
+    assert_schema_valid("train-config.schema.json", &config);
+    let rows = csv_rows_as_json(&wd.join("run/metrics.csv"), "metrics.schema.json");
+    for r in &rows {
+        assert_schema_valid("metrics.schema.json", r);
+    }
+    assert_eq!(rows.len(), 20);
+    let loss = |i: usize| rows[i]["loss"].as_f64().unwrap();
+    let (first, last) = (loss(0), (loss(17) + loss(18) + loss(19)) / 3.0);
+    assert!(last < 0.8 * first, "loss {first} → {last}");
+    let (before, after) = (auc(&wd, "untrained"), auc(&wd, "run"));
+    assert!(
+        after > before + 0.05,
+        "ROC AUC untrained {before}, trained {after}"
+    );
+    let png = image::open(wd.join("run/loss.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (720, 420));
+}
+
+#[test]
+fn runs_are_reproducible_resume_and_survive_ctrl_c() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    train(&wd, "straight", &["--epochs", "3"]);
+    train(&wd, "again", &["--epochs", "3", "--threads", "1"]);
+    let losses = |run: &str| -> Vec<String> {
+        std::fs::read_to_string(wd.join(run).join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(1).unwrap().to_string())
+            .collect()
+    };
+    // The same seed gives the same run, whatever the thread count.
+    assert_eq!(losses("straight"), losses("again"));
+    // Two epochs, then resumed to three: the same run.
+    train(&wd, "resumed", &["--epochs", "2"]);
+    assert_contains!(
+        wd.ok(&["train", "--out", "resumed", "--resume", "--epochs", "3"]),
+        "epoch 3: loss"
+    );
+    assert_eq!(losses("straight"), losses("resumed"));
+    // Ctrl-C part-way: a checkpoint, a clean exit, and a resume that ends where the straight run does.
+    let mut args: Vec<String> = ["train", "--out", "stopped", "--epochs", "3"]
+        .map(String::from)
+        .to_vec();
+    args.extend(QUICK.map(String::from));
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_coldforge"))
+        .args(&args)
+        .current_dir(wd.path())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for the first epoch's checkpoint, then interrupt.
+    let t = std::time::Instant::now();
+    while !wd.join("stopped/checkpoints/epoch-001.bpk").exists() && t.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    // SAFETY: kill(2) with the child's pid and SIGINT; no memory is touched.
+    unsafe { libc_kill(child.id() as i32, 2) };
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "a clean exit after Ctrl-C: {:?}",
+        out.status
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wd.join("stopped/state.json")).unwrap()).unwrap();
+    if stdout.contains("interrupted") {
+        assert!(
+            state["epochs_done"].as_u64().unwrap() < 3 || state["steps_done"].as_u64().unwrap() > 0
+        );
+        wd.ok(&["train", "--out", "stopped", "--resume"]);
+    }
+    assert_eq!(auc(&wd, "stopped"), auc(&wd, "straight"));
+}
+
+unsafe extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+#[test]
+fn bad_settings_fail_with_a_reason() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    let fails = |extra: &[&str]| {
+        let mut args = vec!["train", "--out", "x", "--data", "p/panoramas.csv"];
+        args.extend_from_slice(extra);
+        wd.fails(&args)
+    };
+    assert_contains!(fails(&["--arch", "vgg17"]), "unknown architecture `vgg17`");
+    assert_contains!(
+        fails(&["--arch", "alexnet", "--input", "32x128"]),
+        "too small for alexnet"
+    );
+    assert_contains!(fails(&["--head", "500-0-5"]), "head `500-0-5`");
+    assert_contains!(
+        fails(&["--pretrained", "w.pth"]),
+        "simple2 has no torchvision feature layout"
+    );
+    train(&wd, "r", &["--epochs", "0"]);
+    let mut again = vec!["train", "--out", "r"];
+    again.extend_from_slice(&QUICK);
+    assert_contains!(wd.fails(&again), "already holds a run");
+    assert_contains!(
+        wd.fails(&["train", "--out", "empty", "--resume"]),
+        "holds no run to continue"
+    );
+    assert_contains!(
+        wd.fails(&[
+            "evaluate",
+            "--model",
+            "r",
+            "--pairs",
+            "missing.csv",
+            "--data",
+            "p/panoramas.csv"
+        ]),
+        "missing.csv"
+    );
+}
