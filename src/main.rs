@@ -6,7 +6,22 @@ mod cmd;
 use clap::Parser;
 use std::process::ExitCode;
 
+/// Tells glibc's allocator to keep freed memory: burn's CPU backend allocates and frees buffers of tens to
+/// hundreds of MiB every training step, which glibc by default maps and unmaps each time (page faults,
+/// page clearing and TLB shootdowns took half the step: docs/performance.md). Allocations up to 1 GiB
+/// come from the heap, and up to 4 GiB of free heap stays mapped.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator tunables; it is called before any other thread exists.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
+    }
+}
+
 fn main() -> ExitCode {
+    keep_freed_memory();
     let cli = match cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

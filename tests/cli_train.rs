@@ -210,3 +210,56 @@ fn bad_settings_fail_with_a_reason() {
         "missing.csv"
     );
 }
+
+#[test]
+fn the_plan_makes_augmented_samples_on_the_fly_and_shards_train_too() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    let out = wd.ok(&[
+        "train",
+        "--data",
+        "p/panoramas.csv",
+        "--plan",
+        "small",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+        "--epochs",
+        "1",
+        "--pairs-per-epoch",
+        "32",
+        "--out",
+        "planned",
+    ]);
+    // The pool is every source × the plan's 12 variants.
+    assert_contains!(out, "× plan small");
+    assert_contains!(out, "epoch 1: loss");
+    wd.ok(&[
+        "materialize",
+        "--plan",
+        "small",
+        "--set",
+        "p/panoramas.csv",
+        "--out",
+        "sh",
+    ]);
+    let out = wd.ok(&[
+        "train",
+        "--data",
+        "sh",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+        "--epochs",
+        "1",
+        "--pairs-per-epoch",
+        "32",
+        "--out",
+        "sharded",
+    ]);
+    assert_contains!(out, "epoch 1: loss");
+    let rows = csv_rows_as_json(&wd.join("sharded/metrics.csv"), "metrics.schema.json");
+    assert_eq!(rows[0]["pairs"], 32);
+}

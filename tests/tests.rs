@@ -14,3 +14,4 @@ mod cli_synth;
 mod cli_train;
 mod cli_unwrap;
 mod golden;
+mod pretrained;

@@ -41,7 +41,7 @@ pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
             .allow_partial(true);
         model
             .load_from(&mut store)
-            .map_err(|e| bad(file, format!("{e:?}")))?
+            .map_err(|e| mismatch(file, arch, &format!("{e}")))?
     } else {
         let mut store = PytorchStore::from_file(file)
             .with_key_remapping(from, to)
@@ -49,7 +49,7 @@ pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
             .allow_partial(true);
         model
             .load_from(&mut store)
-            .map_err(|e| bad(file, format!("{e:?}")))?
+            .map_err(|e| mismatch(file, arch, &format!("{e}")))?
     };
     if let Some(e) = result.errors.first() {
         return Err(bad(
@@ -82,6 +82,31 @@ pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
         file.display(),
         result.unused.len()
     ))
+}
+
+/// The importer's report, cut to its counts and first shape mismatches.
+fn mismatch(file: &Path, arch: Arch, report: &str) -> Error {
+    let lines: Vec<String> = report
+        .split("\\n")
+        .flat_map(|l| l.split('\n'))
+        .map(|l| {
+            l.trim_matches(|c: char| !c.is_ascii_alphanumeric() && c != ')' && c != '}')
+                .to_string()
+        })
+        .filter(|l| {
+            l.contains("Missing in source") || l.contains("Errors:") || l.contains("Shape mismatch")
+        })
+        .take(5)
+        .collect();
+    let what = if lines.is_empty() {
+        report.to_string()
+    } else {
+        lines.join("; ")
+    };
+    bad(
+        file,
+        format!("these are not {} feature weights: {what}", arch.name()),
+    )
 }
 
 fn bad(file: &Path, what: String) -> Error {

@@ -1,0 +1,145 @@
+//! `--pretrained`: torchvision-layout AlexNet and VGG11-BN feature weights from .pth and safetensors files
+//! made by `fixtures/pretrained/make_weights.py`, checked value by value in the saved model.
+
+use crate::util::Workdir;
+use burn::store::{ModuleSnapshot, bridge};
+use coldforge::train::model::{Arch, Branch, ModelSpec};
+use std::collections::HashMap;
+
+/// The script's `value(t, i)`, as the f32 it writes.
+fn value(t: u64, i: u64) -> f32 {
+    ((((i * 2_654_435_761 + t * 97) % 2001) as f64 - 1000.0) / 100_000.0) as f32
+}
+
+/// Every tensor of a run's saved model, by path (enum variants left out, as torchvision names them).
+fn saved(wd: &Workdir, run: &str, arch: Arch, input: [usize; 2]) -> HashMap<String, Vec<f32>> {
+    let device = coldforge::train::backend::inference();
+    let spec = ModelSpec {
+        arch,
+        head: vec![8, 4],
+        input,
+    };
+    let mut model = Branch::new(&spec, &device).unwrap();
+    coldforge::train::run::load_model_into(&mut model, &wd.join(run).join("model.bpk")).unwrap();
+    model
+        .collect(None, None, true)
+        .iter()
+        .map(|t| {
+            (
+                t.name.clone(),
+                bridge::to_data(t)
+                    .unwrap()
+                    .convert::<f32>()
+                    .try_to_vec()
+                    .unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn train_with(wd: &Workdir, arch: &str, input: &str, weights: &str, out: &str) -> String {
+    wd.ok(&[
+        "train",
+        "--data",
+        "tiny.csv",
+        "--arch",
+        arch,
+        "--input",
+        input,
+        "--head",
+        "8-4",
+        "--pretrained",
+        weights,
+        "--imagenet",
+        "--epochs",
+        "0",
+        "--out",
+        out,
+    ])
+}
+
+#[test]
+fn torchvision_feature_weights_load_from_pth_and_safetensors() {
+    let wd = Workdir::new();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/pretrained/make_weights.py");
+    let status = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(wd.join("w"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    // No image is read for --epochs 0; the set only has to name two rooms.
+    std::fs::write(
+        wd.join("tiny.csv"),
+        "key,room,x,y,panorama\nk1,A,0,0,a.png\nk2,B,1,0,b.png\n",
+    )
+    .unwrap();
+    for file in ["w/alexnet.pth", "w/alexnet.safetensors"] {
+        let run = file.replace(['/', '.'], "-");
+        let out = train_with(&wd, "alexnet", "64x64", file, &run);
+        assert!(out.contains("10 feature tensors of alexnet"), "{out}");
+        assert!(
+            out.contains("(1 other tensors of the file not used)"),
+            "{out}"
+        );
+        let tensors = saved(&wd, &run, Arch::Alexnet, [64, 64]);
+        // torchvision's features.0, .3, .6, .8, .10 are our layers 0–4; file tensors 2j (weight), 2j+1 (bias).
+        for j in 0..5u64 {
+            for (k, what) in [(0, "weight"), (1, "bias")] {
+                let name = format!("backbone.seq.features.{j}.{what}");
+                let v = tensors
+                    .get(&name)
+                    .unwrap_or_else(|| panic!("{name} in {:?}", tensors.keys()));
+                assert!(
+                    v.iter()
+                        .enumerate()
+                        .all(|(i, &x)| x == value(2 * j + k, i as u64)),
+                    "{file}: {name}"
+                );
+            }
+        }
+    }
+    // Batch norm: weight/bias/running stats onto burn's gamma/beta/running_mean/running_var.
+    train_with(&wd, "vgg11_bn", "32x32", "w/vgg11_bn.pth", "vgg");
+    let tensors = saved(&wd, "vgg", Arch::Vgg11Bn, [32, 32]);
+    let (conv, norm) = (
+        &tensors["backbone.seq.features.2.weight"],
+        &tensors["backbone.seq.features.3.gamma"],
+    );
+    // The second conv block: file tensors 7 (conv weight) … 9 (bn weight), 12 (running_var).
+    assert!(
+        conv.iter()
+            .enumerate()
+            .all(|(i, &x)| x == value(7, i as u64))
+    );
+    assert!(
+        norm.iter()
+            .enumerate()
+            .all(|(i, &x)| x == value(9, i as u64))
+    );
+    let var = &tensors["backbone.seq.features.3.running_var"];
+    assert!(
+        var.iter()
+            .enumerate()
+            .all(|(i, &x)| x == 1.0 + value(12, i as u64).abs())
+    );
+    // Weights of another network fail, naming the problem.
+    let err = wd.fails(&[
+        "train",
+        "--data",
+        "tiny.csv",
+        "--arch",
+        "vgg11",
+        "--input",
+        "32x32",
+        "--pretrained",
+        "w/alexnet.pth",
+        "--epochs",
+        "0",
+        "--out",
+        "wrong",
+    ]);
+    assert_contains!(err, "cannot load pretrained weights");
+    assert_contains!(err, "vgg11");
+}
