@@ -14,6 +14,7 @@ pub mod draw;
 pub mod error;
 pub mod geom;
 pub mod ingest;
+pub mod localize;
 pub mod manifest;
 pub mod materialize;
 pub mod omni;

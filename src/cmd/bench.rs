@@ -48,6 +48,23 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench train                                   # simple1, simple2, alexnet, vgg16 at 128x512 and 32x128\n  coldforge bench train --arch simple2 --input 32x128 --steps 5 --json\n  python3 bench/train_torch.py                            # PyTorch on the CPU, same networks and batch"
     )]
     Train(TrainBench),
+    /// Nearest-neighbour queries: kiddo's k-d tree against a brute-force scan, at the paper's map size
+    /// (556) and at one million random descriptors.
+    #[command(
+        after_help = "Examples:\n  coldforge bench knn\n  coldforge bench knn --dim 10 --json"
+    )]
+    Knn(KnnBench),
+}
+
+/// Options of `bench knn`.
+#[derive(Debug, Args)]
+pub struct KnnBench {
+    /// Descriptor size (the paper's default head gives 5).
+    #[arg(long, default_value_t = 5, value_name = "D")]
+    pub dim: usize,
+    /// Queries per measurement (the brute-force scan of a million descriptors gets a hundredth of them).
+    #[arg(long, default_value_t = 20_000, value_name = "N")]
+    pub queries: usize,
 }
 
 /// Options of `bench train`.
@@ -151,6 +168,7 @@ pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         BenchWhat::Materialize(b) => materialize_bench(b, global),
         BenchWhat::Pairs(b) => pairs_bench(b, global),
         BenchWhat::Train(b) => train_bench(b, global),
+        BenchWhat::Knn(b) => knn_bench(b, global),
     }
 }
 
@@ -683,6 +701,76 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
             "settings": { "batch": b.batch, "steps": b.steps, "backend": coldforge::train::backend::NAME, "threads": rayon::current_num_threads() },
             "items": results,
         }));
+    }
+    Ok(())
+}
+
+fn knn_bench(b: &KnnBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    use coldforge::localize::knn::MapIndex;
+    use rand::Rng as _;
+    use std::time::Instant;
+    let mut rng = coldforge::seed::rng(coldforge::seed::derive(1, "bench-knn", 0));
+    let mut random = |n: usize| -> Vec<Vec<f32>> {
+        (0..n)
+            .map(|_| (0..b.dim).map(|_| rng.random::<f32>()).collect())
+            .collect()
+    };
+    let queries = random(b.queries.max(100));
+    let mut items = Vec::new();
+    for size in [556usize, 1_000_000] {
+        let map = random(size);
+        let t = Instant::now();
+        let tree = MapIndex::new(&map)?;
+        let build_s = t.elapsed().as_secs_f64();
+        let scan = MapIndex::brute_force(&map)?;
+        let per_s = |index: &MapIndex, n: usize, k: usize| -> anyhow::Result<(f64, usize)> {
+            let t = Instant::now();
+            let mut check = 0usize;
+            for q in &queries[..n] {
+                check = check.wrapping_add(index.nearest_n(q, k)?[0].index);
+            }
+            Ok((n as f64 / t.elapsed().as_secs_f64(), check))
+        };
+        let scan_n = if size > 10_000 {
+            (queries.len() / 100).max(10)
+        } else {
+            queries.len()
+        };
+        // k = 1 (localization) and 6 = round(1 % of the paper's 556-image map) (Recall@1 %).
+        for k in [1usize, 6] {
+            let (tree_qps, a) = per_s(&tree, scan_n, k)?;
+            let (scan_qps, c) = per_s(&scan, scan_n, k)?;
+            anyhow::ensure!(a == c, "the tree and the scan disagree (map {size}, k {k})");
+            let (tree_qps, _) = if scan_n < queries.len() {
+                per_s(&tree, queries.len(), k)?
+            } else {
+                (tree_qps, a)
+            };
+            items.push(serde_json::json!({
+                "map": size, "dim": b.dim, "k": k, "uses_tree": tree.uses_tree(), "build_s": build_s,
+                "kiddo_queries_per_s": tree_qps, "brute_force_queries_per_s": scan_qps, "speedup": tree_qps / scan_qps,
+            }));
+        }
+    }
+    if global.json {
+        return super::print_json(&serde_json::json!({
+            "bench": "knn", "settings": { "dim": b.dim, "queries": b.queries, "threads": 1 }, "items": items,
+        }));
+    }
+    println!(
+        "bench knn: {}-D random descriptors in [0, 1), one thread, exact results checked equal",
+        b.dim
+    );
+    for i in &items {
+        println!(
+            "  map {:>9}  k {:>5}  kiddo {:>12.0} queries/s   brute force {:>12.0} queries/s   ({:.1}×; tree built in {:.3} s)",
+            i["map"],
+            i["k"],
+            i["kiddo_queries_per_s"].as_f64().unwrap_or(0.0),
+            i["brute_force_queries_per_s"].as_f64().unwrap_or(0.0),
+            i["speedup"].as_f64().unwrap_or(0.0),
+            i["build_s"].as_f64().unwrap_or(0.0)
+        );
     }
     Ok(())
 }

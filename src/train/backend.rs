@@ -17,6 +17,8 @@ pub const NAME: &str = if cfg!(feature = "backend-ndarray") {
 /// The device for inference (no autodiff).
 pub fn inference() -> Device {
     #[cfg(feature = "backend-ndarray")]
+    // Deprecated by burn in favour of flex; kept only to measure the difference.
+    #[allow(deprecated)]
     {
         Device::ndarray()
     }
