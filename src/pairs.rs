@@ -110,9 +110,15 @@ impl Pool {
     /// # Errors
     /// An unreadable file, a missing column, a bad field (naming the line and column), an empty set.
     pub fn from_csv(path: &Path) -> Result<Pool> {
-        let table = Table::read(path, &["key", "room", "x", "y"])?;
-        let rows = read_rows(&table)?;
-        Pool::new(&path.display().to_string(), rows)
+        Pool::from_table(&Table::read(path, &["key", "room", "x", "y"])?, path)
+    }
+
+    /// [`Pool::from_csv`] over a table already read (with `key`, `room`, `x`, `y` among its columns).
+    ///
+    /// # Errors
+    /// A bad field (naming the line and column), an empty set.
+    pub fn from_table(table: &Table, path: &Path) -> Result<Pool> {
+        Pool::new(&path.display().to_string(), read_rows(table)?)
     }
 
     /// A pool of every sample of a shard folder (from `index.json`), each with its source's room and

@@ -51,7 +51,7 @@ fn panorama_files(set: &Path) -> Result<(HashMap<String, PathBuf>, Pool)> {
         }
         files.insert(table.text(row, "key").to_string(), dir.join(file));
     }
-    Ok((files, Pool::from_csv(set)?))
+    Ok((files, Pool::from_table(&table, set)?))
 }
 
 impl Images {
