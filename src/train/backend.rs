@@ -2,7 +2,7 @@
 //! model code has no backend in it.
 //!
 //! Measured here (docs/performance.md, shared/spec/burn.md): `flex` is the fastest CPU backend that builds
-//! on this machine, about 10× `ndarray`; the default. `--features backend-ndarray` selects ndarray
+//! on this machine, 7–19× faster than `ndarray` per step; the default. `--features backend-ndarray` selects ndarray
 //! instead, for comparison.
 
 use burn::prelude::Device;
