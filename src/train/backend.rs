@@ -2,8 +2,8 @@
 //! model code has no backend in it.
 //!
 //! Measured here (docs/performance.md, shared/spec/burn.md): `flex` is the fastest CPU backend that builds
-//! on this machine, 7–19× faster than `ndarray` per step; the default. `--features backend-ndarray` selects ndarray
-//! instead, for comparison.
+//! on this machine, 7–19× faster per step than `ndarray`; the default. `--features backend-ndarray`
+//! selects ndarray instead, for comparison.
 
 use burn::prelude::Device;
 
