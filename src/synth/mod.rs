@@ -326,9 +326,9 @@ fn prepare_output(opts: &SynthOptions, root: &Path) -> Result<()> {
 
 /// Writes a file under a temporary name, then renames it into place, so a reader never sees half of it.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    // The process id keeps two processes writing the same file (workers of a distributed run sharing a
-    // folder) off each other's temporary file; the rename is atomic either way.
-    let tmp = path.with_extension(format!("tmp-coldforge-{}", std::process::id()));
+    // One fixed temporary name: a run killed mid-write leaves it behind, and the next run's write of the
+    // same file takes it over.
+    let tmp = path.with_extension("tmp-coldforge");
     std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
