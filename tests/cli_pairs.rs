@@ -142,17 +142,7 @@ fn pairs_are_deterministic_per_seed_and_differ_per_epoch() {
 fn shard_samples_inherit_their_source_and_pair_with_the_map_only_when_asked() {
     let wd = Workdir::new();
     building_with_sets(&wd, "6");
-    wd.ok(&[
-        "unwrap",
-        "--manifest",
-        "s/training1.csv",
-        "--calib",
-        "b/synth.json",
-        "--out",
-        "p",
-        "--size",
-        "16x64",
-    ]);
+    crate::util::training_panoramas(&wd, "16x64");
     wd.ok(&[
         "materialize",
         "--plan",

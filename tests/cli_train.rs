@@ -5,17 +5,7 @@ use crate::util::{Workdir, assert_schema_valid, building_with_sets, csv_rows_as_
 /// Training panoramas at 16 × 64 in `p/`, and 300 evaluation pairs over them in `pairs.csv`.
 fn panoramas(wd: &Workdir) {
     building_with_sets(wd, "20");
-    wd.ok(&[
-        "unwrap",
-        "--manifest",
-        "s/training1.csv",
-        "--calib",
-        "b/synth.json",
-        "--out",
-        "p",
-        "--size",
-        "16x64",
-    ]);
+    crate::util::training_panoramas(wd, "16x64");
     wd.ok(&[
         "pairs",
         "--from",

@@ -179,3 +179,18 @@ pub fn building_with_sets(wd: &Workdir, frames: &str) {
     wd.ok(&["ingest", "b", "--out", "m"]);
     wd.ok(&PAPER_SETS);
 }
+
+/// The paper's training set 1 of a `building_with_sets` folder unwrapped at `size` into `p/`.
+pub fn training_panoramas(wd: &Workdir, size: &str) {
+    wd.ok(&[
+        "unwrap",
+        "--manifest",
+        "s/training1.csv",
+        "--calib",
+        "b/synth.json",
+        "--out",
+        "p",
+        "--size",
+        size,
+    ]);
+}
