@@ -6,7 +6,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use coldforge::train::data::Images;
 use coldforge::train::eval::{self, RoomEval};
-use coldforge::train::model::{Arch, Branch, ModelSpec, parse_head};
+use coldforge::train::model::{Arch, ModelSpec, parse_head};
 use coldforge::train::run::{self, DataSpec, Ended, RunDir, TrainConfig, Trainer};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -282,19 +282,6 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
     evaluate_and_report(&rundir, &args.pairs, &args.data, args.threshold, global)
 }
 
-/// Loads a run's model (its newest weights).
-///
-/// # Errors
-/// A missing run or weights.
-pub fn load_model(rundir: &RunDir) -> anyhow::Result<(TrainConfig, Branch)> {
-    let config = rundir.read_config()?;
-    let device = coldforge::train::backend::inference();
-    let mut model = Branch::new(&config.model, &device)?;
-    run::load_model_into(&mut model, &rundir.model())
-        .with_context(|| format!("{} has no trained weights yet", rundir.dir.display()))?;
-    Ok((config, model))
-}
-
 fn evaluate_and_report(
     rundir: &RunDir,
     pairs: &Path,
@@ -302,7 +289,7 @@ fn evaluate_and_report(
     threshold: f64,
     global: &GlobalArgs,
 ) -> anyhow::Result<()> {
-    let (config, model) = load_model(rundir)?;
+    let (config, model) = rundir.load_trained()?;
     let images = if data.is_dir() {
         Images::shards(data)?.0
     } else {

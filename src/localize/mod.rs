@@ -1,4 +1,11 @@
-//! Global localization against the visual map. So far: the nearest-neighbour index over the map's
-//! descriptors (`knn`).
+//! Global localization against the visual map (the paper's "Global Localization"): describe every map and
+//! test image (`describe`: a trained model, or the HOG and gist baselines), find each query's nearest map
+//! descriptor (`knn`), take that image's pose as the estimate, and measure the error (`metrics`). `places`
+//! reads the sets; `picture` draws the building and the error CDFs.
 
+pub mod describe;
+pub mod gist;
+pub mod hog;
 pub mod knn;
+pub mod metrics;
+pub mod places;

@@ -6,6 +6,7 @@ use super::data::{Images, InputSpec, to_input};
 use super::model::Branch;
 use crate::Result;
 use burn::prelude::*;
+use image::RgbImage;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -19,25 +20,50 @@ pub fn descriptors(
     keys: &[String],
     input: InputSpec,
     batch: usize,
+    progress: impl FnMut(usize),
+) -> Result<Vec<Vec<f32>>> {
+    descriptors_of(
+        model,
+        keys.len(),
+        |i| images.load(&keys[i]),
+        input,
+        batch,
+        progress,
+    )
+}
+
+/// Descriptors of images `0..n`, each loaded by `load` (in parallel within a batch), in order, `batch`
+/// images per forward pass.
+///
+/// # Errors
+/// The first image that cannot be loaded.
+pub fn descriptors_of(
+    model: &Branch,
+    n: usize,
+    load: impl Fn(usize) -> Result<RgbImage> + Sync,
+    input: InputSpec,
+    batch: usize,
     mut progress: impl FnMut(usize),
 ) -> Result<Vec<Vec<f32>>> {
     let device = super::backend::inference();
-    let mut out = Vec::with_capacity(keys.len());
-    for chunk in keys.chunks(batch.max(1)) {
-        let pixels: Vec<Vec<f32>> = chunk
-            .par_iter()
-            .map(|k| Ok(to_input(&images.load(k)?, input.h, input.w, input.imagenet)))
+    let mut out = Vec::with_capacity(n);
+    let batch = batch.max(1);
+    for start in (0..n).step_by(batch) {
+        let end = (start + batch).min(n);
+        let pixels: Vec<Vec<f32>> = (start..end)
+            .into_par_iter()
+            .map(|i| Ok(to_input(&load(i)?, input.h, input.w, input.imagenet)))
             .collect::<Result<_>>()?;
         let flat: Vec<f32> = pixels.concat();
         let x = Tensor::<4>::from_data(
-            TensorData::new(flat, [chunk.len(), 3, input.h, input.w]),
+            TensorData::new(flat, [end - start, 3, input.h, input.w]),
             &device,
         );
         let d = model.forward(x);
-        let n = d.dims()[1];
+        let size = d.dims()[1];
         let values: Vec<f32> = d.into_data().try_to_vec().expect("f32 descriptors");
-        out.extend(values.chunks(n).map(<[f32]>::to_vec));
-        progress(chunk.len());
+        out.extend(values.chunks(size).map(<[f32]>::to_vec));
+        progress(end - start);
     }
     Ok(out)
 }

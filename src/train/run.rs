@@ -342,6 +342,32 @@ impl RunDir {
             .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))
     }
 
+    /// The run's model with its newest weights, ready for inference, and its config.
+    ///
+    /// # Errors
+    /// A missing or malformed config, no weights yet, weights of another architecture.
+    pub fn load_trained(&self) -> Result<(TrainConfig, Branch)> {
+        if !self.dir.is_dir() {
+            return Err(Error::invalid(format!(
+                "{} is not a run folder: give the --out folder of `coldforge train`",
+                self.dir.display()
+            )));
+        }
+        let config = self.read_config()?;
+        let device = super::backend::inference();
+        let mut model = Branch::new(&config.model, &device)?;
+        let weights = self.model();
+        if !weights.exists() {
+            return Err(Error::invalid(format!(
+                "{} has no trained weights yet ({} is missing): train first, or resume with `coldforge train --resume`",
+                self.dir.display(),
+                weights.display()
+            )));
+        }
+        load_model_into(&mut model, &weights)?;
+        Ok((config, model))
+    }
+
     /// Reads state.json (a fresh state when absent).
     ///
     /// # Errors

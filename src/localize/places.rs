@@ -1,0 +1,230 @@
+//! The images of a map or test set: each with its key, room, position and lighting condition, and where
+//! its panorama comes from — a panorama manifest (`coldforge unwrap`'s `panoramas.csv`), or a set of omni
+//! frames unwrapped in memory with a calibration.
+
+use crate::manifest::{self, Table};
+use crate::omni::calibration::Calibration;
+use crate::omni::unwrap::{Filter, UnwrapMap, unwrap};
+use crate::{Error, Result};
+use image::RgbImage;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+/// One image of a set: what localization needs to know about it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Place {
+    /// The image's key.
+    pub key: String,
+    /// Its room label.
+    pub room: String,
+    /// Position, metres.
+    pub x: f64,
+    /// Position, metres.
+    pub y: f64,
+    /// Lighting condition (`cloudy`, `night`, `sunny`), or empty when the manifest does not say.
+    pub condition: String,
+}
+
+/// Unwrapping omni frames in memory: the calibration (already at the panorama size wanted) and the map,
+/// built for the first frame's size.
+pub struct Unwrapping {
+    calib: Calibration,
+    map: OnceLock<std::result::Result<UnwrapMap, String>>,
+}
+
+impl Unwrapping {
+    /// Unwraps with `calib` into panoramas of `height × width`.
+    pub fn new(calib: &Calibration, height: u32, width: u32) -> Arc<Unwrapping> {
+        Arc::new(Unwrapping {
+            calib: calib.resized(height, width),
+            map: OnceLock::new(),
+        })
+    }
+
+    fn apply(&self, omni: &RgbImage, path: &Path) -> Result<RgbImage> {
+        let map = self.map.get_or_init(|| {
+            UnwrapMap::new(&self.calib, omni.width(), omni.height(), Filter::Bilinear)
+                .map_err(|e| e.to_string())
+        });
+        let map = map.as_ref().map_err(|e| {
+            Error::image(
+                path,
+                format!("the calibration does not fit this image: {e}"),
+            )
+        })?;
+        if map.source_dimensions() != omni.dimensions() {
+            return Err(Error::image(
+                path,
+                format!(
+                    "{}×{} but the set's first frame is {}×{}: one camera per set",
+                    omni.width(),
+                    omni.height(),
+                    map.source_dimensions().0,
+                    map.source_dimensions().1
+                ),
+            ));
+        }
+        Ok(unwrap(omni, map))
+    }
+}
+
+/// A map or test set.
+pub struct PlaceSet {
+    /// Its name (the manifest's file stem, e.g. `test2_night`).
+    pub name: String,
+    /// The manifest.
+    pub path: PathBuf,
+    /// Its images, in manifest order.
+    pub places: Vec<Place>,
+    files: Vec<PathBuf>,
+    unwrapping: Option<Arc<Unwrapping>>,
+}
+
+impl PlaceSet {
+    /// Reads a manifest with `key`, `room`, `x`, `y` and either `panorama` (a panorama manifest) or `file`
+    /// (omni frames, which need `unwrapping`); `condition` is used where present.
+    ///
+    /// # Errors
+    /// An unreadable manifest, a bad field (naming the line and column), a duplicate key, omni frames
+    /// without a calibration.
+    pub fn read(path: &Path, unwrapping: Option<&Arc<Unwrapping>>) -> Result<PlaceSet> {
+        let table = Table::read(path, &["key", "room", "x", "y"])?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let (column, unwrapping) = if table.has_column("panorama") {
+            ("panorama", None)
+        } else if table.has_column("file") {
+            let Some(u) = unwrapping else {
+                return Err(Error::invalid(format!(
+                    "{} lists omni frames (a `file` column, no `panorama` column): unwrap them first \
+                     (`coldforge unwrap --manifest {} --calib CALIB --out DIR`, then pass DIR/panoramas.csv) \
+                     or pass --calib CALIB to unwrap them in memory",
+                    path.display(),
+                    path.display()
+                )));
+            };
+            ("file", Some(Arc::clone(u)))
+        } else {
+            return Err(Error::format(
+                path,
+                Some(1),
+                "no `panorama` or `file` column: give a panorama manifest (from `coldforge unwrap`) or a set manifest",
+            ));
+        };
+        let has_condition = table.has_column("condition");
+        let mut places = Vec::with_capacity(table.len());
+        let mut files = Vec::with_capacity(table.len());
+        let mut seen: HashMap<String, u64> = HashMap::with_capacity(table.len());
+        for row in 0..table.len() {
+            let key = table.text(row, "key").to_string();
+            if key.is_empty() {
+                return Err(table.field_error(row, "key", "an image key"));
+            }
+            if let Some(first) = seen.insert(key.clone(), table.line(row)) {
+                return Err(Error::format(
+                    path,
+                    Some(table.line(row)),
+                    format!(
+                        "key {key} appears twice (lines {first} and {}); keys must be unique",
+                        table.line(row)
+                    ),
+                ));
+            }
+            let room = table.text(row, "room").to_string();
+            if room.is_empty() {
+                return Err(table.field_error(row, "room", "a room label"));
+            }
+            let coordinate = |c: &str| {
+                table.parse(row, c, "a finite number (metres)", |t| {
+                    t.parse::<f64>().ok().filter(|v| v.is_finite())
+                })
+            };
+            let (x, y) = (coordinate("x")?, coordinate("y")?);
+            let file = table.text(row, column);
+            if file.is_empty() {
+                return Err(table.field_error(row, column, "an image path"));
+            }
+            files.push(manifest::resolve(file, dir));
+            let condition = if has_condition {
+                table.text(row, "condition").to_string()
+            } else {
+                String::new()
+            };
+            places.push(Place {
+                key,
+                room,
+                x,
+                y,
+                condition,
+            });
+        }
+        let name = path
+            .file_stem()
+            .map_or_else(|| "set".into(), |s| s.to_string_lossy().into_owned());
+        Ok(PlaceSet {
+            name,
+            path: path.to_path_buf(),
+            places,
+            files,
+            unwrapping,
+        })
+    }
+
+    /// A set from places and their panorama files (for tests and library users).
+    pub fn from_parts(name: &str, places: Vec<Place>, files: Vec<PathBuf>) -> PlaceSet {
+        assert_eq!(places.len(), files.len(), "one file per place");
+        PlaceSet {
+            name: name.to_string(),
+            path: PathBuf::from(name),
+            places,
+            files,
+            unwrapping: None,
+        }
+    }
+
+    /// The number of images.
+    pub fn len(&self) -> usize {
+        self.places.len()
+    }
+
+    /// Whether the set has no images.
+    pub fn is_empty(&self) -> bool {
+        self.places.is_empty()
+    }
+
+    /// The image file of place `i` (a panorama, or an omni frame that is unwrapped on loading).
+    pub fn file(&self, i: usize) -> &Path {
+        &self.files[i]
+    }
+
+    /// The panorama of place `i`.
+    ///
+    /// # Errors
+    /// An unreadable or corrupt image (naming the file and key).
+    pub fn load(&self, i: usize) -> Result<RgbImage> {
+        let path = &self.files[i];
+        let img = image::open(path)
+            .map_err(|e| Error::image(path, format!("key {}: {e}", self.places[i].key)))?
+            .to_rgb8();
+        match &self.unwrapping {
+            Some(u) => u.apply(&img, path),
+            None => Ok(img),
+        }
+    }
+
+    /// What the in-memory unwrapping depends on (the calibration as JSON), empty for panoramas.
+    pub fn unwrapping_fingerprint(&self) -> Vec<u8> {
+        self.unwrapping.as_ref().map_or_else(Vec::new, |u| {
+            serde_json::to_vec(&u.calib).expect("a calibration serialises")
+        })
+    }
+
+    /// Images per room.
+    pub fn room_counts(&self) -> BTreeMap<&str, usize> {
+        let mut counts = BTreeMap::new();
+        for p in &self.places {
+            *counts.entry(p.room.as_str()).or_insert(0) += 1;
+        }
+        counts
+    }
+}
