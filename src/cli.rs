@@ -58,6 +58,8 @@ pub enum Command {
     Train(cmd::train::TrainArgs),
     /// Room-discrimination accuracy of a trained model on a pair list.
     Evaluate(cmd::train::EvaluateArgs),
+    /// Global localization of test sets against the visual map (models and HOG/gist baselines).
+    Localize(cmd::localize::LocalizeArgs),
     /// Check a shard folder against its index.
     Verify(cmd::verify::VerifyArgs),
     /// Write one sample of a shard folder by key.

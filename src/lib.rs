@@ -20,6 +20,7 @@ pub mod materialize;
 pub mod omni;
 pub mod pairs;
 pub mod plan;
+pub mod plot;
 pub mod progress;
 pub mod report;
 pub mod seed;

@@ -7,6 +7,7 @@ mod cli_demo;
 mod cli_effects;
 mod cli_general;
 mod cli_ingest;
+mod cli_localize;
 mod cli_materialize;
 mod cli_pairs;
 mod cli_sets;

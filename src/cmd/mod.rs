@@ -6,6 +6,7 @@ pub mod calibrate;
 pub mod demo;
 pub mod get;
 pub mod ingest;
+pub mod localize;
 pub mod materialize;
 pub mod pairs;
 pub mod preview;
@@ -31,6 +32,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Pairs(args) => pairs::run(args, &cli.global),
         Command::Train(args) => train::run(args, &cli.global),
         Command::Evaluate(args) => train::run_evaluate(args, &cli.global),
+        Command::Localize(args) => localize::run(args, &cli.global),
         Command::Verify(args) => verify::run(args, &cli.global),
         Command::Get(args) => get::run(args, &cli.global),
         Command::Bench(args) => bench::run(args, &cli.global),

@@ -103,14 +103,12 @@ impl Method {
                 )
             }
             Method::Hog => format!(
-                "HOG, {} values (9 bins, 8-px cells, 2×2 blocks, on {}×{} grey)",
-                super::hog::len(),
+                "HOG (9 bins, 8-px cells, 2×2 blocks, on {}×{} grey)",
                 super::hog::SIZE.0,
                 super::hog::SIZE.1
             ),
-            Method::Gist(g) => format!(
-                "gist, {} values (Gabor {}×{}, {}×{} grid, on {}×{} grey)",
-                g.len(),
+            Method::Gist(_) => format!(
+                "gist (Gabor {} scales × {} orientations, {}×{} grid, on {}×{} grey)",
                 super::gist::SCALES,
                 super::gist::ORIENTATIONS,
                 super::gist::GRID,

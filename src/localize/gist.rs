@@ -54,7 +54,7 @@ impl Default for Gist {
 impl Gist {
     /// The bank for images of `h × w` (h, w multiples of [`GRID`]).
     pub fn new(h: usize, w: usize) -> Gist {
-        assert!(h % GRID == 0 && w % GRID == 0 && h > 0 && w > 0);
+        assert!(h.is_multiple_of(GRID) && w.is_multiple_of(GRID) && h > 0 && w > 0);
         let mut planner = FftPlanner::<f32>::new();
         let eh = 2 * h;
         let rows = (planner.plan_fft_forward(w), planner.plan_fft_inverse(w));
@@ -62,7 +62,9 @@ impl Gist {
         // LMgist's prefilter: a Gaussian low-pass with s1 = fc / sqrt(ln 2), fc = 4 cycles per 256 pixels.
         let s1 = 4.0 / (2f32.ln().sqrt() * 256.0);
         let mut lowpass = Vec::with_capacity(eh * w);
-        let mut filters = vec![Vec::with_capacity(eh * w); SCALES * ORIENTATIONS];
+        let mut filters: Vec<Vec<f32>> = (0..SCALES * ORIENTATIONS)
+            .map(|_| Vec::with_capacity(eh * w))
+            .collect();
         for ky in 0..eh {
             let fy = frequency(ky, eh);
             for kx in 0..w {

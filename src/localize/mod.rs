@@ -8,4 +8,5 @@ pub mod gist;
 pub mod hog;
 pub mod knn;
 pub mod metrics;
+pub mod picture;
 pub mod places;

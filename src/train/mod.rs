@@ -1,12 +1,12 @@
 //! The Siamese trainer (burn, on the CPU): architectures and head (`model`), the contrastive loss (`loss`),
 //! images by key and the batch loader (`data`), the run loop and run folder (`run`), room-discrimination
-//! evaluation (`eval`), line charts (`plot`), and the one place the backend is chosen (`backend`).
+//! evaluation (`eval`), torchvision weights (`pretrained`), and the one place the backend is chosen
+//! (`backend`).
 
 pub mod backend;
 pub mod data;
 pub mod eval;
 pub mod loss;
 pub mod model;
-pub mod plot;
 pub mod pretrained;
 pub mod run;

@@ -508,7 +508,7 @@ pub fn train(
             steps_done: 0,
         };
         write_json(&run.state(), &state)?;
-        super::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
+        crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
         if stop.load(Ordering::SeqCst) && state.epochs_done < config.epochs {
             return Ok(Ended::Interrupted(state));
         }

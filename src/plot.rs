@@ -1,4 +1,4 @@
-//! Line charts as PNG (the loss curve; the localization CDFs use the same code): imageproc draws the
+//! Line charts as PNG (the training loss curve, the localization error CDFs): imageproc draws the
 //! lines, the embedded 8 × 8 font the labels, so no font file is needed.
 
 use crate::draw::draw_text;
@@ -101,7 +101,7 @@ pub fn line_chart(series: &[Series<'_>], labels: &Labels<'_>) -> RgbImage {
         Rect::at(LEFT as i32, TOP as i32).of_size(pw as u32, ph as u32),
         black,
     );
-    draw_text(&mut img, LEFT as i64, 12, labels.title, black, 2);
+    draw_text(&mut img, LEFT as i64, 4, labels.title, black, 2);
     draw_text(
         &mut img,
         (LEFT + pw / 2.0) as i64 - 4 * labels.x.len() as i64,
@@ -110,7 +110,7 @@ pub fn line_chart(series: &[Series<'_>], labels: &Labels<'_>) -> RgbImage {
         black,
         1,
     );
-    draw_text(&mut img, 4, TOP as i64 - 14, labels.y, black, 1);
+    draw_text(&mut img, 4, TOP as i64 - 12, labels.y, black, 1);
     for (k, s) in series.iter().enumerate() {
         for w in s.points.windows(2) {
             draw_line_segment_mut(
