@@ -205,6 +205,17 @@ fn figures_agree_with_the_per_query_csv() {
         "{text}"
     );
     assert!(text.contains("| hog | "), "{text}");
+    // Without --building, the synth.json above the map's omni frames is found.
+    let second: Value =
+        serde_json::from_slice(&std::fs::read(wd.join("loc2/localize.json")).unwrap()).unwrap();
+    assert!(
+        second["building"]
+            .as_str()
+            .unwrap()
+            .ends_with("b/synth.json"),
+        "{}",
+        second["building"]
+    );
 }
 
 #[test]

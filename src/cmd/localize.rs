@@ -45,7 +45,8 @@ pub struct LocalizeArgs {
     /// Panorama size for --calib.
     #[arg(long, default_value = "128x512", value_name = "HxW")]
     pub size: String,
-    /// The building's synth.json, for room outlines in the picture (default: the map poses only).
+    /// The building's synth.json, for room outlines in the picture (default: a synth.json in a folder above
+    /// the map's images, else the poses only).
     #[arg(long, value_name = "FILE")]
     pub building: Option<PathBuf>,
     /// Output folder.
@@ -119,6 +120,18 @@ fn info(set: &PlaceSet) -> SetInfo {
     }
 }
 
+/// The synth.json of a synthetic building the map's images live in: searched in the folders above the first
+/// map image (a set manifest of omni frames points into the building's tree).
+fn find_synth(map: &PlaceSet) -> Option<PathBuf> {
+    let first = map.file(0).canonicalize().ok()?;
+    first
+        .ancestors()
+        .skip(1)
+        .take(8)
+        .map(|d| d.join("synth.json"))
+        .find(|p| p.is_file())
+}
+
 /// A method name as a file-name part.
 fn file_part(name: &str) -> String {
     name.chars()
@@ -168,9 +181,13 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         metrics::check_rooms(&map.places, &set.places, &path.display().to_string())?;
         tests.push(set);
     }
-    let building = match &args.building {
-        Some(p) => Some(Building::from_synth(p)?),
-        None => None,
+    let (building_file, building) = match &args.building {
+        Some(p) => (Some(p.clone()), Some(Building::from_synth(p)?)),
+        // A synth.json found by looking around is used only when it reads as one.
+        None => match find_synth(&map).map(|p| (Building::from_synth(&p), p)) {
+            Some((Ok(b), p)) => (Some(p), Some(b)),
+            _ => (None, None),
+        },
     };
     let mut methods = Vec::new();
     for dir in &args.model {
@@ -244,7 +261,7 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         map: info(&map),
         tests: tests.iter().map(info).collect(),
         recall_depth: metrics::recall_depth(map.len()),
-        building: args.building.clone(),
+        building: building_file,
         methods: reports,
     };
     coldforge::train::run::write_json(&args.out.join("localize.json"), &report)?;
