@@ -1,19 +1,237 @@
-//! `coldforge demo`: runs what exists, and reuses finished stages.
+//! `coldforge demo`: the whole pipeline at a reduced size — every stage's output exists and validates, the
+//! report loads in a real headless browser with every image, the listed commands reproduce the outputs
+//! byte for byte, and reruns reuse what is finished.
 
-use crate::util::Workdir;
+use crate::util::{Workdir, assert_schema_valid, csv_rows_as_json};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+
+/// The demo at the test's size: the default building (scale 0.1), one short epoch.
+const DEMO: [&str; 7] = [
+    "demo",
+    "--out",
+    "d",
+    "--epochs",
+    "1",
+    "--pairs-per-epoch",
+    "160",
+];
+
+fn json(path: &Path) -> Value {
+    serde_json::from_slice(
+        &std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
+    .unwrap()
+}
+
+fn validate_csv(path: &Path, schema: &str) -> usize {
+    let rows = csv_rows_as_json(path, schema);
+    assert!(!rows.is_empty(), "{} has no rows", path.display());
+    for row in &rows {
+        assert_schema_valid(schema, row);
+    }
+    rows.len()
+}
+
+/// Loads the page in headless chromium and returns the text of its page check, or None when no browser is
+/// installed (CI sets COLDFORGE_REQUIRE_BROWSER=1, so there a missing browser fails).
+fn page_check(page: &Path) -> Option<String> {
+    let browser = ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|b| Command::new(b).arg("--version").output().is_ok());
+    let Some(browser) = browser else {
+        assert!(
+            std::env::var_os("COLDFORGE_REQUIRE_BROWSER").is_none(),
+            "no headless browser: install chromium (Debian: apt-get install chromium)"
+        );
+        eprintln!("skipping the browser check: chromium is not installed");
+        return None;
+    };
+    let url = format!("file://{}", page.canonicalize().unwrap().display());
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--enable-logging=stderr",
+            "--virtual-time-budget=10000",
+            "--dump-dom",
+            &url,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{browser} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("Uncaught"), "script errors: {stderr}");
+    let dom = String::from_utf8(out.stdout).unwrap();
+    let start = dom.rfind("page check: ").expect("the page check ran");
+    Some(dom[start..start + dom[start..].find('<').unwrap()].to_string())
+}
 
 #[test]
-fn demo_runs_and_reuses_its_building() {
+fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
     let wd = Workdir::new();
-    let out = wd.ok(&["demo", "--out", "d", "--scale", "0.002"]);
-    assert_contains!(out, "stage synth");
-    assert!(wd.join("d/building/synth.json").is_file());
-    assert!(
-        wd.join("d/building/cold-freiburg/part_a/seq2_cloudy3/localization/places.lst")
-            .is_file()
+    let out = wd.ok(&DEMO);
+    for stage in [
+        "synth",
+        "ingest",
+        "sets",
+        "calibrate",
+        "unwrap",
+        "effects",
+        "materialize",
+        "pairs",
+        "train",
+        "evaluate",
+        "localize",
+    ] {
+        assert_contains!(out, &format!("stage {stage}: "));
+    }
+    // The paper-style tables end the run.
+    assert_contains!(out, "| Network | Threshold | Global Test Accuracy |");
+    assert_contains!(
+        out,
+        "| Descriptor | Global Error | Cloudy Error | Night Error | Sunny Error |"
     );
-    let again = wd.ok(&["demo", "--out", "d", "--scale", "0.002"]);
-    assert_contains!(again, "reusing");
-    let fresh = wd.ok(&["demo", "--out", "d", "--scale", "0.002", "--fresh"]);
-    assert_contains!(fresh, "rendering");
+    assert_contains!(out, "| siamese | ");
+    assert_contains!(out, "not COLD results");
+
+    // Every stage's output exists and validates against its schema.
+    let d = wd.join("d");
+    assert_schema_valid("synth.schema.json", &json(&d.join("building/synth.json")));
+    validate_csv(&d.join("manifests/frames.csv"), "frames.schema.json");
+    let sets = json(&d.join("sets/sets.json"));
+    assert_schema_valid("sets.schema.json", &sets);
+    assert_schema_valid("calibration.schema.json", &json(&d.join("calib.json")));
+    for set in ["map", "test1_cloudy", "test2_night", "test3_sunny", "test4"] {
+        assert!(d.join(format!("panoramas/{set}/panoramas.csv")).is_file());
+    }
+    let index = json(&d.join("shards/index.json"));
+    assert_schema_valid("index.schema.json", &index);
+    let sources = sets["sets"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "training2_source")
+        .unwrap()["count"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(
+        index["total"].as_u64().unwrap(),
+        sources * 12,
+        "the small plan's 12 variants"
+    );
+    validate_csv(&d.join("shards/sources.csv"), "sources.schema.json");
+    assert_eq!(
+        validate_csv(&d.join("eval-pairs.csv"), "pairs.schema.json"),
+        2000
+    );
+    let config = json(&d.join("siamese/config.json"));
+    assert_schema_valid("train-config.schema.json", &config);
+    assert_eq!(config["model"]["arch"], "simple1");
+    assert_eq!(
+        validate_csv(&d.join("siamese/metrics.csv"), "metrics.schema.json"),
+        1
+    );
+    assert_schema_valid("eval.schema.json", &json(&d.join("siamese/eval.json")));
+    let loc = json(&d.join("localize/localize.json"));
+    assert_schema_valid("localize.schema.json", &loc);
+    let names: Vec<&str> = loc["methods"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["siamese", "hog", "gist"]);
+    let conditions: Vec<&String> = loc["methods"][0]["conditions"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .collect();
+    assert_eq!(conditions, ["cloudy", "night", "sunny"]);
+    validate_csv(&d.join("localize/queries.csv"), "queries.schema.json");
+
+    // The report: every image it names exists, and a real browser shows them all with no script error.
+    let html = std::fs::read_to_string(d.join("report.html")).unwrap();
+    let images: Vec<&str> = html
+        .split("<img src=\"")
+        .skip(1)
+        .map(|s| &s[..s.find('"').unwrap()])
+        .collect();
+    assert_eq!(images.len(), 2 + 2 * 3, "{images:?}");
+    for img in &images {
+        assert!(d.join(img).is_file(), "{img}");
+    }
+    assert_contains!(html, "coldforge synth --out d/building");
+    if let Some(check) = page_check(&d.join("report.html")) {
+        assert_eq!(check, "page check: 8 of 8 images shown; no errors");
+    }
+
+    // commands.sh, run by hand in an empty folder, gives the same bytes.
+    let by_hand = Workdir::new();
+    std::fs::create_dir_all(by_hand.join("d")).unwrap();
+    std::fs::copy(d.join("demo-sets.json"), by_hand.join("d/demo-sets.json")).unwrap();
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_coldforge")).parent().unwrap();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let status = Command::new("sh")
+        .arg(d.join("commands.sh"))
+        .current_dir(by_hand.path())
+        .env("PATH", path)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    for file in [
+        "sets/test4.csv",
+        "calib.json",
+        "shards/index.json",
+        "eval-pairs.csv",
+        "siamese/model.bpk",
+        "localize/queries.csv",
+    ] {
+        assert!(
+            std::fs::read(d.join(file)).unwrap()
+                == std::fs::read(by_hand.join("d").join(file)).unwrap(),
+            "{file} differs when the commands are run by hand"
+        );
+    }
+
+    // Rerunning reuses everything; changing a training setting reruns training and what follows only.
+    let again = wd.ok(&DEMO);
+    assert_eq!(again.matches(": reusing ").count(), 11, "{again}");
+    let mut two = DEMO.to_vec();
+    two[4] = "2";
+    let changed = wd.ok(&two);
+    assert_contains!(changed, "stage pairs: reusing");
+    assert_contains!(changed, "stage train: simple1");
+    assert_contains!(changed, "stage localize: global");
+    assert_eq!(
+        validate_csv(&d.join("siamese/metrics.csv"), "metrics.schema.json"),
+        2
+    );
+}
+
+#[test]
+fn a_too_small_demo_fails_clearly_and_fresh_starts_over() {
+    let wd = Workdir::new();
+    // A 0.2 % building's map misses rooms: localization refuses it, naming them.
+    let small = ["demo", "--out", "d", "--scale", "0.002", "--epochs", "1"];
+    let e = wd.fails(&small);
+    assert_contains!(e, "has rooms the map does not");
+    let again = String::from_utf8_lossy(&wd.run(&small).stdout).to_string();
+    assert_contains!(again, "stage synth: reusing");
+    assert_contains!(again, "stage evaluate: reusing");
+    let mut fresh = small.to_vec();
+    fresh.push("--fresh");
+    let third = String::from_utf8_lossy(&wd.run(&fresh).stdout).to_string();
+    assert_contains!(third, "stage synth: rendering");
 }

@@ -132,8 +132,8 @@ fn find_synth(map: &PlaceSet) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// A method name as a file-name part.
-fn file_part(name: &str) -> String {
+/// A method name as a file-name part (`building-PART.png`).
+pub fn file_part(name: &str) -> String {
     name.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || "._-".contains(c) {

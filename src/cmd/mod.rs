@@ -4,6 +4,7 @@ pub mod apply;
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
+pub mod demo_report;
 pub mod get;
 pub mod ingest;
 pub mod localize;

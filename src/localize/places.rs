@@ -71,7 +71,8 @@ impl Unwrapping {
 
 /// A map or test set.
 pub struct PlaceSet {
-    /// Its name (the manifest's file stem, e.g. `test2_night`).
+    /// Its name: the `set` column's value when every row has the same one (set manifests and the panorama
+    /// manifests unwrapped from them), else the manifest's file stem (e.g. `test2_night`).
     pub name: String,
     /// The manifest.
     pub path: PathBuf,
@@ -158,9 +159,16 @@ impl PlaceSet {
                 condition,
             });
         }
-        let name = path
-            .file_stem()
-            .map_or_else(|| "set".into(), |s| s.to_string_lossy().into_owned());
+        // A set manifest (and the panorama manifest unwrapped from it) names its set in every row.
+        let set_name = (table.has_column("set") && !table.is_empty())
+            .then(|| table.text(0, "set"))
+            .filter(|n| !n.is_empty() && (0..table.len()).all(|r| table.text(r, "set") == *n));
+        let name = match set_name {
+            Some(n) => n.to_string(),
+            None => path
+                .file_stem()
+                .map_or_else(|| "set".into(), |s| s.to_string_lossy().into_owned()),
+        };
         Ok(PlaceSet {
             name,
             path: path.to_path_buf(),

@@ -4,6 +4,7 @@
 //! module, so the branches share their weights by construction.
 
 use crate::{Error, Result};
+use burn::module::{ModuleMapper, Param, ParamId, RunningState};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{AdaptiveAvgPool2d, AdaptiveAvgPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
@@ -242,6 +243,30 @@ enum Op {
     },
 }
 
+/// burn draws parameter ids at random, and they are written into model and optimizer files: numbering
+/// them in construction order makes the same run give the same bytes. Parameters count from 0; the batch
+/// norms' running statistics (which a mapper cannot renumber) from `RUNNING_IDS`, as they are made.
+struct NumberParams(u64);
+
+impl ModuleMapper for NumberParams {
+    fn map_float<const D: usize>(&mut self, mut param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        param.id = ParamId::from(self.0);
+        self.0 += 1;
+        param
+    }
+}
+
+const RUNNING_IDS: u64 = 1 << 32;
+
+/// A batch norm whose running mean and variance have the ids `*next` and `*next + 1`.
+fn batch_norm(channels: usize, device: &Device, next: &mut u64) -> BatchNorm {
+    let mut bn = BatchNormConfig::new(channels).init(device);
+    bn.running_mean = RunningState::with_id(ParamId::from(*next), bn.running_mean.value());
+    bn.running_var = RunningState::with_id(ParamId::from(*next + 1), bn.running_var.value());
+    *next += 2;
+    bn
+}
+
 /// A layer with parameters, in torchvision's order (so `features.N` weights map onto it).
 #[derive(Module, Debug)]
 pub enum Layer {
@@ -262,7 +287,7 @@ pub struct Sequential {
 }
 
 impl Sequential {
-    fn new(arch: Arch, device: &Device) -> Sequential {
+    fn new(arch: Arch, device: &Device, ids: &mut u64) -> Sequential {
         let ops = arch.ops();
         let mut channels = 3;
         let mut features = Vec::new();
@@ -277,7 +302,7 @@ impl Sequential {
                     ));
                     channels = out;
                 }
-                Op::Norm => features.push(Layer::Norm(BatchNormConfig::new(channels).init(device))),
+                Op::Norm => features.push(Layer::Norm(batch_norm(channels, device, ids))),
                 Op::Relu | Op::MaxPool { .. } => {}
             }
         }
@@ -334,14 +359,14 @@ impl DenseNet {
     const GROWTH: usize = 32;
     const BLOCKS: [usize; 4] = [6, 12, 24, 16];
 
-    fn new(device: &Device) -> DenseNet {
+    fn new(device: &Device, ids: &mut u64) -> DenseNet {
         let conv = |i: usize, o: usize, k: usize, p: usize| {
             Conv2dConfig::new([i, o], [k, k])
                 .with_padding(PaddingConfig2d::Explicit(p, p, p, p))
                 .with_bias(false)
                 .init(device)
         };
-        let bn = |c| BatchNormConfig::new(c).init(device);
+        let mut bn = |c| batch_norm(c, device, ids);
         let mut channels = 64;
         let (mut blocks, mut transitions) = (Vec::new(), Vec::new());
         for (b, &n) in Self::BLOCKS.iter().enumerate() {
@@ -484,14 +509,15 @@ impl Branch {
     /// An invalid spec.
     pub fn new(spec: &ModelSpec, device: &Device) -> Result<Branch> {
         spec.validate()?;
+        let mut running_ids = RUNNING_IDS;
         let backbone = if spec.arch == Arch::Densenet {
             Backbone {
                 seq: None,
-                dense: Some(DenseNet::new(device)),
+                dense: Some(DenseNet::new(device, &mut running_ids)),
             }
         } else {
             Backbone {
-                seq: Some(Sequential::new(spec.arch, device)),
+                seq: Some(Sequential::new(spec.arch, device, &mut running_ids)),
                 dense: None,
             }
         };
@@ -501,11 +527,12 @@ impl Branch {
             head.push(LinearConfig::new(inputs, n).init(device));
             inputs = n;
         }
-        Ok(Branch {
+        let branch = Branch {
             backbone,
             pool: AdaptiveAvgPool2dConfig::new(POOLED).init(),
             head,
-        })
+        };
+        Ok(branch.map(&mut NumberParams(0)))
     }
 
     /// Descriptors `[batch, descriptor]` of images `[batch, 3, h, w]`.
@@ -537,6 +564,39 @@ impl Branch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    struct Ids(Vec<u64>);
+    impl burn::module::ModuleVisitor for Ids {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.0.push(param.id.val());
+        }
+    }
+
+    #[test]
+    fn parameter_ids_are_numbered_not_drawn() {
+        let device = crate::train::backend::inference();
+        for arch in [Arch::Simple1, Arch::Vgg11Bn, Arch::Densenet] {
+            let spec = ModelSpec {
+                arch,
+                head: vec![8, 5],
+                input: [64, 256],
+            };
+            let ids = |b: Branch| {
+                let mut v = Ids(Vec::new());
+                b.visit(&mut v);
+                v.0
+            };
+            let (a, b) = (
+                ids(Branch::new(&spec, &device).unwrap()),
+                ids(Branch::new(&spec, &device).unwrap()),
+            );
+            assert_eq!(a, b, "{arch:?}");
+            let mut unique = a.clone();
+            unique.sort();
+            unique.dedup();
+            assert_eq!(unique.len(), a.len(), "{arch:?}: ids are unique");
+        }
+    }
 
     #[test]
     fn every_architecture_and_head_gives_a_descriptor_of_the_heads_size() {

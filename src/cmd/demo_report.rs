@@ -1,0 +1,381 @@
+//! The demo's `report.html`: one self-contained page (images linked relative to it) that reads top to
+//! bottom — the building and sets, the calibration, the effects, training set 2, training, room
+//! discrimination, localization — and lists the commands that reproduce each stage.
+
+use super::demo::{Facts, shell_line};
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Escapes text for HTML.
+pub fn escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+fn num(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+/// The images-per-set table: a header row, then a row per set (images, then per room).
+pub fn set_rows(sets: &Value) -> Vec<Vec<String>> {
+    let list = sets["sets"].as_array().cloned().unwrap_or_default();
+    let mut rooms: Vec<String> = list
+        .iter()
+        .flat_map(|s| {
+            s["rooms"]
+                .as_object()
+                .map(|m| m.keys().cloned().collect::<Vec<_>>())
+                .unwrap_or_default()
+        })
+        .collect();
+    rooms.sort();
+    rooms.dedup();
+    let mut head = vec!["set".to_string(), "images".to_string()];
+    head.extend(rooms.iter().cloned());
+    let mut rows = vec![head.clone(), head.iter().map(|_| "---".into()).collect()];
+    for s in &list {
+        let mut row = vec![
+            s["name"].as_str().unwrap_or("?").to_string(),
+            s["count"].to_string(),
+        ];
+        row.extend(
+            rooms
+                .iter()
+                .map(|r| s["rooms"][r].as_u64().unwrap_or(0).to_string()),
+        );
+        rows.push(row);
+    }
+    rows
+}
+
+/// The paper's comparison-table layout: a row per method, its global mean error and one per condition.
+pub fn localization_rows(localize: &Value) -> Vec<Vec<String>> {
+    let methods = localize["methods"].as_array().cloned().unwrap_or_default();
+    let conditions: Vec<String> = methods
+        .first()
+        .and_then(|m| m["conditions"].as_object())
+        .map(|c| c.keys().cloned().collect())
+        .unwrap_or_default();
+    let mut head = vec!["Descriptor".to_string(), "Global Error".to_string()];
+    for c in &conditions {
+        let mut t = c.clone();
+        if let Some(f) = t.get_mut(..1) {
+            f.make_ascii_uppercase();
+        }
+        head.push(format!("{t} Error"));
+    }
+    let mut rows = vec![head.clone(), head.iter().map(|_| "---".into()).collect()];
+    for m in &methods {
+        let mut row = vec![
+            m["name"].as_str().unwrap_or("?").to_string(),
+            format!("{:.4} m", num(&m["overall"]["mean_error_m"])),
+        ];
+        for c in &conditions {
+            row.push(format!("{:.4} m", num(&m["conditions"][c]["mean_error_m"])));
+        }
+        rows.push(row);
+    }
+    rows
+}
+
+/// An HTML table from rows as `set_rows` gives them (header, separator, body).
+fn table(rows: &[Vec<String>]) -> String {
+    let mut h = String::from("<table>\n");
+    for (i, row) in rows.iter().enumerate() {
+        if i == 1 && row.iter().all(|c| c == "---") {
+            continue;
+        }
+        let tag = if i == 0 { "th" } else { "td" };
+        h.push_str("<tr>");
+        for c in row {
+            let _ = write!(h, "<{tag}>{}</{tag}>", escape(c));
+        }
+        h.push_str("</tr>\n");
+    }
+    h.push_str("</table>\n");
+    h
+}
+
+fn figure(src: &str, caption: &str) -> String {
+    format!(
+        "<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>\n",
+        escape(src),
+        escape(caption),
+        escape(caption)
+    )
+}
+
+const STYLE: &str = "body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}\
+table{border-collapse:collapse;margin:0.6em 0 1.2em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
+th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}img{max-width:100%;border:1px solid #ddd}\
+figure{margin:1em 0}figcaption{font-size:0.9em;color:#555}pre{background:#f6f6f6;padding:0.6em;overflow-x:auto;font-size:0.85em}\
+.note{background:#fff7e0;border-left:4px solid #e0b000;padding:0.5em 0.8em}#page-check{color:#777;font-size:0.85em}";
+
+/// Records script errors and, once the page has loaded, says whether every image shows — for a reader, and
+/// for the headless-browser test.
+const CHECK: &str = r#"<script>
+const pageErrors = [];
+window.addEventListener('error', e => pageErrors.push(e.message || ('cannot load ' + (e.target && e.target.getAttribute && e.target.getAttribute('src')))), true);
+window.addEventListener('load', () => {
+  const imgs = Array.from(document.images);
+  const missing = imgs.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.getAttribute('src'));
+  document.getElementById('page-check').textContent = 'page check: ' + (imgs.length - missing.length) + ' of ' + imgs.length + ' images shown'
+    + (missing.length ? '; missing: ' + missing.join(', ') : '')
+    + (pageErrors.length ? '; errors: ' + pageErrors.join('; ') : '; no errors');
+});
+</script>"#;
+
+/// Writes the report.
+///
+/// # Errors
+/// A write failure.
+pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>coldforge demo report</title>\n<style>{STYLE}</style>\n{CHECK}\n</head><body>\n"
+    );
+    let _ = writeln!(
+        h,
+        "<h1>coldforge demo</h1>\n<p class=\"note\">Everything on this page comes from a <b>synthetic building</b> \
+         (<code>coldforge synth</code>, scale {}, seed {}) in the COLD-Freiburg layout. These are synthetic results, \
+         not COLD results, and not comparable digit for digit with the paper's tables.</p>\n\
+         <p>The pipeline of Cabrera et al., <i>An experimental evaluation of Siamese Neural Networks for robot \
+         localization using omnidirectional imaging in indoor environments</i>, end to end in {:.1} s. Every stage \
+         ran as an ordinary coldforge command; the commands are listed at the end and in \
+         <a href=\"commands.sh\">commands.sh</a>.</p>",
+        f.scale, f.seed, f.total_s
+    );
+
+    h.push_str("<h2>1. The building and the sets</h2>\n");
+    let _ = writeln!(
+        h,
+        "<p>Six sequences of path 2 (cloudy, night, sunny), ingested into manifests, split as the paper does: \
+         training set 1 (three lighting conditions), the visual map (every 5th cloudy frame), test sets 1–3 \
+         (one lighting condition each) and test set 4 (their union). K<sub>b</sub>, the largest distance between \
+         two frames, is {:.2} m (the paper's: 18.99 m).</p>",
+        num(&f.sets["k_b"])
+    );
+    h.push_str(&table(&set_rows(&f.sets)));
+
+    h.push_str("<h2>2. Calibration and unwrapping</h2>\n");
+    let _ = writeln!(
+        h,
+        "<p>The mirror was estimated from 40 frames of seq2_cloudy3: centre within {:.2} px of the synthetic \
+         truth, inner and outer radius within {:.2} and {:.2} px. Each set's frames were unwrapped into 128×512 \
+         panoramas.</p>",
+        f.calib_error[0], f.calib_error[1], f.calib_error[2]
+    );
+
+    h.push_str("<h2>3. Augmentation</h2>\n<p>Every effect of the paper on one map panorama (light shapes, brightness, sharpen and blur, contrast, equalization, saturation, rotation and combinations):</p>\n");
+    h.push_str(&figure("effects-sheet.png", "The effects contact sheet"));
+    let _ = writeln!(
+        h,
+        "<p>Training set 2: seq2_cloudy3 × the <code>small</code> plan (12 variants per panorama; the paper's \
+         plan has 352) = {} samples in shards, verified against their index.</p>",
+        f.samples
+    );
+
+    h.push_str("<h2>4. Training</h2>\n");
+    let c = &f.config;
+    let _ = writeln!(
+        h,
+        "<p>A Siamese network ({} extractor, head {}, input {}×{}, reduced from the paper's 128×512 to fit the \
+         demo's time) trained with the contrastive loss on the <b>{}</b> task ({} % same-room pairs), {} pairs × {} \
+         epochs, batch {}, SGD lr {} momentum {}, backend {}.</p>",
+        escape(c["model"]["arch"].as_str().unwrap_or("?")),
+        escape(
+            &c["model"]["head"]
+                .as_array()
+                .map(|v| v
+                    .iter()
+                    .map(|x| x.to_string())
+                    .collect::<Vec<_>>()
+                    .join("-"))
+                .unwrap_or_default()
+        ),
+        c["model"]["input"][0],
+        c["model"]["input"][1],
+        escape(c["task"].as_str().unwrap_or("?")),
+        num(&c["same"]) * 100.0,
+        c["pairs_per_epoch"],
+        c["epochs"],
+        c["batch"],
+        c["lr"],
+        c["momentum"],
+        escape(c["backend"].as_str().unwrap_or("?"))
+    );
+    h.push_str(&figure("siamese/loss.png", "Contrastive loss per epoch"));
+
+    h.push_str("<h2>5. Room discrimination</h2>\n");
+    let r = &f.eval["result"];
+    let pct = |v: &Value| format!("{:.2} %", 100.0 * num(v));
+    let _ = writeln!(
+        h,
+        "<p>{} same-room and {} different-room pairs of test images; a pair is called \"same room\" when its \
+         descriptors are closer than the threshold (the paper's 0.5, and the best one). ROC AUC {:.4}.</p>",
+        r["same_pairs"],
+        r["different_pairs"],
+        num(&r["roc_auc"])
+    );
+    let arch = c["model"]["arch"].as_str().unwrap_or("?").to_string();
+    let mut rows = vec![
+        [
+            "Network",
+            "Threshold",
+            "Global Test Accuracy",
+            "Same Room Accuracy",
+            "Different Room Accuracy",
+        ]
+        .map(String::from)
+        .to_vec(),
+    ];
+    rows.push(rows[0].iter().map(|_| "---".into()).collect());
+    for (what, a) in [("", &r["at_threshold"]), (" (best threshold)", &r["best"])] {
+        rows.push(vec![
+            format!("{arch}{what}"),
+            format!("{:.4}", num(&a["threshold"])),
+            pct(&a["overall"]),
+            pct(&a["same_room"]),
+            pct(&a["different_room"]),
+        ]);
+    }
+    h.push_str(&table(&rows));
+
+    h.push_str("<h2>6. Global localization</h2>\n");
+    let loc = &f.localize;
+    let _ = writeln!(
+        h,
+        "<p>Each test image takes the pose of the map image ({} images) with the nearest descriptor. Mean position \
+         error per lighting condition, in the layout of the paper's comparison table:</p>",
+        loc["map"]["images"]
+    );
+    h.push_str(&table(&localization_rows(loc)));
+    for m in loc["methods"].as_array().cloned().unwrap_or_default() {
+        let name = m["name"].as_str().unwrap_or("?").to_string();
+        let _ = writeln!(
+            h,
+            "<h3>{}</h3>\n<p>{}; {} values per descriptor.</p>",
+            escape(&name),
+            escape(m["description"].as_str().unwrap_or("")),
+            m["descriptor_size"]
+        );
+        let mut rows = vec![
+            [
+                "test set",
+                "queries",
+                "mean error",
+                "median",
+                "p90",
+                "right room",
+                "Recall@1 %",
+            ]
+            .map(String::from)
+            .to_vec(),
+        ];
+        rows.push(rows[0].iter().map(|_| "---".into()).collect());
+        let mut line = |label: String, s: &Value| {
+            rows.push(vec![
+                label,
+                s["queries"].to_string(),
+                format!("{:.4} m", num(&s["mean_error_m"])),
+                format!("{:.4} m", num(&s["median_error_m"])),
+                format!("{:.4} m", num(&s["p90_error_m"])),
+                pct(&s["room_share"]),
+                pct(&s["recall_at_1pct"]),
+            ]);
+        };
+        for t in m["tests"].as_array().cloned().unwrap_or_default() {
+            line(t["name"].as_str().unwrap_or("?").to_string(), &t["all"]);
+        }
+        line("all".into(), &m["overall"]);
+        h.push_str(&table(&rows));
+        let part = super::localize::file_part(&name);
+        h.push_str(&figure(
+            &format!("localize/building-{part}.png"),
+            &format!("{name}: test poses coloured by error, a grey line to each retrieved map pose (blue rings)"),
+        ));
+        h.push_str(&figure(
+            &format!("localize/cdf-{part}.png"),
+            &format!("{name}: error CDF per lighting condition"),
+        ));
+    }
+    h.push_str(
+        "<p>Per-query results: <a href=\"localize/queries.csv\">localize/queries.csv</a>; every figure: \
+         <a href=\"localize/localize.json\">localize/localize.json</a>.</p>\n",
+    );
+
+    h.push_str("<h2>7. Reproduce it by hand</h2>\n<p>From the folder the demo was run in (the sets stage reads <a href=\"demo-sets.json\">demo-sets.json</a>, which the demo writes):</p>\n");
+    for s in &f.stages {
+        let time = s
+            .seconds
+            .map_or("reused from an earlier run".to_string(), |t| {
+                format!("{t:.1} s")
+            });
+        let _ = write!(
+            h,
+            "<h3>{} <small>({})</small></h3>\n<p>{}</p>\n<pre>",
+            escape(s.name),
+            escape(&time),
+            escape(&s.what)
+        );
+        for c in &s.commands {
+            h.push_str(&escape(&shell_line(c)));
+            h.push('\n');
+        }
+        h.push_str("</pre>\n");
+    }
+    h.push_str(
+        "<h2>Formats and documentation</h2>\n<p>The files above are described in the repository's <code>docs/</code> \
+         (architecture.md first; sets.md, unwrap.md, effects.md, shards.md, pairs.md, train.md, localize.md) and \
+         their JSON Schemas in <code>schemas/</code> (sets, calibration, index, sample, pairs, train-config, metrics, \
+         eval, localize, queries).</p>\n<p id=\"page-check\">page check: pending</p>\n</body></html>\n",
+    );
+    coldforge::synth::write_atomic(path, h.as_bytes())?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tables_escape_and_skip_the_separator() {
+        assert_eq!(escape("a<b & \"c\""), "a&lt;b &amp; &quot;c&quot;");
+        let t = table(&[
+            vec!["x".into(), "y".into()],
+            vec!["---".into(), "---".into()],
+            vec!["<1>".into(), "2".into()],
+        ]);
+        assert_eq!(
+            t,
+            "<table>\n<tr><th>x</th><th>y</th></tr>\n<tr><td>&lt;1&gt;</td><td>2</td></tr>\n</table>\n"
+        );
+    }
+
+    #[test]
+    fn the_localization_table_has_a_column_per_condition() {
+        let v: Value = serde_json::from_str(
+            r#"{"methods": [{"name": "hog", "overall": {"mean_error_m": 1.5},
+                "conditions": {"cloudy": {"mean_error_m": 1.0}, "night": {"mean_error_m": 2.0}}}]}"#,
+        )
+        .unwrap();
+        let rows = localization_rows(&v);
+        assert_eq!(
+            rows[0],
+            ["Descriptor", "Global Error", "Cloudy Error", "Night Error"]
+        );
+        assert_eq!(rows[2], ["hog", "1.5000 m", "1.0000 m", "2.0000 m"]);
+    }
+}
