@@ -3,6 +3,7 @@
 #[macro_use]
 mod util;
 
+mod cli_classify;
 mod cli_demo;
 mod cli_effects;
 mod cli_general;

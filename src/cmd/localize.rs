@@ -30,7 +30,8 @@ pub struct LocalizeArgs {
     /// A trained run folder (`coldforge train --out`); repeat for several.
     #[arg(long, value_name = "RUNDIR")]
     pub model: Vec<PathBuf>,
-    /// A baseline descriptor: hog, gist (repeat or separate with commas).
+    /// A baseline descriptor: hog, gist, or cnn (a room classifier given with --model, described by its
+    /// penultimate layer: the paper's single-CNN baseline); repeat or separate with commas.
     #[arg(long, value_name = "NAME", value_delimiter = ',')]
     pub descriptor: Vec<String>,
     /// The visual map.
@@ -189,12 +190,30 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             _ => (None, None),
         },
     };
+    let cnn = args.descriptor.iter().any(|d| d.trim() == "cnn");
     let mut methods = Vec::new();
     for dir in &args.model {
-        methods.push(Method::model(dir)?);
+        let m = Method::model(dir)?;
+        if m.is_classifier() && !cnn {
+            bail!(
+                "{} is a room classifier (`coldforge train --objective classify`): add --descriptor cnn to describe with its penultimate layer",
+                dir.display()
+            );
+        }
+        methods.push(m);
     }
-    for name in &args.descriptor {
-        methods.push(Method::baseline(name.trim())?);
+    if cnn && !methods.iter().any(Method::is_classifier) {
+        bail!(
+            "--descriptor cnn describes with a room classifier's penultimate layer: give its run folder with --model (train one with `coldforge train --objective classify --arch alexnet`)"
+        );
+    }
+    for name in args
+        .descriptor
+        .iter()
+        .map(|d| d.trim())
+        .filter(|d| *d != "cnn")
+    {
+        methods.push(Method::baseline(name)?);
     }
     for (i, m) in methods.iter().enumerate() {
         if methods[..i].iter().any(|o| o.name() == m.name()) {

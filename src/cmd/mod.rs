@@ -3,6 +3,7 @@
 pub mod apply;
 pub mod bench;
 pub mod calibrate;
+pub mod classify;
 pub mod demo;
 pub mod demo_report;
 pub mod get;

@@ -7,7 +7,7 @@ use clap::Args;
 use coldforge::train::data::Images;
 use coldforge::train::eval::{self, RoomEval};
 use coldforge::train::model::{Arch, ModelSpec, parse_head};
-use coldforge::train::run::{self, DataSpec, Ended, RunDir, TrainConfig, Trainer};
+use coldforge::train::run::{self, DataSpec, Ended, Objective, RunDir, TrainConfig, Trainer};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -47,9 +47,13 @@ pub struct TrainArgs {
     /// Feature extractor.
     #[arg(long, default_value = "simple2", value_name = "ARCH")]
     pub arch: String,
-    /// Flattening head, layer sizes separated by `-`.
-    #[arg(long, default_value = "500-500-5", value_name = "SIZES")]
-    pub head: String,
+    /// What to train: a Siamese branch on pairs, or a room classifier (the paper's single-CNN baseline).
+    #[arg(long, value_enum, default_value = "siamese")]
+    pub objective: ObjectiveArg,
+    /// Flattening head, layer sizes separated by `-` (default 500-500-5). For --objective classify: the
+    /// hidden layers (default 4096-4096, AlexNet's fc6 and fc7); one output per room is added.
+    #[arg(long, value_name = "SIZES")]
+    pub head: Option<String>,
     /// Epochs in all (with --resume: extend the run to this many).
     #[arg(long, value_name = "E")]
     pub epochs: Option<usize>,
@@ -103,12 +107,13 @@ pub struct EvaluateArgs {
     /// The run folder of `coldforge train`.
     #[arg(long, value_name = "RUNDIR")]
     pub model: PathBuf,
-    /// The pair list (columns a_key, b_key, a_room, b_room).
+    /// The pair list (columns a_key, b_key, a_room, b_room); not for a room classifier.
     #[arg(long, value_name = "CSV")]
-    pub pairs: PathBuf,
-    /// The pairs' images: a panorama manifest or a shard folder.
-    #[arg(long, value_name = "DIR|CSV")]
-    pub data: PathBuf,
+    pub pairs: Option<PathBuf>,
+    /// The pairs' images: a panorama manifest or a shard folder. For a room classifier: one or more
+    /// panorama manifests (test sets), whose rooms it classifies.
+    #[arg(long, value_name = "DIR|CSV", num_args = 1.., required = true)]
+    pub data: Vec<PathBuf>,
     /// Distance under which a pair is called "same room".
     #[arg(long, default_value_t = 0.5)]
     pub threshold: f64,
@@ -144,7 +149,8 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         config.momentum,
         config.margin,
         config.seed,
-    )?;
+    )?
+    .with_objective(config.objective);
     let state = rundir.read_state()?;
     if let (Some(file), false) = (
         &config.pretrained,
@@ -212,6 +218,12 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         "run: {} (model.bpk, metrics.csv, loss.png)",
         args.out.display()
     );
+    if config.objective == Objective::Classify {
+        if let Some(data) = &args.eval_data {
+            super::classify::evaluate_and_report(&rundir, std::slice::from_ref(data), global)?;
+        }
+        return Ok(());
+    }
     if let Some(pairs) = &args.eval_pairs {
         let data = args
             .eval_data
@@ -228,9 +240,27 @@ fn new_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         .clone()
         .expect("clap requires --data without --resume");
     let (h, w) = super::parse_size(&args.input)?;
+    let spec = DataSpec {
+        path: data,
+        plan: args.plan.clone(),
+        plan_seed: args.plan_seed,
+    };
+    let (_, pool) = spec.open()?;
+    let objective = Objective::from(args.objective);
+    let (head, rooms) = match objective {
+        Objective::Siamese => (
+            parse_head(args.head.as_deref().unwrap_or("500-500-5"))?,
+            Vec::new(),
+        ),
+        Objective::Classify => {
+            let mut head = parse_head(args.head.as_deref().unwrap_or("4096-4096"))?;
+            head.push(pool.rooms.len());
+            (head, pool.rooms.clone())
+        }
+    };
     let model = ModelSpec {
         arch: Arch::parse(&args.arch)?,
-        head: parse_head(&args.head)?,
+        head,
         input: [h as usize, w as usize],
     };
     model.validate()?;
@@ -247,12 +277,6 @@ fn new_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
             model.arch.name()
         );
     }
-    let spec = DataSpec {
-        path: data,
-        plan: args.plan.clone(),
-        plan_seed: args.plan_seed,
-    };
-    let (_, pool) = spec.open()?;
     let k_b = args.kb.unwrap_or_else(|| pool.max_distance());
     Ok(TrainConfig {
         format: "coldforge-train/1".into(),
@@ -271,7 +295,27 @@ fn new_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         imagenet: args.imagenet,
         pretrained: args.pretrained.clone(),
         backend: coldforge::train::backend::NAME.into(),
+        objective,
+        rooms,
     })
+}
+
+/// The `--objective` values.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum ObjectiveArg {
+    /// A Siamese branch on labelled pairs (contrastive loss).
+    Siamese,
+    /// A room classifier (cross-entropy), one output per room.
+    Classify,
+}
+
+impl From<ObjectiveArg> for Objective {
+    fn from(o: ObjectiveArg) -> Objective {
+        match o {
+            ObjectiveArg::Siamese => Objective::Siamese,
+            ObjectiveArg::Classify => Objective::Classify,
+        }
+    }
 }
 
 /// Runs `evaluate`.
@@ -279,7 +323,22 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
     let rundir = RunDir {
         dir: args.model.clone(),
     };
-    evaluate_and_report(&rundir, &args.pairs, &args.data, args.threshold, global)
+    if rundir.read_config()?.objective == Objective::Classify {
+        if args.pairs.is_some() {
+            bail!(
+                "{} is a room classifier: it is evaluated on panorama manifests (--data), not pairs",
+                args.model.display()
+            );
+        }
+        return super::classify::evaluate_and_report(&rundir, &args.data, global);
+    }
+    let Some(pairs) = &args.pairs else {
+        bail!("--pairs CSV is needed to evaluate a Siamese run (make one with `coldforge pairs`)");
+    };
+    let [data] = args.data.as_slice() else {
+        bail!("a Siamese run is evaluated on one --data (the pairs' images)");
+    };
+    evaluate_and_report(&rundir, pairs, data, args.threshold, global)
 }
 
 fn evaluate_and_report(

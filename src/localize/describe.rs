@@ -5,8 +5,9 @@
 
 use super::gist::Gist;
 use super::places::PlaceSet;
+use crate::train::eval::Layer;
 use crate::train::model::Branch;
-use crate::train::run::{RunDir, TrainConfig};
+use crate::train::run::{Objective, RunDir, TrainConfig};
 use crate::{Error, Result};
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
@@ -53,6 +54,12 @@ impl Method {
             dir: dir.to_path_buf(),
         };
         let (config, branch) = run.load_trained()?;
+        if config.objective == Objective::Classify && config.model.head.len() < 2 {
+            return Err(Error::invalid(format!(
+                "{}: a room classifier with a one-layer head has no inner layer to describe with",
+                dir.display()
+            )));
+        }
         let name = dir.file_name().map_or_else(
             || dir.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
@@ -88,13 +95,22 @@ impl Method {
         }
     }
 
+    /// Whether this is a room classifier described by its penultimate layer (`--descriptor cnn`).
+    pub fn is_classifier(&self) -> bool {
+        matches!(self, Method::Model { config, .. } if config.objective == Objective::Classify)
+    }
+
     /// A one-line description (architecture, head, input size; or the baseline's parameters).
     pub fn describe_self(&self) -> String {
         match self {
             Method::Model { config, run, .. } => {
                 let head: Vec<String> = config.model.head.iter().map(usize::to_string).collect();
+                let kind = match config.objective {
+                    Objective::Siamese => "Siamese",
+                    Objective::Classify => "room classifier (penultimate layer)",
+                };
                 format!(
-                    "Siamese {}, head {}, input {}×{} ({})",
+                    "{kind} {}, head {}, input {}×{} ({})",
                     config.model.arch.name(),
                     head.join("-"),
                     config.model.input[0],
@@ -135,6 +151,10 @@ impl Method {
                 |i| set.load(i),
                 config.input(),
                 32,
+                match config.objective {
+                    Objective::Siamese => Layer::Output,
+                    Objective::Classify => Layer::Penultimate,
+                },
                 progress,
             ),
             Method::Hog => (0..set.len())

@@ -277,6 +277,49 @@ pub fn make_batch(
     Ok(batch)
 }
 
+/// The images of a classifier's epoch: `count` indices into a pool of `n`, whole seeded permutations
+/// one after another (every image once before any twice), from `derive(seed, "classify", epoch)`.
+pub fn image_order(n: usize, count: usize, seed: u64, epoch: u64) -> Vec<usize> {
+    use rand::seq::SliceRandom as _;
+    let mut rng = crate::seed::rng(crate::seed::derive(seed, "classify", epoch));
+    let mut order = Vec::with_capacity(count);
+    while order.len() < count && n > 0 {
+        let mut round: Vec<usize> = (0..n).collect();
+        round.shuffle(&mut rng);
+        order.extend(round.into_iter().take(count - order.len()));
+    }
+    order
+}
+
+/// Prepares one classifier batch: the images of pool items `indices` (in `a`), labelled by room index.
+///
+/// # Errors
+/// An image that cannot be loaded.
+pub fn make_image_batch(
+    pool: &crate::pairs::Pool,
+    images: &Images,
+    indices: &[usize],
+    input: InputSpec,
+) -> Result<Batch> {
+    let prepared: Vec<Vec<f32>> = indices
+        .par_iter()
+        .map(|&i| {
+            Ok(to_input(
+                &images.load(&pool.items[i].key)?,
+                input.h,
+                input.w,
+                input.imagenet,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    Ok(Batch {
+        a: prepared.concat(),
+        b: Vec::new(),
+        labels: indices.iter().map(|&i| pool.items[i].room as f32).collect(),
+        len: indices.len(),
+    })
+}
+
 /// Batches made ahead on a thread of their own, a few at a time; the loader's idle time (blocked on a
 /// full queue) is counted, so a run can show that the model did not wait for data.
 pub struct Loader {
@@ -306,6 +349,39 @@ impl Loader {
             while pairs.peek().is_some() {
                 let chunk: Vec<Pair> = pairs.by_ref().take(batch.max(1)).collect();
                 let made = make_batch(&sampler, first, second, &chunk, input);
+                let failed = made.is_err();
+                let t = Instant::now();
+                if sender.send(made).is_err() || failed {
+                    break;
+                }
+                idle += t.elapsed();
+            }
+            idle
+        });
+        Loader {
+            receiver,
+            handle: Some(handle),
+            waited: Duration::ZERO,
+        }
+    }
+
+    /// Starts preparing a classifier's batches: the first pool's items in `order` (after the first `skip`),
+    /// `batch` images each.
+    #[allow(clippy::too_many_arguments)]
+    pub fn start_images(
+        sampler: std::sync::Arc<PairSampler>,
+        images: std::sync::Arc<(Images, Option<Images>)>,
+        order: Vec<usize>,
+        skip: usize,
+        batch: usize,
+        input: InputSpec,
+        ahead: usize,
+    ) -> Loader {
+        let (sender, receiver): (SyncSender<Result<Batch>>, _) = sync_channel(ahead.max(1));
+        let handle = std::thread::spawn(move || {
+            let mut idle = Duration::ZERO;
+            for chunk in order.get(skip..).unwrap_or(&[]).chunks(batch.max(1)) {
+                let made = make_image_batch(sampler.first(), &images.0, chunk, input);
                 let failed = made.is_err();
                 let t = Instant::now();
                 if sender.send(made).is_err() || failed {

@@ -28,8 +28,18 @@ pub fn descriptors(
         |i| images.load(&keys[i]),
         input,
         batch,
+        Layer::Output,
         progress,
     )
+}
+
+/// Which activations a descriptor is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layer {
+    /// The head's output (a Siamese branch's descriptor; a classifier's room scores).
+    Output,
+    /// The head's penultimate layer (a room classifier's descriptor: AlexNet's fc7).
+    Penultimate,
 }
 
 /// Descriptors of images `0..n`, each loaded by `load` (in parallel within a batch), in order, `batch`
@@ -43,6 +53,7 @@ pub fn descriptors_of(
     load: impl Fn(usize) -> Result<RgbImage> + Sync,
     input: InputSpec,
     batch: usize,
+    layer: Layer,
     mut progress: impl FnMut(usize),
 ) -> Result<Vec<Vec<f32>>> {
     let device = super::backend::inference();
@@ -59,7 +70,10 @@ pub fn descriptors_of(
             TensorData::new(flat, [end - start, 3, input.h, input.w]),
             &device,
         );
-        let d = model.forward(x);
+        let d = match layer {
+            Layer::Output => model.forward(x),
+            Layer::Penultimate => model.penultimate(x),
+        };
         let size = d.dims()[1];
         let values: Vec<f32> = d.into_data().try_to_vec().expect("f32 descriptors");
         out.extend(values.chunks(size).map(<[f32]>::to_vec));

@@ -535,6 +535,24 @@ impl Branch {
         Ok(branch.map(&mut NumberParams(0)))
     }
 
+    /// The activations of the head's penultimate layer (after its ReLU), `[batch, head[len − 2]]`: a room
+    /// classifier's descriptor (AlexNet's fc7 with the 4096-4096-rooms head).
+    ///
+    /// # Panics
+    /// A head of one layer (a spec with a classifier head always has two or more).
+    pub fn penultimate(&self, images: Tensor<4>) -> Tensor<2> {
+        assert!(
+            self.head.len() >= 2,
+            "a penultimate layer needs a head of two layers or more"
+        );
+        let x = self.pool.forward(self.backbone.forward(images));
+        let mut x: Tensor<2> = x.flatten(1, 3);
+        for fc in &self.head[..self.head.len() - 1] {
+            x = relu(fc.forward(x));
+        }
+        x
+    }
+
     /// Descriptors `[batch, descriptor]` of images `[batch, 3, h, w]`.
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
         let x = self.pool.forward(self.backbone.forward(images));

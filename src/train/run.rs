@@ -7,6 +7,7 @@ use super::loss::contrastive;
 use super::model::{Branch, ModelSpec};
 use crate::pairs::{PairConfig, PairSampler, Pool, Task};
 use crate::{Error, Result};
+use burn::nn::loss::CrossEntropyLossConfig;
 use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig, momentum::MomentumConfig};
 use burn::prelude::*;
 use burn::store::{BurnpackStore, ModuleSnapshot};
@@ -49,6 +50,18 @@ impl DataSpec {
     }
 }
 
+/// What a run trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// A Siamese branch on labelled pairs (contrastive loss): the paper's network.
+    #[default]
+    Siamese,
+    /// One network classifying the room of each image (cross-entropy): the paper's single-CNN baseline,
+    /// whose penultimate layer serves as a descriptor.
+    Classify,
+}
+
 /// Everything a run depends on (config.json): rebuilds the model and replays the run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -85,6 +98,12 @@ pub struct TrainConfig {
     pub pretrained: Option<PathBuf>,
     /// The backend that trained it.
     pub backend: String,
+    /// Siamese (pairs) or classify (rooms); absent in older configs: siamese.
+    #[serde(default)]
+    pub objective: Objective,
+    /// For classify: the room of each output, in order.
+    #[serde(default)]
+    pub rooms: Vec<String>,
 }
 
 impl TrainConfig {
@@ -105,6 +124,7 @@ pub struct Trainer {
     device: Device,
     lr: f64,
     margin: f64,
+    objective: Objective,
 }
 
 impl Trainer {
@@ -135,7 +155,14 @@ impl Trainer {
             device,
             lr,
             margin,
+            objective: Objective::Siamese,
         })
+    }
+
+    /// The same trainer for `objective` (a classifier's batches hold one image each, labelled by room).
+    pub fn with_objective(mut self, objective: Objective) -> Trainer {
+        self.objective = objective;
+        self
     }
 
     /// The model.
@@ -149,6 +176,22 @@ impl Trainer {
     pub fn step(&mut self, batch: &Batch, input: InputSpec) -> f32 {
         let shape = [batch.len, 3, input.h, input.w];
         let a = Tensor::<4>::from_data(TensorData::new(batch.a.clone(), shape), &self.device);
+        if self.objective == Objective::Classify {
+            let rooms: Vec<i64> = batch.labels.iter().map(|&l| l as i64).collect();
+            let targets =
+                Tensor::<1, Int>::from_data(TensorData::new(rooms, [batch.len]), &self.device);
+            let model = self
+                .model
+                .take()
+                .expect("the model is present between steps");
+            let loss = CrossEntropyLossConfig::new()
+                .init(&self.device)
+                .forward(model.forward(a), targets);
+            let value = loss.clone().into_scalar::<f32>();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            self.model = Some(self.optim.step(self.lr, model, grads));
+            return value;
+        }
         let b = Tensor::<4>::from_data(TensorData::new(batch.b.clone(), shape), &self.device);
         let y = Tensor::<1>::from_data(
             TensorData::new(batch.labels.clone(), [batch.len]),
@@ -451,15 +494,31 @@ pub fn train(
         let epoch = state.epochs_done;
         let started = Instant::now();
         let skip = state.steps_done * config.batch;
-        let mut loader = Loader::start(
-            Arc::clone(&sampler),
-            Arc::clone(&images),
-            epoch as u64,
-            skip,
-            config.batch,
-            config.input(),
-            3,
-        );
+        let mut loader = match config.objective {
+            Objective::Siamese => Loader::start(
+                Arc::clone(&sampler),
+                Arc::clone(&images),
+                epoch as u64,
+                skip,
+                config.batch,
+                config.input(),
+                3,
+            ),
+            Objective::Classify => Loader::start_images(
+                Arc::clone(&sampler),
+                Arc::clone(&images),
+                super::data::image_order(
+                    sampler.first().len(),
+                    config.pairs_per_epoch,
+                    config.seed,
+                    epoch as u64,
+                ),
+                skip,
+                config.batch,
+                config.input(),
+                3,
+            ),
+        };
         let (mut loss_sum, mut steps, mut pairs) = (0.0f64, 0usize, 0usize);
         let mut interrupted = false;
         while let Some(batch) = loader.next_batch() {
