@@ -341,28 +341,16 @@ impl Loader {
         input: InputSpec,
         ahead: usize,
     ) -> Loader {
-        let (sender, receiver): (SyncSender<Result<Batch>>, _) = sync_channel(ahead.max(1));
-        let handle = std::thread::spawn(move || {
-            let mut idle = Duration::ZERO;
+        Loader::spawn(ahead, move |emit| {
             let (first, second) = (&images.0, images.1.as_ref().unwrap_or(&images.0));
             let mut pairs = sampler.epoch(epoch).skip(skip).peekable();
             while pairs.peek().is_some() {
                 let chunk: Vec<Pair> = pairs.by_ref().take(batch.max(1)).collect();
-                let made = make_batch(&sampler, first, second, &chunk, input);
-                let failed = made.is_err();
-                let t = Instant::now();
-                if sender.send(made).is_err() || failed {
+                if !emit(make_batch(&sampler, first, second, &chunk, input)) {
                     break;
                 }
-                idle += t.elapsed();
             }
-            idle
-        });
-        Loader {
-            receiver,
-            handle: Some(handle),
-            waited: Duration::ZERO,
-        }
+        })
     }
 
     /// Starts preparing a classifier's batches: the first pool's items in `order` (after the first `skip`),
@@ -377,18 +365,32 @@ impl Loader {
         input: InputSpec,
         ahead: usize,
     ) -> Loader {
+        Loader::spawn(ahead, move |emit| {
+            for chunk in order.get(skip..).unwrap_or(&[]).chunks(batch.max(1)) {
+                if !emit(make_image_batch(sampler.first(), &images.0, chunk, input)) {
+                    break;
+                }
+            }
+        })
+    }
+
+    /// Runs `produce` on a thread of its own; it hands each batch to `emit`, which blocks while `ahead`
+    /// batches wait for the consumer and returns false when production should stop (the consumer has
+    /// gone, or the batch was an error).
+    fn spawn(
+        ahead: usize,
+        produce: impl FnOnce(&mut dyn FnMut(Result<Batch>) -> bool) + Send + 'static,
+    ) -> Loader {
         let (sender, receiver): (SyncSender<Result<Batch>>, _) = sync_channel(ahead.max(1));
         let handle = std::thread::spawn(move || {
             let mut idle = Duration::ZERO;
-            for chunk in order.get(skip..).unwrap_or(&[]).chunks(batch.max(1)) {
-                let made = make_image_batch(sampler.first(), &images.0, chunk, input);
+            produce(&mut |made| {
                 let failed = made.is_err();
                 let t = Instant::now();
-                if sender.send(made).is_err() || failed {
-                    break;
-                }
+                let sent = sender.send(made).is_ok();
                 idle += t.elapsed();
-            }
+                sent && !failed
+            });
             idle
         });
         Loader {
