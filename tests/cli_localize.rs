@@ -339,39 +339,17 @@ fn a_map_queried_with_itself_has_no_error_and_bad_input_fails_clearly() {
         ],
     ));
     assert!(e.contains("s/bad.csv:3: column `x`"), "{e}");
-    // No method, an unknown one, a folder that is no run.
-    let e = wd.fails(&run(
-        &base,
-        &["--map", "s/map.csv", "--test", "s/map.csv", "--out", "x"],
-    ));
+    // No method, an unknown one, a folder that is no run: each against the map queried with itself.
+    let against_itself = |method: &[&str]| {
+        let mut extra = method.to_vec();
+        extra.extend_from_slice(&["--map", "s/map.csv", "--test", "s/map.csv", "--out", "x"]);
+        wd.fails(&run(&base, &extra))
+    };
+    let e = against_itself(&[]);
     assert!(e.contains("--model RUNDIR and/or --descriptor"), "{e}");
-    let e = wd.fails(&run(
-        &base,
-        &[
-            "--descriptor",
-            "sift",
-            "--map",
-            "s/map.csv",
-            "--test",
-            "s/map.csv",
-            "--out",
-            "x",
-        ],
-    ));
+    let e = against_itself(&["--descriptor", "sift"]);
     assert!(e.contains("unknown descriptor `sift`"), "{e}");
-    let e = wd.fails(&run(
-        &base,
-        &[
-            "--model",
-            "s",
-            "--map",
-            "s/map.csv",
-            "--test",
-            "s/map.csv",
-            "--out",
-            "x",
-        ],
-    ));
+    let e = against_itself(&["--model", "s"]);
     assert!(e.contains("config.json"), "{e}");
 }
 

@@ -8,7 +8,7 @@ use coldforge::localize::describe::{Method, Origin};
 use coldforge::localize::knn::MapIndex;
 use coldforge::localize::metrics::{self, QueryResult, SetSummary, Summary};
 use coldforge::localize::picture::{self, Building, Queries};
-use coldforge::localize::places::{PlaceSet, Unwrapping};
+use coldforge::localize::places::{Place, PlaceSet, Unwrapping};
 use coldforge::omni::calibration::Calibration;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -131,6 +131,15 @@ fn find_synth(map: &PlaceSet) -> Option<PathBuf> {
         .take(8)
         .map(|d| d.join("synth.json"))
         .find(|p| p.is_file())
+}
+
+/// A query's lighting condition as the reports group it ("unknown" when its manifest has none).
+fn condition_label(p: &Place) -> &str {
+    if p.condition.is_empty() {
+        "unknown"
+    } else {
+        &p.condition
+    }
 }
 
 /// A method name as a file-name part (`building-PART.png`).
@@ -301,7 +310,7 @@ fn summarise(
     dim: usize,
     seconds: f64,
 ) -> MethodReport {
-    let all: Vec<(&QueryResult, &coldforge::localize::places::Place)> = tests
+    let all: Vec<(&QueryResult, &Place)> = tests
         .iter()
         .zip(results)
         .flat_map(|(set, rs)| rs.iter().map(move |r| (r, &set.places[r.query])))
@@ -309,12 +318,10 @@ fn summarise(
     let mut conditions: BTreeMap<String, Vec<&QueryResult>> = BTreeMap::new();
     let mut rooms: BTreeMap<String, Vec<&QueryResult>> = BTreeMap::new();
     for &(r, p) in &all {
-        let c = if p.condition.is_empty() {
-            "unknown".to_string()
-        } else {
-            p.condition.clone()
-        };
-        conditions.entry(c).or_default().push(r);
+        conditions
+            .entry(condition_label(p).to_string())
+            .or_default()
+            .push(r);
         rooms.entry(p.room.clone()).or_default().push(r);
     }
     MethodReport {
@@ -395,9 +402,10 @@ fn draw(
     let mut groups: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (set, rs) in tests.iter().zip(results) {
         for r in rs {
-            let c = &set.places[r.query].condition;
-            let c = if c.is_empty() { "unknown" } else { c };
-            groups.entry(c.to_string()).or_default().push(r.error_m);
+            groups
+                .entry(condition_label(&set.places[r.query]).to_string())
+                .or_default()
+                .push(r.error_m);
         }
     }
     let img = picture::error_cdf(&groups, &format!("{method}: error CDF"));
