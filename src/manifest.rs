@@ -131,9 +131,17 @@ impl Table {
     /// Unreadable file, bad CSV (with its line), a missing column.
     pub fn read(path: &Path, required: &[&str]) -> Result<Table> {
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        Table::from_reader(path, std::io::BufReader::new(file), required)
+    }
+
+    /// Reads a table from `input`, naming `path` in its errors (the fuzz targets' entry point).
+    ///
+    /// # Errors
+    /// Bad CSV (with its line), a missing column.
+    pub fn from_reader(path: &Path, input: impl std::io::Read, required: &[&str]) -> Result<Table> {
         let mut reader = csv::ReaderBuilder::new()
             .has_headers(true)
-            .from_reader(std::io::BufReader::new(file));
+            .from_reader(input);
         let headers = reader.headers().map_err(|e| csv_error(path, &e))?.clone();
         let columns: HashMap<String, usize> = headers
             .iter()
@@ -257,7 +265,14 @@ impl Table {
 /// # Errors
 /// The first problem, naming the file, line and column.
 pub fn read_frames(path: &Path) -> Result<Vec<FrameRecord>> {
-    let table = Table::read(path, &FRAME_COLUMNS)?;
+    frames_of(&Table::read(path, &FRAME_COLUMNS)?)
+}
+
+/// Every row of a table read with [`FRAME_COLUMNS`] as a frame record, keys unique.
+///
+/// # Errors
+/// The first problem, naming the file, line and column.
+pub fn frames_of(table: &Table) -> Result<Vec<FrameRecord>> {
     let mut seen: HashMap<String, u64> = HashMap::with_capacity(table.len());
     (0..table.len())
         .map(|row| {

@@ -386,13 +386,127 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
 pub fn read_index(dir: &Path) -> Result<Index> {
     let path = dir.join("index.json");
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    serde_json::from_str(&text).map_err(|e| {
+    parse_index(&text, &path)
+}
+
+/// Parses index text, naming `path` in its errors, and checks that it holds together
+/// ([`Index::check`]), so that readers can trust its shard numbers.
+///
+/// # Errors
+/// Bad JSON or fields (with line), or an index that contradicts itself.
+pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
+    let index: Index = serde_json::from_str(text).map_err(|e| {
         Error::format(
-            &path,
+            path,
             Some(e.line() as u64),
             format!("not a shard index: {e}"),
         )
-    })
+    })?;
+    index.check().map_err(|m| {
+        Error::format(
+            path,
+            None,
+            format!("{m}; the index is damaged: rebuild it with `coldforge materialize --merge`"),
+        )
+    })?;
+    Ok(index)
+}
+
+impl Index {
+    /// Reads sample `key` of the shard folder `dir` (one seek, one frame): its image bytes and metadata,
+    /// checked to be the member the index promises.
+    ///
+    /// # Errors
+    /// A key the index lacks; a missing, truncated or damaged shard, or an index that does not match it
+    /// (naming the shard and key).
+    pub fn read(&self, dir: &Path, key: &str) -> Result<(Vec<u8>, Vec<u8>)> {
+        let &(s, offset, length) = self.samples.get(key).ok_or_else(|| {
+            Error::invalid(format!(
+                "{}: no sample with key `{key}` in index.json ({} samples)",
+                dir.display(),
+                self.total
+            ))
+        })?;
+        // `check` (run on every index read) made sure the shard number is in range.
+        let path = dir.join(&self.shards[s].name);
+        let fail = |m: String| {
+            Error::image(
+                &path,
+                format!(
+                    "sample {key}: {m} (`coldforge verify {}` lists every damaged sample)",
+                    dir.display()
+                ),
+            )
+        };
+        let (name, image, json) = shard::read_sample(&path, offset, length).map_err(fail)?;
+        let want = format!("{key}.{}", self.config.codec.ext());
+        if name != want {
+            return Err(fail(format!(
+                "the index points at member {name}, not {want}: index and shard do not match"
+            )));
+        }
+        Ok((image, json))
+    }
+
+    /// Checks that the index agrees with itself: its totals, its shard list against its config (count
+    /// and names), and every sample's shard number and span within its shard's recorded size.
+    ///
+    /// # Errors
+    /// The first contradiction, naming the shard or key.
+    pub fn check(&self) -> std::result::Result<(), String> {
+        if self.config.shard_size == 0 {
+            return Err("config.shard_size is 0".into());
+        }
+        if self.total != self.samples.len() {
+            return Err(format!(
+                "`total` is {}, but `samples` lists {}",
+                self.total,
+                self.samples.len()
+            ));
+        }
+        if self.shards.len() != self.config.shards() {
+            return Err(format!(
+                "it lists {} shards, but its config makes {}",
+                self.shards.len(),
+                self.config.shards()
+            ));
+        }
+        for (s, info) in self.shards.iter().enumerate() {
+            if info.name != self.config.shard_name(s) {
+                return Err(format!(
+                    "shard #{s} is named {}, expected {}",
+                    info.name,
+                    self.config.shard_name(s)
+                ));
+            }
+        }
+        let listed: usize = self.shards.iter().map(|i| i.samples).sum();
+        if listed != self.total {
+            return Err(format!(
+                "its shards hold {listed} samples in all, but `total` is {}",
+                self.total
+            ));
+        }
+        for (key, &(s, offset, length)) in &self.samples {
+            let Some(info) = self.shards.get(s) else {
+                return Err(format!(
+                    "sample {key} is in shard #{s}, but there are {} shards",
+                    self.shards.len()
+                ));
+            };
+            if length == 0
+                || offset
+                    .checked_add(length)
+                    .is_none_or(|end| end > info.bytes)
+            {
+                return Err(format!(
+                    "sample {key} spans bytes {offset}+{length}, outside {} ({} bytes)",
+                    info.name, info.bytes
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Reads `materialize.json` (for `--merge`).
@@ -474,13 +588,16 @@ pub fn verify(dir: &Path, index: &Index, progress: &ProgressBar) -> Vec<Problem>
                     ),
                 ));
             }
+            found.extend(check_tiling(&bytes, keys).into_iter().map(|m| p(None, m)));
             for &(key, o, l) in keys {
                 progress.inc(1);
                 let check = || -> std::result::Result<(), String> {
                     let (img_name, img, json) = shard::read_sample(&path, o, l)?;
                     let want = format!("{key}.{}", index.config.codec.ext());
                     if img_name != want {
-                        return Err(format!("image member is {img_name}, expected {want}"));
+                        return Err(format!(
+                            "the index points at member {img_name}, not {want}: index and shard do not match"
+                        ));
                     }
                     index
                         .config
@@ -505,9 +622,51 @@ pub fn verify(dir: &Path, index: &Index, progress: &ProgressBar) -> Vec<Problem>
     problems
 }
 
+/// Checks that a shard is its samples' frames back to back from byte 0, then the end-of-archive frame,
+/// so that damage outside every sample (between frames, or in the end frame) is found too.
+fn check_tiling(bytes: &[u8], keys: &[(&String, u64, u64)]) -> Vec<String> {
+    let mut spans: Vec<(u64, u64)> = keys.iter().map(|&(_, o, l)| (o, l)).collect();
+    spans.sort_unstable();
+    let mut problems = Vec::new();
+    let mut end = 0u64;
+    for (o, l) in spans {
+        if o != end {
+            problems.push(format!(
+                "bytes {end}..{o} belong to no sample of the index (the index and the shard disagree)"
+            ));
+        }
+        end = end.max(o.saturating_add(l));
+    }
+    let size = bytes.len() as u64;
+    let tail = bytes.get(end as usize..).unwrap_or_default();
+    let ok = zstd::decode_all(tail).is_ok_and(|t| t.len() == 1024 && t.iter().all(|&b| b == 0));
+    if end <= size && !ok {
+        problems.push(format!(
+            "the end-of-archive frame (bytes {end}..{size}) is missing or damaged"
+        ));
+    }
+    problems
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tiling_finds_gaps_and_a_damaged_end_frame() {
+        let end = shard::end_frame().unwrap();
+        let (a, b) = (String::from("a"), String::from("b"));
+        let mut file = vec![7u8; 30];
+        file.extend(&end);
+        assert!(check_tiling(&file, &[(&a, 0, 10), (&b, 10, 20)]).is_empty());
+        let gap = check_tiling(&file, &[(&a, 0, 10), (&b, 12, 18)]);
+        assert_eq!(gap.len(), 1, "{gap:?}");
+        assert!(gap[0].starts_with("bytes 10..12 belong to no sample"));
+        let last = file.len() - 3;
+        file[last] ^= 1;
+        let damaged = check_tiling(&file, &[(&a, 0, 10), (&b, 10, 20)]);
+        assert!(damaged[0].contains("end-of-archive frame"), "{damaged:?}");
+    }
 
     #[test]
     fn order_is_a_seeded_permutation() {

@@ -1,4 +1,5 @@
-//! `coldforge materialize`, `verify`, `get`: shards, determinism, resume, workers, corruption, interop.
+//! `coldforge materialize`, `verify`, `get`: shards, workers, corruption, interop (kills, full disks
+//! and the determinism sweep: `reliability.rs`).
 
 use crate::util::{Workdir, assert_schema_valid, tree};
 use std::path::Path;
@@ -11,7 +12,7 @@ const PLAN: &str = r#"{"name": "mini", "groups": [
 ]}"#;
 
 /// 18 panoramas of 32 × 128 in `p/panoramas.csv` and the plan in `plan.json`.
-fn sources(wd: &Workdir) {
+pub(crate) fn sources(wd: &Workdir) {
     wd.ok(&["synth", "--out", "b", "--frames", "3"]);
     wd.ok(&["ingest", "b", "--out", "m"]);
     wd.ok(&[
@@ -30,7 +31,7 @@ fn sources(wd: &Workdir) {
     std::fs::write(wd.join("plan.json"), PLAN).unwrap();
 }
 
-fn materialize(wd: &Workdir, out: &str, extra: &[&str]) -> String {
+pub(crate) fn materialize(wd: &Workdir, out: &str, extra: &[&str]) -> String {
     let mut args = vec![
         "materialize",
         "--plan",
@@ -105,87 +106,14 @@ fn shards_verify_read_by_key_and_regenerate() {
 }
 
 #[test]
-fn bytes_do_not_depend_on_threads_and_other_codecs_decode() {
+fn other_codecs_verify() {
+    // (Threads and workers: reliability::determinism_sweep_threads_and_workers_give_identical_bytes.)
     let wd = Workdir::new();
     sources(&wd);
-    // --threads is global: it may follow the subcommand.
-    materialize(&wd, "a", &["--threads", "1"]);
-    materialize(&wd, "b2", &["--threads", "2"]);
-    assert!(
-        tree(&wd.join("a")) == tree(&wd.join("b2")),
-        "1 and 2 threads give the same bytes"
-    );
     for codec in ["png", "npy"] {
         materialize(&wd, codec, &["--codec", codec]);
         wd.ok(&["verify", codec]);
     }
-}
-
-#[test]
-fn a_killed_run_resumes_to_the_same_bytes() {
-    let wd = Workdir::new();
-    sources(&wd);
-    // The paper plan on 18 small panoramas: 6336 samples in 99 shards, long enough to be killed mid-run.
-    let args = [
-        "--threads",
-        "1",
-        "materialize",
-        "--plan",
-        "paper",
-        "--set",
-        "p/panoramas.csv",
-        "--shard-size",
-        "64",
-        "--out",
-    ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_coldforge"))
-        .args(args)
-        .arg("k")
-        .current_dir(wd.path())
-        .spawn()
-        .unwrap();
-    let started = std::time::Instant::now();
-    while !wd.join("k/train-000001.tar.zst").exists() && started.elapsed().as_secs() < 120 {
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    assert!(
-        !wd.join("k/index.json").exists(),
-        "the run was killed before it finished"
-    );
-    let out = wd.ok(&[&args[..], &["k"]].concat());
-    assert_contains!(out, "kept");
-    wd.ok(&[&args[..], &["whole"]].concat());
-    let finished = |dir: &str| {
-        tree(&wd.join(dir))
-            .into_iter()
-            .filter(|(p, _)| {
-                !p.to_string_lossy().ends_with(".building")
-                    && !p.to_string_lossy().contains("tmp-coldforge")
-            })
-            .collect::<Vec<_>>()
-    };
-    assert!(
-        finished("k") == tree(&wd.join("whole")),
-        "resumed run = uninterrupted run"
-    );
-    // A half-written shard left under its temporary name is simply rewritten.
-    std::fs::remove_file(wd.join("whole/train-000002.tar.zst")).unwrap();
-    std::fs::write(
-        wd.join("whole/train-000002.tar.zst.building"),
-        b"half a shard",
-    )
-    .unwrap();
-    wd.ok(&[&args[..], &["whole"]].concat());
-    assert!(
-        finished("whole")
-            == tree(&wd.join("k"))
-                .into_iter()
-                .filter(|(p, _)| !p.to_string_lossy().ends_with(".building"))
-                .collect::<Vec<_>>()
-    );
-    wd.ok(&["verify", "whole"]);
 }
 
 #[test]
@@ -248,42 +176,6 @@ fn workers_and_merge_give_the_single_run() {
 }
 
 #[test]
-fn verify_reports_every_kind_of_damage() {
-    let wd = Workdir::new();
-    sources(&wd);
-    materialize(&wd, "s", &[]);
-    let index: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(wd.join("s/index.json")).unwrap()).unwrap();
-    // A flipped byte in the middle of a sample of shard 1.
-    let (key, loc) = index["samples"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .find(|(_, v)| v[0] == 1)
-        .unwrap();
-    let (off, len) = (loc[1].as_u64().unwrap(), loc[2].as_u64().unwrap());
-    let path = wd.join("s/train-000001.tar.zst");
-    let mut bytes = std::fs::read(&path).unwrap();
-    bytes[(off + len / 2) as usize] ^= 0x01;
-    std::fs::write(&path, bytes).unwrap();
-    // A truncated shard and a missing one.
-    let t = wd.join("s/train-000002.tar.zst");
-    let b = std::fs::read(&t).unwrap();
-    std::fs::write(&t, &b[..b.len() / 3]).unwrap();
-    std::fs::remove_file(wd.join("s/train-000003.tar.zst")).unwrap();
-    let err = wd.fails(&["verify", "s"]);
-    assert_contains!(err, format!("train-000001.tar.zst {key}:"));
-    assert_contains!(err, "train-000001.tar.zst: SHA-256 differs");
-    assert_contains!(err, "train-000002.tar.zst");
-    assert_contains!(err, "train-000003.tar.zst: missing");
-    assert_contains!(
-        wd.fails(&["get", "s", key, "--out", "x.jpg"]),
-        "does not decompress"
-    );
-    assert_contains!(wd.fails(&["verify", "nowhere"]), "index.json");
-}
-
-#[test]
 fn interop_tar_and_python_webdataset_read_the_shards() {
     let wd = Workdir::new();
     sources(&wd);
@@ -312,49 +204,6 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
         String::from_utf8_lossy(&py.stderr)
     );
     assert_contains!(String::from_utf8_lossy(&py.stdout), "read 90 samples");
-}
-
-#[test]
-fn a_full_disk_fails_clearly_and_the_next_run_completes() {
-    let wd = Workdir::new();
-    sources(&wd);
-    materialize(&wd, "clean", &[]);
-    // Shard 2's temporary file leads to /dev/full: every write to it fails with "no space left".
-    std::fs::create_dir_all(wd.join("full")).unwrap();
-    std::os::unix::fs::symlink(
-        "/dev/full",
-        wd.join("full/train-000002.tar.zst.tmp-coldforge"),
-    )
-    .unwrap();
-    let err = wd.fails(&[
-        "materialize",
-        "--plan",
-        "plan.json",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "full",
-        "--shard-size",
-        "16",
-    ]);
-    assert_contains!(err, "train-000002.tar.zst.tmp-coldforge");
-    assert_contains!(err.to_lowercase(), "no space left");
-    assert!(
-        !wd.join("full/index.json").exists(),
-        "no index after a failed run"
-    );
-    assert!(
-        !wd.join("full/train-000002.tar.zst").exists(),
-        "no shard 2 under its final name"
-    );
-    assert!(
-        !wd.join("full/train-000002.tar.zst.tmp-coldforge").exists(),
-        "the temporary file is cleaned up"
-    );
-    // With space again, the same command completes, and the result is the clean run's.
-    materialize(&wd, "full", &[]);
-    wd.ok(&["verify", "full"]);
-    assert!(tree(&wd.join("full")) == tree(&wd.join("clean")));
 }
 
 #[test]

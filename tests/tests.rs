@@ -15,5 +15,7 @@ mod cli_sets;
 mod cli_synth;
 mod cli_train;
 mod cli_unwrap;
+mod fuzz_corpus;
 mod golden;
 mod pretrained;
+mod reliability;

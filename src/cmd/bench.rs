@@ -615,11 +615,13 @@ fn train_one(
         b: pixels(),
         labels: (0..batch).map(|i| (i % 2) as f32).collect(),
         len: batch,
+        skipped: Vec::new(),
     };
     let input = InputSpec {
         h,
         w,
         imagenet: false,
+        skip_bad: false,
     };
     let t = time(&format!("{arch} {input:?}"), steps, || {
         trainer.step(&data, input)

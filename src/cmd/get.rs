@@ -31,20 +31,7 @@ pub struct GetArgs {
 /// Runs `get`.
 pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let index = materialize::read_index(&args.dir)?;
-    let Some(&(s, offset, length)) = index.samples.get(&args.key) else {
-        bail!(
-            "{}: no sample with key `{}` in index.json ({} samples)",
-            args.dir.display(),
-            args.key,
-            index.total
-        );
-    };
-    let info = index
-        .shards
-        .get(s)
-        .with_context(|| format!("index.json names shard #{s}, which it does not list"))?;
-    let (_, image, json) = shard::read_sample(&args.dir.join(&info.name), offset, length)
-        .map_err(|e| anyhow::anyhow!("{} (sample {}): {e}", info.name, args.key))?;
+    let (image, json) = index.read(&args.dir, &args.key)?;
     std::fs::write(&args.out, &image)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let meta = args.out.with_extension("json");

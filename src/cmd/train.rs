@@ -84,9 +84,13 @@ pub struct TrainArgs {
     /// The run folder.
     #[arg(long, value_name = "RUNDIR")]
     pub out: PathBuf,
-    /// Continue the run in --out (its config.json; only --epochs may change).
+    /// Continue the run in --out (its config.json; only --epochs and --skip-bad-samples may change).
     #[arg(long)]
     pub resume: bool,
+    /// Leave out samples that cannot be loaded (a damaged shard: see `coldforge verify`) instead of
+    /// stopping at the first; each is listed in RUNDIR/skipped.csv with its error.
+    #[arg(long)]
+    pub skip_bad_samples: bool,
     /// After training, evaluate room discrimination on this pair list (from `coldforge pairs`).
     #[arg(long, value_name = "CSV")]
     pub eval_pairs: Option<PathBuf>,
@@ -131,6 +135,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         if let Some(e) = args.epochs {
             c.epochs = e;
         }
+        c.skip_bad_samples |= args.skip_bad_samples;
         c
     } else {
         if rundir.config().exists() {
@@ -204,6 +209,13 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     for (epoch, loss) in rundir.read_losses()? {
         println!("  epoch {epoch}: loss {loss:.5}");
+    }
+    if let Ok(mut skipped) = csv::Reader::from_path(rundir.skipped()) {
+        eprintln!(
+            "warning: {} damaged sample(s) left out of training, listed in {} (run `coldforge verify` on the shard folder)",
+            skipped.records().count(),
+            rundir.skipped().display()
+        );
     }
     if let Ended::Interrupted(s) = ended {
         println!(
@@ -297,6 +309,7 @@ fn new_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         backend: coldforge::train::backend::NAME.into(),
         objective,
         rooms,
+        skip_bad_samples: args.skip_bad_samples,
     })
 }
 

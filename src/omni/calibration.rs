@@ -47,6 +47,14 @@ impl Calibration {
     /// Unreadable file, bad JSON or a missing or unknown field (with line and column).
     pub fn load(path: &std::path::Path) -> crate::Result<Calibration> {
         let text = std::fs::read_to_string(path).map_err(|e| crate::Error::io(path, e))?;
+        Calibration::parse(&text, path)
+    }
+
+    /// Parses calibration (or `synth.json`) text, naming `path` in its errors.
+    ///
+    /// # Errors
+    /// As [`Calibration::load`].
+    pub fn parse(text: &str, path: &std::path::Path) -> crate::Result<Calibration> {
         let bad = |e: serde_json::Error| {
             crate::Error::format(
                 path,
@@ -54,7 +62,7 @@ impl Calibration {
                 format!("not a calibration: {e}"),
             )
         };
-        let value: serde_json::Value = serde_json::from_str(&text).map_err(bad)?;
+        let value: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
         let camera = match value.get("format").and_then(|f| f.as_str()) {
             Some(f) if f.starts_with("coldforge-synth/") => {
                 value.get("camera").cloned().unwrap_or_default()

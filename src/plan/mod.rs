@@ -169,7 +169,15 @@ impl Plan {
     /// Bad JSON or fields (with line), an empty plan, a template that does not draw (naming it).
     pub fn load(path: &std::path::Path) -> Result<Plan> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let plan: Plan = serde_json::from_str(&text)
+        Plan::parse(&text, path)
+    }
+
+    /// Parses plan text, naming `path` in its errors, and checks it as [`Plan::load`] does.
+    ///
+    /// # Errors
+    /// As [`Plan::load`].
+    pub fn parse(text: &str, path: &std::path::Path) -> Result<Plan> {
+        let plan: Plan = serde_json::from_str(text)
             .map_err(|e| Error::format(path, Some(e.line() as u64), format!("not a plan: {e}")))?;
         plan.check().map_err(|m| Error::format(path, None, m))?;
         Ok(plan)

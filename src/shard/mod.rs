@@ -318,6 +318,26 @@ pub fn write_shard<'a>(path: &Path, frames: impl IntoIterator<Item = &'a [u8]>) 
     }
 }
 
+/// The most a sample frame may decompress to (256 MiB: a 128×512 PNG is well under 1 MiB); a damaged
+/// or hostile frame claiming more is refused instead of filling memory.
+pub const MAX_SAMPLE_BYTES: u64 = 256 << 20;
+
+fn decompress_bounded(frame: &[u8]) -> std::result::Result<Vec<u8>, String> {
+    let failed = |e: std::io::Error| format!("the frame does not decompress: {e}");
+    let decoder = zstd::Decoder::new(frame).map_err(failed)?;
+    let mut out = Vec::new();
+    decoder
+        .take(MAX_SAMPLE_BYTES + 1)
+        .read_to_end(&mut out)
+        .map_err(failed)?;
+    if out.len() as u64 > MAX_SAMPLE_BYTES {
+        return Err(format!(
+            "the frame decompresses to more than {MAX_SAMPLE_BYTES} bytes"
+        ));
+    }
+    Ok(out)
+}
+
 /// The two members of a sample read back: (image member name, image bytes, json bytes).
 pub type SampleBytes = (String, Vec<u8>, Vec<u8>);
 
@@ -331,14 +351,44 @@ pub fn read_sample(
     offset: u64,
     length: u64,
 ) -> std::result::Result<SampleBytes, String> {
-    let mut f = std::fs::File::open(shard).map_err(|e| format!("cannot open: {e}"))?;
-    f.seek(SeekFrom::Start(offset))
+    let f = std::fs::File::open(shard).map_err(|e| format!("cannot open: {e}"))?;
+    read_sample_from(f, offset, length)
+}
+
+/// [`read_sample`] over any seekable reader (a file, or bytes in memory).
+///
+/// # Errors
+/// As [`read_sample`]; a span past the end is refused before anything is allocated for it.
+pub fn read_sample_from(
+    mut input: impl Read + Seek,
+    offset: u64,
+    length: u64,
+) -> std::result::Result<SampleBytes, String> {
+    let size = input
+        .seek(SeekFrom::End(0))
+        .map_err(|e| format!("cannot seek: {e}"))?;
+    if offset.checked_add(length).is_none_or(|end| end > size) {
+        return Err(format!(
+            "the index puts the sample at bytes {offset}+{length}, past the end ({size} bytes): the shard is truncated or replaced"
+        ));
+    }
+    input
+        .seek(SeekFrom::Start(offset))
         .map_err(|e| format!("cannot seek: {e}"))?;
     let mut frame = vec![0u8; usize::try_from(length).map_err(|_| "length too large")?];
-    f.read_exact(&mut frame)
+    input
+        .read_exact(&mut frame)
         .map_err(|e| format!("cannot read {length} bytes at {offset}: {e}"))?;
-    let tar =
-        zstd::decode_all(&frame[..]).map_err(|e| format!("the frame does not decompress: {e}"))?;
+    split_frame(&frame)
+}
+
+/// The two tar members of one sample's zstd frame.
+///
+/// # Errors
+/// A frame that does not decompress (a flipped byte fails its checksum), decompresses to more than a
+/// sample may hold, or whose members are not `KEY.<ext>` then `KEY.json`.
+pub fn split_frame(frame: &[u8]) -> std::result::Result<SampleBytes, String> {
+    let tar = decompress_bounded(frame)?;
     let mut archive = tar::Archive::new(&tar[..]);
     let mut members = Vec::new();
     for entry in archive.entries().map_err(|e| format!("not a tar: {e}"))? {

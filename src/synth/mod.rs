@@ -329,7 +329,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     // One fixed temporary name: a run killed mid-write leaves it behind, and the next run's write of the
     // same file takes it over.
     let tmp = path.with_extension("tmp-coldforge");
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
+    if let Err(e) = std::fs::write(&tmp, bytes) {
+        // A full disk: leave nothing half-written behind.
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&tmp, e));
+    }
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 

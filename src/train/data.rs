@@ -124,18 +124,17 @@ impl Images {
                     .ok_or_else(|| unknown(key, "the panorama manifest"))?,
             ),
             Images::Shards { dir, index } => {
-                let &(s, offset, length) = index
+                let &(s, ..) = index
                     .samples
                     .get(key)
                     .ok_or_else(|| unknown(key, "index.json"))?;
-                let shard = dir.join(&index.shards[s].name);
-                let (_, bytes, _) = crate::shard::read_sample(&shard, offset, length)
-                    .map_err(|e| Error::image(&shard, format!("sample {key}: {e}")))?;
-                index
-                    .config
-                    .codec
-                    .decode(&bytes)
-                    .map_err(|e| Error::image(&shard, format!("sample {key}: {e}")))
+                let (bytes, _) = index.read(dir, key)?;
+                index.config.codec.decode(&bytes).map_err(|e| {
+                    Error::image(
+                        dir.join(&index.shards[s].name),
+                        format!("sample {key}: {e}"),
+                    )
+                })
             }
             Images::Plan { files, plan, seed } => {
                 let (source, v) = source_of(key)
@@ -223,6 +222,8 @@ pub struct Batch {
     pub labels: Vec<f32>,
     /// Pairs in the batch.
     pub len: usize,
+    /// Samples left out because they could not be loaded (key, why), with [`InputSpec::skip_bad`].
+    pub skipped: Vec<(String, String)>,
 }
 
 /// How the loader prepares inputs.
@@ -234,12 +235,54 @@ pub struct InputSpec {
     pub w: usize,
     /// Normalise with ImageNet's mean and deviation.
     pub imagenet: bool,
+    /// Leave out a pair (or image) whose sample cannot be loaded — a damaged shard — and report it in
+    /// [`Batch::skipped`], instead of failing the batch.
+    pub skip_bad: bool,
+}
+
+/// One image prepared for the model, or (key, why) when it cannot be loaded.
+fn prepare(
+    images: &Images,
+    key: &str,
+    input: InputSpec,
+) -> std::result::Result<Vec<f32>, (String, Error)> {
+    images
+        .load(key)
+        .map(|img| to_input(&img, input.h, input.w, input.imagenet))
+        .map_err(|e| (key.to_string(), e))
+}
+
+/// Splits prepared items into the good ones and the skipped ones; the first failure is the error
+/// unless `input.skip_bad`.
+fn keep_good<T>(
+    prepared: Vec<std::result::Result<T, (String, Error)>>,
+    input: InputSpec,
+) -> Result<(Vec<T>, Vec<(String, String)>, Vec<bool>)> {
+    let (mut good, mut skipped, mut kept) = (Vec::new(), Vec::new(), Vec::new());
+    for p in prepared {
+        match p {
+            Ok(v) => {
+                good.push(v);
+                kept.push(true);
+            }
+            Err((key, e)) if input.skip_bad => {
+                skipped.push((key, e.to_string()));
+                kept.push(false);
+            }
+            Err((_, e)) => {
+                return Err(Error::invalid(format!(
+                    "{e}\n(to leave damaged samples out of training instead, give --skip-bad-samples)"
+                )));
+            }
+        }
+    }
+    Ok((good, skipped, kept))
 }
 
 /// Prepares one batch of pairs (images decoded, resized, in parallel).
 ///
 /// # Errors
-/// An image that cannot be loaded.
+/// An image that cannot be loaded (unless `input.skip_bad`: then its pair is left out).
 pub fn make_batch(
     sampler: &PairSampler,
     first: &Images,
@@ -247,30 +290,29 @@ pub fn make_batch(
     pairs: &[Pair],
     input: InputSpec,
 ) -> Result<Batch> {
-    let one = |images: &Images, key: &str| -> Result<Vec<f32>> {
-        Ok(to_input(
-            &images.load(key)?,
-            input.h,
-            input.w,
-            input.imagenet,
-        ))
-    };
-    let prepared: Vec<(Vec<f32>, Vec<f32>)> = pairs
+    let prepared: Vec<_> = pairs
         .par_iter()
         .map(|p| {
             Ok((
-                one(first, &sampler.first().items[p.a].key)?,
-                one(second, &sampler.second().items[p.b].key)?,
+                prepare(first, &sampler.first().items[p.a].key, input)?,
+                prepare(second, &sampler.second().items[p.b].key, input)?,
             ))
         })
-        .collect::<Result<_>>()?;
+        .collect();
+    let (good, skipped, kept) = keep_good(prepared, input)?;
     let mut batch = Batch {
-        a: Vec::with_capacity(pairs.len() * 3 * input.h * input.w),
-        b: Vec::with_capacity(pairs.len() * 3 * input.h * input.w),
-        labels: pairs.iter().map(|p| p.label as f32).collect(),
-        len: pairs.len(),
+        a: Vec::with_capacity(good.len() * 3 * input.h * input.w),
+        b: Vec::with_capacity(good.len() * 3 * input.h * input.w),
+        labels: pairs
+            .iter()
+            .zip(&kept)
+            .filter(|&(_, &k)| k)
+            .map(|(p, _)| p.label as f32)
+            .collect(),
+        len: good.len(),
+        skipped,
     };
-    for (a, b) in prepared {
+    for (a, b) in good {
         batch.a.extend_from_slice(&a);
         batch.b.extend_from_slice(&b);
     }
@@ -294,29 +336,29 @@ pub fn image_order(n: usize, count: usize, seed: u64, epoch: u64) -> Vec<usize> 
 /// Prepares one classifier batch: the images of pool items `indices` (in `a`), labelled by room index.
 ///
 /// # Errors
-/// An image that cannot be loaded.
+/// An image that cannot be loaded (unless `input.skip_bad`: then it is left out).
 pub fn make_image_batch(
     pool: &crate::pairs::Pool,
     images: &Images,
     indices: &[usize],
     input: InputSpec,
 ) -> Result<Batch> {
-    let prepared: Vec<Vec<f32>> = indices
+    let prepared: Vec<_> = indices
         .par_iter()
-        .map(|&i| {
-            Ok(to_input(
-                &images.load(&pool.items[i].key)?,
-                input.h,
-                input.w,
-                input.imagenet,
-            ))
-        })
-        .collect::<Result<_>>()?;
+        .map(|&i| prepare(images, &pool.items[i].key, input))
+        .collect();
+    let (good, skipped, kept) = keep_good(prepared, input)?;
     Ok(Batch {
-        a: prepared.concat(),
+        len: good.len(),
+        a: good.concat(),
         b: Vec::new(),
-        labels: indices.iter().map(|&i| pool.items[i].room as f32).collect(),
-        len: indices.len(),
+        labels: indices
+            .iter()
+            .zip(&kept)
+            .filter(|&(_, &k)| k)
+            .map(|(&i, _)| pool.items[i].room as f32)
+            .collect(),
+        skipped,
     })
 }
 

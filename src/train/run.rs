@@ -104,6 +104,10 @@ pub struct TrainConfig {
     /// For classify: the room of each output, in order.
     #[serde(default)]
     pub rooms: Vec<String>,
+    /// Leave out samples that cannot be loaded (a damaged shard), listing them in `skipped.csv`, instead
+    /// of stopping; absent in older configs: false.
+    #[serde(default)]
+    pub skip_bad_samples: bool,
 }
 
 impl TrainConfig {
@@ -113,6 +117,7 @@ impl TrainConfig {
             h: self.model.input[0],
             w: self.model.input[1],
             imagenet: self.imagenet,
+            skip_bad: self.skip_bad_samples,
         }
     }
 }
@@ -369,6 +374,10 @@ impl RunDir {
     pub fn metrics(&self) -> PathBuf {
         self.dir.join("metrics.csv")
     }
+    /// skipped.csv: the samples `--skip-bad-samples` left out (`schemas/skipped.schema.json`).
+    pub fn skipped(&self) -> PathBuf {
+        self.dir.join("skipped.csv")
+    }
     /// loss.png.
     pub fn loss_plot(&self) -> PathBuf {
         self.dir.join("loss.png")
@@ -519,10 +528,20 @@ pub fn train(
                 3,
             ),
         };
-        let (mut loss_sum, mut steps, mut pairs) = (0.0f64, 0usize, 0usize);
+        let (mut loss_sum, mut steps, mut trained, mut pairs) = (0.0f64, 0usize, 0usize, 0usize);
         let mut interrupted = false;
         while let Some(batch) = loader.next_batch() {
             let batch = batch?;
+            let step = state.steps_done + steps + 1;
+            if !batch.skipped.is_empty() {
+                append_skipped(run, epoch + 1, step, &batch.skipped)?;
+            }
+            if batch.len == 0 {
+                // Every sample of the batch was damaged and left out: the step is spent, untrained.
+                steps += 1;
+                on_step(epoch + 1, step, f32::NAN);
+                continue;
+            }
             let loss = trainer.step(&batch, config.input());
             if !loss.is_finite() {
                 return Err(Error::invalid(format!(
@@ -532,6 +551,7 @@ pub fn train(
                 )));
             }
             loss_sum += f64::from(loss);
+            trained += 1;
             steps += 1;
             pairs += batch.len;
             on_step(epoch + 1, state.steps_done + steps, loss);
@@ -554,7 +574,7 @@ pub fn train(
             run,
             &EpochMetrics {
                 epoch: epoch + 1,
-                loss: loss_sum / steps.max(1) as f64,
+                loss: loss_sum / trained.max(1) as f64,
                 pairs,
                 pairs_per_s: pairs as f64 / seconds,
                 seconds,
@@ -596,6 +616,40 @@ pub const METRICS_COLUMNS: [&str; 7] = [
     "data_wait_share",
     "loader_idle_share",
 ];
+
+/// The columns of skipped.csv.
+pub const SKIPPED_COLUMNS: [&str; 4] = ["epoch", "step", "key", "error"];
+
+/// Appends the samples a batch left out to skipped.csv.
+fn append_skipped(
+    run: &RunDir,
+    epoch: usize,
+    step: usize,
+    skipped: &[(String, String)],
+) -> Result<()> {
+    use std::io::Write;
+    let path = run.skipped();
+    let new = !path.exists();
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| Error::io(&path, e))?;
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let failed = |e: csv::Error| Error::format(&path, None, format!("cannot write: {e}"));
+    if new {
+        w.write_record(SKIPPED_COLUMNS).map_err(failed)?;
+    }
+    for (key, error) in skipped {
+        w.write_record([&epoch.to_string(), &step.to_string(), key, error])
+            .map_err(failed)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| Error::format(&path, None, e.to_string()))?;
+    let mut file = file;
+    file.write_all(&bytes).map_err(|e| Error::io(&path, e))
+}
 
 fn append_metrics(run: &RunDir, m: &EpochMetrics) -> Result<()> {
     use std::io::Write;

@@ -1,0 +1,8 @@
+#![no_main]
+//! Fuzz target `recipe`: see `tests/fuzz/harness.rs`.
+
+#[path = "../harness.rs"]
+#[allow(dead_code)]
+mod harness;
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| harness::recipe(data));

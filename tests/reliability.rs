@@ -1,0 +1,404 @@
+//! Hardening (docs/reliability.md): materialize killed at random moments and resumed, a disk that fills
+//! up (a real tmpfs, and an injected write error at every file materialize writes), damaged shards met by
+//! `verify`, `get` and the trainer, and the same bytes whatever the threads and workers.
+
+use crate::cli_materialize::{materialize, sources};
+use crate::util::{Workdir, tree};
+use rand::Rng as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The soak's dataset: the paper plan (352 variants) over 18 panoramas, 99 shards of 64, on one thread.
+const SOAK: [&str; 11] = [
+    "--threads",
+    "1",
+    "materialize",
+    "--plan",
+    "paper",
+    "--set",
+    "p/panoramas.csv",
+    "--shard-size",
+    "64",
+    "--quiet",
+    "--out",
+];
+
+/// Every file under `dir` that is not a temporary, with its bytes.
+fn finals(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    tree(dir)
+        .into_iter()
+        .filter(|(p, _)| !p.to_string_lossy().contains("tmp-coldforge"))
+        .collect()
+}
+
+/// Asserts that every file of `dir` under its final name is the reference's file, byte for byte: an
+/// interrupted or failed run may leave work undone, never a damaged or different file.
+fn nothing_damaged(dir: &Path, reference: &[(PathBuf, Vec<u8>)], when: &str) {
+    for (path, bytes) in finals(dir) {
+        let want = reference.iter().find(|(p, _)| *p == path);
+        assert!(
+            want.is_some_and(|(_, b)| *b == bytes),
+            "{when}: {} is not the uninterrupted run's file",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
+    let kills: usize = std::env::var("COLDFORGE_SOAK_KILLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    let wd = Workdir::new();
+    sources(&wd);
+    let t = Instant::now();
+    wd.ok(&[&SOAK[..], &["whole"]].concat());
+    let whole_s = t.elapsed().as_secs_f64();
+    let reference = tree(&wd.join("whole"));
+    // Kill moments uniform in [0, T/12] of the uninterrupted run's time T: about 20 kills fit in one run.
+    let mut rng = coldforge::seed::rng(2026);
+    let (mut landed, mut runs) = (0, 0);
+    while landed < kills {
+        runs += 1;
+        assert!(runs < kills * 4, "{landed} kills landed in {runs} runs");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_coldforge"))
+            .args(SOAK)
+            .arg("k")
+            .current_dir(wd.path())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_secs_f64(
+            rng.random_range(0.0..whole_s / 12.0),
+        ));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap(); // SIGKILL
+            child.wait().unwrap();
+            landed += 1;
+            nothing_damaged(&wd.join("k"), &reference, &format!("after kill {landed}"));
+        } else {
+            let out = child.wait_with_output().unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            break;
+        }
+    }
+    assert_eq!(landed, kills, "the run finished after {landed} kills");
+    wd.ok(&[&SOAK[..], &["k"]].concat());
+    assert!(
+        tree(&wd.join("k")) == reference,
+        "after {landed} kills and resumes: the uninterrupted run's bytes, and no temporaries left"
+    );
+    wd.ok(&["verify", "k"]);
+    eprintln!("soak: {landed} SIGKILLs survived over {runs} runs (one run: {whole_s:.2} s)");
+}
+
+/// A tmpfs mounted on a folder (root only), unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    fn mount(dir: &Path, bytes: u64) -> Option<Tmpfs> {
+        std::fs::create_dir_all(dir).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={bytes}"), "tmpfs"])
+            .arg(dir)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| Tmpfs(dir.to_path_buf()))
+    }
+
+    fn resize(&self, bytes: u64) {
+        let status = Command::new("mount")
+            .args(["-o", &format!("remount,size={bytes}")])
+            .arg(&self.0)
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(&self.0).status();
+    }
+}
+
+#[test]
+fn a_tmpfs_that_fills_up_fails_clearly_and_the_next_run_with_space_completes() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "clean", &[]);
+    let reference = tree(&wd.join("clean"));
+    let size: u64 = reference.iter().map(|(_, b)| b.len() as u64).sum();
+    // Half the dataset's size: tmpfs counts whole pages, so it fills part-way through.
+    let Some(disk) = Tmpfs::mount(&wd.join("full"), size / 2) else {
+        assert!(
+            std::env::var("COLDFORGE_REQUIRE_TMPFS").is_err(),
+            "COLDFORGE_REQUIRE_TMPFS is set, but `mount -t tmpfs` failed (CI runs as root)"
+        );
+        eprintln!(
+            "skipped: mounting a tmpfs needs root (the /dev/full test injects the same fault)"
+        );
+        return;
+    };
+    let args = [
+        "materialize",
+        "--plan",
+        "plan.json",
+        "--set",
+        "p/panoramas.csv",
+        "--out",
+        "full",
+        "--shard-size",
+        "16",
+    ];
+    let err = wd.fails(&args);
+    assert_contains!(err.to_lowercase(), "no space left on device");
+    assert_contains!(err, "full/train-");
+    assert_eq!(err.matches("os error 28").count(), 1, "said once: {err}");
+    assert!(
+        !wd.join("full/index.json").exists(),
+        "no index after a failed run"
+    );
+    nothing_damaged(&wd.join("full"), &reference, "after the disk filled");
+    assert!(
+        tree(&wd.join("full")).len() == finals(&wd.join("full")).len(),
+        "no temporary left behind"
+    );
+    disk.resize(size * 4);
+    wd.ok(&args);
+    assert!(tree(&wd.join("full")) == reference, "the clean run's bytes");
+    wd.ok(&["verify", "full"]);
+}
+
+#[test]
+fn every_file_materialize_writes_fails_cleanly_on_a_full_disk() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "clean", &[]);
+    let reference = tree(&wd.join("clean"));
+    // The temporary each write goes through, pointed at /dev/full: every write to it fails with ENOSPC.
+    let faults = [
+        "materialize.tmp-coldforge",
+        "sources.tmp-coldforge",
+        "train-000002.tar.zst.tmp-coldforge",
+        "train-000002.idx.tmp-coldforge",
+        "index.tmp-coldforge",
+    ];
+    for (i, fault) in faults.iter().enumerate() {
+        let out = format!("f{i}");
+        std::fs::create_dir_all(wd.join(&out)).unwrap();
+        std::os::unix::fs::symlink("/dev/full", wd.join(&out).join(fault)).unwrap();
+        let args = [
+            "materialize",
+            "--plan",
+            "plan.json",
+            "--set",
+            "p/panoramas.csv",
+            "--out",
+            &out,
+            "--shard-size",
+            "16",
+        ];
+        let err = wd.fails(&args);
+        assert_contains!(err, fault);
+        assert_contains!(err.to_lowercase(), "no space left on device");
+        assert!(
+            !wd.join(&out).join("index.json").exists(),
+            "{fault}: no index"
+        );
+        assert!(
+            !wd.join(&out).join(fault).exists(),
+            "{fault}: the temporary is removed"
+        );
+        nothing_damaged(&wd.join(&out), &reference, fault);
+        wd.ok(&args);
+        assert!(
+            tree(&wd.join(&out)) == reference,
+            "{fault}: then the clean run's bytes"
+        );
+    }
+}
+
+#[test]
+fn determinism_sweep_threads_and_workers_give_identical_bytes() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "reference", &["--threads", "1"]);
+    let reference = tree(&wd.join("reference"));
+    for threads in ["1", "2"] {
+        for workers in [1, 2, 3] {
+            let out = format!("t{threads}-w{workers}");
+            for k in 0..workers {
+                let worker = format!("{k}/{workers}");
+                materialize(&wd, &out, &["--threads", threads, "--worker", &worker]);
+            }
+            if workers > 1 {
+                wd.ok(&[
+                    "--threads",
+                    threads,
+                    "materialize",
+                    "--merge",
+                    "--out",
+                    &out,
+                ]);
+            }
+            assert!(
+                tree(&wd.join(&out)) == reference,
+                "{threads} thread(s) × {workers} worker(s) differ from 1 thread × 1 worker"
+            );
+        }
+    }
+}
+
+/// A damaged copy of the shard folder `s`: one sample of shard 1 with a flipped byte, shard 2 truncated,
+/// shard 3 missing, shard 4's end-of-archive frame flipped, and one key of shard 5 renamed in the index
+/// (the index names a key that shard lacks). Returns the keys whose samples cannot be read: those
+/// `verify` names one by one, and those of the missing shard (which it reports once, as missing).
+fn damage(wd: &Workdir) -> (Vec<String>, Vec<String>) {
+    let index_path = wd.join("s/index.json");
+    let mut index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&index_path).unwrap()).unwrap();
+    let samples = index["samples"].as_object().unwrap().clone();
+    let in_shard = |s: u64| -> Vec<(String, u64, u64)> {
+        let mut v: Vec<_> = samples
+            .iter()
+            .filter(|(_, l)| l[0] == s)
+            .map(|(k, l)| (k.clone(), l[1].as_u64().unwrap(), l[2].as_u64().unwrap()))
+            .collect();
+        v.sort_by_key(|e| e.1);
+        v
+    };
+    let shard = |s: u64| wd.join(format!("s/train-{s:06}.tar.zst"));
+    let mut bad = Vec::new();
+    let (key, off, len) = in_shard(1)[3].clone();
+    let mut bytes = std::fs::read(shard(1)).unwrap();
+    bytes[(off + len / 2) as usize] ^= 0x10;
+    std::fs::write(shard(1), bytes).unwrap();
+    bad.push(key);
+    let bytes = std::fs::read(shard(2)).unwrap();
+    let cut = bytes.len() / 2;
+    std::fs::write(shard(2), &bytes[..cut]).unwrap();
+    bad.extend(
+        in_shard(2)
+            .into_iter()
+            .filter(|(_, o, l)| o + l > cut as u64)
+            .map(|e| e.0),
+    );
+    std::fs::remove_file(shard(3)).unwrap();
+    let missing = in_shard(3).into_iter().map(|e| e.0).collect();
+    let mut bytes = std::fs::read(shard(4)).unwrap();
+    let last = bytes.len() - 6;
+    bytes[last] ^= 0x01;
+    std::fs::write(shard(4), bytes).unwrap();
+    let (key, ..) = in_shard(5)[0].clone();
+    let renamed = key.replace("-v00", "-v09");
+    let map = index["samples"].as_object_mut().unwrap();
+    let loc = map.remove(&key).unwrap();
+    map.insert(renamed.clone(), loc);
+    std::fs::write(&index_path, serde_json::to_vec(&index).unwrap()).unwrap();
+    bad.push(renamed);
+    (bad, missing)
+}
+
+#[test]
+fn damaged_shards_are_reported_precisely_and_readers_fail_clearly_or_skip() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "s", &[]);
+    let (bad, missing) = damage(&wd);
+    let err = wd.fails(&["verify", "s"]);
+    assert_contains!(
+        err,
+        format!(
+            "train-000001.tar.zst {}: the frame does not decompress",
+            bad[0]
+        )
+    );
+    assert_contains!(err, "train-000001.tar.zst: SHA-256 differs");
+    assert_contains!(err, "train-000002.tar.zst: ");
+    assert_contains!(err, "bytes, the index says");
+    assert_contains!(err, "past the end");
+    assert_contains!(err, "train-000003.tar.zst: missing or unreadable");
+    assert_contains!(err, "train-000004.tar.zst: the end-of-archive frame");
+    let renamed = bad.last().unwrap();
+    assert_contains!(
+        err,
+        format!("train-000005.tar.zst {renamed}: the index points at member")
+    );
+    // Every damaged key is named, and nothing else is.
+    let out = wd.run(&["verify", "s", "--json"]);
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut named: Vec<&str> = report["problems"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p["key"].as_str())
+        .collect();
+    named.sort_unstable();
+    named.dedup();
+    let mut want: Vec<&str> = bad.iter().map(String::as_str).collect();
+    want.sort_unstable();
+    assert_eq!(named, want, "the samples verify blames");
+    // get: each damaged sample is a clear error naming its shard and key.
+    let bad: Vec<String> = bad.into_iter().chain(missing).collect();
+    for key in &bad {
+        let e = wd.fails(&["get", "s", key, "--out", "x.jpg"]);
+        assert_contains!(e, key.as_str());
+        assert_contains!(e, "coldforge verify");
+    }
+    // The trainer stops at the first damaged sample it meets, and says how to go on.
+    let train = |out: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            "s",
+            "--arch",
+            "simple1",
+            "--input",
+            "16x64",
+            "--epochs",
+            "1",
+            "--pairs-per-epoch",
+            "200",
+            "--batch",
+            "20",
+            "--seed",
+            "4",
+            "--out",
+            out,
+        ];
+        args.extend_from_slice(extra);
+        args.iter().map(|a| a.to_string()).collect::<Vec<_>>()
+    };
+    let args = train("r1", &[]);
+    let e = wd.fails(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_contains!(e, "--skip-bad-samples");
+    assert!(bad.iter().any(|k| e.contains(k.as_str())), "{e}");
+    // Told to, it leaves the damaged samples out and lists each in skipped.csv.
+    let args = train("r2", &["--skip-bad-samples"]);
+    let out = wd.run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_contains!(String::from_utf8_lossy(&out.stderr), "left out of training");
+    let rows = crate::util::csv_rows_as_json(&wd.join("r2/skipped.csv"), "skipped.schema.json");
+    assert!(!rows.is_empty());
+    for row in &rows {
+        crate::util::assert_schema_valid("skipped.schema.json", row);
+        let key = row["key"].as_str().unwrap();
+        assert!(
+            bad.iter().any(|b| b == key),
+            "skipped {key}, which is not damaged"
+        );
+    }
+}
