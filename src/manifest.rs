@@ -289,6 +289,29 @@ pub fn frames_of(table: &Table) -> Result<Vec<FrameRecord>> {
         .collect()
 }
 
+/// The key, room and position of every row of a table with `key`, `room`, `x` and `y` columns (a frames,
+/// set or panorama manifest, or `sources.csv`): what the pair sampler and localization read.
+///
+/// # Errors
+/// A bad key, an empty room, a coordinate that is not a finite number (naming the line and column).
+pub fn labelled_rows(table: &Table) -> Result<Vec<(String, String, f64, f64)>> {
+    let finite = |t: &str| t.parse::<f64>().ok().filter(|v| v.is_finite());
+    (0..table.len())
+        .map(|row| {
+            let key = table.text(row, "key");
+            if !is_valid_key(key) {
+                return Err(table.field_error(row, "key", "a key of [a-z0-9_-] only, not empty"));
+            }
+            let room = table.parse(row, "room", "a room label", |t| {
+                Some(t.to_string()).filter(|s| !s.is_empty())
+            })?;
+            let x = table.parse(row, "x", "a finite number (m)", finite)?;
+            let y = table.parse(row, "y", "a finite number (m)", finite)?;
+            Ok((key.to_string(), room, x, y))
+        })
+        .collect()
+}
+
 /// How `path` is written in the manifests: relative to the manifests' folder where possible.
 pub fn manifest_path(path: &Path, manifest_dir: &Path) -> String {
     let abs = normalize(&std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()));

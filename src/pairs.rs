@@ -118,7 +118,10 @@ impl Pool {
     /// # Errors
     /// A bad field (naming the line and column), an empty set.
     pub fn from_table(table: &Table, path: &Path) -> Result<Pool> {
-        Pool::new(&path.display().to_string(), read_rows(table)?)
+        Pool::new(
+            &path.display().to_string(),
+            crate::manifest::labelled_rows(table)?,
+        )
     }
 
     /// A pool of every sample of a shard folder (from `index.json`), each with its source's room and
@@ -137,7 +140,7 @@ impl Pool {
             )));
         }
         let table = Table::read(&sources_path, &["key", "room", "x", "y"])?;
-        let sources: HashMap<String, (String, f64, f64)> = read_rows(&table)?
+        let sources: HashMap<String, (String, f64, f64)> = crate::manifest::labelled_rows(&table)?
             .into_iter()
             .map(|(key, room, x, y)| (key, (room, x, y)))
             .collect();
@@ -197,25 +200,6 @@ impl Pool {
         let pts: Vec<[f64; 2]> = self.items.iter().map(|i| [i.x, i.y]).collect();
         crate::geom::max_distance(&pts)
     }
-}
-
-/// The (key, room, x, y) of every row, each field checked.
-fn read_rows(table: &Table) -> Result<Vec<(String, String, f64, f64)>> {
-    let finite = |t: &str| t.parse::<f64>().ok().filter(|v| v.is_finite());
-    (0..table.len())
-        .map(|row| {
-            let key = table.text(row, "key");
-            if !crate::manifest::is_valid_key(key) {
-                return Err(table.field_error(row, "key", "a key of [a-z0-9_-] only, not empty"));
-            }
-            let room = table.parse(row, "room", "a room label", |t| {
-                Some(t.to_string()).filter(|s| !s.is_empty())
-            })?;
-            let x = table.parse(row, "x", "a finite number (m)", finite)?;
-            let y = table.parse(row, "y", "a finite number (m)", finite)?;
-            Ok((key.to_string(), room, x, y))
-        })
-        .collect()
 }
 
 /// How pairs are drawn.

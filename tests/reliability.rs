@@ -24,8 +24,12 @@ const SOAK: [&str; 11] = [
     "--out",
 ];
 
-/// Every file under `dir` that is not a temporary, with its bytes.
+/// Every file under `dir` that is not a temporary, with its bytes (none before the folder exists: a
+/// run killed at once).
 fn finals(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    if !dir.exists() {
+        return Vec::new();
+    }
     tree(dir)
         .into_iter()
         .filter(|(p, _)| !p.to_string_lossy().contains("tmp-coldforge"))
@@ -57,7 +61,20 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
     wd.ok(&[&SOAK[..], &["whole"]].concat());
     let whole_s = t.elapsed().as_secs_f64();
     let reference = tree(&wd.join("whole"));
-    // Kill moments uniform in [0, T/12] of the uninterrupted run's time T: about 20 kills fit in one run.
+    // A run with nothing left to do: the start-up every resume pays (reading the sources, checking shards).
+    let t = Instant::now();
+    wd.ok(&[&SOAK[..], &["whole"]].concat());
+    let startup_s = t.elapsed().as_secs_f64().min(whole_s / 2.0);
+    // Kill moments uniform in [S/2, S + 4(T − S)/3K] for K kills, T the uninterrupted run's time and S
+    // the start-up: on average the K runs get through two thirds of the work, so kills land all through it
+    // (and some during start-up).
+    let window = startup_s / 2.0..startup_s + 4.0 * (whole_s - startup_s) / (3.0 * kills as f64);
+    let done = |dir: &Path| {
+        (0..99)
+            .filter(|s| dir.join(format!("train-{s:06}.idx.json")).exists())
+            .count()
+    };
+    let mut progress = Vec::new();
     let mut rng = coldforge::seed::rng(2026);
     let (mut landed, mut runs) = (0, 0);
     while landed < kills {
@@ -71,14 +88,13 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_secs_f64(
-            rng.random_range(0.0..whole_s / 12.0),
-        ));
+        std::thread::sleep(Duration::from_secs_f64(rng.random_range(window.clone())));
         if child.try_wait().unwrap().is_none() {
             child.kill().unwrap(); // SIGKILL
             child.wait().unwrap();
             landed += 1;
             nothing_damaged(&wd.join("k"), &reference, &format!("after kill {landed}"));
+            progress.push(done(&wd.join("k")));
         } else {
             let out = child.wait_with_output().unwrap();
             assert!(
@@ -96,7 +112,9 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
         "after {landed} kills and resumes: the uninterrupted run's bytes, and no temporaries left"
     );
     wd.ok(&["verify", "k"]);
-    eprintln!("soak: {landed} SIGKILLs survived over {runs} runs (one run: {whole_s:.2} s)");
+    eprintln!(
+        "soak: {landed} SIGKILLs survived over {runs} runs (one run: {whole_s:.2} s, start-up {startup_s:.3} s); shards done at each kill: {progress:?} of 99"
+    );
 }
 
 /// A tmpfs mounted on a folder (root only), unmounted when dropped.

@@ -199,6 +199,16 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         zstd_level: args.zstd_level,
         sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
     };
+    // Sample numbers are u32 (the shard order of 977,856 samples is 4 MB, not 8).
+    if u32::try_from(config.total()).is_err() {
+        bail!(
+            "{} sources × {} variants is {} samples, more than {} in one dataset: split the set",
+            config.sources.len(),
+            config.plan.variants(),
+            config.total(),
+            u32::MAX
+        );
+    }
     let bar = coldforge::progress::bar(0, "materialize", global.quiet);
     let report = materialize::materialize(&args.out, &config, &sources, worker, &bar)?;
     bar.finish_and_clear();

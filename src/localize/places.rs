@@ -116,11 +116,8 @@ impl PlaceSet {
         let mut places = Vec::with_capacity(table.len());
         let mut files = Vec::with_capacity(table.len());
         let mut seen: HashMap<String, u64> = HashMap::with_capacity(table.len());
-        for row in 0..table.len() {
-            let key = table.text(row, "key").to_string();
-            if key.is_empty() {
-                return Err(table.field_error(row, "key", "an image key"));
-            }
+        let rows = manifest::labelled_rows(&table)?;
+        for (row, (key, room, x, y)) in rows.into_iter().enumerate() {
             if let Some(first) = seen.insert(key.clone(), table.line(row)) {
                 return Err(Error::format(
                     path,
@@ -131,16 +128,6 @@ impl PlaceSet {
                     ),
                 ));
             }
-            let room = table.text(row, "room").to_string();
-            if room.is_empty() {
-                return Err(table.field_error(row, "room", "a room label"));
-            }
-            let coordinate = |c: &str| {
-                table.parse(row, c, "a finite number (metres)", |t| {
-                    t.parse::<f64>().ok().filter(|v| v.is_finite())
-                })
-            };
-            let (x, y) = (coordinate("x")?, coordinate("y")?);
             let file = table.text(row, column);
             if file.is_empty() {
                 return Err(table.field_error(row, column, "an image path"));

@@ -11,6 +11,9 @@ use crate::{Error, Result, seed};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
+/// The most variants a plan may give each source image.
+pub const MAX_VARIANTS: usize = 100_000;
+
 /// One template and how many variants it gives per source.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -38,19 +41,78 @@ fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
+/// How values are taken from their distributions: drawn at random, or a corner of the space of every
+/// draw — every range at its low end, its high end or a fractional value inside, every choice at one
+/// option — which [`Plan::check`] walks so that no draw a plan allows can fail later.
+enum Pick<'a> {
+    Random(&'a mut seed::Rng),
+    Corner { at: Corner, option: usize },
+}
+
+/// Where in its range a corner takes a value.
+#[derive(Clone, Copy)]
+enum Corner {
+    Low,
+    High,
+    /// A value with a fraction (for a real range): what a whole-number parameter refuses.
+    Inside,
+}
+
+impl Pick<'_> {
+    fn int(&mut self, lo: i64, hi: i64) -> i64 {
+        match self {
+            Pick::Random(rng) => rng.random_range(lo..=hi),
+            Pick::Corner {
+                at: Corner::High, ..
+            } => hi,
+            Pick::Corner { .. } => lo,
+        }
+    }
+
+    fn real(&mut self, lo: f64, hi: f64) -> f64 {
+        match self {
+            Pick::Random(rng) => rng.random_range(lo..hi),
+            Pick::Corner {
+                at: Corner::Low, ..
+            } => lo,
+            // Rounding to 3 decimals can reach `hi` itself.
+            Pick::Corner {
+                at: Corner::High, ..
+            } => hi,
+            Pick::Corner {
+                at: Corner::Inside, ..
+            } => {
+                let mid = lo + (hi - lo) / 2.0;
+                if round3(mid).fract() != 0.0 {
+                    mid
+                } else {
+                    mid + ((hi - mid) / 2.0).min(0.25)
+                }
+            }
+        }
+    }
+
+    fn option(&mut self, n: usize) -> usize {
+        match self {
+            Pick::Random(rng) => rng.random_range(0..n),
+            Pick::Corner { option, .. } => *option % n,
+        }
+    }
+}
+
 /// Draws one parameter value from its distribution token (or returns a literal as it is).
 fn draw_value(
     token: &str,
     key: &str,
     width: u32,
     height: u32,
-    rng: &mut seed::Rng,
+    pick: &mut Pick<'_>,
 ) -> std::result::Result<String, String> {
     let t = token.trim();
     if t == "any" {
         return match key {
-            "cx" => Ok(rng.random_range(0..width.max(1)).to_string()),
-            "cy" => Ok(rng.random_range(0..height.max(1)).to_string()),
+            "cx" => Ok(pick.int(0, i64::from(width.max(1)) - 1).to_string()),
+            "cy" => Ok(pick.int(0, i64::from(height.max(1)) - 1).to_string()),
             _ => Err(format!("`any` is only for cx and cy, not `{key}`")),
         };
     }
@@ -60,13 +122,13 @@ fn draw_value(
             return Err(format!("`{t}`: an empty choice"));
         }
         // One of the options, itself drawn: `0.5..0.8|1.2..1.5` is a mixture of two ranges.
-        let chosen = options[rng.random_range(0..options.len())];
-        return draw_value(chosen, key, width, height, rng);
+        let chosen = options[pick.option(options.len())];
+        return draw_value(chosen, key, width, height, pick);
     }
     if let Some((lo, hi)) = t.split_once("..=") {
         let (lo, hi) = (lo.trim().parse::<i64>(), hi.trim().parse::<i64>());
         return match (lo, hi) {
-            (Ok(lo), Ok(hi)) if lo <= hi => Ok(rng.random_range(lo..=hi).to_string()),
+            (Ok(lo), Ok(hi)) if lo <= hi => Ok(pick.int(lo, hi).to_string()),
             _ => Err(format!(
                 "`{t}`: expected whole numbers lo..=hi with lo ≤ hi"
             )),
@@ -76,7 +138,7 @@ fn draw_value(
         let (lo, hi) = (lo.trim().parse::<f64>(), hi.trim().parse::<f64>());
         return match (lo, hi) {
             (Ok(lo), Ok(hi)) if lo < hi && lo.is_finite() && hi.is_finite() => {
-                Ok(round3(rng.random_range(lo..hi)).to_string())
+                Ok(round3(pick.real(lo, hi)).to_string())
             }
             _ => Err(format!("`{t}`: expected numbers lo..hi with lo < hi")),
         };
@@ -93,6 +155,31 @@ pub fn draw(
     width: u32,
     height: u32,
     rng: &mut seed::Rng,
+) -> std::result::Result<Recipe, String> {
+    draw_with(template, width, height, &mut Pick::Random(rng))
+}
+
+/// Checks that every recipe a template can draw is valid: each range at both ends and at a fractional value
+/// inside, each option of every choice (a template's parameters are validated one by one, against bounds
+/// and wholeness, so the corners cover every draw).
+///
+/// # Errors
+/// The first corner that does not give a valid recipe.
+pub fn check_template(template: &str, width: u32, height: u32) -> std::result::Result<(), String> {
+    let options = template.matches('|').count() + 1;
+    for at in [Corner::Low, Corner::High, Corner::Inside] {
+        for option in 0..options {
+            draw_with(template, width, height, &mut Pick::Corner { at, option })?;
+        }
+    }
+    Ok(())
+}
+
+fn draw_with(
+    template: &str,
+    width: u32,
+    height: u32,
+    pick: &mut Pick<'_>,
 ) -> std::result::Result<Recipe, String> {
     let mut effects = Vec::new();
     for part in template.split(';') {
@@ -115,9 +202,10 @@ pub fn draw(
                             .bytes()
                             .all(|b| b.is_ascii_lowercase() || b == b'_') =>
                 {
-                    draw_value(v, k.trim(), width, height, rng).map(|d| format!("{}={d}", k.trim()))
+                    draw_value(v, k.trim(), width, height, pick)
+                        .map(|d| format!("{}={d}", k.trim()))
                 }
-                _ => draw_value(arg, name.trim(), width, height, rng),
+                _ => draw_value(arg, name.trim(), width, height, pick),
             })
             .collect::<std::result::Result<_, _>>()?;
         effects.push(format!("{}({})", name.trim(), drawn.join(", ")));
@@ -183,17 +271,30 @@ impl Plan {
         Ok(plan)
     }
 
-    /// Checks the plan: not empty, every template draws on a 512 × 128 image.
+    /// Checks the plan: not empty, and every recipe each template can draw on a 512 × 128 image is valid
+    /// ([`check_template`]), so a plan that passes never fails part-way through a run.
     ///
     /// # Errors
     /// What is wrong, naming the group.
     pub fn check(&self) -> std::result::Result<(), String> {
-        if self.variants() == 0 {
-            return Err("the plan gives no variants (every count is 0, or no groups)".into());
+        let total = self
+            .groups
+            .iter()
+            .try_fold(0usize, |sum, g| sum.checked_add(g.count))
+            .filter(|&n| n <= MAX_VARIANTS);
+        match total {
+            Some(0) => {
+                return Err("the plan gives no variants (every count is 0, or no groups)".into());
+            }
+            None => {
+                return Err(format!(
+                    "the counts add up to more than {MAX_VARIANTS} variants per image (the paper's plan has 352)"
+                ));
+            }
+            Some(_) => {}
         }
         for (i, g) in self.groups.iter().enumerate() {
-            let mut rng = seed::rng(i as u64);
-            draw(&g.recipe, 512, 128, &mut rng)
+            check_template(&g.recipe, 512, 128)
                 .map_err(|e| format!("group {} `{}`: {e}", i + 1, g.recipe))?;
         }
         Ok(())
@@ -367,6 +468,64 @@ mod tests {
             panic!("{r}")
         };
         assert!((35..=75).contains(&c));
+    }
+
+    #[test]
+    fn check_refuses_a_template_that_only_some_draws_break() {
+        // Found by the `plan` fuzz target: one draw in three picks the bad option, which the old check (one
+        // draw per template) could miss; then materialize failed part-way through.
+        let plan = |recipe: &str, count: usize| Plan {
+            name: "p".into(),
+            description: String::new(),
+            groups: vec![Group {
+                recipe: recipe.into(),
+                count,
+            }],
+        };
+        let bad = plan(
+            "light(shape=circle, cx=any, cy=any, size=15..=40, peak=100|1ue|160, sign=-1)",
+            3,
+        );
+        assert!(bad.check().unwrap_err().contains("1ue"));
+        // A range whose high end is out of bounds.
+        assert!(plan("brightness(1..=900)", 1).check().is_err());
+        // Found by the fuzzer next: a real range for a whole-number parameter, whole at both ends.
+        let real = plan(
+            "light(shape=circle, cx=any, cy=any, size=15..540, peak=160, sign=-1)",
+            1,
+        );
+        assert!(real.check().unwrap_err().contains("whole number"));
+        assert!(
+            plan(
+                "light(shape=circle, cx=any, cy=any, size=16..17, peak=160, sign=-1)",
+                1
+            )
+            .check()
+            .is_err()
+        );
+        assert!(
+            plan("contrast(0.5..0.8|1.2..1.5); rotate(any)", 1)
+                .check()
+                .is_err(),
+            "any is for cx, cy"
+        );
+        plan("contrast(0.5..0.8|1.2..1.5); light(shape=circle|square|trapezoid, cx=any, cy=any, size=15..=40, peak=100|160, sign=+1|-1)", 2)
+            .check()
+            .unwrap();
+        assert!(
+            plan("blur", usize::MAX)
+                .check()
+                .unwrap_err()
+                .contains("more than")
+        );
+        let two = Plan {
+            groups: vec![
+                plan("blur", usize::MAX).groups[0].clone(),
+                plan("sharpen", 2).groups[0].clone(),
+            ],
+            ..plan("blur", 1)
+        };
+        assert!(two.check().is_err(), "counts that overflow");
     }
 
     #[test]

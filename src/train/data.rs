@@ -252,22 +252,33 @@ fn prepare(
         .map_err(|e| (key.to_string(), e))
 }
 
+/// A batch's prepared items: those loaded, those left out (key, why), and which of the inputs were kept.
+struct Kept<T> {
+    good: Vec<T>,
+    skipped: Vec<(String, String)>,
+    kept: Vec<bool>,
+}
+
 /// Splits prepared items into the good ones and the skipped ones; the first failure is the error
 /// unless `input.skip_bad`.
 fn keep_good<T>(
     prepared: Vec<std::result::Result<T, (String, Error)>>,
     input: InputSpec,
-) -> Result<(Vec<T>, Vec<(String, String)>, Vec<bool>)> {
-    let (mut good, mut skipped, mut kept) = (Vec::new(), Vec::new(), Vec::new());
+) -> Result<Kept<T>> {
+    let mut k = Kept {
+        good: Vec::new(),
+        skipped: Vec::new(),
+        kept: Vec::new(),
+    };
     for p in prepared {
         match p {
             Ok(v) => {
-                good.push(v);
-                kept.push(true);
+                k.good.push(v);
+                k.kept.push(true);
             }
             Err((key, e)) if input.skip_bad => {
-                skipped.push((key, e.to_string()));
-                kept.push(false);
+                k.skipped.push((key, e.to_string()));
+                k.kept.push(false);
             }
             Err((_, e)) => {
                 return Err(Error::invalid(format!(
@@ -276,7 +287,7 @@ fn keep_good<T>(
             }
         }
     }
-    Ok((good, skipped, kept))
+    Ok(k)
 }
 
 /// Prepares one batch of pairs (images decoded, resized, in parallel).
@@ -299,7 +310,11 @@ pub fn make_batch(
             ))
         })
         .collect();
-    let (good, skipped, kept) = keep_good(prepared, input)?;
+    let Kept {
+        good,
+        skipped,
+        kept,
+    } = keep_good(prepared, input)?;
     let mut batch = Batch {
         a: Vec::with_capacity(good.len() * 3 * input.h * input.w),
         b: Vec::with_capacity(good.len() * 3 * input.h * input.w),
@@ -347,7 +362,11 @@ pub fn make_image_batch(
         .par_iter()
         .map(|&i| prepare(images, &pool.items[i].key, input))
         .collect();
-    let (good, skipped, kept) = keep_good(prepared, input)?;
+    let Kept {
+        good,
+        skipped,
+        kept,
+    } = keep_good(prepared, input)?;
     Ok(Batch {
         len: good.len(),
         a: good.concat(),

@@ -16,8 +16,11 @@ use std::path::Path;
 /// Where fuzz input claims to come from, in error messages.
 const ORIGIN: &str = "fuzz-input";
 
+/// A fuzz target's body.
+pub type Target = fn(&[u8]);
+
 /// The targets, by name, as `cargo fuzz` knows them.
-pub const TARGETS: [(&str, fn(&[u8])); 10] = [
+pub const TARGETS: [(&str, Target); 10] = [
     ("cold_name", cold_name),
     ("places_lst", places_lst),
     ("recipe", recipe),
@@ -175,10 +178,10 @@ pub fn manifest_csv(data: &[u8]) {
         },
         Err(e) => drop(e.to_string()),
     }
-    if let Ok(table) = Table::from_reader(path, data, &["key", "room", "x", "y"]) {
-        if let Err(e) = coldforge::pairs::Pool::from_table(&table, path) {
-            drop(e.to_string());
-        }
+    if let Ok(table) = Table::from_reader(path, data, &["key", "room", "x", "y"])
+        && let Err(e) = coldforge::pairs::Pool::from_table(&table, path)
+    {
+        drop(e.to_string());
     }
 }
 
@@ -295,7 +298,7 @@ pub fn image_input(data: &[u8]) {
         assert_eq!(coldforge::omni::unwrap(&img, &map).dimensions(), (32, 8));
     }
     let every = Recipe::parse(
-        "brightness(-40); contrast(30); equalize; sharpen; blur; saturation(-20); rotate(90); \
+        "brightness(-40); contrast(1.3); equalize; sharpen; blur; saturation(0.7); rotate(90); \
          light(shape=trapezoid, cx=3, cy=2, size=5, peak=120, sign=+1, flipped=true)",
     )
     .expect("the recipe of every effect parses");

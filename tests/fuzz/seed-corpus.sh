@@ -38,6 +38,11 @@ cfg = json.load(open("sh-png/materialize.json"))
 json.dump(cfg["plan"], open(f"{out}/plan/seed-small", "w"))
 small = dict(cfg["plan"]); small["groups"] = small["groups"][:2]
 json.dump(small, open(f"{out}/plan/seed-two", "w"))
+ranges = {"name": "r", "groups": [
+    {"recipe": "rotate(0..360); saturation(-50..=50)", "count": 3},
+    {"recipe": "light(shape=circle|square, cx=any, cy=any, size=10..=30, peak=100|160, sign=+1|-1); contrast(1.1..1.4)", "count": 0},
+]}
+json.dump(ranges, open(f"{out}/plan/seed-ranges", "w"))
 PY
 cp "$root/src/sets/paper.json" "$out/set_definition/seed-paper"
 printf '{"name":"t","sets":[{"name":"a","sequences":["seq1_cloudy1"],"every":2,"rooms":["CR-A"]},{"name":"u","union":["a"]}]}' > "$out/set_definition/seed-2"
