@@ -31,7 +31,8 @@ pub(crate) fn sources(wd: &Workdir) {
     std::fs::write(wd.join("plan.json"), PLAN).unwrap();
 }
 
-pub(crate) fn materialize(wd: &Workdir, out: &str, extra: &[&str]) -> String {
+/// The arguments of a materialize run of `plan.json` over `p/panoramas.csv` into `out`, shards of 16.
+pub(crate) fn materialize_args<'a>(out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut args = vec![
         "materialize",
         "--plan",
@@ -44,7 +45,11 @@ pub(crate) fn materialize(wd: &Workdir, out: &str, extra: &[&str]) -> String {
         "16",
     ];
     args.extend_from_slice(extra);
-    wd.ok(&args)
+    args
+}
+
+pub(crate) fn materialize(wd: &Workdir, out: &str, extra: &[&str]) -> String {
+    wd.ok(&materialize_args(out, extra))
 }
 
 #[test]

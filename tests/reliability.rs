@@ -2,7 +2,7 @@
 //! up (a real tmpfs, and an injected write error at every file materialize writes), damaged shards met by
 //! `verify`, `get` and the trainer, and the same bytes whatever the threads and workers.
 
-use crate::cli_materialize::{materialize, sources};
+use crate::cli_materialize::{materialize, materialize_args, sources};
 use crate::util::{Workdir, tree};
 use rand::Rng as _;
 use std::path::{Path, PathBuf};
@@ -166,17 +166,7 @@ fn a_tmpfs_that_fills_up_fails_clearly_and_the_next_run_with_space_completes() {
         );
         return;
     };
-    let args = [
-        "materialize",
-        "--plan",
-        "plan.json",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "full",
-        "--shard-size",
-        "16",
-    ];
+    let args = materialize_args("full", &[]);
     let err = wd.fails(&args);
     assert_contains!(err.to_lowercase(), "no space left on device");
     assert_contains!(err, "full/train-");
@@ -214,17 +204,7 @@ fn every_file_materialize_writes_fails_cleanly_on_a_full_disk() {
         let out = format!("f{i}");
         std::fs::create_dir_all(wd.join(&out)).unwrap();
         std::os::unix::fs::symlink("/dev/full", wd.join(&out).join(fault)).unwrap();
-        let args = [
-            "materialize",
-            "--plan",
-            "plan.json",
-            "--set",
-            "p/panoramas.csv",
-            "--out",
-            &out,
-            "--shard-size",
-            "16",
-        ];
+        let args = materialize_args(&out, &[]);
         let err = wd.fails(&args);
         assert_contains!(err, fault);
         assert_contains!(err.to_lowercase(), "no space left on device");

@@ -252,34 +252,32 @@ fn prepare(
         .map_err(|e| (key.to_string(), e))
 }
 
-/// A batch's prepared items: those loaded, those left out (key, why), and which of the inputs were kept.
+/// A batch's prepared items: those loaded with their labels, and those left out (key, why).
 struct Kept<T> {
     good: Vec<T>,
+    labels: Vec<f32>,
     skipped: Vec<(String, String)>,
-    kept: Vec<bool>,
 }
 
-/// Splits prepared items into the good ones and the skipped ones; the first failure is the error
-/// unless `input.skip_bad`.
+/// Splits prepared items (each with its label) into the good ones and the skipped ones; the first
+/// failure is the error unless `input.skip_bad`.
 fn keep_good<T>(
     prepared: Vec<std::result::Result<T, (String, Error)>>,
+    labels: impl IntoIterator<Item = f32>,
     input: InputSpec,
 ) -> Result<Kept<T>> {
     let mut k = Kept {
         good: Vec::new(),
+        labels: Vec::new(),
         skipped: Vec::new(),
-        kept: Vec::new(),
     };
-    for p in prepared {
+    for (p, label) in prepared.into_iter().zip(labels) {
         match p {
             Ok(v) => {
                 k.good.push(v);
-                k.kept.push(true);
+                k.labels.push(label);
             }
-            Err((key, e)) if input.skip_bad => {
-                k.skipped.push((key, e.to_string()));
-                k.kept.push(false);
-            }
+            Err((key, e)) if input.skip_bad => k.skipped.push((key, e.to_string())),
             Err((_, e)) => {
                 return Err(Error::invalid(format!(
                     "{e}\n(to leave damaged samples out of training instead, give --skip-bad-samples)"
@@ -312,18 +310,13 @@ pub fn make_batch(
         .collect();
     let Kept {
         good,
+        labels,
         skipped,
-        kept,
-    } = keep_good(prepared, input)?;
+    } = keep_good(prepared, pairs.iter().map(|p| p.label as f32), input)?;
     let mut batch = Batch {
         a: Vec::with_capacity(good.len() * 3 * input.h * input.w),
         b: Vec::with_capacity(good.len() * 3 * input.h * input.w),
-        labels: pairs
-            .iter()
-            .zip(&kept)
-            .filter(|&(_, &k)| k)
-            .map(|(p, _)| p.label as f32)
-            .collect(),
+        labels,
         len: good.len(),
         skipped,
     };
@@ -362,21 +355,17 @@ pub fn make_image_batch(
         .par_iter()
         .map(|&i| prepare(images, &pool.items[i].key, input))
         .collect();
+    let labels = indices.iter().map(|&i| pool.items[i].room as f32);
     let Kept {
         good,
+        labels,
         skipped,
-        kept,
-    } = keep_good(prepared, input)?;
+    } = keep_good(prepared, labels, input)?;
     Ok(Batch {
         len: good.len(),
         a: good.concat(),
         b: Vec::new(),
-        labels: indices
-            .iter()
-            .zip(&kept)
-            .filter(|&(_, &k)| k)
-            .map(|(&i, _)| pool.items[i].room as f32)
-            .collect(),
+        labels,
         skipped,
     })
 }
