@@ -592,7 +592,8 @@ pub fn verify(dir: &Path, index: &Index, progress: &ProgressBar) -> Vec<Problem>
             for &(key, o, l) in keys {
                 progress.inc(1);
                 let check = || -> std::result::Result<(), String> {
-                    let (img_name, img, json) = shard::read_sample(&path, o, l)?;
+                    let (img_name, img, json) =
+                        shard::read_sample_from(std::io::Cursor::new(&bytes), o, l)?;
                     let want = format!("{key}.{}", index.config.codec.ext());
                     if img_name != want {
                         return Err(format!(
