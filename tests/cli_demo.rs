@@ -2,7 +2,7 @@
 //! report loads in a real headless browser with every image, the listed commands reproduce the outputs
 //! byte for byte, and reruns reuse what is finished.
 
-use crate::util::{Workdir, assert_schema_valid, csv_rows_as_json};
+use crate::util::{Workdir, assert_schema_valid, csv_rows_as_json, tool_or_skip};
 use serde_json::Value;
 use std::path::Path;
 use std::process::Command;
@@ -40,14 +40,14 @@ fn page_check(page: &Path) -> Option<String> {
     let browser = ["chromium", "chromium-browser", "google-chrome"]
         .into_iter()
         .find(|b| Command::new(b).arg("--version").output().is_ok());
-    let Some(browser) = browser else {
-        assert!(
-            std::env::var_os("COLDFORGE_REQUIRE_BROWSER").is_none(),
-            "no headless browser: install chromium (Debian: apt-get install chromium)"
-        );
-        eprintln!("skipping the browser check: chromium is not installed");
+    if !tool_or_skip(
+        "browser",
+        browser.is_some(),
+        "a headless browser for the page check; Debian: apt-get install chromium",
+    ) {
         return None;
-    };
+    }
+    let browser = browser.unwrap();
     let url = format!("file://{}", page.canonicalize().unwrap().display());
     let out = Command::new(browser)
         .args([

@@ -1,7 +1,7 @@
 //! `coldforge materialize`, `verify`, `get`: shards, workers, corruption, interop (kills, full disks
 //! and the determinism sweep: `reliability.rs`).
 
-use crate::util::{Workdir, assert_schema_valid, tree};
+use crate::util::{Workdir, assert_schema_valid, python, tool_or_skip, tree};
 use std::path::Path;
 use std::process::Command;
 
@@ -184,6 +184,11 @@ fn workers_and_merge_give_the_single_run() {
 fn interop_tar_and_python_webdataset_read_the_shards() {
     let wd = Workdir::new();
     sources(&wd);
+    let zstd = Command::new("zstd").arg("--version").output().is_ok();
+    if !tool_or_skip("zstd", zstd, "Debian: apt-get install zstd") {
+        return;
+    }
+    let Some(python) = python() else { return };
     materialize(&wd, "s", &[]);
     let tar = Command::new("tar")
         .args(["--zstd", "-tf", "s/train-000000.tar.zst"])
@@ -197,14 +202,15 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
     );
     assert_eq!(String::from_utf8_lossy(&tar.stdout).lines().count(), 32);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop_webdataset.py");
-    let py = Command::new("python3")
+    let py = Command::new(&python)
         .arg(&script)
         .arg(wd.join("s"))
         .output()
         .unwrap();
     assert!(
         py.status.success(),
-        "python3 tests/interop_webdataset.py failed (needs `pip install webdataset numpy pillow`; .ci/run installs them):\n{}{}",
+        "{} tests/interop_webdataset.py failed (scripts/test installs requirements-test.txt into .venv):\n{}{}",
+        python.display(),
         String::from_utf8_lossy(&py.stdout),
         String::from_utf8_lossy(&py.stderr)
     );

@@ -1,7 +1,7 @@
 //! `--pretrained`: torchvision-layout AlexNet and VGG11-BN feature weights from .pth and safetensors files
 //! made by `fixtures/pretrained/make_weights.py`, checked value by value in the saved model.
 
-use crate::util::Workdir;
+use crate::util::{Workdir, python};
 use burn::store::{ModuleSnapshot, bridge};
 use coldforge::train::model::{Arch, Branch, ModelSpec};
 use std::collections::HashMap;
@@ -60,10 +60,11 @@ fn train_with(wd: &Workdir, arch: &str, input: &str, weights: &str, out: &str) -
 
 #[test]
 fn torchvision_feature_weights_load_from_pth_and_safetensors() {
+    let Some(python) = python() else { return };
     let wd = Workdir::new();
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("fixtures/pretrained/make_weights.py");
-    let status = std::process::Command::new("python3")
+    let status = std::process::Command::new(python)
         .arg(&script)
         .arg(wd.join("w"))
         .status()

@@ -3,7 +3,7 @@
 //! `verify`, `get` and the trainer, and the same bytes whatever the threads and workers.
 
 use crate::cli_materialize::{materialize, materialize_args, sources};
-use crate::util::{Workdir, tree};
+use crate::util::{Workdir, tool_or_skip, tree};
 use rand::Rng as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -156,16 +156,15 @@ fn a_tmpfs_that_fills_up_fails_clearly_and_the_next_run_with_space_completes() {
     let reference = tree(&wd.join("clean"));
     let size: u64 = reference.iter().map(|(_, b)| b.len() as u64).sum();
     // Half the dataset's size: tmpfs counts whole pages, so it fills part-way through.
-    let Some(disk) = Tmpfs::mount(&wd.join("full"), size / 2) else {
-        assert!(
-            std::env::var("COLDFORGE_REQUIRE_TMPFS").is_err(),
-            "COLDFORGE_REQUIRE_TMPFS is set, but `mount -t tmpfs` failed (CI runs as root)"
-        );
-        eprintln!(
-            "skipped: mounting a tmpfs needs root (the /dev/full test injects the same fault)"
-        );
+    let disk = Tmpfs::mount(&wd.join("full"), size / 2);
+    if !tool_or_skip(
+        "tmpfs",
+        disk.is_some(),
+        "mounting one needs root; the /dev/full test injects the same fault",
+    ) {
         return;
-    };
+    }
+    let disk = disk.unwrap();
     let args = materialize_args("full", &[]);
     let err = wd.fails(&args);
     assert_contains!(err.to_lowercase(), "no space left on device");

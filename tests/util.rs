@@ -194,3 +194,32 @@ pub fn training_panoramas(wd: &Workdir, size: &str) {
         size,
     ]);
 }
+
+/// Whether a test may run that needs an outside tool: `found` says whether the tool is there. Without it
+/// the test is skipped with a message naming what to install — unless `COLDFORGE_REQUIRE_<TOOL>` is set
+/// (scripts/test and CI set it for what they provide), when a missing tool fails the test.
+pub fn tool_or_skip(tool: &str, found: bool, install: &str) -> bool {
+    if found {
+        return true;
+    }
+    let require = format!("COLDFORGE_REQUIRE_{}", tool.to_uppercase());
+    assert!(
+        std::env::var_os(&require).is_none(),
+        "{require} is set, but {tool} is missing: {install}"
+    );
+    eprintln!("skipping: {tool} is missing ({install})");
+    false
+}
+
+/// The Python interpreter the tests run scripts with: `COLDFORGE_PYTHON` (scripts/test sets it to the
+/// project's .venv, which has requirements-test.txt), never `python3` from PATH. None (the test skips)
+/// when it is not set, unless COLDFORGE_REQUIRE_PYTHON is.
+pub fn python() -> Option<PathBuf> {
+    let python = std::env::var_os("COLDFORGE_PYTHON").map(PathBuf::from);
+    tool_or_skip(
+        "python",
+        python.is_some(),
+        "run the tests with scripts/test, which makes .venv and sets COLDFORGE_PYTHON",
+    )
+    .then(|| python.unwrap())
+}
