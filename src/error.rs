@@ -35,6 +35,13 @@ pub enum Error {
     },
     /// A parameter or option is invalid (not tied to one file).
     Invalid(String),
+    /// An error with what was being done when it happened.
+    Context {
+        /// What was being done.
+        context: String,
+        /// The error.
+        error: Box<Error>,
+    },
 }
 
 impl Error {
@@ -67,6 +74,24 @@ impl Error {
     pub fn invalid(message: impl Into<String>) -> Self {
         Error::Invalid(message.into())
     }
+
+    /// This error, prefixed with what was being done (`context: error`).
+    #[must_use]
+    pub fn context(self, context: impl Into<String>) -> Self {
+        Error::Context {
+            context: context.into(),
+            error: Box::new(self),
+        }
+    }
+
+    /// The I/O error underneath, if any (e.g. to tell a closed pipe from a real failure).
+    pub fn io_error(&self) -> Option<&std::io::Error> {
+        match self {
+            Error::Io { source, .. } => Some(source),
+            Error::Context { error, .. } => error.io_error(),
+            _ => None,
+        }
+    }
 }
 
 impl fmt::Display for Error {
@@ -87,18 +112,14 @@ impl fmt::Display for Error {
                 message,
             } => write!(f, "{}: {}", path.display(), message),
             Error::Invalid(message) => f.write_str(message),
+            Error::Context { context, error } => write!(f, "{context}: {error}"),
         }
     }
 }
 
-impl std::error::Error for Error {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        match self {
-            Error::Io { source, .. } => Some(source),
-            _ => None,
-        }
-    }
-}
+/// Every message is whole (an I/O error's shows its cause), so no error gives a `source`: an error chain
+/// printed cause by cause says each thing once.
+impl std::error::Error for Error {}
 
 #[cfg(test)]
 mod tests {
@@ -108,6 +129,13 @@ mod tests {
     fn format_error_names_file_and_line() {
         let e = Error::format("a/places.lst", Some(7), "expected two fields");
         assert_eq!(e.to_string(), "a/places.lst:7: expected two fields");
+    }
+
+    #[test]
+    fn an_io_error_says_its_cause_once() {
+        let e = Error::io("x.jpeg", std::io::Error::other("disk on fire")).context("reading");
+        let chain = format!("{:#}", anyhow::Error::from(e));
+        assert_eq!(chain, "reading: x.jpeg: disk on fire");
     }
 
     #[test]

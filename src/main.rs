@@ -1,4 +1,6 @@
 //! The `coldforge` binary: parse, dispatch, map errors to exit codes (0 ok, 1 error; a closed pipe is ok).
+//! `cli` is its contact with the library (argument shapes, progress bars, JSON output), `cmd` one file per
+//! subcommand.
 
 mod cli;
 mod cmd;
@@ -46,32 +48,27 @@ fn main() -> ExitCode {
     }
     match cmd::run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
         Err(err) => {
-            let broken_pipe = err.chain().any(|c| {
-                c.downcast_ref::<std::io::Error>()
-                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
-            });
-            if broken_pipe {
-                return ExitCode::SUCCESS;
-            }
-            eprintln!("coldforge: {}", message(&err));
+            eprintln!("coldforge: {}", error_message(&err));
             ExitCode::from(1)
         }
     }
 }
 
-/// The error and its causes, `: `-joined like anyhow's `{:#}`, leaving out a cause that the message
-/// before it already quotes (an I/O error names its file and its cause in one line).
-fn message(err: &anyhow::Error) -> String {
-    let mut text = String::new();
-    for cause in err.chain() {
-        let part = cause.to_string();
-        if !text.contains(&part) {
-            if !text.is_empty() {
-                text.push_str(": ");
-            }
-            text.push_str(&part);
-        }
-    }
-    text
+/// Whether the error is a closed stdout pipe (`coldforge … | head`), which is no failure.
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|c| {
+        let io = c.downcast_ref::<std::io::Error>().or_else(|| {
+            c.downcast_ref::<coldforge::Error>()
+                .and_then(coldforge::Error::io_error)
+        });
+        io.is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}
+
+/// The error and its causes, `: `-joined. The library's errors are whole messages (none has a source),
+/// so each cause is said once.
+fn error_message(err: &anyhow::Error) -> String {
+    format!("{err:#}")
 }

@@ -1,26 +1,23 @@
-//! Progress bars: indicatif on stderr, drawn only when stderr is a terminal and `--quiet` is off.
+//! How long work reports how far it got. The library calls a [`Progress`]; the binary draws bars from it
+//! (`src/cli/progress.rs`), and library callers and tests that want nothing pass [`Silent`].
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use std::io::IsTerminal;
-
-/// A bar for `len` items of work labelled `what`; hidden when `quiet` or when stderr is not a terminal.
-pub fn bar(len: u64, what: &str, quiet: bool) -> ProgressBar {
-    let target = if quiet || !std::io::stderr().is_terminal() {
-        ProgressDrawTarget::hidden()
-    } else {
-        ProgressDrawTarget::stderr()
-    };
-    let bar = ProgressBar::with_draw_target(Some(len), target);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} ETA {eta}")
-            .expect("the template is valid")
-            .progress_chars("=> "),
-    );
-    bar.set_message(what.to_string());
-    bar
+/// Receives the progress of long work: a task is started with its size, advanced item by item, finished.
+/// Calls may come from several threads at once.
+pub trait Progress: Sync {
+    /// A new task called `what`, of `total` items.
+    fn start(&self, what: &str, total: u64) {
+        let _ = (what, total);
+    }
+    /// `n` more items of the current task are done.
+    fn advance(&self, n: u64) {
+        let _ = n;
+    }
+    /// The current task is done.
+    fn finish(&self) {}
 }
 
-/// A bar that never draws (for library callers and tests).
-pub fn hidden() -> ProgressBar {
-    ProgressBar::hidden()
-}
+/// Progress that goes nowhere.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Silent;
+
+impl Progress for Silent {}

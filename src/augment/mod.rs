@@ -1,4 +1,4 @@
-//! The paper's augmentation effects, bit-exact to `shared/spec/effects.md`, and recipes of them.
+//! The paper's augmentation effects, bit-exact to their definitions in docs/effects.md, and recipes of them.
 //!
 //! Each effect is a pure function over an [`RgbImage`] (`op` returns a new image, `op_mut` works in place)
 //! and is described by an [`Effect`] value that serializes to JSON; a [`Recipe`] is an ordered list of

@@ -1,4 +1,4 @@
-//! Functions for changing brightness, contrast, histogram and saturation (`shared/spec/effects.md`).
+//! Functions for changing brightness, contrast, histogram and saturation (docs/effects.md).
 
 use image::RgbImage;
 

@@ -4,10 +4,10 @@ use crate::cli::GlobalArgs;
 use anyhow::{Context, bail};
 use clap::Args;
 use coldforge::augment::Recipe;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Apply a recipe of effects, left to right, to one image (PNG or JPEG in; PNG or JPEG out, by the output's
-/// extension). The effects are exactly those of shared/spec/effects.md: brightness(C), contrast(C), equalize,
+/// extension). The effects are exactly those of docs/effects.md: brightness(C), contrast(C), equalize,
 /// sharpen, blur, saturation(C), rotate(DEG) and light(shape=circle|square|trapezoid, cx=X, cy=Y, size=S,
 /// peak=A, sign=+1|-1[, flipped=true]).
 #[derive(Debug, Args)]
@@ -34,30 +34,6 @@ pub struct ApplyArgs {
     pub output: PathBuf,
 }
 
-/// Saves `img` as PNG or JPEG (quality 95) by `path`'s extension.
-pub fn save_by_extension(img: &image::RgbImage, path: &Path) -> anyhow::Result<()> {
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_lowercase())
-        .unwrap_or_default();
-    match ext.as_str() {
-        "png" => img.save_with_format(path, image::ImageFormat::Png),
-        "jpg" | "jpeg" => {
-            let file = std::fs::File::create(path)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-            img.write_with_encoder(image::codecs::jpeg::JpegEncoder::new_with_quality(
-                std::io::BufWriter::new(file),
-                95,
-            ))
-        }
-        _ => bail!(
-            "{}: give the output a .png, .jpg or .jpeg extension",
-            path.display()
-        ),
-    }
-    .with_context(|| format!("cannot write {}", path.display()))
-}
-
 /// Runs `apply`.
 pub fn run(args: &ApplyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let recipe = match (&args.recipe, &args.recipe_json) {
@@ -73,9 +49,9 @@ pub fn run(args: &ApplyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot read the image {}", args.input.display()))?
         .to_rgb8();
     let out = recipe.apply(&img);
-    save_by_extension(&out, &args.output)?;
+    coldforge::image_io::save_by_extension(&out, &args.output)?;
     if global.json {
-        return super::print_json(
+        return crate::cli::print_json(
             &serde_json::json!({ "recipe": recipe, "text": recipe.to_string(), "out": args.output }),
         );
     }

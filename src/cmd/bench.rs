@@ -1,6 +1,7 @@
 //! `coldforge bench`: built-in benchmarks a user can run on their own machine.
 
 use crate::cli::GlobalArgs;
+use crate::cli::args::CodecArg;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use coldforge::bench::{Timing, time};
@@ -116,8 +117,8 @@ pub struct MaterializeBench {
     #[arg(long, value_name = "FILE")]
     pub image: Option<PathBuf>,
     /// Image codec.
-    #[arg(long, value_enum, default_value_t = super::materialize::CodecArg::Jpg)]
-    pub codec: super::materialize::CodecArg,
+    #[arg(long, value_enum, default_value_t = CodecArg::Jpg)]
+    pub codec: CodecArg,
     /// JPEG quality.
     #[arg(long, default_value_t = 95, value_name = "Q")]
     pub quality: u8,
@@ -243,7 +244,7 @@ fn pairs_bench(b: &PairsBench, global: &GlobalArgs) -> anyhow::Result<()> {
             .iter()
             .map(|t| serde_json::json!({ "item": t.item, "median_us": t.median_us, "min_us": t.min_us, "runs": t.runs, "pairs_per_s": per_s(t) }))
             .collect();
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "bench": "pairs",
             "settings": { "source": source, "images": images, "count": b.count, "same": 0.5, "threads": 1, "runs": b.runs },
             "items": items,
@@ -294,7 +295,10 @@ fn builtin_frame() -> anyhow::Result<(Vec<u8>, Calibration)> {
         theta0_deg: 0.0,
         masks: synth::robot_masks(512, 128),
     };
-    Ok((camera::encode_jpeg(&img, synth::JPEG_QUALITY)?, calib))
+    Ok((
+        coldforge::image_io::encode_jpeg_portable(&img, synth::JPEG_QUALITY)?,
+        calib,
+    ))
 }
 
 fn unwrap_bench(b: &UnwrapBench, global: &GlobalArgs) -> anyhow::Result<()> {
@@ -367,7 +371,7 @@ fn unwrap_bench(b: &UnwrapBench, global: &GlobalArgs) -> anyhow::Result<()> {
         "threads": 1, "runs": b.runs, "taps_per_pixel": { "bilinear": taps[0], "area": taps[1] },
     });
     if global.json {
-        return super::print_json(
+        return crate::cli::print_json(
             &serde_json::json!({ "bench": "unwrap", "settings": settings, "items": results }),
         );
     }
@@ -444,7 +448,7 @@ fn peak_rss_mib() -> Option<f64> {
 }
 
 fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Result<()> {
-    use coldforge::materialize::{Config, Source};
+    use coldforge::dataset::{Config, Settings, Source};
     let (img, source) = bench_panorama(b.image.as_ref())?;
     if b.sources == 0 {
         anyhow::bail!("--sources must be at least 1");
@@ -481,23 +485,16 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
             }
         })
         .collect();
-    let codec = match b.codec {
-        super::materialize::CodecArg::Jpg => coldforge::shard::Codec::Jpg,
-        super::materialize::CodecArg::Png => coldforge::shard::Codec::Png,
-        super::materialize::CodecArg::Npy => coldforge::shard::Codec::Npy,
-    };
-    let config = Config {
-        format: "coldforge-shards/1".into(),
+    let codec = b.codec.into();
+    let settings = Settings {
         name: "bench".into(),
-        plan: coldforge::plan::Plan::paper(),
         seed: 1,
         codec,
         quality: b.quality,
-        encoder: coldforge::shard::jpeg_encoder_name().into(),
         shard_size: 4096,
         zstd_level: b.zstd_level,
-        sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
     };
+    let config = Config::new(coldforge::plan::Plan::paper(), &sources, &settings)?;
     let temp = match &b.out {
         Some(_) => None,
         None => Some(
@@ -511,18 +508,17 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
         .out
         .clone()
         .unwrap_or_else(|| temp.as_ref().expect("made above").path().to_path_buf());
-    let bar = coldforge::progress::bar(0, "materialize", global.quiet);
+    let bar = global.bars();
     let started = std::time::Instant::now();
-    let report = coldforge::materialize::materialize(&out, &config, &sources, (0, 1), &bar)?;
+    let report = coldforge::dataset::materialize(&out, &config, &sources, (0, 1), &bar)?;
     let seconds = started.elapsed().as_secs_f64();
-    bar.finish_and_clear();
-    let index = coldforge::materialize::read_index(&out)?;
+    let index = coldforge::dataset::read_index(&out)?;
     let bytes: u64 = index.shards.iter().map(|s| s.bytes).sum();
     let rate = report.samples_written as f64 / seconds;
     let per_image = bytes as f64 / config.total() as f64;
     let rss = peak_rss_mib();
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "bench": "materialize", "source": source, "sources": b.sources, "variants": config.plan.variants(),
             "images": config.total(), "codec": codec, "quality": b.quality, "encoder": config.encoder, "threads": rayon::current_num_threads(),
             "seconds": seconds, "images_per_second": rate, "bytes_per_image": per_image, "peak_rss_mib": rss,
@@ -567,7 +563,7 @@ fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
     }
     let settings = serde_json::json!({ "source": source, "size": [img.height(), img.width()], "threads": 1, "runs": b.runs, "copy_subtracted": true });
     if global.json {
-        return super::print_json(
+        return crate::cli::print_json(
             &serde_json::json!({ "bench": "effects", "settings": settings, "items": results }),
         );
     }
@@ -596,7 +592,7 @@ fn train_one(
     use coldforge::train::data::{Batch, InputSpec};
     use coldforge::train::model::{Arch, ModelSpec};
     use rand::Rng as _;
-    let (h, w) = super::parse_size(input)?;
+    let (h, w) = crate::cli::args::parse_size(input)?;
     let (h, w) = (h as usize, w as usize);
     let spec = ModelSpec {
         arch: Arch::parse(arch)?,
@@ -644,7 +640,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
                 serde_json::json!({ "arch": arch, "input": input, "error": format!("{e:#}") })
             }
         };
-        return super::print_json(&result);
+        return crate::cli::print_json(&result);
     }
     let exe = std::env::current_exe().context("cannot find the coldforge executable")?;
     let mut results = Vec::new();
@@ -698,7 +694,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
         }
     }
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "bench": "train",
             "settings": { "batch": b.batch, "steps": b.steps, "backend": coldforge::train::backend::NAME, "threads": rayon::current_num_threads() },
             "items": results,
@@ -755,7 +751,7 @@ fn knn_bench(b: &KnnBench, global: &GlobalArgs) -> anyhow::Result<()> {
         }
     }
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "bench": "knn", "settings": { "dim": b.dim, "queries": b.queries, "threads": 1 }, "items": items,
         }));
     }

@@ -1,11 +1,9 @@
 //! `coldforge calibrate`: estimate a sequence's mirror centre and radii.
 
 use crate::cli::GlobalArgs;
-use anyhow::{Context, bail};
 use clap::Args;
-use coldforge::omni::calibrate;
-use rayon::prelude::*;
-use std::path::{Path, PathBuf};
+use coldforge::omni::sequence;
+use std::path::PathBuf;
 
 /// Estimate the mirror of a sequence: its centre and inner and outer radii, from the mean of a sample of
 /// its omni images (the mirror stays put while the scene moves), by a robust fit of two concentric
@@ -54,69 +52,25 @@ pub struct CalibrateArgs {
     pub mask_threshold: Option<f64>,
 }
 
-/// The omni JPEGs of a sequence folder (or of a folder of images), sorted by name.
-pub fn omni_images(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let omni = if dir.join("omni_cam").is_dir() {
-        dir.join("omni_cam")
-    } else {
-        dir.to_path_buf()
-    };
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&omni)
-        .with_context(|| format!("cannot read {}", omni.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension()
-                .is_some_and(|x| x.eq_ignore_ascii_case("jpeg") || x.eq_ignore_ascii_case("jpg"))
-        })
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        bail!(
-            "{}: no .jpeg images (give a sequence folder holding omni_cam/, or a folder of omni images)",
-            omni.display()
-        );
-    }
-    Ok(files)
-}
-
 /// Runs `calibrate`.
 pub fn run(args: &CalibrateArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let (height, width) = super::parse_size(&args.size)?;
-    if args.frames == 0 {
-        bail!("--frames must be at least 1");
-    }
-    let files = omni_images(&args.seqdir)?;
-    let n = args.frames.min(files.len());
-    let picked: Vec<&PathBuf> = (0..n).map(|k| &files[k * files.len() / n]).collect();
-    let frames: Vec<image::GrayImage> = picked
-        .par_iter()
-        .map(|p| {
-            image::open(p)
-                .map(|i| i.to_luma8())
-                .with_context(|| format!("cannot decode {}", p.display()))
-        })
-        .collect::<anyhow::Result<_>>()?;
-    let est = calibrate::estimate(&frames)
-        .with_context(|| format!("cannot calibrate {}", args.seqdir.display()))?;
-    let mut calib = est.calibration(height, width);
-    calib.theta0_deg = args.theta0;
-    calib.cx = args.cx.unwrap_or(calib.cx);
-    calib.cy = args.cy.unwrap_or(calib.cy);
-    calib.r_inner = args.r_inner.unwrap_or(calib.r_inner);
-    calib.r_outer = args.r_outer.unwrap_or(calib.r_outer);
-    let (w, h) = frames[0].dimensions();
-    calib
-        .validate(w, h)
-        .context("the calibration (with your overrides) is not usable")?;
-    if !args.no_masks {
-        let threshold = args
-            .mask_threshold
-            .unwrap_or_else(|| (3.0 * calibrate::housing_noise(&frames, &calib)).clamp(3.0, 15.0));
-        calib.masks = calibrate::static_masks(&frames, &calib, threshold)?;
-    }
+    let (height, width) = crate::cli::args::parse_size(&args.size)?;
+    let (calib, est, (w, h)) = sequence::calibrate_sequence(&sequence::Options {
+        dir: args.seqdir.clone(),
+        frames: args.frames,
+        height,
+        width,
+        theta0_deg: args.theta0,
+        cx: args.cx,
+        cy: args.cy,
+        r_inner: args.r_inner,
+        r_outer: args.r_outer,
+        masks: !args.no_masks,
+        mask_threshold: args.mask_threshold,
+    })?;
     calib.save(&args.out)?;
     if global.json {
-        return super::print_json(
+        return crate::cli::print_json(
             &serde_json::json!({ "calibration": calib, "estimate": est, "out": args.out }),
         );
     }

@@ -3,7 +3,8 @@
 use crate::cli::GlobalArgs;
 use anyhow::{Context, bail};
 use clap::Args;
-use coldforge::{materialize, shard};
+use coldforge::progress::Silent;
+use coldforge::{dataset, shard};
 use std::path::PathBuf;
 
 /// Write one sample of a shard folder by key: its image as FILE and its metadata beside it
@@ -30,7 +31,7 @@ pub struct GetArgs {
 
 /// Runs `get`.
 pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let index = materialize::read_index(&args.dir)?;
+    let index = dataset::read_index(&args.dir)?;
     let (image, json) = index.read(&args.dir, &args.key)?;
     std::fs::write(&args.out, &image)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
@@ -47,19 +48,12 @@ pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     if let Some(set) = &args.regenerate {
         let meta: shard::SampleMeta =
             serde_json::from_slice(&json).context("the stored metadata does not parse")?;
-        let sources = super::materialize::load_sources(
-            set,
-            None,
-            &GlobalArgs {
-                quiet: true,
-                ..global.clone()
-            },
-        )?;
+        let sources = dataset::load_sources(set, None, &Silent)?;
         let source = sources
             .iter()
             .find(|s| s.frame.key == meta.source)
             .with_context(|| format!("{}: no source `{}`", set.display(), meta.source))?;
-        let again = materialize::regenerate(&index.config, source, meta.variant)?;
+        let again = dataset::regenerate(&index.config, source, meta.variant)?;
         if again != image {
             bail!(
                 "regenerating {} from {} gives other bytes than the stored sample",

@@ -1,10 +1,9 @@
 //! `coldforge ingest`: COLD sequence folders → frames.csv, rooms.csv, rejects.csv.
 
 use crate::cli::GlobalArgs;
-use anyhow::{Context, bail};
+
 use clap::Args;
 use coldforge::ingest::{self, Ingest};
-use coldforge::manifest;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -35,61 +34,8 @@ pub struct IngestArgs {
 /// Runs `ingest`.
 pub fn run(args: &IngestArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let started = Instant::now();
-    let result = execute(args, global)?;
+    let result = ingest::ingest_into(&args.roots, &args.out, args.strict, &global.bars())?;
     report(&result, args, started.elapsed().as_secs_f64(), global)
-}
-
-/// Ingests and writes the manifests (no summary); shared with `demo`.
-pub fn execute(args: &IngestArgs, global: &GlobalArgs) -> anyhow::Result<Ingest> {
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let bar = coldforge::progress::bar(0, "ingest", global.quiet);
-    let result = ingest::ingest(&args.roots, &args.out, &bar)?;
-    bar.finish_and_clear();
-    write_rejects(&args.out, &result)?;
-    if result.sequences.is_empty() {
-        bail!(
-            "no COLD sequence found under {}: expected folders named like seq2_cloudy3 holding omni_cam/ (see rejects.csv for what was found)",
-            args.roots
-                .iter()
-                .map(|r| r.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-    }
-    if args.strict && !result.rejects.is_empty() {
-        let first: Vec<String> = result
-            .rejects
-            .iter()
-            .take(5)
-            .map(|r| format!("  {}: {}", r.file, r.reason))
-            .collect();
-        bail!(
-            "--strict: {} reject(s), the first:\n{}\nall are in {}; no frames.csv was written",
-            result.rejects.len(),
-            first.join("\n"),
-            args.out.join("rejects.csv").display()
-        );
-    }
-    manifest::write_frames(&args.out.join("frames.csv"), &result.frames, None)?;
-    manifest::write_csv(
-        &args.out.join("rooms.csv"),
-        &ingest::ROOM_COLUMNS,
-        ingest::room_rows(&result.frames),
-    )?;
-    Ok(result)
-}
-
-fn write_rejects(out: &std::path::Path, result: &Ingest) -> anyhow::Result<()> {
-    manifest::write_csv(
-        &out.join("rejects.csv"),
-        &["file", "reason"],
-        result
-            .rejects
-            .iter()
-            .map(|r| [r.file.as_str(), r.reason.as_str()]),
-    )?;
-    Ok(())
 }
 
 /// Prints the summary table (or JSON).
@@ -101,7 +47,7 @@ pub fn report(
 ) -> anyhow::Result<()> {
     let image_rejects = result.rejects.iter().filter(|r| r.is_image_file).count();
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "out": args.out,
             "files_found": result.files_found,
             "frames": result.frames.len(),

@@ -1,14 +1,12 @@
 //! `coldforge materialize`: a plan × a set of panoramas → sharded archives.
 
-use crate::cli::GlobalArgs;
+use crate::cli::args::{CodecArg, parse_worker};
+use crate::cli::{GlobalArgs, print_json};
 use anyhow::{Context, bail};
-use clap::{Args, ValueEnum};
-use coldforge::manifest;
-use coldforge::materialize::{self, Config, Source};
-use coldforge::omni::{Calibration, Filter, UnwrapMap, unwrap};
+use clap::Args;
+use coldforge::dataset::{self, Config, Settings};
 use coldforge::plan::Plan;
-use coldforge::shard::Codec;
-use rayon::prelude::*;
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -60,106 +58,30 @@ pub struct MaterializeArgs {
     pub merge: bool,
 }
 
-/// The codec.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum CodecArg {
-    /// JPEG.
-    Jpg,
-    /// PNG.
-    Png,
-    /// Raw uint8 NumPy arrays.
-    Npy,
-}
-
-fn parse_worker(text: &str) -> anyhow::Result<(usize, usize)> {
-    let parsed = text.split_once('/').and_then(|(k, n)| {
-        Some((
-            k.trim().parse::<usize>().ok()?,
-            n.trim().parse::<usize>().ok()?,
-        ))
-    });
-    match parsed {
-        Some((k, n)) if n >= 1 && k < n => Ok((k, n)),
-        _ => bail!("--worker `{text}`: expected K/N with 0 ≤ K < N, e.g. 0/4"),
-    }
-}
-
-/// Loads the sources: decoded panoramas (or omni frames unwrapped with `calib`).
-pub fn load_sources(
-    set: &Path,
-    calib: Option<&Path>,
-    global: &GlobalArgs,
-) -> anyhow::Result<Vec<Source>> {
-    let dir = set.parent().unwrap_or(Path::new("."));
-    let (frames, extra) = manifest::read_frames_with(set, &["set", "panorama"])?;
-    if frames.is_empty() {
-        bail!("{}: the manifest has no rows", set.display());
-    }
-    let has_pano = extra.iter().all(|e| !e[1].is_empty());
-    let map = match (has_pano, calib) {
-        (true, _) => None,
-        (false, Some(c)) => {
-            let calib = Calibration::load(c)?;
-            let first = manifest::resolve(&frames[0].file, dir);
-            let (w, h) = image::image_dimensions(&first)
-                .with_context(|| format!("cannot read {}", first.display()))?;
-            Some(UnwrapMap::new(&calib, w, h, Filter::Area)?)
-        }
-        (false, None) => bail!(
-            "{}: no `panorama` column; unwrap the frames first (`coldforge unwrap`) or give --calib",
-            set.display()
-        ),
-    };
-    let bar = coldforge::progress::bar(frames.len() as u64, "sources", global.quiet);
-    let sources = frames
-        .par_iter()
-        .zip(extra.par_iter())
-        .map(|(f, e)| {
-            let path = if map.is_some() {
-                manifest::resolve(&f.file, dir)
-            } else {
-                dir.join(&e[1])
-            };
-            let img = image::open(&path)
-                .with_context(|| format!("cannot read source {} (key {})", path.display(), f.key))?
-                .to_rgb8();
-            let image = match &map {
-                Some(m) if img.dimensions() == m.source_dimensions() => unwrap(&img, m),
-                Some(_) => bail!(
-                    "{}: {}×{}, not the size of the other frames",
-                    path.display(),
-                    img.width(),
-                    img.height()
-                ),
-                None => img,
-            };
-            bar.inc(1);
-            Ok(Source {
-                frame: f.clone(),
-                set: e[0].clone(),
-                image,
-            })
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    bar.finish_and_clear();
-    Ok(sources)
+/// What `--json` prints.
+#[derive(Serialize)]
+struct Summary<'a> {
+    images_per_second: f64,
+    out: &'a Path,
+    report: dataset::Report,
+    samples: usize,
+    seconds: f64,
+    shards: usize,
 }
 
 /// Runs `materialize`.
 pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     if args.merge {
-        let config = materialize::read_config(&args.out)
+        let config = dataset::read_config(&args.out)
             .context("nothing to merge: no materialize.json (run the workers first)")?;
-        let index = materialize::write_index(&args.out, &config)?;
-        if !global.quiet {
-            println!(
-                "merged {} shards, {} samples → {}",
-                index.shards.len(),
-                index.total,
-                args.out.join("index.json").display()
-            );
-        }
+        let index = dataset::write_index(&args.out, &config)?;
+        global.say(&format!(
+            "merged {} shards, {} samples → {}",
+            index.shards.len(),
+            index.total,
+            args.out.join("index.json").display()
+        ));
         return Ok(());
     }
     let (Some(plan_arg), Some(set)) = (&args.plan, &args.set) else {
@@ -170,71 +92,50 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     } else {
         Plan::preset(plan_arg)?
     };
-    if args.shard_size == 0 {
-        bail!("--shard-size must be at least 1");
-    }
-    if !coldforge::manifest::is_valid_key(&args.name) {
-        bail!("--name `{}`: use only a-z, 0-9, `_` and `-`", args.name);
-    }
+    let settings = Settings {
+        name: args.name.clone(),
+        seed: args.seed,
+        codec: args.codec.into(),
+        quality: args.quality,
+        shard_size: args.shard_size,
+        zstd_level: args.zstd_level,
+    };
+    settings.check()?;
     let worker = args
         .worker
         .as_deref()
         .map(parse_worker)
         .transpose()?
         .unwrap_or((0, 1));
-    let sources = load_sources(set, args.calib.as_deref(), global)?;
-    let config = Config {
-        format: "coldforge-shards/1".into(),
-        name: args.name.clone(),
-        plan,
-        seed: args.seed,
-        codec: match args.codec {
-            CodecArg::Jpg => Codec::Jpg,
-            CodecArg::Png => Codec::Png,
-            CodecArg::Npy => Codec::Npy,
-        },
-        quality: args.quality,
-        encoder: coldforge::shard::jpeg_encoder_name().into(),
-        shard_size: args.shard_size,
-        zstd_level: args.zstd_level,
-        sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
-    };
-    // Sample numbers are u32 (the shard order of 977,856 samples is 4 MB, not 8).
-    if u32::try_from(config.total()).is_err() {
-        bail!(
-            "{} sources × {} variants is {} samples, more than {} in one dataset: split the set",
-            config.sources.len(),
-            config.plan.variants(),
-            config.total(),
-            u32::MAX
-        );
-    }
-    let bar = coldforge::progress::bar(0, "materialize", global.quiet);
-    let report = materialize::materialize(&args.out, &config, &sources, worker, &bar)?;
-    bar.finish_and_clear();
+    let bars = global.bars();
+    let sources = dataset::load_sources(set, args.calib.as_deref(), &bars)?;
+    let config = Config::new(plan, &sources, &settings)?;
+    let report = dataset::materialize(&args.out, &config, &sources, worker, &bars)?;
     let elapsed = started.elapsed().as_secs_f64();
+    let rate = report.samples_written as f64 / elapsed.max(1e-9);
     if global.json {
-        return super::print_json(&serde_json::json!({
-            "out": args.out, "report": report, "samples": config.total(), "shards": config.shards(),
-            "seconds": elapsed, "images_per_second": report.samples_written as f64 / elapsed.max(1e-9),
-        }));
+        return print_json(&Summary {
+            images_per_second: rate,
+            out: &args.out,
+            samples: config.total(),
+            shards: config.shards(),
+            seconds: elapsed,
+            report,
+        });
     }
-    if !global.quiet {
-        println!(
-            "{} sources × {} variants = {} samples in {} shards: {} shard(s) written, {} kept, in {elapsed:.1} s ({:.0} images/s){}",
-            sources.len(),
-            config.plan.variants(),
-            config.total(),
-            config.shards(),
-            report.written,
-            report.kept,
-            report.samples_written as f64 / elapsed.max(1e-9),
-            if report.indexed {
-                format!("; index: {}", args.out.join("index.json").display())
-            } else {
-                "; index.json waits for the other workers (--merge)".into()
-            }
-        );
-    }
+    global.say(&format!(
+        "{} sources × {} variants = {} samples in {} shards: {} shard(s) written, {} kept, in {elapsed:.1} s ({rate:.0} images/s){}",
+        sources.len(),
+        config.plan.variants(),
+        config.total(),
+        config.shards(),
+        report.written,
+        report.kept,
+        if report.indexed {
+            format!("; index: {}", args.out.join("index.json").display())
+        } else {
+            "; index.json waits for the other workers (--merge)".into()
+        }
+    ));
     Ok(())
 }

@@ -1,11 +1,10 @@
-//! One module per subcommand: argument handling, I/O and reporting over the library.
+//! One module per subcommand: its arguments (clap derive; the doc comments are the help), a call into the
+//! library, and the printing of what it returns. No pipeline lives here.
 
 pub mod apply;
 pub mod bench;
 pub mod calibrate;
-pub mod classify;
 pub mod demo;
-pub mod demo_report;
 pub mod get;
 pub mod ingest;
 pub mod localize;
@@ -40,27 +39,4 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
     }
-}
-
-/// Prints `value` as pretty JSON on stdout.
-pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    serde_json::to_writer_pretty(&mut out, value)?;
-    writeln!(out)?;
-    Ok(())
-}
-
-/// Parses a panorama size `HxW` (e.g. `128x512`) into (height, width).
-pub fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
-    let parse = || -> Option<(u32, u32)> {
-        let (h, w) = text.split_once(['x', 'X'])?;
-        let (h, w) = (h.trim().parse().ok()?, w.trim().parse().ok()?);
-        (h >= 1 && w >= 2).then_some((h, w))
-    };
-    parse().ok_or_else(|| {
-        anyhow::anyhow!(
-            "size `{text}`: expected HEIGHTxWIDTH, e.g. 128x512 (height ≥ 1, width ≥ 2)"
-        )
-    })
 }

@@ -1,11 +1,10 @@
 //! `coldforge pairs`: labelled pairs for the Siamese trainer, written as a CSV pair list.
 
 use crate::cli::GlobalArgs;
-use anyhow::Context;
-use clap::{Args, ValueEnum};
-use coldforge::pairs::{PAIR_COLUMNS, PairConfig, PairSampler, Pool, Task};
-use std::cell::Cell;
-use std::path::{Path, PathBuf};
+use crate::cli::args::TaskArg;
+use clap::Args;
+use coldforge::pairs::{PairConfig, PairSampler, Pool, Task, list};
+use std::path::PathBuf;
 
 /// Sample labelled pairs of images. The first image of a pair is uniform over the set; the second is from
 /// the same room with probability --same, else uniform over the other rooms' images. Room task: label 0 =
@@ -50,38 +49,11 @@ pub struct PairsArgs {
     pub out: PathBuf,
 }
 
-/// The `--task` values.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum TaskArg {
-    /// Same room (0) or not (1).
-    Room,
-    /// Distance / K_b within a room, 1 across rooms.
-    Pose,
-}
-
-impl From<TaskArg> for Task {
-    fn from(t: TaskArg) -> Task {
-        match t {
-            TaskArg::Room => Task::Room,
-            TaskArg::Pose => Task::Pose,
-        }
-    }
-}
-
-/// What one epoch drew.
-#[derive(Debug, serde::Serialize)]
-struct EpochSummary {
-    epoch: u64,
-    pairs: usize,
-    same_room: usize,
-    same_room_share: f64,
-}
-
 /// Runs `pairs`.
 pub fn run(args: &PairsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let first = Pool::open(&args.from)?;
     let second = args.with.as_deref().map(Pool::open).transpose()?;
-    let (k_b, k_b_from) = resolve_k_b(args, &first, second.as_ref())?;
+    let (k_b, k_b_from) = list::resolve_k_b(args.kb, &args.from, &first, second.as_ref())?;
     let config = PairConfig {
         task: args.task.into(),
         same: args.same,
@@ -92,12 +64,10 @@ pub fn run(args: &PairsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     };
     let sampler = PairSampler::new(first, second, config)?;
     let count = sampler.config().count;
-    let bar = coldforge::progress::bar(count as u64 * args.epochs, "pairs", global.quiet);
-    let summaries = write_pairs(&sampler, args.epochs, &args.out, &bar)?;
-    bar.finish_and_clear();
+    let summaries = list::write_pair_list(&sampler, args.epochs, &args.out, &global.bars())?;
     let expected = sampler.expected_same_share();
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "out": args.out,
             "task": sampler.config().task,
             "same": args.same,
@@ -156,74 +126,4 @@ pub fn run(args: &PairsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// Streams every epoch's pairs into `out` (atomically), counting each epoch's same-room pairs.
-fn write_pairs(
-    sampler: &PairSampler,
-    epochs: u64,
-    out: &Path,
-    bar: &indicatif::ProgressBar,
-) -> anyhow::Result<Vec<EpochSummary>> {
-    let count = sampler.config().count;
-    let same: Vec<Cell<usize>> = (0..epochs).map(|_| Cell::new(0)).collect();
-    let rows = (0..epochs).flat_map(|e| {
-        let same = &same[e as usize];
-        sampler.epoch(e).enumerate().map(move |(i, pair)| {
-            if i % 4096 == 0 {
-                bar.inc(4096.min((count - i) as u64));
-            }
-            same.set(same.get() + usize::from(pair.same_room));
-            sampler.row(e, &pair)
-        })
-    });
-    coldforge::manifest::write_csv(out, &PAIR_COLUMNS, rows)
-        .with_context(|| format!("cannot write the pair list {}", out.display()))?;
-    Ok(same
-        .iter()
-        .enumerate()
-        .map(|(e, s)| EpochSummary {
-            epoch: e as u64,
-            pairs: count,
-            same_room: s.get(),
-            same_room_share: s.get() as f64 / count as f64,
-        })
-        .collect())
-}
-
-/// K_b: given, else from sets.json beside the first set, else computed over both pools.
-fn resolve_k_b(
-    args: &PairsArgs,
-    first: &Pool,
-    second: Option<&Pool>,
-) -> anyhow::Result<(f64, String)> {
-    if let Some(k) = args.kb {
-        return Ok((k, "--kb".into()));
-    }
-    let sets_json = args.from.parent().map(|d| d.join("sets.json"));
-    if let Some(path) = sets_json.filter(|p| args.from.is_file() && p.is_file()) {
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| {
-            format!(
-                "{} is not JSON (expected the sets summary of `coldforge sets`)",
-                path.display()
-            )
-        })?;
-        let k = v["k_b"].as_f64().with_context(|| {
-            format!(
-                "{}: no number `k_b` (expected the sets summary of `coldforge sets`); give --kb",
-                path.display()
-            )
-        })?;
-        return Ok((k, format!("from {}", path.display())));
-    }
-    let mut all = first.items.iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
-    if let Some(b) = second {
-        all.extend(b.items.iter().map(|i| [i.x, i.y]));
-    }
-    Ok((
-        coldforge::geom::max_distance(&all),
-        "the largest distance between two images of the pools; give --kb for the building's".into(),
-    ))
 }

@@ -36,9 +36,9 @@ pub fn run(args: &PreviewArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         .to_rgb8();
     let recipes = preview::preview_recipes(img.width(), img.height(), args.seed);
     let sheet = preview::contact_sheet(&img, &recipes, args.columns);
-    super::apply::save_by_extension(&sheet, &args.out)?;
+    coldforge::image_io::save_by_extension(&sheet, &args.out)?;
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "out": args.out, "seed": args.seed, "tiles": recipes.iter().map(|r| r.to_string()).collect::<Vec<_>>(),
         }));
     }

@@ -1,11 +1,9 @@
 //! `coldforge sets`: the paper's training, map and test sets (or a user's) from a frames manifest.
 
 use crate::cli::GlobalArgs;
-use anyhow::{Context, bail};
+use anyhow::bail;
 use clap::Args;
-use coldforge::ingest::manifest_path;
-use coldforge::manifest;
-use coldforge::sets::{self, Definition, SetSummary, Summary};
+use coldforge::sets::{self, Definition, Summary};
 use std::path::PathBuf;
 
 /// Build experimental sets from a frames manifest. The `paper` preset gives the sets of Cabrera et al.
@@ -35,69 +33,23 @@ pub struct SetsArgs {
 
 /// Runs `sets`.
 pub fn run(args: &SetsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let summary = execute(args)?;
+    let summary = sets::write_sets(&definition(args)?, &args.manifests, &args.out)?;
     report(&summary, args, global)
 }
 
-/// Builds and writes the sets (no summary); shared with `demo`.
-pub fn execute(args: &SetsArgs) -> anyhow::Result<Summary> {
-    let def = match (&args.preset, &args.definition) {
-        (_, Some(file)) => {
-            let text = std::fs::read_to_string(file)
-                .with_context(|| format!("cannot read {}", file.display()))?;
-            Definition::parse(&text, file)?
-        }
+/// The definition the arguments name.
+fn definition(args: &SetsArgs) -> anyhow::Result<Definition> {
+    Ok(match (&args.preset, &args.definition) {
+        (_, Some(file)) => Definition::load(file)?,
         (Some(name), None) => Definition::preset(name)?,
         (None, None) => bail!("give --preset paper or --definition FILE"),
-    };
-    let manifest_file = args.manifests.join("frames.csv");
-    let frames = manifest::read_frames(&manifest_file).with_context(|| {
-        format!(
-            "cannot read the frames manifest (run `coldforge ingest … --out {}` first)",
-            args.manifests.display()
-        )
-    })?;
-    let built = def.build(&frames)?;
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    // The set manifests' image paths are relative to their own folder.
-    let rebase = |f: &manifest::FrameRecord| manifest::rebase(f, &args.manifests, &args.out);
-    let mut summaries = Vec::new();
-    for set in &built {
-        let file = format!("{}.csv", set.name);
-        let rows: Vec<manifest::FrameRecord> = set.frames.iter().map(rebase).collect();
-        manifest::write_frames(&args.out.join(&file), &rows, Some(&set.name))?;
-        let mut sequences: Vec<String> = Vec::new();
-        for f in &set.frames {
-            if !sequences.contains(&f.seq) {
-                sequences.push(f.seq.clone());
-            }
-        }
-        summaries.push(SetSummary {
-            name: set.name.clone(),
-            file,
-            count: set.frames.len(),
-            rooms: sets::rooms_of(&set.frames),
-            sequences,
-        });
-    }
-    let (k_b, k_b_frames) = def.k_b(&frames);
-    let summary = Summary {
-        definition: def.name.clone(),
-        manifest: manifest_path(&manifest_file, &args.out),
-        k_b,
-        k_b_frames,
-        sets: summaries,
-    };
-    let json = serde_json::to_vec_pretty(&summary)?;
-    coldforge::synth::write_atomic(&args.out.join("sets.json"), &json)?;
-    Ok(summary)
+    })
 }
 
 /// Prints the summary table (or JSON).
 pub fn report(summary: &Summary, args: &SetsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     if global.json {
-        return super::print_json(&summary);
+        return crate::cli::print_json(&summary);
     }
     if !global.quiet {
         let columns: Vec<_> = summary

@@ -69,22 +69,14 @@ pub fn run(args: &SynthArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         force: args.force,
     };
     let started = Instant::now();
-    let truth = write_building(&opts, global)?;
-    let elapsed = started.elapsed().as_secs_f64();
-    report(&truth, &opts, elapsed, global)
-}
-
-/// Synthesizes with a progress bar; shared with `demo`.
-pub fn write_building(opts: &SynthOptions, global: &GlobalArgs) -> anyhow::Result<SynthTruth> {
-    let bar = coldforge::progress::bar(0, "synth", global.quiet);
-    let truth = synth::synthesize(opts, &bar).with_context(|| {
+    let truth = synth::synthesize(&opts, &global.bars()).with_context(|| {
         format!(
             "cannot write the synthetic building to {}",
             opts.out.display()
         )
     })?;
-    bar.finish_and_clear();
-    Ok(truth)
+    let elapsed = started.elapsed().as_secs_f64();
+    report(&truth, &opts, elapsed, global)
 }
 
 /// Prints the summary: a table of frames per room and sequence, or JSON.
@@ -96,7 +88,7 @@ pub fn report(
 ) -> anyhow::Result<()> {
     let total: usize = truth.sequences.iter().map(|s| s.frames).sum();
     if global.json {
-        return super::print_json(&serde_json::json!({
+        return crate::cli::print_json(&serde_json::json!({
             "out": opts.out,
             "seed": truth.seed,
             "frames": total,

@@ -2,13 +2,15 @@
 //! accuracy on a pair list.
 
 use crate::cli::GlobalArgs;
-use anyhow::{Context, bail};
+use crate::cli::args::{ObjectiveArg, TaskArg, parse_size};
+use crate::cli::print_json;
+use anyhow::bail;
 use clap::Args;
-use coldforge::train::data::Images;
-use coldforge::train::eval::{self, RoomEval};
-use coldforge::train::model::{Arch, ModelSpec, parse_head};
-use coldforge::train::run::{self, DataSpec, Ended, Objective, RunDir, TrainConfig, Trainer};
-use std::collections::HashMap;
+use coldforge::progress::Progress as _;
+use coldforge::train::eval::RoomEval;
+use coldforge::train::evaluate::{self, ClassifyEval, Count};
+use coldforge::train::run::{self, Ended, Objective, RunDir};
+use coldforge::train::setup::{self, TrainOptions};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -34,7 +36,7 @@ pub struct TrainArgs {
     pub plan_seed: u64,
     /// Room discrimination (labels 0/1) or pose (distance / K_b within a room).
     #[arg(long, value_enum, default_value = "room")]
-    pub task: super::pairs::TaskArg,
+    pub task: TaskArg,
     /// Share of same-room pairs.
     #[arg(long, default_value_t = 0.5, value_name = "P")]
     pub same: f64,
@@ -128,45 +130,22 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let rundir = RunDir {
         dir: args.out.clone(),
     };
-    let config = if args.resume {
-        let mut c = rundir.read_config().with_context(|| {
-            format!("--resume: {} holds no run to continue", args.out.display())
-        })?;
-        if let Some(e) = args.epochs {
-            c.epochs = e;
-        }
-        c.skip_bad_samples |= args.skip_bad_samples;
-        c
+    let session = if args.resume {
+        setup::resume(&rundir, args.epochs, args.skip_bad_samples)?
     } else {
-        if rundir.config().exists() {
-            bail!(
-                "{} already holds a run (config.json); continue it with --resume, or give another --out",
-                args.out.display()
-            );
-        }
-        new_config(args)?
+        setup::start(&rundir, &options(args)?)?
     };
-    let (images, pool) = config.data.open()?;
-    let sampler = run::sampler(&config, pool)?;
-    let mut trainer = Trainer::new(
-        &config.model,
-        config.lr,
-        config.momentum,
-        config.margin,
-        config.seed,
-    )?
-    .with_objective(config.objective);
-    let state = rundir.read_state()?;
-    if let (Some(file), false) = (
-        &config.pretrained,
-        args.resume && state != run::RunState::default(),
-    ) {
-        let report = trainer.load_pretrained(config.model.arch, file)?;
+    let setup::Session {
+        config,
+        images,
+        sampler,
+        trainer,
+        state,
+        pretrained,
+    } = session;
+    if let Some(report) = pretrained {
         println!("pretrained: {report}");
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
-    run::write_json(&rundir.config(), &config)?;
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);
@@ -192,7 +171,8 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         config.backend,
         sampler.first().origin
     );
-    let bar = coldforge::progress::bar((config.epochs * steps) as u64, "train", global.quiet);
+    let bar = global.bars();
+    bar.start("train", (config.epochs * steps) as u64);
     bar.set_position((state.epochs_done * steps + state.steps_done) as u64);
     let ended = run::train(
         &rundir,
@@ -202,11 +182,11 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         trainer,
         &stop,
         |epoch, _, loss| {
-            bar.set_message(format!("e{epoch} {loss:.4}"));
-            bar.inc(1);
+            bar.message(format!("e{epoch} {loss:.4}"));
+            bar.advance(1);
         },
     )?;
-    bar.finish_and_clear();
+    bar.finish();
     for (epoch, loss) in rundir.read_losses()? {
         println!("  epoch {epoch}: loss {loss:.5}");
     }
@@ -232,7 +212,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     );
     if config.objective == Objective::Classify {
         if let Some(data) = &args.eval_data {
-            super::classify::evaluate_and_report(&rundir, std::slice::from_ref(data), global)?;
+            classify_and_report(&rundir, std::slice::from_ref(data), global)?;
         }
         return Ok(());
     }
@@ -246,89 +226,34 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn new_config(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let data = args
-        .data
-        .clone()
-        .expect("clap requires --data without --resume");
-    let (h, w) = super::parse_size(&args.input)?;
-    let spec = DataSpec {
-        path: data,
+/// A new run's options, from the arguments.
+fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
+    let (h, w) = parse_size(&args.input)?;
+    Ok(TrainOptions {
+        data: args
+            .data
+            .clone()
+            .expect("clap requires --data without --resume"),
         plan: args.plan.clone(),
         plan_seed: args.plan_seed,
-    };
-    let (_, pool) = spec.open()?;
-    let objective = Objective::from(args.objective);
-    let (head, rooms) = match objective {
-        Objective::Siamese => (
-            parse_head(args.head.as_deref().unwrap_or("500-500-5"))?,
-            Vec::new(),
-        ),
-        Objective::Classify => {
-            let mut head = parse_head(args.head.as_deref().unwrap_or("4096-4096"))?;
-            head.push(pool.rooms.len());
-            (head, pool.rooms.clone())
-        }
-    };
-    let model = ModelSpec {
-        arch: Arch::parse(&args.arch)?,
-        head,
-        input: [h as usize, w as usize],
-    };
-    model.validate()?;
-    if args.batch == 0 {
-        bail!("--batch 0: a step needs at least one pair");
-    }
-    let positive = |v: f64| v.is_finite() && v > 0.0;
-    if !(positive(args.lr) && positive(args.margin)) {
-        bail!("--lr and --margin must be positive numbers");
-    }
-    if args.pretrained.is_some() && !model.arch.has_torchvision_features() {
-        bail!(
-            "--pretrained: {} has no torchvision feature layout; use alexnet or a vgg",
-            model.arch.name()
-        );
-    }
-    let k_b = args.kb.unwrap_or_else(|| pool.max_distance());
-    Ok(TrainConfig {
-        format: "coldforge-train/1".into(),
-        model,
-        data: spec,
         task: args.task.into(),
         same: args.same,
-        k_b,
-        pairs_per_epoch: args.pairs_per_epoch.unwrap_or(pool.len()),
-        epochs: args.epochs.unwrap_or(5),
+        kb: args.kb,
+        pairs_per_epoch: args.pairs_per_epoch,
+        arch: args.arch.clone(),
+        objective: args.objective.into(),
+        head: args.head.clone(),
+        epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,
         momentum: args.momentum,
         margin: args.margin,
+        input: [h as usize, w as usize],
         seed: args.seed,
         imagenet: args.imagenet,
         pretrained: args.pretrained.clone(),
-        backend: coldforge::train::backend::NAME.into(),
-        objective,
-        rooms,
         skip_bad_samples: args.skip_bad_samples,
     })
-}
-
-/// The `--objective` values.
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum ObjectiveArg {
-    /// A Siamese branch on labelled pairs (contrastive loss).
-    Siamese,
-    /// A room classifier (cross-entropy), one output per room.
-    Classify,
-}
-
-impl From<ObjectiveArg> for Objective {
-    fn from(o: ObjectiveArg) -> Objective {
-        match o {
-            ObjectiveArg::Siamese => Objective::Siamese,
-            ObjectiveArg::Classify => Objective::Classify,
-        }
-    }
 }
 
 /// Runs `evaluate`.
@@ -343,7 +268,7 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
                 args.model.display()
             );
         }
-        return super::classify::evaluate_and_report(&rundir, &args.data, global);
+        return classify_and_report(&rundir, &args.data, global);
     }
     let Some(pairs) = &args.pairs else {
         bail!("--pairs CSV is needed to evaluate a Siamese run (make one with `coldforge pairs`)");
@@ -361,60 +286,31 @@ fn evaluate_and_report(
     threshold: f64,
     global: &GlobalArgs,
 ) -> anyhow::Result<()> {
-    let (config, model) = rundir.load_trained()?;
-    let images = if data.is_dir() {
-        Images::shards(data)?.0
-    } else {
-        Images::panoramas(data)?.0
-    };
-    let table = coldforge::manifest::Table::read(pairs, &["a_key", "b_key", "a_room", "b_room"])?;
-    if table.is_empty() {
-        bail!("{}: no pairs to evaluate", pairs.display());
-    }
-    let mut keys: Vec<String> = Vec::new();
-    let mut slot: HashMap<String, usize> = HashMap::new();
-    let mut rows = Vec::with_capacity(table.len());
-    for r in 0..table.len() {
-        let mut id = |k: &str| {
-            *slot.entry(k.to_string()).or_insert_with(|| {
-                keys.push(k.to_string());
-                keys.len() - 1
-            })
-        };
-        let (a, b) = (id(table.text(r, "a_key")), id(table.text(r, "b_key")));
-        rows.push((a, b, table.text(r, "a_room") == table.text(r, "b_room")));
-    }
-    let bar = coldforge::progress::bar(keys.len() as u64, "descriptors", global.quiet);
-    let desc = eval::descriptors(&model, &images, &keys, config.input(), 32, |n| {
-        bar.inc(n as u64)
-    })?;
-    bar.finish_and_clear();
-    let d: Vec<f64> = rows
-        .iter()
-        .map(|&(a, b, _)| eval::distance(&desc[a], &desc[b]))
-        .collect();
-    let same: Vec<bool> = rows.iter().map(|r| r.2).collect();
-    let result = eval::room_eval(&d, &same, threshold);
-    let report = serde_json::json!({
-        "model": rundir.dir,
-        "arch": config.model.arch,
-        "head": config.model.head,
-        "input": config.model.input,
-        "pairs": pairs,
-        "data": data,
-        "result": result,
-    });
-    run::write_json(&rundir.dir.join("eval.json"), &report)?;
+    let report = evaluate::evaluate_pairs(rundir, pairs, data, threshold, &global.bars())?;
     if global.json {
-        return super::print_json(&report);
+        return print_json(&report);
     }
-    print_table(&config, &result);
+    print_table(report.arch.name(), &report.result);
     println!("  written: {}", rundir.dir.join("eval.json").display());
     Ok(())
 }
 
+/// Classifies the test sets with a room classifier and prints its accuracy per set and condition.
+fn classify_and_report(
+    rundir: &RunDir,
+    data: &[PathBuf],
+    global: &GlobalArgs,
+) -> anyhow::Result<()> {
+    let report = evaluate::evaluate_classifier(rundir, data, &global.bars())?;
+    if global.json {
+        return print_json(&report);
+    }
+    print_classify(&report, &rundir.dir.join("classify-eval.json"));
+    Ok(())
+}
+
 /// The paper's accuracy table layout: network, global, same-room and different-room accuracy.
-fn print_table(config: &TrainConfig, r: &RoomEval) {
+fn print_table(arch: &str, r: &RoomEval) {
     let pct = |v: f64| format!("{:.2} %", 100.0 * v);
     println!(
         "room discrimination: {} same-room and {} different-room pairs",
@@ -427,7 +323,7 @@ fn print_table(config: &TrainConfig, r: &RoomEval) {
     for (what, a) in [("", r.at_threshold), (" (best threshold)", r.best)] {
         println!(
             "| {}{what} | {:.4} | {} | {} | {} |",
-            config.model.arch.name(),
+            arch,
             a.threshold,
             pct(a.overall),
             pct(a.same_room),
@@ -435,4 +331,41 @@ fn print_table(config: &TrainConfig, r: &RoomEval) {
         );
     }
     println!("ROC AUC {:.4}", r.roc_auc);
+}
+
+/// The room classifier's accuracy per set, per lighting condition, and against the majority room.
+fn print_classify(r: &ClassifyEval, out: &Path) {
+    let pct = |c: &Count| format!("{:.2} %", 100.0 * c.accuracy);
+    println!(
+        "room classification: {} images of {} set(s), {} rooms",
+        r.overall.images,
+        r.sets.len(),
+        r.rooms.len()
+    );
+    println!("| set | images | accuracy |");
+    println!("|---|---|---|");
+    for s in &r.sets {
+        println!("| {} | {} | {} |", s.name, s.all.images, pct(&s.all));
+    }
+    println!("| all | {} | {} |", r.overall.images, pct(&r.overall));
+    let heads: Vec<String> = r
+        .conditions
+        .keys()
+        .map(|c| format!("{c} accuracy"))
+        .collect();
+    println!("| Network | {} | all |", heads.join(" | "));
+    println!("|---|{}---|", "---|".repeat(heads.len()));
+    let cells: Vec<String> = r.conditions.values().map(pct).collect();
+    println!(
+        "| {} | {} | {} |",
+        r.arch,
+        cells.join(" | "),
+        pct(&r.overall)
+    );
+    println!(
+        "always answering the most frequent room ({}) would score {:.2} %",
+        r.majority_room,
+        100.0 * r.majority_share
+    );
+    println!("  written: {}", out.display());
 }

@@ -3,7 +3,7 @@
 use crate::cli::GlobalArgs;
 use anyhow::bail;
 use clap::Args;
-use coldforge::materialize;
+use coldforge::dataset;
 use std::path::PathBuf;
 
 /// Check every shard of a folder against its index.json: present, size and SHA-256, sample counts; every
@@ -20,12 +20,10 @@ pub struct VerifyArgs {
 
 /// Runs `verify`.
 pub fn run(args: &VerifyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let index = materialize::read_index(&args.dir)?;
-    let bar = coldforge::progress::bar(0, "verify", global.quiet);
-    let problems = materialize::verify(&args.dir, &index, &bar);
-    bar.finish_and_clear();
+    let index = dataset::read_index(&args.dir)?;
+    let problems = dataset::verify(&args.dir, &index, &global.bars());
     if global.json {
-        super::print_json(
+        crate::cli::print_json(
             &serde_json::json!({ "shards": index.shards.len(), "samples": index.total, "problems": problems }),
         )?;
     } else {

@@ -1,5 +1,5 @@
 //! The COLD database's naming conventions: sequence folders, frame file names and room labels
-//! (`shared/spec/cold.md`). Shared by `synth`, which writes them, and `ingest`, which reads them.
+//! (docs/cold.md). Shared by `synth`, which writes them, and `ingest`, which reads them.
 
 pub mod name;
 pub mod sequence;

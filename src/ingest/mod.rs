@@ -8,9 +8,9 @@ pub mod places;
 
 use crate::cold::{FrameName, SequenceId};
 use crate::manifest::FrameRecord;
+use crate::progress::Progress;
 use crate::{Error, Result};
 use discover::FoundSequence;
-use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::{BTreeMap, HashMap};
@@ -134,16 +134,129 @@ struct Candidate<'a> {
     seq: &'a FoundSequence,
     path: PathBuf,
     name: String,
-    parsed: Option<FrameName>,
+    parsed: FrameName,
+}
+
+/// Ingests every sequence under `roots` and writes the manifests into `out`: `rejects.csv` always, then
+/// (unless `strict` and something was rejected) `frames.csv` and `rooms.csv`.
+///
+/// # Errors
+/// A missing root, no sequence found, a reject under `strict` (naming the first five), a write failure.
+pub fn ingest_into(
+    roots: &[PathBuf],
+    out: &Path,
+    strict: bool,
+    progress: &dyn Progress,
+) -> Result<Ingest> {
+    crate::files::create_dir(out)?;
+    let result = ingest(roots, out, progress)?;
+    crate::manifest::write_csv(
+        &out.join("rejects.csv"),
+        &["file", "reason"],
+        result
+            .rejects
+            .iter()
+            .map(|r| [r.file.as_str(), r.reason.as_str()]),
+    )?;
+    if result.sequences.is_empty() {
+        return Err(Error::invalid(format!(
+            "no COLD sequence found under {}: expected folders named like seq2_cloudy3 holding omni_cam/ (see rejects.csv for what was found)",
+            roots
+                .iter()
+                .map(|r| r.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    if strict && !result.rejects.is_empty() {
+        let first: Vec<String> = result
+            .rejects
+            .iter()
+            .take(5)
+            .map(|r| format!("  {}: {}", r.file, r.reason))
+            .collect();
+        return Err(Error::invalid(format!(
+            "--strict: {} reject(s), the first:\n{}\nall are in {}; no frames.csv was written",
+            result.rejects.len(),
+            first.join("\n"),
+            out.join("rejects.csv").display()
+        )));
+    }
+    crate::manifest::write_frames(&out.join("frames.csv"), &result.frames, None)?;
+    crate::manifest::write_csv(
+        &out.join("rooms.csv"),
+        &ROOM_COLUMNS,
+        room_rows(&result.frames),
+    )?;
+    Ok(result)
+}
+
+/// The rejects found so far, with paths written relative to the manifests' folder.
+struct Rejects<'a> {
+    list: Vec<Reject>,
+    manifest_dir: &'a Path,
+}
+
+impl Rejects<'_> {
+    fn rel(&self, p: &Path) -> String {
+        manifest_path(p, self.manifest_dir)
+    }
+
+    fn push(&mut self, file: &Path, reason: String, is_image_file: bool) {
+        self.list.push(Reject {
+            file: self.rel(file),
+            reason,
+            is_image_file,
+        });
+    }
+}
+
+fn omni_dir(seq: &FoundSequence) -> PathBuf {
+    seq.dir.join("omni_cam")
 }
 
 /// Ingests every sequence under `roots`. Paths in the result are relative to `manifest_dir`.
 ///
 /// # Errors
 /// Only for a root that does not exist; everything else becomes a reject.
-pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) -> Result<Ingest> {
-    let rel = |p: &Path| manifest_path(p, manifest_dir);
-    let mut rejects = Vec::new();
+pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &dyn Progress) -> Result<Ingest> {
+    let mut rejects = Rejects {
+        list: Vec::new(),
+        manifest_dir,
+    };
+    let sequences = find_all_sequences(roots, &mut rejects)?;
+    let (candidates, listed) = list_candidates(&sequences, &mut rejects);
+    let files_found = candidates.len() + rejects.list.iter().filter(|r| r.is_image_file).count();
+
+    // Headers, in parallel.
+    progress.start("ingest", candidates.len() as u64);
+    let headers: Vec<std::result::Result<(u32, u32), String>> = candidates
+        .par_iter()
+        .map(|c| {
+            let r = check_jpeg(&c.path);
+            progress.advance(1);
+            r
+        })
+        .collect();
+    progress.finish();
+
+    let mut frames = Vec::with_capacity(candidates.len());
+    let mut summaries = Vec::new();
+    for (seq, names) in sequences.iter().zip(&listed) {
+        let summary = sequence_frames(seq, names, &candidates, &headers, &mut frames, &mut rejects);
+        summaries.push(summary);
+    }
+    Ok(Ingest {
+        frames,
+        rejects: rejects.list,
+        files_found,
+        sequences: summaries,
+    })
+}
+
+/// The sequences under every root, sorted by lab, part and sequence; a sequence found twice is ingested
+/// once, the other copy's files rejected.
+fn find_all_sequences(roots: &[PathBuf], rejects: &mut Rejects) -> Result<Vec<FoundSequence>> {
     let mut sequences: Vec<FoundSequence> = Vec::new();
     for root in roots {
         if !root.exists() {
@@ -154,11 +267,7 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
         }
         let (found, problems) = discover::find_sequences(root);
         for p in problems {
-            rejects.push(Reject {
-                file: rel(&p.path),
-                reason: p.reason,
-                is_image_file: false,
-            });
+            rejects.push(&p.path, p.reason, false);
         }
         for f in found {
             if let Some(first) = sequences
@@ -167,14 +276,10 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
             {
                 let reason = format!(
                     "duplicate of the sequence at {}: only the first is ingested",
-                    rel(&first.dir)
+                    rejects.rel(&first.dir)
                 );
-                for file in list_dir(&f.dir.join("omni_cam")).unwrap_or_default() {
-                    rejects.push(Reject {
-                        file: rel(&file),
-                        reason: reason.clone(),
-                        is_image_file: true,
-                    });
+                for file in list_dir(&omni_dir(&f)).unwrap_or_default() {
+                    rejects.push(&file, reason.clone(), true);
                 }
                 continue;
             }
@@ -182,27 +287,35 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
         }
     }
     sequences.sort_by(|a, b| (&a.lab, &a.part, a.id).cmp(&(&b.lab, &b.part, b.id)));
+    Ok(sequences)
+}
 
-    // Every file of every omni_cam/, with its parsed name where it parses.
+/// Every file of every `omni_cam/` whose name parses (the rest are rejects), and per sequence the names
+/// of every file its `omni_cam/` lists.
+fn list_candidates<'a>(
+    sequences: &'a [FoundSequence],
+    rejects: &mut Rejects,
+) -> (Vec<Candidate<'a>>, Vec<Vec<String>>) {
     let mut candidates: Vec<Candidate> = Vec::new();
-    for seq in &sequences {
-        let omni = seq.dir.join("omni_cam");
+    let mut listed = Vec::with_capacity(sequences.len());
+    for seq in sequences {
+        let omni = omni_dir(seq);
         let files = match list_dir(&omni) {
             Ok(f) => f,
             Err(e) => {
-                rejects.push(Reject {
-                    file: rel(&omni),
-                    reason: format!("cannot read: {e}"),
-                    is_image_file: false,
-                });
+                rejects.push(&omni, format!("cannot read: {e}"), false);
+                listed.push(Vec::new());
                 continue;
             }
         };
-        for path in files {
-            let name = path
-                .file_name()
+        let name_of = |p: &Path| {
+            p.file_name()
                 .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
+                .unwrap_or_default()
+        };
+        listed.push(files.iter().map(|p| name_of(p)).collect());
+        for path in files {
+            let name = name_of(&path);
             let reason = if path.is_dir() {
                 Some("a folder inside omni_cam/ (expected only images)".to_string())
             } else if is_junk(&name) {
@@ -211,197 +324,146 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &ProgressBar) ->
                 None
             };
             if let Some(reason) = reason {
-                rejects.push(Reject {
-                    file: rel(&path),
-                    reason,
-                    is_image_file: true,
-                });
+                rejects.push(&path, reason, true);
                 continue;
             }
-            let parsed = match FrameName::parse(&name) {
-                Ok(p) => Some(p),
-                Err(e) => {
-                    rejects.push(Reject {
-                        file: rel(&path),
-                        reason: format!("file name does not parse: {e}"),
-                        is_image_file: true,
-                    });
-                    None
-                }
-            };
-            if parsed.is_some() {
-                candidates.push(Candidate {
+            match FrameName::parse(&name) {
+                Ok(parsed) => candidates.push(Candidate {
                     seq,
                     path,
                     name,
                     parsed,
-                });
+                }),
+                Err(e) => rejects.push(&path, format!("file name does not parse: {e}"), true),
             }
         }
     }
-    let files_found = candidates.len() + rejects.iter().filter(|r| r.is_image_file).count();
+    (candidates, listed)
+}
 
-    // Headers, in parallel.
-    progress.set_length(candidates.len() as u64);
-    let headers: Vec<std::result::Result<(u32, u32), String>> = candidates
-        .par_iter()
-        .map(|c| {
-            let r = check_jpeg(&c.path);
-            progress.inc(1);
-            r
-        })
-        .collect();
-
-    // Per sequence: index by time, label from places.lst.
-    let mut frames = Vec::with_capacity(candidates.len());
-    let mut summaries = Vec::new();
-    for seq in &sequences {
-        let mut idx: Vec<usize> = (0..candidates.len())
-            .filter(|&i| std::ptr::eq(candidates[i].seq, seq))
-            .collect();
-        idx.sort_by_key(|&i| {
-            (
-                candidates[i].parsed.map(|p| p.time_us),
-                candidates[i].name.clone(),
-            )
-        });
-        let places_path = seq.dir.join("localization").join("places.lst");
-        let places = match std::fs::read(&places_path) {
-            Ok(bytes) => match String::from_utf8(bytes) {
-                Ok(text) => Some(places::parse(&text)),
-                Err(e) => {
-                    rejects.push(Reject {
-                        file: rel(&places_path),
-                        reason: format!(
-                            "not UTF-8 text (byte {}); re-export it as text",
-                            e.utf8_error().valid_up_to()
-                        ),
-                        is_image_file: false,
-                    });
-                    None
-                }
-            },
+/// A sequence's `localization/places.lst`, or None (a reject says why) when it cannot be read as text.
+fn read_places(seq: &FoundSequence, rejects: &mut Rejects) -> (PathBuf, Option<places::Places>) {
+    let path = seq.dir.join("localization").join("places.lst");
+    let places = match std::fs::read(&path) {
+        Ok(bytes) => match String::from_utf8(bytes) {
+            Ok(text) => Some(places::parse(&text)),
             Err(e) => {
-                rejects.push(Reject {
-                    file: rel(&places_path),
-                    reason: format!("cannot read the room labels: {e}"),
-                    is_image_file: false,
-                });
+                rejects.push(
+                    &path,
+                    format!(
+                        "not UTF-8 text (byte {}); re-export it as text",
+                        e.utf8_error().valid_up_to()
+                    ),
+                    false,
+                );
                 None
             }
-        };
+        },
+        Err(e) => {
+            rejects.push(&path, format!("cannot read the room labels: {e}"), false);
+            None
+        }
+    };
+    (path, places)
+}
+
+/// The room label places.lst gives a frame, or why there is none.
+fn label_of(places: Option<&places::Places>, name: &str) -> std::result::Result<String, String> {
+    let Some(p) = places else {
+        return Err("no usable localization/places.lst, so no room label".to_string());
+    };
+    match (p.labels.get(name), p.conflicting.get(name)) {
+        (Some((label, _)), _) => Ok(label.clone()),
+        (None, Some(lines)) => Err(format!(
+            "places.lst gives it different labels on lines {lines:?}; fix the file"
+        )),
+        (None, None) => Err(
+            match p.problems.iter().find(|x| x.file.as_deref() == Some(name)) {
+                Some(x) => format!("its places.lst line is unusable (line {})", x.line),
+                None => "not listed in localization/places.lst, so no room label".to_string(),
+            },
+        ),
+    }
+}
+
+/// One sequence's frames, indexed by time and labelled from its places.lst (into `frames`); its problems
+/// into `rejects`. `names` are the files its `omni_cam/` lists.
+fn sequence_frames(
+    seq: &FoundSequence,
+    names: &[String],
+    candidates: &[Candidate],
+    headers: &[std::result::Result<(u32, u32), String>],
+    frames: &mut Vec<FrameRecord>,
+    rejects: &mut Rejects,
+) -> SequenceSummary {
+    let mut idx: Vec<usize> = (0..candidates.len())
+        .filter(|&i| std::ptr::eq(candidates[i].seq, seq))
+        .collect();
+    idx.sort_by_key(|&i| (candidates[i].parsed.time_us, candidates[i].name.clone()));
+    let (places_path, places) = read_places(seq, rejects);
+    let mut summary = SequenceSummary {
+        lab: seq.lab.clone(),
+        part: seq.part.clone(),
+        seq: seq.id.to_string(),
+        dir: rejects.rel(&seq.dir),
+        frames: 0,
+        rejected: 0,
+        rooms: BTreeMap::new(),
+    };
+    if let Some(p) = &places {
+        for problem in &p.problems {
+            rejects.push(&places_path, problem.reason.clone(), false);
+        }
         let present: HashMap<&str, ()> = idx
             .iter()
             .map(|&i| (candidates[i].name.as_str(), ()))
             .collect();
-        let mut summary = SequenceSummary {
+        let mut listed: Vec<(&String, &(String, usize))> = p.labels.iter().collect();
+        listed.sort_by_key(|(_, (_, line))| *line);
+        for (file, (_, line)) in listed {
+            if !present.contains_key(file.as_str()) && !names.contains(file) {
+                rejects.push(
+                    &places_path,
+                    format!("places.lst line {line} names {file}, but omni_cam/ has no such image"),
+                    false,
+                );
+            }
+        }
+    }
+    for (index, &i) in idx.iter().enumerate() {
+        let c = &candidates[i];
+        let room = match headers[i]
+            .clone()
+            .and_then(|d| label_of(places.as_ref(), &c.name).map(|room| (d, room)))
+        {
+            Ok(found) => found,
+            Err(reason) => {
+                rejects.push(&c.path, reason, true);
+                summary.rejected += 1;
+                continue;
+            }
+        };
+        let ((width, height), room) = room;
+        *summary.rooms.entry(room.clone()).or_insert(0) += 1;
+        summary.frames += 1;
+        frames.push(FrameRecord {
+            key: frame_key(&seq.lab, &seq.part, &seq.id, index),
             lab: seq.lab.clone(),
             part: seq.part.clone(),
             seq: seq.id.to_string(),
-            dir: rel(&seq.dir),
-            frames: 0,
-            rejected: 0,
-            rooms: BTreeMap::new(),
-        };
-        if let Some(p) = &places {
-            for problem in &p.problems {
-                let file = rel(&places_path);
-                rejects.push(Reject {
-                    file,
-                    reason: problem.reason.clone(),
-                    is_image_file: false,
-                });
-            }
-            let all_files: Vec<String> = list_dir(&seq.dir.join("omni_cam"))
-                .unwrap_or_default()
-                .iter()
-                .filter_map(|f| f.file_name().map(|n| n.to_string_lossy().into_owned()))
-                .collect();
-            let mut listed: Vec<(&String, &(String, usize))> = p.labels.iter().collect();
-            listed.sort_by_key(|(_, (_, line))| *line);
-            for (file, (_, line)) in listed {
-                if !present.contains_key(file.as_str()) && !all_files.contains(file) {
-                    rejects.push(Reject {
-                        file: rel(&places_path),
-                        reason: format!(
-                            "places.lst line {line} names {file}, but omni_cam/ has no such image"
-                        ),
-                        is_image_file: false,
-                    });
-                }
-            }
-        }
-        for (index, &i) in idx.iter().enumerate() {
-            let c = &candidates[i];
-            let reject = |reason: String| Reject {
-                file: rel(&c.path),
-                reason,
-                is_image_file: true,
-            };
-            let (width, height) = match &headers[i] {
-                Ok(d) => *d,
-                Err(reason) => {
-                    rejects.push(reject(reason.clone()));
-                    summary.rejected += 1;
-                    continue;
-                }
-            };
-            let label = match &places {
-                None => Err("no usable localization/places.lst, so no room label".to_string()),
-                Some(p) => match (p.labels.get(&c.name), p.conflicting.get(&c.name)) {
-                    (Some((label, _)), _) => Ok(label.clone()),
-                    (None, Some(lines)) => Err(format!(
-                        "places.lst gives it different labels on lines {lines:?}; fix the file"
-                    )),
-                    (None, None) => Err(
-                        match p
-                            .problems
-                            .iter()
-                            .find(|x| x.file.as_deref() == Some(c.name.as_str()))
-                        {
-                            Some(x) => format!("its places.lst line is unusable (line {})", x.line),
-                            None => "not listed in localization/places.lst, so no room label"
-                                .to_string(),
-                        },
-                    ),
-                },
-            };
-            let room = match label {
-                Ok(l) => l,
-                Err(reason) => {
-                    rejects.push(reject(reason));
-                    summary.rejected += 1;
-                    continue;
-                }
-            };
-            let parsed = c.parsed.expect("candidates have parsed names");
-            *summary.rooms.entry(room.clone()).or_insert(0) += 1;
-            summary.frames += 1;
-            frames.push(FrameRecord {
-                key: frame_key(&seq.lab, &seq.part, &seq.id, index),
-                lab: seq.lab.clone(),
-                part: seq.part.clone(),
-                seq: seq.id.to_string(),
-                condition: seq.id.condition,
-                repeat: seq.id.repeat,
-                file: rel(&c.path),
-                time_us: parsed.time_us,
-                x: parsed.x,
-                y: parsed.y,
-                yaw: parsed.yaw,
-                room,
-                width,
-                height,
-            });
-        }
-        summaries.push(summary);
+            condition: seq.id.condition,
+            repeat: seq.id.repeat,
+            file: rejects.rel(&c.path),
+            time_us: c.parsed.time_us,
+            x: c.parsed.x,
+            y: c.parsed.y,
+            yaw: c.parsed.yaw,
+            room,
+            width,
+            height,
+        });
     }
-    Ok(Ingest {
-        frames,
-        rejects,
-        files_found,
-        sequences: summaries,
-    })
+    summary
 }
 
 fn list_dir(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
@@ -503,7 +565,11 @@ mod tests {
                 ((x ^ y) % 256) as u8,
             ])
         });
-        std::fs::write(&good, crate::synth::camera::encode_jpeg(&img, 90).unwrap()).unwrap();
+        std::fs::write(
+            &good,
+            crate::image_io::encode_jpeg_portable(&img, 90).unwrap(),
+        )
+        .unwrap();
         assert_eq!(check_jpeg(&good), Ok((200, 150)));
         let bytes = std::fs::read(&good).unwrap();
         let cut = d.path().join("c.jpeg");

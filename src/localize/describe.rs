@@ -5,6 +5,7 @@
 
 use super::gist::Gist;
 use super::places::PlaceSet;
+use crate::progress::Progress;
 use crate::train::eval::Layer;
 use crate::train::model::Branch;
 use crate::train::run::{Objective, RunDir, TrainConfig};
@@ -13,8 +14,9 @@ use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 
-/// The first line of a descriptor cache file; then `n dim`, then n × dim little-endian f32.
-const CACHE_FORMAT: &str = "coldforge-descriptors/1";
+/// The first line of a descriptor cache file ([`crate::formats::DESCRIPTORS`]); then `n dim`, then
+/// n × dim little-endian f32.
+const CACHE_FORMAT: &str = crate::formats::DESCRIPTORS;
 
 /// A way of describing panoramas.
 pub enum Method {
@@ -139,11 +141,7 @@ impl Method {
     ///
     /// # Errors
     /// An image that cannot be loaded.
-    pub fn describe(
-        &self,
-        set: &PlaceSet,
-        progress: &(dyn Fn(usize) + Sync),
-    ) -> Result<Vec<Vec<f32>>> {
+    pub fn describe(&self, set: &PlaceSet, progress: &dyn Progress) -> Result<Vec<Vec<f32>>> {
         match self {
             Method::Model { config, branch, .. } => crate::train::eval::descriptors_of(
                 branch,
@@ -161,7 +159,7 @@ impl Method {
                 .into_par_iter()
                 .map(|i| {
                     let d = super::hog::describe(&set.load(i)?);
-                    progress(1);
+                    progress.advance(1);
                     d
                 })
                 .collect(),
@@ -169,7 +167,7 @@ impl Method {
                 .into_par_iter()
                 .map(|i| {
                     let d = g.describe(&set.load(i)?);
-                    progress(1);
+                    progress.advance(1);
                     Ok(d)
                 })
                 .collect(),
@@ -184,7 +182,18 @@ impl Method {
     pub fn describe_cached(
         &self,
         set: &PlaceSet,
-        progress: &(dyn Fn(usize) + Sync),
+        progress: &dyn Progress,
+    ) -> Result<(Vec<Vec<f32>>, Origin)> {
+        progress.start(&format!("{} {}", self.name(), set.name), set.len() as u64);
+        let described = self.describe_cached_quietly(set, progress);
+        progress.finish();
+        described
+    }
+
+    fn describe_cached_quietly(
+        &self,
+        set: &PlaceSet,
+        progress: &dyn Progress,
     ) -> Result<(Vec<Vec<f32>>, Origin)> {
         let Method::Model { run, .. } = self else {
             return Ok((self.describe(set, progress)?, Origin::Computed(None)));
@@ -256,7 +265,7 @@ fn write_cache(path: &Path, descriptors: &[Vec<f32>]) -> Result<()> {
     }
     let dir = path.parent().expect("a cache file has a folder");
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    crate::synth::write_atomic(path, &bytes)
+    crate::files::write_atomic(path, &bytes)
 }
 
 #[cfg(test)]

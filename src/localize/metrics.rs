@@ -6,7 +6,7 @@
 use super::knn::MapIndex;
 use super::places::Place;
 use crate::{Error, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// The outcome of one query.
@@ -132,19 +132,24 @@ pub fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// The figures of a group of queries.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// Queries.
     pub queries: usize,
     /// Mean position error, metres.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub mean_error_m: f64,
     /// Median position error, metres.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub median_error_m: f64,
     /// 90th percentile of the position error, metres.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub p90_error_m: f64,
     /// Share of queries whose retrieved image is in their room.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub room_share: f64,
     /// Share of queries whose geometrically nearest map image is among the Recall@1 % nearest descriptors.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub recall_at_1pct: f64,
 }
 
@@ -183,7 +188,7 @@ impl Summary {
 }
 
 /// The figures of a test set: overall and per room (the queries' rooms).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SetSummary {
     /// The set's name.
     pub name: String,

@@ -3,13 +3,12 @@
 //! frames unwrapped in memory with a calibration.
 
 use crate::manifest::{self, Table};
-use crate::omni::calibration::Calibration;
-use crate::omni::unwrap::{Filter, UnwrapMap, unwrap};
+use crate::omni::FrameUnwrapper;
 use crate::{Error, Result};
 use image::RgbImage;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 
 /// One image of a set: what localization needs to know about it.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,49 +25,6 @@ pub struct Place {
     pub condition: String,
 }
 
-/// Unwrapping omni frames in memory: the calibration (already at the panorama size wanted) and the map,
-/// built for the first frame's size.
-pub struct Unwrapping {
-    calib: Calibration,
-    map: OnceLock<std::result::Result<UnwrapMap, String>>,
-}
-
-impl Unwrapping {
-    /// Unwraps with `calib` into panoramas of `height × width`.
-    pub fn new(calib: &Calibration, height: u32, width: u32) -> Arc<Unwrapping> {
-        Arc::new(Unwrapping {
-            calib: calib.resized(height, width),
-            map: OnceLock::new(),
-        })
-    }
-
-    fn apply(&self, omni: &RgbImage, path: &Path) -> Result<RgbImage> {
-        let map = self.map.get_or_init(|| {
-            UnwrapMap::new(&self.calib, omni.width(), omni.height(), Filter::Bilinear)
-                .map_err(|e| e.to_string())
-        });
-        let map = map.as_ref().map_err(|e| {
-            Error::image(
-                path,
-                format!("the calibration does not fit this image: {e}"),
-            )
-        })?;
-        if map.source_dimensions() != omni.dimensions() {
-            return Err(Error::image(
-                path,
-                format!(
-                    "{}×{} but the set's first frame is {}×{}: one camera per set",
-                    omni.width(),
-                    omni.height(),
-                    map.source_dimensions().0,
-                    map.source_dimensions().1
-                ),
-            ));
-        }
-        Ok(unwrap(omni, map))
-    }
-}
-
 /// A map or test set.
 pub struct PlaceSet {
     /// Its name: the `set` column's value when every row has the same one (set manifests and the panorama
@@ -79,7 +35,7 @@ pub struct PlaceSet {
     /// Its images, in manifest order.
     pub places: Vec<Place>,
     files: Vec<PathBuf>,
-    unwrapping: Option<Arc<Unwrapping>>,
+    unwrapping: Option<Arc<FrameUnwrapper>>,
 }
 
 impl PlaceSet {
@@ -89,7 +45,7 @@ impl PlaceSet {
     /// # Errors
     /// An unreadable manifest, a bad field (naming the line and column), a duplicate key, omni frames
     /// without a calibration.
-    pub fn read(path: &Path, unwrapping: Option<&Arc<Unwrapping>>) -> Result<PlaceSet> {
+    pub fn read(path: &Path, unwrapping: Option<&Arc<FrameUnwrapper>>) -> Result<PlaceSet> {
         let table = Table::read(path, &["key", "room", "x", "y"])?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let (column, unwrapping) = if table.has_column("panorama") {
@@ -202,7 +158,7 @@ impl PlaceSet {
             .map_err(|e| Error::image(path, format!("key {}: {e}", self.places[i].key)))?
             .to_rgb8();
         match &self.unwrapping {
-            Some(u) => u.apply(&img, path),
+            Some(u) => u.unwrap(&img, path),
             None => Ok(img),
         }
     }
@@ -210,7 +166,7 @@ impl PlaceSet {
     /// What the in-memory unwrapping depends on (the calibration as JSON), empty for panoramas.
     pub fn unwrapping_fingerprint(&self) -> Vec<u8> {
         self.unwrapping.as_ref().map_or_else(Vec::new, |u| {
-            serde_json::to_vec(&u.calib).expect("a calibration serialises")
+            serde_json::to_vec(u.calibration()).expect("a calibration serialises")
         })
     }
 

@@ -65,6 +65,7 @@ impl Calibration {
         let value: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
         let camera = match value.get("format").and_then(|f| f.as_str()) {
             Some(f) if f.starts_with("coldforge-synth/") => {
+                crate::formats::check(path, f, crate::formats::SYNTH)?;
                 value.get("camera").cloned().unwrap_or_default()
             }
             _ => value,
@@ -106,7 +107,7 @@ impl Calibration {
     /// Any write failure.
     pub fn save(&self, path: &std::path::Path) -> crate::Result<()> {
         let json = serde_json::to_vec_pretty(self).expect("a calibration serializes");
-        crate::synth::write_atomic(path, &json)
+        crate::files::write_atomic(path, &json)
     }
 }
 

@@ -1,6 +1,6 @@
 //! Unwrapping: omni image → panorama through a precomputed sampling map.
 //!
-//! Geometry (`shared/spec/cold.md`): panorama row `i` samples radius `r_outer − (r_outer − r_inner)·i/(H−1)`,
+//! Geometry (docs/cold.md, "Panoramas"): panorama row `i` samples radius `r_outer − (r_outer − r_inner)·i/(H−1)`,
 //! column `j` the image angle `θ = θ0 − 2π·j/W`; the source point is `(cx + r·cos θ, cy + r·sin θ)`, where
 //! integer coordinates are pixel centres. The map is built once per calibration and image size and holds,
 //! for every output pixel, its source taps and fixed-point weights; applying it is a gather.

@@ -1,7 +1,7 @@
 //! `sets`: the paper's experimental sets (training, visual map, tests per lighting condition) — or any
 //! sets a definition file describes — selected from a frames manifest.
 
-use crate::manifest::FrameRecord;
+use crate::manifest::{self, FrameRecord};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -68,7 +68,7 @@ pub struct Set {
 }
 
 /// `sets.json`: what was built (`schemas/sets.schema.json`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The definition used.
     pub definition: String,
@@ -84,7 +84,7 @@ pub struct Summary {
 }
 
 /// One set in `sets.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SetSummary {
     /// Name.
     pub name: String,
@@ -260,6 +260,65 @@ pub fn rooms_of(frames: &[FrameRecord]) -> BTreeMap<String, usize> {
         *m.entry(f.room.clone()).or_insert(0) += 1;
     }
     m
+}
+
+impl Definition {
+    /// Reads and checks a definition file.
+    ///
+    /// # Errors
+    /// An unreadable file, or as [`Definition::parse`].
+    pub fn load(path: &Path) -> Result<Definition> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Definition::parse(&text, path)
+    }
+}
+
+/// Builds the sets of `def` from `manifests/frames.csv` and writes each as `out/NAME.csv` (the frames
+/// columns plus `set`, image paths relative to `out`) and `out/sets.json`.
+///
+/// # Errors
+/// A missing or bad frames manifest, a definition that does not fit it, a write failure.
+pub fn write_sets(def: &Definition, manifests: &Path, out: &Path) -> Result<Summary> {
+    let manifest_file = manifests.join("frames.csv");
+    let frames = manifest::read_frames(&manifest_file).map_err(|e| {
+        e.context(format!(
+            "cannot read the frames manifest (run `coldforge ingest … --out {}` first)",
+            manifests.display()
+        ))
+    })?;
+    let built = def.build(&frames)?;
+    crate::files::create_dir(out)?;
+    // The set manifests' image paths are relative to their own folder.
+    let rebase = |f: &FrameRecord| manifest::rebase(f, manifests, out);
+    let mut summaries = Vec::new();
+    for set in &built {
+        let file = format!("{}.csv", set.name);
+        let rows: Vec<FrameRecord> = set.frames.iter().map(rebase).collect();
+        manifest::write_frames(&out.join(&file), &rows, Some(&set.name))?;
+        let mut sequences: Vec<String> = Vec::new();
+        for f in &set.frames {
+            if !sequences.contains(&f.seq) {
+                sequences.push(f.seq.clone());
+            }
+        }
+        summaries.push(SetSummary {
+            name: set.name.clone(),
+            file,
+            count: set.frames.len(),
+            rooms: rooms_of(&set.frames),
+            sequences,
+        });
+    }
+    let (k_b, k_b_frames) = def.k_b(&frames);
+    let summary = Summary {
+        definition: def.name.clone(),
+        manifest: crate::ingest::manifest_path(&manifest_file, out),
+        k_b,
+        k_b_frames,
+        sets: summaries,
+    };
+    crate::files::write_json(&out.join("sets.json"), &summary)?;
+    Ok(summary)
 }
 
 #[cfg(test)]

@@ -1,9 +1,10 @@
-//! Sharded archives in WebDataset layout (`shared/spec/formats.md`): each shard a POSIX tar compressed
+//! Sharded archives in WebDataset layout (docs/formats.md): each shard a POSIX tar compressed
 //! with zstd, where every sample (`KEY.<ext>` + `KEY.json`) is its own zstd frame, so a sample can be read
 //! by seeking to its frame; a final frame holds the tar's end-of-archive blocks.
 
 use crate::augment::Recipe;
 use crate::{Error, Result};
+use image::ImageEncoder as _;
 use serde::{Deserialize, Serialize};
 use sha2::Digest;
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -37,7 +38,7 @@ impl Codec {
     /// An encoder failure.
     pub fn encode(self, img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
         match self {
-            Codec::Jpg => encode_jpg(img, quality),
+            Codec::Jpg => crate::image_io::encode_jpeg(img, quality),
             Codec::Png => {
                 let mut out = Vec::with_capacity(img.as_raw().len() / 2);
                 image::codecs::png::PngEncoder::new_with_quality(
@@ -77,50 +78,6 @@ impl Codec {
             Codec::Npy => from_npy(bytes),
         }
     }
-}
-
-use image::ImageEncoder as _;
-
-/// The JPEG encoder this build uses; recorded in every dataset, since the two write different bytes.
-pub fn jpeg_encoder_name() -> &'static str {
-    if cfg!(feature = "turbojpeg") {
-        "libjpeg-turbo (turbojpeg 0.5), 4:2:0"
-    } else {
-        "jpeg-encoder 0.6 (scalar), 4:2:0"
-    }
-}
-
-#[cfg(not(feature = "turbojpeg"))]
-fn encode_jpg(img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
-    crate::synth::camera::encode_jpeg(img, quality)
-}
-
-#[cfg(feature = "turbojpeg")]
-fn encode_jpg(img: &image::RgbImage, quality: u8) -> Result<Vec<u8>> {
-    use std::cell::RefCell;
-    thread_local! {
-        // One compressor per thread: creating one per image costs more than some encodes.
-        static COMPRESSOR: RefCell<Option<turbojpeg::Compressor>> = const { RefCell::new(None) };
-    }
-    let err = |e: turbojpeg::Error| Error::invalid(format!("libjpeg-turbo: {e}"));
-    COMPRESSOR.with(|cell| {
-        let mut slot = cell.borrow_mut();
-        if slot.is_none() {
-            *slot = Some(turbojpeg::Compressor::new().map_err(err)?);
-        }
-        let c = slot.as_mut().expect("set just above");
-        c.set_quality(i32::from(quality));
-        c.set_subsamp(turbojpeg::Subsamp::Sub2x2);
-        let (w, h) = (img.width() as usize, img.height() as usize);
-        let image = turbojpeg::Image {
-            pixels: img.as_raw().as_slice(),
-            width: w,
-            pitch: w * 3,
-            height: h,
-            format: turbojpeg::PixelFormat::RGB,
-        };
-        c.compress_to_vec(image).map_err(err)
-    })
 }
 
 /// A `.npy` (format 1.0) of an RGB image: uint8, shape (H, W, 3), C order.
@@ -433,7 +390,11 @@ mod tests {
             .sum::<f64>()
             / img.as_raw().len() as f64;
         // q95 with 4:2:0 chroma on a colour ramp: a few grey levels at most.
-        assert!(err < 4.0, "{} mean error {err}", jpeg_encoder_name());
+        assert!(
+            err < 4.0,
+            "{} mean error {err}",
+            crate::image_io::jpeg_encoder_name()
+        );
     }
 
     #[test]

@@ -3,7 +3,7 @@
 //! The mirror is a bright disc centred at (cx, cy) — not the image centre — between `r_inner` (the
 //! camera's own dark reflection) and `r_outer` (the dark housing beyond). Radius maps linearly to panorama
 //! row (outer = row 0 = ceiling) and image angle θ to column by θ = −2π·j/W: exactly the geometry that
-//! `unwrap` inverts (`shared/spec/cold.md`, "Panoramas").
+//! `unwrap` inverts (docs/cold.md, "Panoramas").
 
 use super::render::PanoramaGeometry;
 use crate::seed;
@@ -190,26 +190,6 @@ impl MirrorWarp {
 /// samples it at about one panorama pixel per image pixel on the mirror's rim).
 pub fn render_geometry() -> PanoramaGeometry {
     PanoramaGeometry::standard(1024, 192)
-}
-
-/// Encodes an RGB image as a baseline JPEG (4:2:0, like COLD's camera).
-///
-/// # Errors
-/// If the encoder fails (it does not on valid dimensions).
-pub fn encode_jpeg(img: &RgbImage, quality: u8) -> crate::Result<Vec<u8>> {
-    let mut buf = Vec::with_capacity(64 * 1024);
-    let mut enc = jpeg_encoder::Encoder::new(&mut buf, quality);
-    enc.set_sampling_factor(jpeg_encoder::SamplingFactor::F_2_2);
-    let (w, h) = img.dimensions();
-    let (w, h) = (u16::try_from(w), u16::try_from(h));
-    let (Ok(w), Ok(h)) = (w, h) else {
-        return Err(crate::Error::invalid(
-            "image too large for JPEG (over 65535 pixels a side)",
-        ));
-    };
-    enc.encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
-        .map_err(|e| crate::Error::invalid(format!("JPEG encoding failed: {e}")))?;
-    Ok(buf)
 }
 
 #[cfg(test)]

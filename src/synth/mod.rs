@@ -10,9 +10,9 @@ pub mod render;
 
 use crate::cold::{Condition, FrameName};
 use crate::omni::{Calibration, MaskRect};
+use crate::progress::Progress;
 use crate::{Error, Result, seed};
 use camera::{Mirror, MirrorWarp};
-use indicatif::ProgressBar;
 use path::{Pose, Route, SequenceSpec};
 use plan::FloorPlan;
 use rayon::prelude::*;
@@ -153,7 +153,7 @@ struct Job<'a> {
 ///
 /// # Errors
 /// Invalid options, an existing building without `force`, or any write failure (naming the file).
-pub fn synthesize(opts: &SynthOptions, progress: &ProgressBar) -> Result<SynthTruth> {
+pub fn synthesize(opts: &SynthOptions, progress: &dyn Progress) -> Result<SynthTruth> {
     if !(opts.scale.is_finite() && opts.scale > 0.0) && opts.frames.is_none() {
         return Err(Error::invalid(format!(
             "--scale must be a positive number, not {}",
@@ -204,7 +204,7 @@ pub fn synthesize(opts: &SynthOptions, progress: &ProgressBar) -> Result<SynthTr
     let scene = render::Scene::new(&plan);
     let geometry = camera::render_geometry();
     let warp = MirrorWarp::new(&mirror, width, height, geometry.width, geometry.height);
-    progress.set_length(jobs.len() as u64);
+    progress.start("synth", jobs.len() as u64);
     let sizes: Vec<u64> = jobs
         .par_iter()
         .map(|job| {
@@ -212,16 +212,17 @@ pub fn synthesize(opts: &SynthOptions, progress: &ProgressBar) -> Result<SynthTr
             let noise_seed =
                 seed::derive(opts.seed, &job.spec.id.to_string(), job.index as u64 + 1);
             let img = warp.apply(&pano, noise_sigma(job.spec.id.condition), noise_seed);
-            let bytes = camera::encode_jpeg(&img, JPEG_QUALITY)?;
+            let bytes = crate::image_io::encode_jpeg_portable(&img, JPEG_QUALITY)?;
             let path = job
                 .dir
                 .join("omni_cam")
                 .join(frame_name(&job.pose).file_name());
             std::fs::write(&path, &bytes).map_err(|e| Error::io(&path, e))?;
-            progress.inc(1);
+            progress.advance(1);
             Ok(bytes.len() as u64)
         })
         .collect::<Result<_>>()?;
+    progress.finish();
 
     let mut sequences = Vec::new();
     let mut offset = 0;
@@ -238,7 +239,7 @@ pub fn synthesize(opts: &SynthOptions, progress: &ProgressBar) -> Result<SynthTr
             ));
             *rooms.entry(label.to_string()).or_insert(0) += 1;
         }
-        write_atomic(
+        crate::files::write_atomic(
             &dir.join("localization").join("places.lst"),
             places.as_bytes(),
         )?;
@@ -257,7 +258,7 @@ pub fn synthesize(opts: &SynthOptions, progress: &ProgressBar) -> Result<SynthTr
     let points: Vec<[f64; 2]> = jobs.iter().map(|j| [j.pose.x, j.pose.y]).collect();
     let pano_size = (512, 128);
     let truth = SynthTruth {
-        format: "coldforge-synth/1",
+        format: crate::formats::SYNTH,
         seed: opts.seed,
         image: ImageSize { width, height },
         camera: Calibration {
@@ -278,7 +279,7 @@ pub fn synthesize(opts: &SynthOptions, progress: &ProgressBar) -> Result<SynthTr
         floor_plan: plan,
     };
     let json = serde_json::to_vec_pretty(&truth).expect("the truth serializes");
-    write_atomic(&opts.out.join("synth.json"), &json)?;
+    crate::files::write_atomic(&opts.out.join("synth.json"), &json)?;
     Ok(truth)
 }
 
@@ -322,19 +323,6 @@ fn prepare_output(opts: &SynthOptions, root: &Path) -> Result<()> {
         res.map_err(|e| Error::io(&p, e))?;
     }
     Ok(())
-}
-
-/// Writes a file under a temporary name, then renames it into place, so a reader never sees half of it.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    // One fixed temporary name: a run killed mid-write leaves it behind, and the next run's write of the
-    // same file takes it over.
-    let tmp = path.with_extension("tmp-coldforge");
-    if let Err(e) = std::fs::write(&tmp, bytes) {
-        // A full disk: leave nothing half-written behind.
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(&tmp, e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
 
 #[cfg(test)]

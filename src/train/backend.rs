@@ -1,7 +1,7 @@
 //! The one place the CPU backend is chosen. Everything else uses [`Device`] values from here, so the
 //! model code has no backend in it.
 //!
-//! Measured here (docs/performance.md, shared/spec/burn.md): `flex` is the fastest CPU backend that builds
+//! Measured here (docs/performance.md, "train"): `flex` is the fastest CPU backend that builds
 //! on this machine, 7–19× faster per step than `ndarray`; the default. `--features backend-ndarray`
 //! selects ndarray instead, for comparison.
 

@@ -5,7 +5,7 @@
 //! panorama manifest with a plan, where sample `SOURCE-vNNN` is made on the fly exactly as `materialize`
 //! would make it (so an epoch of 977,856 pairs needs no materialized set).
 
-use crate::materialize::{Index, read_index, sample_key, source_of};
+use crate::dataset::{Index, read_index, sample_key, source_of};
 use crate::pairs::{Pair, PairSampler, Pool};
 use crate::plan::Plan;
 use crate::{Error, Result};

@@ -5,10 +5,11 @@
 use super::data::{Images, InputSpec, to_input};
 use super::model::Branch;
 use crate::Result;
+use crate::progress::Progress;
 use burn::prelude::*;
 use image::RgbImage;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Descriptors of `keys`' images, in order, `batch` images per forward pass.
 ///
@@ -20,7 +21,7 @@ pub fn descriptors(
     keys: &[String],
     input: InputSpec,
     batch: usize,
-    progress: impl FnMut(usize),
+    progress: &dyn Progress,
 ) -> Result<Vec<Vec<f32>>> {
     descriptors_of(
         model,
@@ -54,7 +55,7 @@ pub fn descriptors_of(
     input: InputSpec,
     batch: usize,
     layer: Layer,
-    mut progress: impl FnMut(usize),
+    progress: &dyn Progress,
 ) -> Result<Vec<Vec<f32>>> {
     let device = super::backend::inference();
     let mut out = Vec::with_capacity(n);
@@ -77,7 +78,7 @@ pub fn descriptors_of(
         let size = d.dims()[1];
         let values: Vec<f32> = d.into_data().try_to_vec().expect("f32 descriptors");
         out.extend(values.chunks(size).map(<[f32]>::to_vec));
-        progress(end - start);
+        progress.advance((end - start) as u64);
     }
     Ok(out)
 }
@@ -92,20 +93,24 @@ pub fn distance(a: &[f32], b: &[f32]) -> f64 {
 }
 
 /// Accuracy of "same room iff d < threshold".
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Accuracy {
     /// The threshold.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub threshold: f64,
     /// Share of same-room pairs called same.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub same_room: f64,
     /// Share of different-room pairs called different.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub different_room: f64,
     /// Share of all pairs called right.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub overall: f64,
 }
 
 /// The room-discrimination results of a set of pairs.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoomEval {
     /// Same-room pairs.
     pub same_pairs: usize,
@@ -116,6 +121,7 @@ pub struct RoomEval {
     /// At the threshold that maximises overall accuracy.
     pub best: Accuracy,
     /// Area under the ROC curve of −d as a same-room score (1 = perfect, 0.5 = chance).
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub roc_auc: f64,
 }
 

@@ -1,12 +1,16 @@
 //! The Siamese trainer (burn, on the CPU): architectures and head (`model`), the contrastive loss (`loss`),
-//! images by key and the batch loader (`data`), the run loop and run folder (`run`), room-discrimination
-//! evaluation (`eval`), torchvision weights (`pretrained`), and the one place the backend is chosen
+//! images by key and the batch loader (`data`), the run loop and run folder (`run`), a new or resumed
+//! run's config, data and trainer (`setup`), room-discrimination
+//! evaluation (`eval`) and the evaluation reports of a run (`evaluate`: eval.json, classify-eval.json),
+//! torchvision weights (`pretrained`), and the one place the backend is chosen
 //! (`backend`).
 
 pub mod backend;
 pub mod data;
 pub mod eval;
+pub mod evaluate;
 pub mod loss;
 pub mod model;
 pub mod pretrained;
 pub mod run;
+pub mod setup;

@@ -66,7 +66,7 @@ pub enum Objective {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
-    /// "coldforge-train/1".
+    /// The format tag, [`crate::formats::TRAIN`].
     pub format: String,
     /// The network.
     pub model: ModelSpec,
@@ -389,9 +389,9 @@ impl RunDir {
     /// A missing or malformed file.
     pub fn read_config(&self) -> Result<TrainConfig> {
         let path = self.config();
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        serde_json::from_str(&text)
-            .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))
+        let config: TrainConfig = crate::files::read_json(&path)?;
+        crate::formats::check(&path, &config.format, crate::formats::TRAIN)?;
+        Ok(config)
     }
 
     /// The run's model with its newest weights, ready for inference, and its config.
@@ -429,9 +429,7 @@ impl RunDir {
         if !path.exists() {
             return Ok(RunState::default());
         }
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        serde_json::from_str(&text)
-            .map_err(|e| Error::format(&path, Some(e.line() as u64), e.to_string()))
+        crate::files::read_json(&path)
     }
 
     /// Reads metrics.csv's rows (none when absent).
@@ -566,7 +564,7 @@ pub fn train(
         trainer.save(&run.model(), &run.optim())?;
         if interrupted {
             state.steps_done += steps;
-            write_json(&run.state(), &state)?;
+            crate::files::write_json(&run.state(), &state)?;
             return Ok(Ended::Interrupted(state));
         }
         save_model(trainer.model(), &run.checkpoint(epoch + 1))?;
@@ -586,24 +584,13 @@ pub fn train(
             epochs_done: epoch + 1,
             steps_done: 0,
         };
-        write_json(&run.state(), &state)?;
+        crate::files::write_json(&run.state(), &state)?;
         crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
         if stop.load(Ordering::SeqCst) && state.epochs_done < config.epochs {
             return Ok(Ended::Interrupted(state));
         }
     }
     Ok(Ended::Finished)
-}
-
-/// Writes a value as pretty JSON, atomically.
-///
-/// # Errors
-/// A write failure.
-pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    crate::synth::write_atomic(
-        path,
-        &serde_json::to_vec_pretty(value).expect("serializable"),
-    )
 }
 
 /// The columns of metrics.csv.

@@ -226,7 +226,7 @@ pub fn index_json(data: &[u8]) {
     let Ok(text) = std::str::from_utf8(data) else {
         return;
     };
-    match coldforge::materialize::parse_index(text, Path::new(ORIGIN)) {
+    match coldforge::dataset::parse_index(text, Path::new(ORIGIN)) {
         Ok(index) => {
             // What `get` and the trainer rely on once the index is read.
             for (key, &(s, offset, length)) in &index.samples {

@@ -1,4 +1,4 @@
-//! Labelled image pairs for the Siamese trainer (`docs/pairs.md`, `shared/spec/formats.md`).
+//! Labelled image pairs for the Siamese trainer (docs/pairs.md, docs/formats.md).
 //!
 //! A [`Pool`] is the images a side of a pair is drawn from — a set manifest (frames or panoramas) or a shard
 //! folder, whose augmented samples inherit their source's room and pose. A [`PairSampler`] draws, per
@@ -6,6 +6,8 @@
 //! probability P, else uniform over the other rooms' images. It holds only the pools, so an epoch of any
 //! length needs memory proportional to the set; each epoch's generator is derived from the seed and the
 //! epoch number, so epochs differ and any epoch can be replayed alone.
+
+pub mod list;
 
 use crate::manifest::Table;
 use crate::{Error, Result};
@@ -130,8 +132,8 @@ impl Pool {
     /// # Errors
     /// A missing or malformed index or `sources.csv`, a sample whose source is not listed.
     pub fn from_shards(dir: &Path) -> Result<Pool> {
-        let index = crate::materialize::read_index(dir)?;
-        let sources_path = dir.join(crate::materialize::SOURCES_FILE);
+        let index = crate::dataset::read_index(dir)?;
+        let sources_path = dir.join(crate::dataset::SOURCES_FILE);
         if !sources_path.exists() {
             return Err(Error::invalid(format!(
                 "{} is missing: it gives the room and pose of each sample's source; rerun `coldforge materialize` into {} (it keeps the finished shards and writes the file)",
@@ -146,7 +148,7 @@ impl Pool {
             .collect();
         let mut rows = Vec::with_capacity(index.samples.len());
         for key in index.samples.keys() {
-            let source = crate::materialize::source_of(key).ok_or_else(|| {
+            let source = crate::dataset::source_of(key).ok_or_else(|| {
                 Error::invalid(format!(
                     "{}: sample key {key} is not SOURCE-vNNN, so its source (room, pose) is unknown",
                     dir.join("index.json").display()

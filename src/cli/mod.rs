@@ -1,4 +1,9 @@
-//! The command line's shape (clap derive): global options and one variant per subcommand.
+//! The command line's contact with the library: its shape (clap derive: the global options and one
+//! variant per subcommand), the mirrors of library values and the argument parsers (`args`), the progress
+//! bars (`progress`) and JSON output. Command files (`cmd/`) take everything CLI-shaped from here.
+
+pub mod args;
+pub mod progress;
 
 use crate::cmd;
 use clap::{Args, Parser, Subcommand};
@@ -31,6 +36,29 @@ pub struct GlobalArgs {
     /// Print the summary as JSON on stdout, for programs.
     #[arg(long, global = true)]
     pub json: bool,
+}
+
+impl GlobalArgs {
+    /// Progress bars for the library to report to (drawn unless `--quiet` or stderr is not a terminal).
+    pub fn bars(&self) -> progress::Bars {
+        progress::Bars::new(self.quiet)
+    }
+
+    /// Prints `message` on stdout unless `--quiet`.
+    pub fn say(&self, message: &str) {
+        if !self.quiet {
+            println!("{message}");
+        }
+    }
+}
+
+/// Prints `value` as pretty JSON on stdout.
+pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, value)?;
+    writeln!(out)?;
+    Ok(())
 }
 
 /// The subcommands.

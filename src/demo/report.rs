@@ -2,8 +2,11 @@
 //! bottom — the building and sets, the calibration, the effects, training set 2, training, room
 //! discrimination, localization — and lists the commands that reproduce each stage.
 
-use super::demo::{Facts, shell_line};
-use serde_json::Value;
+use super::{Facts, shell_line};
+use crate::localize::metrics::Summary;
+use crate::localize::run::{Report as LocalizeReport, file_part};
+use crate::sets::Summary as SetsSummary;
+use crate::train::eval::Accuracy;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -23,70 +26,65 @@ pub fn escape(text: &str) -> String {
     out
 }
 
-fn num(v: &Value) -> f64 {
-    v.as_f64().unwrap_or(f64::NAN)
-}
-
 /// The images-per-set table: a header row, then a row per set (images, then per room).
-pub fn set_rows(sets: &Value) -> Vec<Vec<String>> {
-    let list = sets["sets"].as_array().cloned().unwrap_or_default();
-    let mut rooms: Vec<String> = list
+pub fn set_rows(sets: &SetsSummary) -> Vec<Vec<String>> {
+    let mut rooms: Vec<String> = sets
+        .sets
         .iter()
-        .flat_map(|s| {
-            s["rooms"]
-                .as_object()
-                .map(|m| m.keys().cloned().collect::<Vec<_>>())
-                .unwrap_or_default()
-        })
+        .flat_map(|s| s.rooms.keys().cloned())
         .collect();
     rooms.sort();
     rooms.dedup();
     let mut head = vec!["set".to_string(), "images".to_string()];
     head.extend(rooms.iter().cloned());
     let mut rows = vec![head.clone(), head.iter().map(|_| "---".into()).collect()];
-    for s in &list {
-        let mut row = vec![
-            s["name"].as_str().unwrap_or("?").to_string(),
-            s["count"].to_string(),
-        ];
+    for s in &sets.sets {
+        let mut row = vec![s.name.clone(), s.count.to_string()];
         row.extend(
             rooms
                 .iter()
-                .map(|r| s["rooms"][r].as_u64().unwrap_or(0).to_string()),
+                .map(|r| s.rooms.get(r).copied().unwrap_or(0).to_string()),
         );
         rows.push(row);
     }
     rows
 }
 
-/// The paper's comparison-table layout: a row per method, its global mean error and one per condition.
-pub fn localization_rows(localize: &Value) -> Vec<Vec<String>> {
-    let methods = localize["methods"].as_array().cloned().unwrap_or_default();
-    let conditions: Vec<String> = methods
+/// The paper's comparison-table layout: a row per method, its global mean error and one per condition
+/// (the first method's conditions).
+pub fn localization_rows(localize: &LocalizeReport) -> Vec<Vec<String>> {
+    let conditions: Vec<&String> = localize
+        .methods
         .first()
-        .and_then(|m| m["conditions"].as_object())
-        .map(|c| c.keys().cloned().collect())
+        .map(|m| m.conditions.keys().collect())
         .unwrap_or_default();
     let mut head = vec!["Descriptor".to_string(), "Global Error".to_string()];
     for c in &conditions {
-        let mut t = c.clone();
+        let mut t = c.to_string();
         if let Some(f) = t.get_mut(..1) {
             f.make_ascii_uppercase();
         }
         head.push(format!("{t} Error"));
     }
     let mut rows = vec![head.clone(), head.iter().map(|_| "---".into()).collect()];
-    for m in &methods {
-        let mut row = vec![
-            m["name"].as_str().unwrap_or("?").to_string(),
-            format!("{:.4} m", num(&m["overall"]["mean_error_m"])),
-        ];
+    for m in &localize.methods {
+        let mut row = vec![m.name.clone(), metres(m.overall.mean_error_m)];
         for c in &conditions {
-            row.push(format!("{:.4} m", num(&m["conditions"][c]["mean_error_m"])));
+            row.push(metres(
+                m.conditions.get(*c).map_or(f64::NAN, |s| s.mean_error_m),
+            ));
         }
         rows.push(row);
     }
     rows
+}
+
+fn metres(v: f64) -> String {
+    format!("{v:.4} m")
+}
+
+fn percent(v: f64) -> String {
+    format!("{:.2} %", 100.0 * v)
 }
 
 /// An HTML table from rows as `set_rows` gives them (header, separator, body).
@@ -140,7 +138,7 @@ window.addEventListener('load', () => {
 ///
 /// # Errors
 /// A write failure.
-pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
+pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
     let mut h = String::new();
     let _ = write!(
         h,
@@ -165,7 +163,7 @@ pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
          training set 1 (three lighting conditions), the visual map (every 5th cloudy frame), test sets 1–3 \
          (one lighting condition each) and test set 4 (their union). K<sub>b</sub>, the largest distance between \
          two frames, is {:.2} m (the paper's: 18.99 m).</p>",
-        num(&f.sets["k_b"])
+        f.sets.k_b
     );
     h.push_str(&table(&set_rows(&f.sets)));
 
@@ -194,42 +192,37 @@ pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
         "<p>A Siamese network ({} extractor, head {}, input {}×{}, reduced from the paper's 128×512 to fit the \
          demo's time) trained with the contrastive loss on the <b>{}</b> task ({} % same-room pairs), {} pairs × {} \
          epochs, batch {}, SGD lr {} momentum {}, backend {}.</p>",
-        escape(c["model"]["arch"].as_str().unwrap_or("?")),
+        escape(c.model.arch.name()),
         escape(
-            &c["model"]["head"]
-                .as_array()
-                .map(|v| v
-                    .iter()
-                    .map(|x| x.to_string())
-                    .collect::<Vec<_>>()
-                    .join("-"))
-                .unwrap_or_default()
+            &c.model
+                .head
+                .iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join("-")
         ),
-        c["model"]["input"][0],
-        c["model"]["input"][1],
-        escape(c["task"].as_str().unwrap_or("?")),
-        num(&c["same"]) * 100.0,
-        c["pairs_per_epoch"],
-        c["epochs"],
-        c["batch"],
-        c["lr"],
-        c["momentum"],
-        escape(c["backend"].as_str().unwrap_or("?"))
+        c.model.input[0],
+        c.model.input[1],
+        escape(c.task.as_str()),
+        c.same * 100.0,
+        c.pairs_per_epoch,
+        c.epochs,
+        c.batch,
+        c.lr,
+        c.momentum,
+        escape(&c.backend)
     );
     h.push_str(&figure("siamese/loss.png", "Contrastive loss per epoch"));
 
     h.push_str("<h2>5. Room discrimination</h2>\n");
-    let r = &f.eval["result"];
-    let pct = |v: &Value| format!("{:.2} %", 100.0 * num(v));
+    let r = &f.eval.result;
     let _ = writeln!(
         h,
         "<p>{} same-room and {} different-room pairs of test images; a pair is called \"same room\" when its \
          descriptors are closer than the threshold (the paper's 0.5, and the best one). ROC AUC {:.4}.</p>",
-        r["same_pairs"],
-        r["different_pairs"],
-        num(&r["roc_auc"])
+        r.same_pairs, r.different_pairs, r.roc_auc
     );
-    let arch = c["model"]["arch"].as_str().unwrap_or("?").to_string();
+    let arch = c.model.arch.name();
     let mut rows = vec![
         [
             "Network",
@@ -242,13 +235,15 @@ pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
         .to_vec(),
     ];
     rows.push(rows[0].iter().map(|_| "---".into()).collect());
-    for (what, a) in [("", &r["at_threshold"]), (" (best threshold)", &r["best"])] {
+    let accuracies: [(&str, &Accuracy); 2] =
+        [("", &r.at_threshold), (" (best threshold)", &r.best)];
+    for (what, a) in accuracies {
         rows.push(vec![
             format!("{arch}{what}"),
-            format!("{:.4}", num(&a["threshold"])),
-            pct(&a["overall"]),
-            pct(&a["same_room"]),
-            pct(&a["different_room"]),
+            format!("{:.4}", a.threshold),
+            percent(a.overall),
+            percent(a.same_room),
+            percent(a.different_room),
         ]);
     }
     h.push_str(&table(&rows));
@@ -259,17 +254,17 @@ pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
         h,
         "<p>Each test image takes the pose of the map image ({} images) with the nearest descriptor. Mean position \
          error per lighting condition, in the layout of the paper's comparison table:</p>",
-        loc["map"]["images"]
+        loc.map.images
     );
     h.push_str(&table(&localization_rows(loc)));
-    for m in loc["methods"].as_array().cloned().unwrap_or_default() {
-        let name = m["name"].as_str().unwrap_or("?").to_string();
+    for m in &loc.methods {
+        let name = &m.name;
         let _ = writeln!(
             h,
             "<h3>{}</h3>\n<p>{}; {} values per descriptor.</p>",
-            escape(&name),
-            escape(m["description"].as_str().unwrap_or("")),
-            m["descriptor_size"]
+            escape(name),
+            escape(&m.description),
+            m.descriptor_size
         );
         let mut rows = vec![
             [
@@ -285,23 +280,23 @@ pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
             .to_vec(),
         ];
         rows.push(rows[0].iter().map(|_| "---".into()).collect());
-        let mut line = |label: String, s: &Value| {
+        let mut line = |label: String, s: &Summary| {
             rows.push(vec![
                 label,
-                s["queries"].to_string(),
-                format!("{:.4} m", num(&s["mean_error_m"])),
-                format!("{:.4} m", num(&s["median_error_m"])),
-                format!("{:.4} m", num(&s["p90_error_m"])),
-                pct(&s["room_share"]),
-                pct(&s["recall_at_1pct"]),
+                s.queries.to_string(),
+                metres(s.mean_error_m),
+                metres(s.median_error_m),
+                metres(s.p90_error_m),
+                percent(s.room_share),
+                percent(s.recall_at_1pct),
             ]);
         };
-        for t in m["tests"].as_array().cloned().unwrap_or_default() {
-            line(t["name"].as_str().unwrap_or("?").to_string(), &t["all"]);
+        for t in &m.tests {
+            line(t.name.clone(), &t.all);
         }
-        line("all".into(), &m["overall"]);
+        line("all".into(), &m.overall);
         h.push_str(&table(&rows));
-        let part = super::localize::file_part(&name);
+        let part = file_part(name);
         h.push_str(&figure(
             &format!("localize/building-{part}.png"),
             &format!("{name}: test poses coloured by error, a grey line to each retrieved map pose (blue rings)"),
@@ -342,8 +337,7 @@ pub fn write(f: &Facts, path: &Path) -> anyhow::Result<()> {
          their JSON Schemas in <code>schemas/</code> (sets, calibration, index, sample, pairs, train-config, metrics, \
          eval, localize, queries).</p>\n<p id=\"page-check\">page check: pending</p>\n</body></html>\n",
     );
-    coldforge::synth::write_atomic(path, h.as_bytes())?;
-    Ok(())
+    crate::files::write_atomic(path, h.as_bytes())
 }
 
 #[cfg(test)]
@@ -366,12 +360,44 @@ mod tests {
 
     #[test]
     fn the_localization_table_has_a_column_per_condition() {
-        let v: Value = serde_json::from_str(
-            r#"{"methods": [{"name": "hog", "overall": {"mean_error_m": 1.5},
-                "conditions": {"cloudy": {"mean_error_m": 1.0}, "night": {"mean_error_m": 2.0}}}]}"#,
-        )
-        .unwrap();
-        let rows = localization_rows(&v);
+        let summary = |mean: f64| crate::localize::metrics::Summary {
+            queries: 1,
+            mean_error_m: mean,
+            median_error_m: mean,
+            p90_error_m: mean,
+            room_share: 1.0,
+            recall_at_1pct: 1.0,
+        };
+        let method = crate::localize::run::MethodReport {
+            name: "hog".into(),
+            description: String::new(),
+            descriptor_size: 1,
+            map_descriptors: "computed".into(),
+            seconds: 0.0,
+            overall: summary(1.5),
+            conditions: [
+                ("cloudy".into(), summary(1.0)),
+                ("night".into(), summary(2.0)),
+            ]
+            .into_iter()
+            .collect(),
+            rooms: Default::default(),
+            tests: vec![],
+        };
+        let report = LocalizeReport {
+            format: crate::formats::LOCALIZE.into(),
+            map: crate::localize::run::SetInfo {
+                name: "map".into(),
+                path: "map.csv".into(),
+                images: 1,
+                rooms: Default::default(),
+            },
+            tests: vec![],
+            recall_depth: 1,
+            building: None,
+            methods: vec![method],
+        };
+        let rows = localization_rows(&report);
         assert_eq!(
             rows[0],
             ["Descriptor", "Global Error", "Cloudy Error", "Night Error"]

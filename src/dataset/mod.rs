@@ -1,0 +1,246 @@
+//! Shard folders (datasets): what one is (`Config`, `materialize.json`), how it is written (`write`: the
+//! `materialize` driver), read (`read`: `index.json` and one sample at a time) and checked (`verify`), and
+//! where its source images come from (`sources`).
+//!
+//! Every (source, variant) pair is a sample; a seeded permutation spreads them over shards so each shard
+//! mixes sources, rooms and variants. Shard `s` holds samples `perm[s·size .. (s+1)·size]`, so its bytes
+//! depend only on the plan, the seed and the sources: worker K of N writes the shards `s ≡ K (mod N)`, a
+//! resumed run skips shards already complete, and either gives the bytes one uninterrupted run would.
+//! Each shard is renamed into place only when complete, then gets a sidecar `NAME-XXXXXX.idx.json` of its
+//! samples' locations (a shard is done only with both); `index.json` is assembled from the sidecars last,
+//! atomically.
+
+pub mod read;
+pub mod sources;
+pub mod verify;
+pub mod write;
+
+pub use read::{parse_index, read_config, read_index};
+pub use sources::load_sources;
+pub use verify::{Problem, verify};
+
+pub use write::{Report, materialize, regenerate, write_index};
+
+use crate::manifest::FrameRecord;
+use crate::plan::Plan;
+use crate::seed;
+use crate::shard::{Codec, Location, ShardInfo};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The format tag of `materialize.json` and `index.json`.
+pub use crate::formats::SHARDS as FORMAT;
+
+/// A source image with what its samples inherit.
+#[derive(Debug, Clone)]
+pub struct Source {
+    /// Its frame.
+    pub frame: FrameRecord,
+    /// Its set name.
+    pub set: String,
+    /// The panorama.
+    pub image: image::RgbImage,
+}
+
+/// What a dataset is: everything its bytes depend on (`materialize.json`, checked on every run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Format tag.
+    pub format: String,
+    /// Shard name prefix.
+    pub name: String,
+    /// The plan.
+    pub plan: Plan,
+    /// The plan seed.
+    pub seed: u64,
+    /// Image codec.
+    pub codec: Codec,
+    /// JPEG quality.
+    pub quality: u8,
+    /// The JPEG encoder of the build that wrote the shards (another one writes other bytes).
+    pub encoder: String,
+    /// Samples per shard.
+    pub shard_size: usize,
+    /// zstd level of the sample frames.
+    pub zstd_level: i32,
+    /// Source keys, in order.
+    pub sources: Vec<String>,
+}
+
+/// The settings of a new dataset (what `Config` records besides the plan and the sources).
+#[derive(Debug, Clone)]
+pub struct Settings {
+    /// Shard name prefix (a-z, 0-9, `_`, `-`).
+    pub name: String,
+    /// The plan seed.
+    pub seed: u64,
+    /// Image codec.
+    pub codec: Codec,
+    /// JPEG quality.
+    pub quality: u8,
+    /// Samples per shard.
+    pub shard_size: usize,
+    /// zstd level of the sample frames.
+    pub zstd_level: i32,
+}
+
+impl Settings {
+    /// Checks the settings before any source is loaded.
+    ///
+    /// # Errors
+    /// A shard size of 0, a name that is not a key.
+    pub fn check(&self) -> crate::Result<()> {
+        if self.shard_size == 0 {
+            return Err(crate::Error::invalid("--shard-size must be at least 1"));
+        }
+        if !crate::manifest::is_valid_key(&self.name) {
+            return Err(crate::Error::invalid(format!(
+                "--name `{}`: use only a-z, 0-9, `_` and `-`",
+                self.name
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    /// The dataset of `plan` over `sources` with `settings`, encoded by this build's JPEG encoder.
+    ///
+    /// # Errors
+    /// A shard size of 0, a name that is not a key, more than `u32::MAX` samples.
+    pub fn new(plan: Plan, sources: &[Source], settings: &Settings) -> crate::Result<Config> {
+        settings.check()?;
+        let config = Config {
+            format: FORMAT.into(),
+            name: settings.name.clone(),
+            plan,
+            seed: settings.seed,
+            codec: settings.codec,
+            quality: settings.quality,
+            encoder: crate::image_io::jpeg_encoder_name().into(),
+            shard_size: settings.shard_size,
+            zstd_level: settings.zstd_level,
+            sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
+        };
+        // Sample numbers are u32 (the shard order of 977,856 samples is 4 MB, not 8).
+        if u32::try_from(config.total()).is_err() {
+            return Err(crate::Error::invalid(format!(
+                "{} sources × {} variants is {} samples, more than {} in one dataset: split the set",
+                config.sources.len(),
+                config.plan.variants(),
+                config.total(),
+                u32::MAX
+            )));
+        }
+        Ok(config)
+    }
+
+    /// Samples in all.
+    pub fn total(&self) -> usize {
+        self.sources.len() * self.plan.variants()
+    }
+
+    /// Shards in all.
+    pub fn shards(&self) -> usize {
+        self.total().div_ceil(self.shard_size.max(1))
+    }
+
+    /// The file name of shard `s`.
+    pub fn shard_name(&self, s: usize) -> String {
+        format!("{}-{s:06}.tar.zst", self.name)
+    }
+
+    /// The seeded order of all samples: `order[j]` = source × variants + variant.
+    pub fn order(&self) -> Vec<u32> {
+        let total = self.total();
+        let mut order: Vec<u32> = (0..total as u32).collect();
+        let mut rng = seed::rng(seed::derive(self.seed, "shard-order", total as u64));
+        for i in (1..total).rev() {
+            order.swap(i, rng.random_range(0..=i));
+        }
+        order
+    }
+}
+
+/// A shard's sidecar: its summary and its samples' (key, offset, length).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sidecar {
+    /// The shard.
+    pub shard: ShardInfo,
+    /// Its samples, in file order.
+    pub samples: Vec<(String, u64, u64)>,
+}
+
+/// `index.json` (`schemas/index.schema.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Index {
+    /// The dataset.
+    pub config: Config,
+    /// Samples in all.
+    pub total: usize,
+    /// The shards, in order.
+    pub shards: Vec<ShardInfo>,
+    /// Every key: shard index, byte offset and length of its frame.
+    pub samples: BTreeMap<String, Location>,
+}
+
+/// The sample key of variant `v` of `source`.
+pub fn sample_key(source: &str, v: usize) -> String {
+    format!("{source}-v{v:03}")
+}
+
+/// The source key of a sample key (`SOURCE-vNNN`), or None for another shape.
+pub fn source_of(key: &str) -> Option<&str> {
+    let (source, v) = key.rsplit_once("-v")?;
+    (!source.is_empty() && !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit())).then_some(source)
+}
+
+/// The file in a shard folder giving each source's set, sequence, room and pose
+/// (`schemas/sources.schema.json`): what a sample inherits, for readers that need labels without opening
+/// every sample (the pair sampler, the trainer).
+pub const SOURCES_FILE: &str = "sources.csv";
+
+/// The columns of [`SOURCES_FILE`].
+pub const SOURCE_COLUMNS: [&str; 8] = ["key", "set", "seq", "condition", "room", "x", "y", "yaw"];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn order_is_a_seeded_permutation() {
+        let config = Config {
+            format: "x".into(),
+            name: "t".into(),
+            plan: Plan::paper(),
+            seed: 5,
+            codec: Codec::Png,
+            quality: 95,
+            encoder: crate::image_io::jpeg_encoder_name().into(),
+            shard_size: 100,
+            zstd_level: 3,
+            sources: (0..7).map(|k| format!("s{k}")).collect(),
+        };
+        let o = config.order();
+        let mut sorted = o.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..7 * 352).collect::<Vec<u32>>());
+        assert_eq!(o, config.order());
+        assert_ne!(
+            o,
+            Config {
+                seed: 6,
+                ..config.clone()
+            }
+            .order()
+        );
+        assert_eq!(config.shards(), 25);
+        // The first shard mixes sources.
+        let first: std::collections::BTreeSet<u32> = o[..100].iter().map(|i| i / 352).collect();
+        assert!(first.len() >= 5);
+    }
+}

@@ -1,0 +1,48 @@
+//! The format tags: each file coldforge writes for a program to read back names its format and version
+//! in a `format` field (a cache file on its first line). Readers check the tag, so a folder written by
+//! another format version is refused with a clear error instead of being misread. docs/formats.md lists
+//! them.
+
+use crate::{Error, Result};
+use std::path::Path;
+
+/// A shard folder's `index.json` and `materialize.json`.
+pub const SHARDS: &str = "coldforge-shards/1";
+/// A training run's `config.json`.
+pub const TRAIN: &str = "coldforge-train/1";
+/// `localize.json`.
+pub const LOCALIZE: &str = "coldforge-localize/1";
+/// `classify-eval.json`.
+pub const CLASSIFY_EVAL: &str = "coldforge-classify-eval/1";
+/// A synthetic building's `synth.json`.
+pub const SYNTH: &str = "coldforge-synth/1";
+/// A model's descriptor cache file (`RUNDIR/descriptors/*.f32`).
+pub const DESCRIPTORS: &str = "coldforge-descriptors/1";
+
+/// Checks the tag `found` in `path` against `expected`.
+///
+/// # Errors
+/// Another tag: the file was written by another format version, or is another kind of file.
+pub fn check(path: &Path, found: &str, expected: &str) -> Result<()> {
+    if found == expected {
+        return Ok(());
+    }
+    Err(Error::format(
+        path,
+        None,
+        format!(
+            "format `{found}`, but this coldforge reads `{expected}`: the file was written by another \
+             version of coldforge, or is another kind of file; write it again with this version"
+        ),
+    ))
+}
+
+/// Reads a number that may be written as `null` (serde_json writes NaN, e.g. the mean of no queries, as
+/// `null`) back as NaN.
+///
+/// # Errors
+/// Neither a number nor null.
+pub fn number_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    use serde::Deserialize;
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}

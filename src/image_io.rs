@@ -1,0 +1,107 @@
+//! Encoding and saving images: every JPEG coldforge writes is encoded here.
+
+use crate::{Error, Result};
+use image::RgbImage;
+use std::path::Path;
+
+/// Encodes an RGB image as a baseline JPEG (4:2:0, like COLD's camera) with the portable encoder
+/// (jpeg-encoder), whatever the build's features: the synthetic building is the same bytes on every build.
+///
+/// # Errors
+/// If the encoder fails (it does not on valid dimensions).
+pub fn encode_jpeg_portable(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
+    let mut buf = Vec::with_capacity(64 * 1024);
+    let mut enc = jpeg_encoder::Encoder::new(&mut buf, quality);
+    enc.set_sampling_factor(jpeg_encoder::SamplingFactor::F_2_2);
+    let (w, h) = img.dimensions();
+    let (w, h) = (u16::try_from(w), u16::try_from(h));
+    let (Ok(w), Ok(h)) = (w, h) else {
+        return Err(Error::invalid(
+            "image too large for JPEG (over 65535 pixels a side)",
+        ));
+    };
+    enc.encode(img.as_raw(), w, h, jpeg_encoder::ColorType::Rgb)
+        .map_err(|e| Error::invalid(format!("JPEG encoding failed: {e}")))?;
+    Ok(buf)
+}
+
+/// The JPEG encoder of [`encode_jpeg`] in this build; recorded in every dataset, since the two write
+/// different bytes.
+pub fn jpeg_encoder_name() -> &'static str {
+    if cfg!(feature = "turbojpeg") {
+        "libjpeg-turbo (turbojpeg 0.5), 4:2:0"
+    } else {
+        "jpeg-encoder 0.6 (scalar), 4:2:0"
+    }
+}
+
+/// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
+/// feature, else the portable one.
+///
+/// # Errors
+/// An encoder failure.
+#[cfg(not(feature = "turbojpeg"))]
+pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
+    encode_jpeg_portable(img, quality)
+}
+
+/// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
+/// feature, else the portable one.
+///
+/// # Errors
+/// An encoder failure.
+#[cfg(feature = "turbojpeg")]
+pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
+    use std::cell::RefCell;
+    thread_local! {
+        // One compressor per thread: creating one per image costs more than some encodes.
+        static COMPRESSOR: RefCell<Option<turbojpeg::Compressor>> = const { RefCell::new(None) };
+    }
+    let err = |e: turbojpeg::Error| Error::invalid(format!("libjpeg-turbo: {e}"));
+    COMPRESSOR.with(|cell| {
+        let mut slot = cell.borrow_mut();
+        if slot.is_none() {
+            *slot = Some(turbojpeg::Compressor::new().map_err(err)?);
+        }
+        let c = slot.as_mut().expect("set just above");
+        c.set_quality(i32::from(quality));
+        c.set_subsamp(turbojpeg::Subsamp::Sub2x2);
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let image = turbojpeg::Image {
+            pixels: img.as_raw().as_slice(),
+            width: w,
+            pitch: w * 3,
+            height: h,
+            format: turbojpeg::PixelFormat::RGB,
+        };
+        c.compress_to_vec(image).map_err(err)
+    })
+}
+
+/// Saves `img` as PNG or JPEG (quality 95) by `path`'s extension (`.png`, `.jpg`, `.jpeg`).
+///
+/// # Errors
+/// Another extension, or a write failure.
+pub fn save_by_extension(img: &RgbImage, path: &Path) -> Result<()> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
+    let saved = match ext.as_str() {
+        "png" => img.save_with_format(path, image::ImageFormat::Png),
+        "jpg" | "jpeg" => {
+            let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+            img.write_with_encoder(image::codecs::jpeg::JpegEncoder::new_with_quality(
+                std::io::BufWriter::new(file),
+                95,
+            ))
+        }
+        _ => {
+            return Err(Error::invalid(format!(
+                "{}: give the output a .png, .jpg or .jpeg extension",
+                path.display()
+            )));
+        }
+    };
+    saved.map_err(|e| Error::image(path, format!("cannot write: {e}")))
+}

@@ -1,0 +1,104 @@
+//! Calibrating a sequence (`coldforge calibrate`): pick frames spread over its omni images, estimate the
+//! mirror, apply the user's overrides, check the result against the frames, find the robot's body.
+
+use super::Calibration;
+use super::calibrate::{self, Estimate};
+use crate::{Error, Result};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// What to calibrate, and the values the user fixes.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    /// A sequence folder (holding `omni_cam/`) or a folder of omni JPEGs.
+    pub dir: PathBuf,
+    /// Frames to average, spread evenly over the sequence (at least 1).
+    pub frames: usize,
+    /// Panorama height the calibration unwraps to.
+    pub height: u32,
+    /// Panorama width.
+    pub width: u32,
+    /// Image angle of panorama column 0 (degrees).
+    pub theta0_deg: f64,
+    /// Centre x instead of the estimate.
+    pub cx: Option<f64>,
+    /// Centre y instead of the estimate.
+    pub cy: Option<f64>,
+    /// Inner radius instead of the estimate.
+    pub r_inner: Option<f64>,
+    /// Outer radius instead of the estimate.
+    pub r_outer: Option<f64>,
+    /// Look for the robot's body (panorama parts that never change) and record it as masks.
+    pub masks: bool,
+    /// Body threshold (grey-level standard deviation); None: 3 × the housing's noise, within 3..15.
+    pub mask_threshold: Option<f64>,
+}
+
+/// The omni JPEGs of a sequence folder (or of a folder of images), sorted by name.
+///
+/// # Errors
+/// An unreadable folder, or one without `.jpeg`/`.jpg` images.
+pub fn omni_images(dir: &Path) -> Result<Vec<PathBuf>> {
+    let omni = if dir.join("omni_cam").is_dir() {
+        dir.join("omni_cam")
+    } else {
+        dir.to_path_buf()
+    };
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&omni)
+        .map_err(|e| Error::io(&omni, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .is_some_and(|x| x.eq_ignore_ascii_case("jpeg") || x.eq_ignore_ascii_case("jpg"))
+        })
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(Error::invalid(format!(
+            "{}: no .jpeg images (give a sequence folder holding omni_cam/, or a folder of omni images)",
+            omni.display()
+        )));
+    }
+    Ok(files)
+}
+
+/// Estimates the calibration of `o.dir` and the frame size it was estimated on.
+///
+/// # Errors
+/// No frames, an image that does not decode, frames that show no mirror, overrides that make the
+/// calibration unusable.
+pub fn calibrate_sequence(o: &Options) -> Result<(Calibration, Estimate, (u32, u32))> {
+    if o.frames == 0 {
+        return Err(Error::invalid("--frames must be at least 1"));
+    }
+    let files = omni_images(&o.dir)?;
+    let n = o.frames.min(files.len());
+    let picked: Vec<&PathBuf> = (0..n).map(|k| &files[k * files.len() / n]).collect();
+    let frames: Vec<image::GrayImage> = picked
+        .par_iter()
+        .map(|p| {
+            image::open(p)
+                .map(|i| i.to_luma8())
+                .map_err(|e| Error::image(p, format!("cannot decode: {e}")))
+        })
+        .collect::<Result<_>>()?;
+    let est = calibrate::estimate(&frames)
+        .map_err(|e| e.context(format!("cannot calibrate {}", o.dir.display())))?;
+    let mut calib = est.calibration(o.height, o.width);
+    calib.theta0_deg = o.theta0_deg;
+    calib.cx = o.cx.unwrap_or(calib.cx);
+    calib.cy = o.cy.unwrap_or(calib.cy);
+    calib.r_inner = o.r_inner.unwrap_or(calib.r_inner);
+    calib.r_outer = o.r_outer.unwrap_or(calib.r_outer);
+    let (w, h) = frames[0].dimensions();
+    calib
+        .validate(w, h)
+        .map_err(|e| e.context("the calibration (with your overrides) is not usable"))?;
+    if o.masks {
+        let threshold = o
+            .mask_threshold
+            .unwrap_or_else(|| (3.0 * calibrate::housing_noise(&frames, &calib)).clamp(3.0, 15.0));
+        calib.masks = calibrate::static_masks(&frames, &calib, threshold)?;
+    }
+    Ok((calib, est, (w, h)))
+}

@@ -1,0 +1,211 @@
+//! Starting a training run: a new run's config from its options (checked before anything is written), or
+//! a resumed run's from its folder; then the data, the pair sampler and the trainer, ready for
+//! [`super::run::train`].
+
+use super::data::Images;
+use super::model::{Arch, ModelSpec, parse_head};
+use super::run::{self, DataSpec, Objective, RunDir, RunState, TrainConfig, Trainer};
+use crate::pairs::{PairSampler, Pool, Task};
+use crate::{Error, Result};
+use std::path::PathBuf;
+
+/// What a new run trains, on what, and how (`coldforge train --help` says what each does).
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// A shard folder or a panorama manifest.
+    pub data: PathBuf,
+    /// With a panorama manifest: the plan whose variants are made on the fly.
+    pub plan: Option<String>,
+    /// Seed of the plan's variants.
+    pub plan_seed: u64,
+    /// Room or pose labels.
+    pub task: Task,
+    /// Share of same-room pairs.
+    pub same: f64,
+    /// K_b for the pose task (None: the largest distance between two training images).
+    pub kb: Option<f64>,
+    /// Pairs per epoch (None: one per training image).
+    pub pairs_per_epoch: Option<usize>,
+    /// The feature extractor's name.
+    pub arch: String,
+    /// Siamese branch or room classifier.
+    pub objective: Objective,
+    /// Head layer sizes, `-`-separated (None: 500-500-5, or 4096-4096 for a classifier).
+    pub head: Option<String>,
+    /// Epochs (None: 5).
+    pub epochs: Option<usize>,
+    /// Pairs per step.
+    pub batch: usize,
+    /// Learning rate.
+    pub lr: f64,
+    /// SGD momentum.
+    pub momentum: f64,
+    /// Contrastive-loss margin.
+    pub margin: f64,
+    /// Input height and width.
+    pub input: [usize; 2],
+    /// Seed of the weights and the pairs.
+    pub seed: u64,
+    /// ImageNet normalisation of the inputs.
+    pub imagenet: bool,
+    /// torchvision-layout feature weights to start from.
+    pub pretrained: Option<PathBuf>,
+    /// Leave out samples that cannot be loaded.
+    pub skip_bad_samples: bool,
+}
+
+impl TrainConfig {
+    /// A new run's config, checked, from its options and its training images' pool.
+    ///
+    /// # Errors
+    /// A bad head or architecture, an input the network cannot take, a batch of 0, a learning rate or
+    /// margin that is not positive, pretrained weights for an architecture without torchvision's layout.
+    pub fn new(o: &TrainOptions, pool: &Pool) -> Result<TrainConfig> {
+        let (head, rooms) = match o.objective {
+            Objective::Siamese => (
+                parse_head(o.head.as_deref().unwrap_or("500-500-5"))?,
+                Vec::new(),
+            ),
+            Objective::Classify => {
+                let mut head = parse_head(o.head.as_deref().unwrap_or("4096-4096"))?;
+                head.push(pool.rooms.len());
+                (head, pool.rooms.clone())
+            }
+        };
+        let model = ModelSpec {
+            arch: Arch::parse(&o.arch)?,
+            head,
+            input: o.input,
+        };
+        model.validate()?;
+        if o.batch == 0 {
+            return Err(Error::invalid("--batch 0: a step needs at least one pair"));
+        }
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !(positive(o.lr) && positive(o.margin)) {
+            return Err(Error::invalid("--lr and --margin must be positive numbers"));
+        }
+        if o.pretrained.is_some() && !model.arch.has_torchvision_features() {
+            return Err(Error::invalid(format!(
+                "--pretrained: {} has no torchvision feature layout; use alexnet or a vgg",
+                model.arch.name()
+            )));
+        }
+        Ok(TrainConfig {
+            format: crate::formats::TRAIN.into(),
+            model,
+            data: DataSpec {
+                path: o.data.clone(),
+                plan: o.plan.clone(),
+                plan_seed: o.plan_seed,
+            },
+            task: o.task,
+            same: o.same,
+            k_b: o.kb.unwrap_or_else(|| pool.max_distance()),
+            pairs_per_epoch: o.pairs_per_epoch.unwrap_or(pool.len()),
+            epochs: o.epochs.unwrap_or(5),
+            batch: o.batch,
+            lr: o.lr,
+            momentum: o.momentum,
+            margin: o.margin,
+            seed: o.seed,
+            imagenet: o.imagenet,
+            pretrained: o.pretrained.clone(),
+            backend: super::backend::NAME.into(),
+            objective: o.objective,
+            rooms,
+            skip_bad_samples: o.skip_bad_samples,
+        })
+    }
+}
+
+/// A run ready to train: its config (written to `config.json`), images, pairs, trainer and how far it got.
+pub struct Session {
+    /// The run's config.
+    pub config: TrainConfig,
+    /// The training images by key.
+    pub images: Images,
+    /// The pairs.
+    pub sampler: PairSampler,
+    /// The network and its optimizer.
+    pub trainer: Trainer,
+    /// Epochs and steps already done (all zero for a new run).
+    pub state: RunState,
+    /// What loading pretrained weights did, when they were loaded.
+    pub pretrained: Option<String>,
+}
+
+/// Starts a new run in `rundir`.
+///
+/// # Errors
+/// A folder that already holds a run, bad data or options (see [`TrainConfig::new`]), a write failure.
+pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
+    if rundir.config().exists() {
+        return Err(Error::invalid(format!(
+            "{} already holds a run (config.json); continue it with --resume, or give another --out",
+            rundir.dir.display()
+        )));
+    }
+    let spec = DataSpec {
+        path: options.data.clone(),
+        plan: options.plan.clone(),
+        plan_seed: options.plan_seed,
+    };
+    let (images, pool) = spec.open()?;
+    let config = TrainConfig::new(options, &pool)?;
+    session(rundir, config, images, pool, false)
+}
+
+/// Continues the run in `rundir`, extended to `epochs` in all when given; `skip_bad_samples` may be
+/// turned on.
+///
+/// # Errors
+/// A folder without a run, data that cannot be opened, a write failure.
+pub fn resume(rundir: &RunDir, epochs: Option<usize>, skip_bad_samples: bool) -> Result<Session> {
+    let mut config = rundir.read_config().map_err(|e| {
+        e.context(format!(
+            "--resume: {} holds no run to continue",
+            rundir.dir.display()
+        ))
+    })?;
+    if let Some(e) = epochs {
+        config.epochs = e;
+    }
+    config.skip_bad_samples |= skip_bad_samples;
+    let (images, pool) = config.data.open()?;
+    session(rundir, config, images, pool, true)
+}
+
+fn session(
+    rundir: &RunDir,
+    config: TrainConfig,
+    images: Images,
+    pool: Pool,
+    resumed: bool,
+) -> Result<Session> {
+    let sampler = run::sampler(&config, pool)?;
+    let mut trainer = Trainer::new(
+        &config.model,
+        config.lr,
+        config.momentum,
+        config.margin,
+        config.seed,
+    )?
+    .with_objective(config.objective);
+    let state = rundir.read_state()?;
+    // Pretrained weights start a run; a resumed run that has trained goes on from its own.
+    let pretrained = match (&config.pretrained, resumed && state != RunState::default()) {
+        (Some(file), false) => Some(trainer.load_pretrained(config.model.arch, file)?),
+        _ => None,
+    };
+    crate::files::create_dir(&rundir.dir)?;
+    crate::files::write_json(&rundir.config(), &config)?;
+    Ok(Session {
+        config,
+        images,
+        sampler,
+        trainer,
+        state,
+        pretrained,
+    })
+}
