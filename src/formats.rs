@@ -46,3 +46,36 @@ pub fn number_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Res
     use serde::Deserialize;
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn another_version_is_refused_naming_both_tags_and_the_file() {
+        assert!(check(Path::new("a/index.json"), SHARDS, SHARDS).is_ok());
+        let e = check(Path::new("a/index.json"), "coldforge-shards/2", SHARDS)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("a/index.json: "), "{e}");
+        assert!(
+            e.contains(
+                "format `coldforge-shards/2`, but this coldforge reads `coldforge-shards/1`"
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn null_reads_back_as_nan() {
+        #[derive(serde::Deserialize)]
+        struct S {
+            #[serde(deserialize_with = "number_or_nan")]
+            v: f64,
+        }
+        let s: S = serde_json::from_str(r#"{"v": null}"#).unwrap();
+        assert!(s.v.is_nan());
+        let s: S = serde_json::from_str(r#"{"v": 1.5}"#).unwrap();
+        assert_eq!(s.v, 1.5);
+    }
+}

@@ -313,3 +313,29 @@ fn plan_files_validate_and_bad_ones_are_clear_errors() {
         "unknown plan `nope`"
     );
 }
+
+#[test]
+fn a_folder_of_another_format_version_is_refused_by_name() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "s", &[]);
+    let index = wd.join("s/index.json");
+    let text = std::fs::read_to_string(&index).unwrap();
+    assert_contains!(text, "\"format\":\"coldforge-shards/1\"");
+    std::fs::write(
+        &index,
+        text.replace("coldforge-shards/1", "coldforge-shards/9"),
+    )
+    .unwrap();
+    for args in [
+        vec!["verify", "s"],
+        vec!["get", "s", "any", "--out", "x.jpg"],
+    ] {
+        let e = wd.fails(&args);
+        assert_contains!(
+            e,
+            "format `coldforge-shards/9`, but this coldforge reads `coldforge-shards/1`"
+        );
+        assert_contains!(e, "s/index.json");
+    }
+}

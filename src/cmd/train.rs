@@ -135,17 +135,10 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     } else {
         setup::start(&rundir, &options(args)?)?
     };
-    let setup::Session {
-        config,
-        images,
-        sampler,
-        trainer,
-        state,
-        pretrained,
-    } = session;
-    if let Some(report) = pretrained {
+    if let Some(report) = &session.pretrained {
         println!("pretrained: {report}");
     }
+    let (config, state) = (session.config, session.state);
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = Arc::clone(&stop);
@@ -169,7 +162,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         config.batch,
         steps,
         config.backend,
-        sampler.first().origin
+        session.sampler.first().origin
     );
     let bar = global.bars();
     bar.start("train", (config.epochs * steps) as u64);
@@ -177,9 +170,9 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let ended = run::train(
         &rundir,
         &config,
-        images,
-        sampler,
-        trainer,
+        session.images,
+        session.sampler,
+        session.trainer,
         &stop,
         |epoch, _, loss| {
             bar.message(format!("e{epoch} {loss:.4}"));

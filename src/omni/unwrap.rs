@@ -240,12 +240,7 @@ fn quad(x: f64, y: f64, sw: u32, sh: u32) -> Quad {
     let bx = x0.clamp(0, i64::from(sw) - 2);
     let by = y0.clamp(0, i64::from(sh) - 2);
     let mut wf = [0f64; 4];
-    for (dx, dy, wgt) in [
-        (0, 0, (1.0 - fx) * (1.0 - fy)),
-        (1, 0, fx * (1.0 - fy)),
-        (0, 1, (1.0 - fx) * fy),
-        (1, 1, fx * fy),
-    ] {
+    for (dx, dy, wgt) in bilinear_weights(fx, fy) {
         let (px, py) = (x0 + dx, y0 + dy);
         if px < 0 || py < 0 || px >= i64::from(sw) || py >= i64::from(sh) {
             continue;
@@ -266,18 +261,24 @@ fn quad(x: f64, y: f64, sw: u32, sh: u32) -> Quad {
     }
 }
 
+/// The four bilinear neighbours of a point at fraction (fx, fy) past pixel (x0, y0): their offsets from
+/// it and their weights.
+fn bilinear_weights(fx: f64, fy: f64) -> [(i64, i64, f64); 4] {
+    [
+        (0, 0, (1.0 - fx) * (1.0 - fy)),
+        (1, 0, fx * (1.0 - fy)),
+        (0, 1, (1.0 - fx) * fy),
+        (1, 1, fx * fy),
+    ]
+}
+
 /// Adds the four bilinear taps of (x, y), each scaled by `share`, merging repeated pixels; taps outside
 /// the image are left out (black).
 fn bilinear_taps(x: f64, y: f64, sw: u32, sh: u32, share: f64, acc: &mut Vec<(u32, f64)>) {
     let (x0, y0) = (x.floor(), y.floor());
     let (fx, fy) = (x - x0, y - y0);
     let (x0, y0) = (x0 as i64, y0 as i64);
-    for (dx, dy, wgt) in [
-        (0, 0, (1.0 - fx) * (1.0 - fy)),
-        (1, 0, fx * (1.0 - fy)),
-        (0, 1, (1.0 - fx) * fy),
-        (1, 1, fx * fy),
-    ] {
+    for (dx, dy, wgt) in bilinear_weights(fx, fy) {
         let (px, py) = (x0 + dx, y0 + dy);
         if wgt <= 0.0 || px < 0 || py < 0 || px >= i64::from(sw) || py >= i64::from(sh) {
             continue;
@@ -463,41 +464,47 @@ mod tests {
                 .unwrap_err()
                 .to_string()
         };
-        assert!(
-            e(Calibration {
-                r_inner: 0.0,
-                ..calib()
-            })
-            .contains("positive")
-        );
-        assert!(
-            e(Calibration {
-                r_inner: 40.0,
-                ..calib()
-            })
-            .contains("smaller than r_outer")
-        );
-        assert!(
-            e(Calibration {
-                cx: 900.0,
-                ..calib()
-            })
-            .contains("far outside")
-        );
-        assert!(
-            e(Calibration {
-                width: 1,
-                ..calib()
-            })
-            .contains("too small")
-        );
-        assert!(
-            e(Calibration {
-                cy: f64::NAN,
-                ..calib()
-            })
-            .contains("`cy`")
-        );
+        let cases = [
+            (
+                Calibration {
+                    r_inner: 0.0,
+                    ..calib()
+                },
+                "positive",
+            ),
+            (
+                Calibration {
+                    r_inner: 40.0,
+                    ..calib()
+                },
+                "smaller than r_outer",
+            ),
+            (
+                Calibration {
+                    cx: 900.0,
+                    ..calib()
+                },
+                "far outside",
+            ),
+            (
+                Calibration {
+                    width: 1,
+                    ..calib()
+                },
+                "too small",
+            ),
+            (
+                Calibration {
+                    cy: f64::NAN,
+                    ..calib()
+                },
+                "`cy`",
+            ),
+        ];
+        for (c, expected) in cases {
+            let message = e(c);
+            assert!(message.contains(expected), "{message}");
+        }
     }
 
     #[test]

@@ -71,28 +71,18 @@ impl Lighting {
             let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             [v[0] / n, v[1] / n, v[2] / n]
         };
-        match condition {
-            Condition::Cloudy => Lighting {
-                condition,
-                tint: [0.97, 1.0, 1.04],
-                contrast: 1.0,
-                exposure: 1.0,
-                sun,
-            },
-            Condition::Sunny => Lighting {
-                condition,
-                tint: [1.08, 1.0, 0.86],
-                contrast: 1.25,
-                exposure: 1.02,
-                sun,
-            },
-            Condition::Night => Lighting {
-                condition,
-                tint: [1.06, 0.94, 0.74],
-                contrast: 1.1,
-                exposure: 0.95,
-                sun,
-            },
+        // (tint, contrast, exposure) per condition.
+        let (tint, contrast, exposure) = match condition {
+            Condition::Cloudy => ([0.97, 1.0, 1.04], 1.0, 1.0),
+            Condition::Sunny => ([1.08, 1.0, 0.86], 1.25, 1.02),
+            Condition::Night => ([1.06, 0.94, 0.74], 1.1, 0.95),
+        };
+        Lighting {
+            condition,
+            tint,
+            contrast,
+            exposure,
+            sun,
         }
     }
 }

@@ -356,17 +356,13 @@ pub fn make_image_batch(
         .map(|&i| prepare(images, &pool.items[i].key, input))
         .collect();
     let labels = indices.iter().map(|&i| pool.items[i].room as f32);
-    let Kept {
-        good,
-        labels,
-        skipped,
-    } = keep_good(prepared, labels, input)?;
+    let kept = keep_good(prepared, labels, input)?;
     Ok(Batch {
-        len: good.len(),
-        a: good.concat(),
+        len: kept.good.len(),
+        a: kept.good.concat(),
         b: Vec::new(),
-        labels,
-        skipped,
+        labels: kept.labels,
+        skipped: kept.skipped,
     })
 }
 

@@ -92,37 +92,37 @@ pub fn distance(a: &[f32], b: &[f32]) -> f64 {
         .sqrt()
 }
 
-/// Accuracy of "same room iff d < threshold".
+/// Accuracy of "same room iff d < threshold". (Fields in name order: eval.json has always listed them so.)
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Accuracy {
-    /// The threshold.
-    #[serde(deserialize_with = "crate::formats::number_or_nan")]
-    pub threshold: f64,
-    /// Share of same-room pairs called same.
-    #[serde(deserialize_with = "crate::formats::number_or_nan")]
-    pub same_room: f64,
     /// Share of different-room pairs called different.
     #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub different_room: f64,
     /// Share of all pairs called right.
     #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub overall: f64,
+    /// Share of same-room pairs called same.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
+    pub same_room: f64,
+    /// The threshold.
+    #[serde(deserialize_with = "crate::formats::number_or_nan")]
+    pub threshold: f64,
 }
 
-/// The room-discrimination results of a set of pairs.
+/// The room-discrimination results of a set of pairs (fields in name order, as eval.json lists them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RoomEval {
-    /// Same-room pairs.
-    pub same_pairs: usize,
-    /// Different-room pairs.
-    pub different_pairs: usize,
     /// At the given threshold (0.5, the paper's).
     pub at_threshold: Accuracy,
     /// At the threshold that maximises overall accuracy.
     pub best: Accuracy,
+    /// Different-room pairs.
+    pub different_pairs: usize,
     /// Area under the ROC curve of −d as a same-room score (1 = perfect, 0.5 = chance).
     #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub roc_auc: f64,
+    /// Same-room pairs.
+    pub same_pairs: usize,
 }
 
 fn accuracy(d: &[f64], same: &[bool], threshold: f64) -> Accuracy {

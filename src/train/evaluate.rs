@@ -15,6 +15,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 /// `RUNDIR/eval.json` (`schemas/eval.schema.json`): a Siamese run's room discrimination on a pair list.
+/// Fields in name order, as eval.json has always listed them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PairEval {
     /// The network's extractor.

@@ -1,0 +1,143 @@
+//! `coldforge bench materialize`: the paper's plan end to end over shifted copies of one panorama —
+//! images/s, bytes per image and peak memory.
+
+use crate::cold::Condition;
+use crate::dataset::{self, Config, Settings, Source};
+use crate::manifest::FrameRecord;
+use crate::plan::Plan;
+use crate::progress::Progress;
+use crate::shard::Codec;
+use crate::{Error, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// What to materialize.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Sources: shifted copies of the panorama (2778 = the paper's seq2_cloudy3).
+    pub sources: usize,
+    /// The panorama (None: the built-in synthetic one).
+    pub image: Option<PathBuf>,
+    /// Image codec.
+    pub codec: Codec,
+    /// JPEG quality.
+    pub quality: u8,
+    /// zstd level.
+    pub zstd_level: i32,
+    /// Where to write the shards (None: a temporary folder in `scratch`, removed afterwards).
+    pub out: Option<PathBuf>,
+}
+
+/// `bench materialize`'s report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// "materialize".
+    pub bench: &'static str,
+    /// The panorama's name.
+    pub source: String,
+    /// Sources.
+    pub sources: usize,
+    /// Variants per source.
+    pub variants: usize,
+    /// Images written.
+    pub images: usize,
+    /// The codec.
+    pub codec: Codec,
+    /// JPEG quality.
+    pub quality: u8,
+    /// The JPEG encoder of this build.
+    pub encoder: String,
+    /// Threads.
+    pub threads: usize,
+    /// Seconds of materialize.
+    pub seconds: f64,
+    /// Images per second.
+    pub images_per_second: f64,
+    /// Shard bytes per image.
+    pub bytes_per_image: f64,
+    /// Peak resident memory of the process, MiB.
+    pub peak_rss_mib: Option<f64>,
+}
+
+/// Runs the benchmark, with a temporary folder (when `o.out` is None) made in `scratch`.
+///
+/// # Errors
+/// No sources, an unreadable panorama, a write failure.
+pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Report> {
+    let (img, source) = super::inputs::panorama(o.image.as_deref())?;
+    if o.sources == 0 {
+        return Err(Error::invalid("--sources must be at least 1"));
+    }
+    let w = img.width();
+    // Shifted copies: each source a different rotation of the panorama.
+    let sources: Vec<Source> = (0..o.sources)
+        .map(|k| {
+            let frame = FrameRecord {
+                key: format!("bench-{k:05}"),
+                lab: String::new(),
+                part: String::new(),
+                seq: "seq2_cloudy3".into(),
+                condition: Condition::Cloudy,
+                repeat: 3,
+                file: String::new(),
+                time_us: k as i64,
+                x: k as f64 * 0.01,
+                y: 0.0,
+                yaw: 0.0,
+                room: "CR-A".into(),
+                width: w,
+                height: img.height(),
+            };
+            Source {
+                frame,
+                set: "bench".into(),
+                image: crate::augment::geometric::rotate(
+                    &img,
+                    360.0 * (k % w as usize) as f64 / f64::from(w),
+                ),
+            }
+        })
+        .collect();
+    let settings = Settings {
+        name: "bench".into(),
+        seed: 1,
+        codec: o.codec,
+        quality: o.quality,
+        shard_size: 4096,
+        zstd_level: o.zstd_level,
+    };
+    let config = Config::new(Plan::paper(), &sources, &settings)?;
+    let temp = match &o.out {
+        Some(_) => None,
+        None => Some(
+            tempfile::Builder::new()
+                .prefix("coldforge-bench-")
+                .tempdir_in(scratch)
+                .map_err(|e| Error::io(scratch, e).context("cannot create a temporary folder"))?,
+        ),
+    };
+    let out = o
+        .out
+        .clone()
+        .unwrap_or_else(|| temp.as_ref().expect("made above").path().to_path_buf());
+    let started = std::time::Instant::now();
+    let report = dataset::materialize(&out, &config, &sources, (0, 1), progress)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let index = dataset::read_index(&out)?;
+    let bytes: u64 = index.shards.iter().map(|s| s.bytes).sum();
+    Ok(Report {
+        bench: "materialize",
+        source,
+        sources: o.sources,
+        variants: config.plan.variants(),
+        images: config.total(),
+        codec: o.codec,
+        quality: o.quality,
+        encoder: config.encoder.clone(),
+        threads: rayon::current_num_threads(),
+        seconds,
+        images_per_second: report.samples_written as f64 / seconds,
+        bytes_per_image: bytes as f64 / config.total() as f64,
+        peak_rss_mib: super::peak_rss_mib(),
+    })
+}

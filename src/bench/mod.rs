@@ -1,0 +1,81 @@
+//! The built-in benchmarks of `coldforge bench`: each module measures one stage and returns a typed
+//! report (its settings and its items) that the command prints as a table or as JSON. Here: the timing
+//! helper (medians of repeated runs, on the calling thread) and the process's peak memory; `inputs` holds
+//! the built-in inputs (a synthetic frame, a panorama, a pool of the paper's size).
+
+pub mod effects;
+pub mod inputs;
+pub mod knn;
+pub mod materialize;
+pub mod pairs;
+pub mod train;
+pub mod unwrap;
+
+use serde::Serialize;
+use std::time::Instant;
+
+/// One measured item.
+#[derive(Debug, Clone, Serialize)]
+pub struct Timing {
+    /// What was timed.
+    pub item: String,
+    /// Median time of one run (µs).
+    pub median_us: f64,
+    /// Fastest run (µs).
+    pub min_us: f64,
+    /// Runs timed (after one untimed warm-up run).
+    pub runs: usize,
+}
+
+/// Times `f` `runs` times after one warm-up call and returns the median and minimum.
+pub fn time<T>(item: &str, runs: usize, mut f: impl FnMut() -> T) -> Timing {
+    std::hint::black_box(f());
+    let mut us: Vec<f64> = (0..runs.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            std::hint::black_box(f());
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    us.sort_by(f64::total_cmp);
+    Timing {
+        item: item.to_string(),
+        median_us: us[us.len() / 2],
+        min_us: us[0],
+        runs: us.len(),
+    }
+}
+
+/// A benchmark's report: which benchmark, what it measured on, and its measurements.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report<S, I> {
+    /// The benchmark's name (`unwrap`, `effects`, `pairs`, `train`, `knn`).
+    pub bench: &'static str,
+    /// What was measured on, and how.
+    pub settings: S,
+    /// The measurements.
+    pub items: Vec<I>,
+}
+
+/// Peak resident memory of this process (Linux: VmHWM), in MiB.
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some(kb / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn times_something() {
+        let t = super::time("sum", 5, || (0..1000u64).sum::<u64>());
+        assert_eq!(t.runs, 5);
+        assert!(t.median_us >= t.min_us);
+    }
+}

@@ -1,0 +1,110 @@
+//! `coldforge bench train`: one training step — forward of both images of every pair, contrastive loss,
+//! backward, SGD — on random inputs, per architecture and input size. The command runs each
+//! configuration in a process of its own (so the peak memory is its own) and collects their [`Step`]s.
+
+use super::time;
+use crate::Result;
+use crate::train::data::{Batch, InputSpec};
+use crate::train::model::{Arch, ModelSpec};
+use crate::train::run::Trainer;
+use serde::{Deserialize, Serialize};
+
+/// One configuration's step, or why it could not run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Step {
+    /// It ran.
+    Measured {
+        /// The architecture.
+        arch: String,
+        /// Input height and width.
+        input: [usize; 2],
+        /// Pairs per step.
+        batch: usize,
+        /// Steps timed.
+        steps: usize,
+        /// Median seconds per step.
+        step_s: f64,
+        /// Fastest step, seconds.
+        min_step_s: f64,
+        /// Pairs per second at the median.
+        pairs_per_s: f64,
+        /// Peak resident memory of the process, MiB.
+        peak_rss_mib: Option<f64>,
+        /// The backend.
+        backend: String,
+    },
+    /// It could not (e.g. an input too small for the network).
+    Failed {
+        /// The architecture.
+        arch: String,
+        /// The input, as given.
+        input: String,
+        /// Why.
+        error: String,
+    },
+}
+
+/// The settings of a whole `bench train`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Settings {
+    /// Pairs per step.
+    pub batch: usize,
+    /// Timed steps per configuration.
+    pub steps: usize,
+    /// The backend.
+    pub backend: &'static str,
+    /// Threads.
+    pub threads: usize,
+}
+
+/// `bench train`'s report.
+pub type Report = super::Report<Settings, Step>;
+
+/// Times `steps` training steps (after one untimed) of `arch` at `h × w` with `batch` pairs of random
+/// images, in this process.
+///
+/// # Errors
+/// An unknown architecture, an input the network cannot take.
+pub fn step(arch: &str, h: usize, w: usize, batch: usize, steps: usize) -> Result<Step> {
+    use rand::Rng as _;
+    let spec = ModelSpec {
+        arch: Arch::parse(arch)?,
+        head: vec![500, 500, 5],
+        input: [h, w],
+    };
+    let mut trainer = Trainer::new(&spec, 0.001, 0.9, 2.0, 1)?;
+    let mut rng = crate::seed::rng(1);
+    let mut pixels = || {
+        (0..batch * 3 * h * w)
+            .map(|_| rng.random::<f32>())
+            .collect::<Vec<f32>>()
+    };
+    let data = Batch {
+        a: pixels(),
+        b: pixels(),
+        labels: (0..batch).map(|i| (i % 2) as f32).collect(),
+        len: batch,
+        skipped: Vec::new(),
+    };
+    let input = InputSpec {
+        h,
+        w,
+        imagenet: false,
+        skip_bad: false,
+    };
+    let t = time(&format!("{arch} {input:?}"), steps, || {
+        trainer.step(&data, input)
+    });
+    Ok(Step::Measured {
+        arch: arch.to_string(),
+        input: [h, w],
+        batch,
+        steps: t.runs,
+        step_s: t.median_us * 1e-6,
+        min_step_s: t.min_us * 1e-6,
+        pairs_per_s: batch as f64 / (t.median_us * 1e-6),
+        peak_rss_mib: super::peak_rss_mib(),
+        backend: crate::train::backend::NAME.to_string(),
+    })
+}
