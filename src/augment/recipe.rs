@@ -141,17 +141,145 @@ fn validate(e: &Effect) -> Result<(), String> {
             Err(format!("c = {c} must be a number ≥ 0"))
         }
         Effect::Rotate { deg } if !deg.is_finite() => Err("deg must be a finite number".into()),
-        Effect::Light(l) if l.size == 0 => Err("size must be at least 1 pixel".into()),
-        Effect::Light(l) if l.peak < 5 => Err(format!(
-            "peak = {} must be at least 5 (the fade floor)",
-            l.peak
-        )),
-        Effect::Light(l) if l.peak > 255 => Err(format!("peak = {} must be at most 255", l.peak)),
-        Effect::Light(l) if l.sign != 1 && l.sign != -1 => {
-            Err(format!("sign = {} must be +1 or -1", l.sign))
+        Effect::Light(l) => {
+            check_light(l.size.into(), l.peak.into(), l.sign.into()).map_err(|e| e.1)
         }
         _ => Ok(()),
     }
+}
+
+/// Checks a light's size, peak and sign (for the text and the JSON form alike); a failure names the
+/// parameter, so the text parser can point at it.
+fn check_light(size: i64, peak: i64, sign: i64) -> Result<(), (&'static str, String)> {
+    if size < 1 {
+        return Err(("size", "size must be at least 1 pixel".into()));
+    }
+    if !(5..=255).contains(&peak) {
+        return Err((
+            "peak",
+            format!("peak must be within 5..=255 (it fades to 5 at the edge), not {peak}"),
+        ));
+    }
+    if sign != 1 && sign != -1 {
+        return Err((
+            "sign",
+            format!("sign must be +1 (light) or -1 (shadow), not {sign}"),
+        ));
+    }
+    Ok(())
+}
+
+/// A span of the text (start and end byte).
+type Span = (usize, usize);
+
+/// An effect's arguments: positional (`brightness(-50)`) and named (`light(shape=circle, …)`), each
+/// with its span.
+struct Args<'a> {
+    positional: Vec<(&'a str, Span)>,
+    named: Vec<(&'a str, &'a str, Span)>,
+}
+
+/// Splits the text between an effect's parentheses (which starts at byte `at`) at its commas.
+fn split_args<'a>(p: &Parser, args: &'a str, mut at: usize) -> Result<Args<'a>, RecipeError> {
+    let mut out = Args {
+        positional: Vec::new(),
+        named: Vec::new(),
+    };
+    if args.trim().is_empty() {
+        return Ok(out);
+    }
+    for raw in args.split(',') {
+        let (arg, a) = trimmed(raw, at);
+        at += raw.len() + 1;
+        let span = (a, a + arg.len());
+        if arg.is_empty() {
+            return Err(p.err((a, a + 1), "empty parameter"));
+        }
+        match arg.split_once('=') {
+            Some((k, v)) => out.named.push((k.trim(), v.trim(), span)),
+            None => out.positional.push((arg, span)),
+        }
+    }
+    Ok(out)
+}
+
+/// A whole number, `+` allowed.
+fn integer(p: &Parser, text: &str, span: Span, what: &str) -> Result<i64, RecipeError> {
+    let t = text.strip_prefix('+').unwrap_or(text);
+    t.parse::<i64>()
+        .map_err(|_| p.err(span, format!("{what}: `{text}` is not a whole number")))
+}
+
+/// `light(shape=…, cx=…, cy=…, size=…, peak=…, sign=…[, flipped=…])`; `whole` is the effect's span.
+fn parse_light(p: &Parser, args: &Args, whole: Span) -> Result<Effect, RecipeError> {
+    if let Some((_, span)) = args.positional.first() {
+        return Err(p.err(*span, "light takes named parameters: light(shape=circle, cx=X, cy=Y, size=S, peak=A, sign=+1)"));
+    }
+    const KEYS: [&str; 7] = ["shape", "cx", "cy", "size", "peak", "sign", "flipped"];
+    if let Some((k, _, span)) = args.named.iter().find(|(k, _, _)| !KEYS.contains(k)) {
+        return Err(p.err(
+            *span,
+            format!("unknown parameter `{k}` (light takes: {})", KEYS.join(", ")),
+        ));
+    }
+    let get = |key: &str| {
+        args.named
+            .iter()
+            .find(|(k, _, _)| *k == key)
+            .map(|(_, v, s)| (*v, *s))
+    };
+    let need = |key: &str| get(key).ok_or_else(|| p.err(whole, format!("light needs `{key}=`")));
+    let (shape, ss) = need("shape")?;
+    let shape = match shape {
+        "circle" => Shape::Circle,
+        "square" => Shape::Square,
+        "trapezoid" => Shape::Trapezoid,
+        other => {
+            return Err(p.err(
+                ss,
+                format!("shape `{other}` is not circle, square or trapezoid"),
+            ));
+        }
+    };
+    let int = |key: &str| -> Result<(i64, Span), RecipeError> {
+        let (v, s) = need(key)?;
+        Ok((integer(p, v, s, key)?, s))
+    };
+    let (cx, cxs) = int("cx")?;
+    let (cy, cys) = int("cy")?;
+    let (size, sizes) = int("size")?;
+    let (peak, peaks) = int("peak")?;
+    let (sign, signs) = int("sign")?;
+    let flipped = match get("flipped") {
+        None | Some(("false", _)) => false,
+        Some(("true", _)) => true,
+        Some((v, s)) => {
+            return Err(p.err(s, format!("flipped: `{v}` is not true or false")));
+        }
+    };
+    check_light(size, peak, sign).map_err(|(key, m)| {
+        let span = match key {
+            "size" => sizes,
+            "peak" => peaks,
+            _ => signs,
+        };
+        p.err(span, m)
+    })?;
+    let fits = |v: i64, s: Span, what: &str| {
+        i32::try_from(v).map_err(|_| p.err(s, format!("{what} is out of range")))
+    };
+    Ok(Effect::Light(Light {
+        shape,
+        cx: fits(cx, cxs, "cx")?,
+        cy: fits(cy, cys, "cy")?,
+        size: u32::try_from(size)
+            .map_err(|_| p.err(sizes, "size is out of range"))?
+            .min(1 << 16),
+        // In range: checked above.
+        peak: peak as u32,
+        sign: sign as i32,
+        flipped,
+    }))
 }
 
 fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeError> {
@@ -169,24 +297,8 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
         None => (item, "", start + item.len()),
     };
     let name_span = (start, start + name.len());
-    // Arguments: positional (`brightness(-50)`) or named (`light(shape=circle, …)`).
-    let mut positional: Vec<(&str, (usize, usize))> = Vec::new();
-    let mut named: Vec<(&str, &str, (usize, usize))> = Vec::new();
-    let mut at = args_at;
-    if !args.trim().is_empty() {
-        for raw in args.split(',') {
-            let (arg, a) = trimmed(raw, at);
-            at += raw.len() + 1;
-            let span = (a, a + arg.len());
-            if arg.is_empty() {
-                return Err(p.err((a, a + 1), "empty parameter"));
-            }
-            match arg.split_once('=') {
-                Some((k, v)) => named.push((k.trim(), v.trim(), span)),
-                None => positional.push((arg, span)),
-            }
-        }
-    }
+    let args = split_args(p, args, args_at)?;
+    let Args { positional, named } = &args;
     let whole = (start, start + item.len());
     let number = |text: &str, span: (usize, usize), what: &str| -> Result<f64, RecipeError> {
         let t = text.strip_prefix('+').unwrap_or(text);
@@ -194,11 +306,6 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
             .ok()
             .filter(|v| v.is_finite())
             .ok_or_else(|| p.err(span, format!("{what}: `{text}` is not a number")))
-    };
-    let integer = |text: &str, span: (usize, usize), what: &str| -> Result<i64, RecipeError> {
-        let t = text.strip_prefix('+').unwrap_or(text);
-        t.parse::<i64>()
-            .map_err(|_| p.err(span, format!("{what}: `{text}` is not a whole number")))
     };
     let one_value = |what: &str| -> Result<(&str, (usize, usize)), RecipeError> {
         if let Some((k, _, span)) = named.first() {
@@ -225,7 +332,8 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
         "brightness" => {
             let (v, s) = one_value("C")?;
             Effect::Brightness {
-                c: i32::try_from(integer(v, s, "C")?).map_err(|_| p.err(s, "C is out of range"))?,
+                c: i32::try_from(integer(p, v, s, "C")?)
+                    .map_err(|_| p.err(s, "C is out of range"))?,
             }
         }
         "contrast" => {
@@ -258,83 +366,7 @@ fn parse_effect(p: &Parser, item: &str, start: usize) -> Result<Effect, RecipeEr
             none()?;
             Effect::Blur
         }
-        "light" => {
-            if let Some((_, span)) = positional.first() {
-                return Err(p.err(*span, "light takes named parameters: light(shape=circle, cx=X, cy=Y, size=S, peak=A, sign=+1)"));
-            }
-            let get = |key: &str| {
-                named
-                    .iter()
-                    .find(|(k, _, _)| *k == key)
-                    .map(|(_, v, s)| (*v, *s))
-            };
-            const KEYS: [&str; 7] = ["shape", "cx", "cy", "size", "peak", "sign", "flipped"];
-            if let Some((k, _, span)) = named.iter().find(|(k, _, _)| !KEYS.contains(k)) {
-                return Err(p.err(
-                    *span,
-                    format!("unknown parameter `{k}` (light takes: {})", KEYS.join(", ")),
-                ));
-            }
-            let need =
-                |key: &str| get(key).ok_or_else(|| p.err(whole, format!("light needs `{key}=`")));
-            let (shape, ss) = need("shape")?;
-            let shape = match shape {
-                "circle" => Shape::Circle,
-                "square" => Shape::Square,
-                "trapezoid" => Shape::Trapezoid,
-                other => {
-                    return Err(p.err(
-                        ss,
-                        format!("shape `{other}` is not circle, square or trapezoid"),
-                    ));
-                }
-            };
-            let int = |key: &str| -> Result<(i64, (usize, usize)), RecipeError> {
-                let (v, s) = need(key)?;
-                Ok((integer(v, s, key)?, s))
-            };
-            let (cx, cxs) = int("cx")?;
-            let (cy, cys) = int("cy")?;
-            let (size, sizes) = int("size")?;
-            let (peak, peaks) = int("peak")?;
-            let (sign, signs) = int("sign")?;
-            let flipped = match get("flipped") {
-                None | Some(("false", _)) => false,
-                Some(("true", _)) => true,
-                Some((v, s)) => {
-                    return Err(p.err(s, format!("flipped: `{v}` is not true or false")));
-                }
-            };
-            let fits = |v: i64, s: (usize, usize), what: &str| {
-                i32::try_from(v).map_err(|_| p.err(s, format!("{what} is out of range")))
-            };
-            if size < 1 {
-                return Err(p.err(sizes, "size must be at least 1 pixel"));
-            }
-            if !(5..=255).contains(&peak) {
-                return Err(p.err(
-                    peaks,
-                    format!("peak must be within 5..=255 (it fades to 5 at the edge), not {peak}"),
-                ));
-            }
-            if sign != 1 && sign != -1 {
-                return Err(p.err(
-                    signs,
-                    format!("sign must be +1 (light) or -1 (shadow), not {sign}"),
-                ));
-            }
-            Effect::Light(Light {
-                shape,
-                cx: fits(cx, cxs, "cx")?,
-                cy: fits(cy, cys, "cy")?,
-                size: u32::try_from(size)
-                    .map_err(|_| p.err(sizes, "size is out of range"))?
-                    .min(1 << 16),
-                peak: peak as u32,
-                sign: sign as i32,
-                flipped,
-            })
-        }
+        "light" => parse_light(p, &args, whole)?,
         other => {
             return Err(p.err(
                 name_span,

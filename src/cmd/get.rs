@@ -33,10 +33,9 @@ pub struct GetArgs {
 pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let index = dataset::read_index(&args.dir)?;
     let (image, json) = index.read(&args.dir, &args.key)?;
-    std::fs::write(&args.out, &image)
-        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    coldforge::files::write_atomic(&args.out, &image)?;
     let meta = args.out.with_extension("json");
-    std::fs::write(&meta, &json).with_context(|| format!("cannot write {}", meta.display()))?;
+    coldforge::files::write_atomic(&meta, &json)?;
     if !global.quiet {
         println!(
             "{} → {} and {}",

@@ -213,10 +213,9 @@ fn unwrap_one(
     if o.apply_masks {
         apply_masks(&mut pano, &o.calib);
     }
-    let tmp = job.target.with_extension("png.tmp-coldforge");
-    pano.save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, &job.target)
-        .map_err(|e| format!("cannot write {}: {e}", job.target.display()))?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    pano.write_to(&mut png, image::ImageFormat::Png)
+        .map_err(|e| format!("cannot encode the panorama: {e}"))?;
+    crate::files::write_atomic(&job.target, png.get_ref()).map_err(|e| e.to_string())?;
     Ok(true)
 }
