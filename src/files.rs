@@ -1,4 +1,5 @@
-//! Writing files so that a reader never sees half of one: every file coldforge writes goes through here.
+//! Writing files so that a reader never sees half of one: every file coldforge writes goes through here,
+//! except the shards, which `shard::write_shard` streams under a temporary name of its own.
 
 use crate::{Error, Result};
 use serde::Serialize;

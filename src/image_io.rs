@@ -78,24 +78,22 @@ pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
     })
 }
 
-/// Saves `img` as PNG or JPEG (quality 95) by `path`'s extension (`.png`, `.jpg`, `.jpeg`).
+/// Saves `img` as PNG or JPEG (quality 95) by `path`'s extension (`.png`, `.jpg`, `.jpeg`), atomically
+/// (`files::write_atomic`): every picture coldforge writes goes through here.
 ///
 /// # Errors
-/// Another extension, or a write failure.
+/// Another extension, an encoder failure, or a write failure.
 pub fn save_by_extension(img: &RgbImage, path: &Path) -> Result<()> {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_lowercase())
         .unwrap_or_default();
-    let saved = match ext.as_str() {
-        "png" => img.save_with_format(path, image::ImageFormat::Png),
-        "jpg" | "jpeg" => {
-            let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-            img.write_with_encoder(image::codecs::jpeg::JpegEncoder::new_with_quality(
-                std::io::BufWriter::new(file),
-                95,
-            ))
-        }
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    let encoded = match ext.as_str() {
+        "png" => img.write_to(&mut bytes, image::ImageFormat::Png),
+        "jpg" | "jpeg" => img.write_with_encoder(
+            image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, 95),
+        ),
         _ => {
             return Err(Error::invalid(format!(
                 "{}: give the output a .png, .jpg or .jpeg extension",
@@ -103,5 +101,6 @@ pub fn save_by_extension(img: &RgbImage, path: &Path) -> Result<()> {
             )));
         }
     };
-    saved.map_err(|e| Error::image(path, format!("cannot write: {e}")))
+    encoded.map_err(|e| Error::image(path, format!("cannot encode: {e}")))?;
+    crate::files::write_atomic(path, bytes.get_ref())
 }

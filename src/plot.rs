@@ -1,8 +1,8 @@
 //! Line charts as PNG (the training loss curve, the localization error CDFs): imageproc draws the
 //! lines, the embedded 8 × 8 font the labels, so no font file is needed.
 
+use crate::Result;
 use crate::draw::draw_text;
-use crate::{Error, Result};
 use image::{Rgb, RgbImage};
 use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_rect_mut, draw_line_segment_mut};
 use imageproc::rect::Rect;
@@ -156,5 +156,5 @@ pub fn loss_curve(losses: &[(usize, f64)], path: &Path) -> Result<()> {
             y: "mean loss",
         },
     );
-    img.save(path).map_err(|e| Error::image(path, e))
+    crate::image_io::save_by_extension(&img, path)
 }

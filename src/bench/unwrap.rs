@@ -110,8 +110,7 @@ pub fn run(o: &Options) -> Result<Report> {
     }));
     if let Some(dir) = &o.export {
         crate::files::create_dir(dir)?;
-        let source_file = dir.join("source.jpeg");
-        std::fs::write(&source_file, &jpeg).map_err(|e| Error::io(&source_file, e))?;
+        crate::files::write_atomic(&dir.join("source.jpeg"), &jpeg)?;
         calib.save(&dir.join("calib.json"))?;
         crate::image_io::save_by_extension(&out, &dir.join("pano_bilinear.png"))?;
     }

@@ -61,6 +61,17 @@ pub fn print_json<T: serde::Serialize>(value: &T) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Prints rows as a Markdown table: the first is the header; a row of `---` cells is the separator.
+pub fn print_rows(rows: &[Vec<String>]) {
+    for row in rows {
+        if row.iter().all(|c| c == "---") {
+            println!("|{}", "---|".repeat(row.len()));
+        } else {
+            println!("| {} |", row.join(" | "));
+        }
+    }
+}
+
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {

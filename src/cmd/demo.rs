@@ -2,7 +2,7 @@
 //! and the report); this file gives it the way to run one coldforge command — parsed by clap exactly as
 //! the command line would be, and run in this process — and prints the paper-style tables.
 
-use crate::cli::{Cli, GlobalArgs, print_json};
+use crate::cli::{Cli, GlobalArgs, print_json, print_rows};
 use clap::{Args, Parser};
 use coldforge::demo::{self, Facts, Options, report, shell_line};
 use coldforge::synth;
@@ -91,17 +91,6 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Prints rows as a Markdown table (the separator row as `|---|`).
-fn print_rows(rows: &[Vec<String>]) {
-    for row in rows {
-        if row.iter().all(|c| c == "---") {
-            println!("|{}", "---|".repeat(row.len()));
-        } else {
-            println!("| {} |", row.join(" | "));
-        }
-    }
-}
-
 /// The paper-style tables: the sets, room discrimination, localization error per lighting condition.
 fn print_summary(f: &Facts) {
     println!(
@@ -111,25 +100,11 @@ fn print_summary(f: &Facts) {
     println!("\nimages per set");
     print_rows(&report::set_rows(&f.sets));
     let r = &f.eval.result;
-    let pct = |v: f64| format!("{:.2} %", 100.0 * v);
     println!(
         "\nroom discrimination ({} same-room and {} different-room test pairs)",
         r.same_pairs, r.different_pairs
     );
-    println!(
-        "| Network | Threshold | Global Test Accuracy | Same Room Accuracy | Different Room Accuracy |"
-    );
-    println!("|---|---|---|---|---|");
-    for (what, a) in [("", &r.at_threshold), (" (best threshold)", &r.best)] {
-        println!(
-            "| {}{what} | {:.4} | {} | {} | {} |",
-            f.config.model.arch.name(),
-            a.threshold,
-            pct(a.overall),
-            pct(a.same_room),
-            pct(a.different_room)
-        );
-    }
+    print_rows(&r.table_rows(f.config.model.arch.name()));
     println!("ROC AUC {:.4}", r.roc_auc);
     println!("\nmean localization error (the paper's comparison table)");
     print_rows(&report::localization_rows(&f.localize));

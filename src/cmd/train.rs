@@ -304,25 +304,11 @@ fn classify_and_report(
 
 /// The paper's accuracy table layout: network, global, same-room and different-room accuracy.
 fn print_table(arch: &str, r: &RoomEval) {
-    let pct = |v: f64| format!("{:.2} %", 100.0 * v);
     println!(
         "room discrimination: {} same-room and {} different-room pairs",
         r.same_pairs, r.different_pairs
     );
-    println!(
-        "| Network | Threshold | Global Test Accuracy | Same Room Accuracy | Different Room Accuracy |"
-    );
-    println!("|---|---|---|---|---|");
-    for (what, a) in [("", r.at_threshold), (" (best threshold)", r.best)] {
-        println!(
-            "| {}{what} | {:.4} | {} | {} | {} |",
-            arch,
-            a.threshold,
-            pct(a.overall),
-            pct(a.same_room),
-            pct(a.different_room)
-        );
-    }
+    crate::cli::print_rows(&r.table_rows(arch));
     println!("ROC AUC {:.4}", r.roc_auc);
 }
 

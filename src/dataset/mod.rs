@@ -18,7 +18,6 @@ pub mod write;
 pub use read::{parse_index, read_config, read_index};
 pub use sources::load_sources;
 pub use verify::{Problem, verify};
-
 pub use write::{Report, materialize, regenerate, write_index};
 
 use crate::manifest::FrameRecord;

@@ -34,10 +34,7 @@ pub fn load_sources(
         (false, Some(c)) => {
             let u = FrameUnwrapper::new(Calibration::load(c)?, Filter::Area);
             // The map is built for the first frame's size, whichever thread reads a frame first.
-            let first = manifest::resolve(&frames[0].file, dir);
-            let (w, h) = image::image_dimensions(&first)
-                .map_err(|e| Error::image(&first, format!("cannot read: {e}")))?;
-            u.map_for(w, h, &first)?;
+            u.prepare(&manifest::resolve(&frames[0].file, dir))?;
             Some(u)
         }
         (false, None) => {

@@ -6,7 +6,6 @@ use super::{Facts, shell_line};
 use crate::localize::metrics::Summary;
 use crate::localize::run::{Report as LocalizeReport, file_part};
 use crate::sets::Summary as SetsSummary;
-use crate::train::eval::Accuracy;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -222,31 +221,7 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
          descriptors are closer than the threshold (the paper's 0.5, and the best one). ROC AUC {:.4}.</p>",
         r.same_pairs, r.different_pairs, r.roc_auc
     );
-    let arch = c.model.arch.name();
-    let mut rows = vec![
-        [
-            "Network",
-            "Threshold",
-            "Global Test Accuracy",
-            "Same Room Accuracy",
-            "Different Room Accuracy",
-        ]
-        .map(String::from)
-        .to_vec(),
-    ];
-    rows.push(rows[0].iter().map(|_| "---".into()).collect());
-    let accuracies: [(&str, &Accuracy); 2] =
-        [("", &r.at_threshold), (" (best threshold)", &r.best)];
-    for (what, a) in accuracies {
-        rows.push(vec![
-            format!("{arch}{what}"),
-            format!("{:.4}", a.threshold),
-            percent(a.overall),
-            percent(a.same_room),
-            percent(a.different_room),
-        ]);
-    }
-    h.push_str(&table(&rows));
+    h.push_str(&table(&r.table_rows(c.model.arch.name())));
 
     h.push_str("<h2>6. Global localization</h2>\n");
     let loc = &f.localize;

@@ -412,8 +412,7 @@ fn draw(
     let title = format!("{method}: {} against {}", names.join(", "), map.name);
     let img = picture::building_map(building, &map.places, &queries, &title);
     let path = out.join(format!("building-{}.png", file_part(method)));
-    img.save(&path)
-        .map_err(|e| Error::image(&path, format!("cannot write: {e}")))?;
+    crate::image_io::save_by_extension(&img, &path)?;
     let mut groups: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (set, rs) in tests.iter().zip(results) {
         for r in rs {
@@ -425,7 +424,5 @@ fn draw(
     }
     let img = picture::error_cdf(&groups, &format!("{method}: error CDF"));
     let path = out.join(format!("cdf-{}.png", file_part(method)));
-    img.save(&path)
-        .map_err(|e| Error::image(&path, format!("cannot write: {e}")))?;
-    Ok(())
+    crate::image_io::save_by_extension(&img, &path)
 }

@@ -5,7 +5,7 @@
 
 use super::calibration::Calibration;
 use super::frames::FrameUnwrapper;
-use super::unwrap::{Filter, apply_masks};
+use super::unwrap::{Filter, apply_masks, unwrap};
 use crate::manifest::{self, FrameRecord};
 use crate::progress::Progress;
 use crate::{Error, Result};
@@ -109,15 +109,9 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
     }
     // The map is built for the first image's size; every image must share it.
     let unwrapper = FrameUnwrapper::new(o.calib.clone(), o.filter);
-    let first = &jobs[0].source;
-    let (w, h) = image::image_dimensions(first)
-        .map_err(|e| Error::image(first, format!("cannot read: {e}")))?;
-    unwrapper.map_for(w, h, first).map_err(|e| {
-        e.context(format!(
-            "the calibration {} does not fit {w}×{h} images",
-            o.calib_path.display()
-        ))
-    })?;
+    unwrapper
+        .prepare(&jobs[0].source)
+        .map_err(|e| e.context(format!("calibration {}", o.calib_path.display())))?;
 
     progress.start("unwrap", jobs.len() as u64);
     let outcomes: Vec<std::result::Result<bool, String>> = jobs
@@ -197,25 +191,21 @@ fn unwrap_one(
     let src = image::open(&job.source)
         .map_err(|e| format!("cannot decode: {e}"))?
         .to_rgb8();
-    if let Some((w, h)) = unwrapper
-        .source_dimensions()
-        .filter(|&d| d != src.dimensions())
-    {
-        return Err(format!(
-            "is {}×{}, but the others (and the map) are {w}×{h}",
-            src.width(),
-            src.height()
-        ));
-    }
-    let mut pano = unwrapper
-        .unwrap(&src, &job.source)
-        .map_err(|e| e.to_string())?;
+    // The map was built for the first image (`unwrap_all`), so the only failure left is another size.
+    let map = unwrapper
+        .map_for(src.width(), src.height(), &job.source)
+        .map_err(|_| {
+            let (w, h) = unwrapper.source_dimensions().unwrap_or_default();
+            format!(
+                "is {}×{}, but the others (and the map) are {w}×{h}",
+                src.width(),
+                src.height()
+            )
+        })?;
+    let mut pano = unwrap(&src, map);
     if o.apply_masks {
         apply_masks(&mut pano, &o.calib);
     }
-    let mut png = std::io::Cursor::new(Vec::new());
-    pano.write_to(&mut png, image::ImageFormat::Png)
-        .map_err(|e| format!("cannot encode the panorama: {e}"))?;
-    crate::files::write_atomic(&job.target, png.get_ref()).map_err(|e| e.to_string())?;
+    crate::image_io::save_by_extension(&pano, &job.target).map_err(|e| e.to_string())?;
     Ok(true)
 }

@@ -52,7 +52,7 @@ impl FrameUnwrapper {
         let map = map.as_ref().map_err(|e| {
             Error::image(
                 path,
-                format!("the calibration does not fit this image: {e}"),
+                format!("the calibration does not fit this {width}×{height} image: {e}"),
             )
         })?;
         if map.source_dimensions() != (width, height) {
@@ -63,6 +63,17 @@ impl FrameUnwrapper {
             ));
         }
         Ok(map)
+    }
+
+    /// Builds the map for the size of the frame `first` (read from its header), so that the frames after it
+    /// are checked against that one, whatever order they are read in.
+    ///
+    /// # Errors
+    /// An unreadable image; as [`FrameUnwrapper::map_for`].
+    pub fn prepare(&self, first: &Path) -> Result<&UnwrapMap> {
+        let (w, h) = image::image_dimensions(first)
+            .map_err(|e| Error::image(first, format!("cannot read: {e}")))?;
+        self.map_for(w, h, first)
     }
 
     /// Unwraps a decoded frame (`path` names it in errors).

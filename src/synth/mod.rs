@@ -217,7 +217,7 @@ pub fn synthesize(opts: &SynthOptions, progress: &dyn Progress) -> Result<SynthT
                 .dir
                 .join("omni_cam")
                 .join(frame_name(&job.pose).file_name());
-            std::fs::write(&path, &bytes).map_err(|e| Error::io(&path, e))?;
+            crate::files::write_atomic(&path, &bytes)?;
             progress.advance(1);
             Ok(bytes.len() as u64)
         })

@@ -125,6 +125,35 @@ pub struct RoomEval {
     pub same_pairs: usize,
 }
 
+impl RoomEval {
+    /// The paper's accuracy table for `network`: a header row, a `---` separator row, then the rows at the
+    /// given threshold and at the best one (the command's table, the demo's summary and report.html).
+    pub fn table_rows(&self, network: &str) -> Vec<Vec<String>> {
+        let head = [
+            "Network",
+            "Threshold",
+            "Global Test Accuracy",
+            "Same Room Accuracy",
+            "Different Room Accuracy",
+        ];
+        let percent = |v: f64| format!("{:.2} %", 100.0 * v);
+        let mut rows = vec![
+            head.map(String::from).to_vec(),
+            head.map(|_| "---".to_string()).to_vec(),
+        ];
+        for (what, a) in [("", &self.at_threshold), (" (best threshold)", &self.best)] {
+            rows.push(vec![
+                format!("{network}{what}"),
+                format!("{:.4}", a.threshold),
+                percent(a.overall),
+                percent(a.same_room),
+                percent(a.different_room),
+            ]);
+        }
+        rows
+    }
+}
+
 fn accuracy(d: &[f64], same: &[bool], threshold: f64) -> Accuracy {
     let (mut ss, mut sn, mut dd, mut dn) = (0usize, 0usize, 0usize, 0usize);
     for (&d, &s) in d.iter().zip(same) {

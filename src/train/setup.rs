@@ -54,6 +54,17 @@ pub struct TrainOptions {
     pub skip_bad_samples: bool,
 }
 
+impl TrainOptions {
+    /// Where the training images come from.
+    pub fn data_spec(&self) -> DataSpec {
+        DataSpec {
+            path: self.data.clone(),
+            plan: self.plan.clone(),
+            plan_seed: self.plan_seed,
+        }
+    }
+}
+
 impl TrainConfig {
     /// A new run's config, checked, from its options and its training images' pool.
     ///
@@ -94,11 +105,7 @@ impl TrainConfig {
         Ok(TrainConfig {
             format: crate::formats::TRAIN.into(),
             model,
-            data: DataSpec {
-                path: o.data.clone(),
-                plan: o.plan.clone(),
-                plan_seed: o.plan_seed,
-            },
+            data: o.data_spec(),
             task: o.task,
             same: o.same,
             k_b: o.kb.unwrap_or_else(|| pool.max_distance()),
@@ -146,12 +153,7 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
             rundir.dir.display()
         )));
     }
-    let spec = DataSpec {
-        path: options.data.clone(),
-        plan: options.plan.clone(),
-        plan_seed: options.plan_seed,
-    };
-    let (images, pool) = spec.open()?;
+    let (images, pool) = options.data_spec().open()?;
     let config = TrainConfig::new(options, &pool)?;
     session(rundir, config, images, pool, false)
 }
