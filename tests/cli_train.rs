@@ -253,3 +253,65 @@ fn the_plan_makes_augmented_samples_on_the_fly_and_shards_train_too() {
     let rows = csv_rows_as_json(&wd.join("sharded/metrics.csv"), "metrics.schema.json");
     assert_eq!(rows[0]["pairs"], 32);
 }
+
+#[test]
+fn k_b_is_the_buildings_in_pairs_and_in_train_whatever_data_they_are_given() {
+    let wd = Workdir::new();
+    building_with_sets(&wd, "6");
+    crate::util::training_panoramas(&wd, "16x64");
+    let json = |p: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(wd.join(p)).unwrap()).unwrap()
+    };
+    let building = json("s/sets.json")["k_b"].as_f64().unwrap();
+    let unwrap = json("p/unwrap.json");
+    assert_schema_valid("unwrap.schema.json", &unwrap);
+    assert_eq!(unwrap["k_b"].as_f64(), Some(building));
+    wd.ok(&[
+        "materialize",
+        "--plan",
+        "small",
+        "--set",
+        "p/panoramas.csv",
+        "--out",
+        "sh",
+    ]);
+    assert_eq!(json("sh/materialize.json")["k_b"].as_f64(), Some(building));
+    assert_schema_valid("index.schema.json", &json("sh/index.json"));
+    // Training set 1 spans less than the building: the images at hand would give a smaller K_b.
+    for (data, origin) in [
+        ("s/training1.csv", "sets.json"),
+        ("p/panoramas.csv", "unwrap.json"),
+        ("sh", "materialize.json"),
+    ] {
+        let pairs = wd.ok(&[
+            "pairs", "--from", data, "--task", "pose", "--count", "10", "--out", "x.csv", "--json",
+        ]);
+        let pairs: serde_json::Value = serde_json::from_str(&pairs).unwrap();
+        assert_eq!(pairs["k_b"].as_f64(), Some(building), "pairs --from {data}");
+        assert_contains!(pairs["k_b_from"].as_str().unwrap(), origin);
+        if data.ends_with("training1.csv") {
+            continue; // a set manifest has no panoramas to train on
+        }
+        let run = format!("kb-{}", data.replace(['/', '.'], "-"));
+        let out = wd.ok(&[
+            "train", "--data", data, "--task", "pose", "--arch", "simple1", "--input", "16x64",
+            "--epochs", "0", "--out", &run,
+        ]);
+        assert_contains!(out, &format!("K_b = {building} m"));
+        let config = json(&format!("{run}/config.json"));
+        assert_schema_valid("train-config.schema.json", &config);
+        assert_eq!(
+            config["k_b"].as_f64(),
+            Some(building),
+            "train --data {data}"
+        );
+        assert_contains!(config["k_b_origin"].as_str().unwrap(), origin);
+    }
+    wd.ok(&[
+        "train", "--data", "sh", "--task", "pose", "--kb", "40", "--arch", "simple1", "--input",
+        "16x64", "--epochs", "0", "--out", "given",
+    ]);
+    let config = json("given/config.json");
+    assert_eq!(config["k_b"].as_f64(), Some(40.0));
+    assert_eq!(config["k_b_origin"], "--kb");
+}

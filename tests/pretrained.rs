@@ -18,6 +18,7 @@ fn saved(wd: &Workdir, run: &str, arch: Arch, input: [usize; 2]) -> HashMap<Stri
         arch,
         head: vec![8, 4],
         input,
+        pool: None,
     };
     let mut model = Branch::new(&spec, &device).unwrap();
     coldforge::train::run::load_model_into(&mut model, &wd.join(run).join("model.bpk")).unwrap();
@@ -143,4 +144,109 @@ fn torchvision_feature_weights_load_from_pth_and_safetensors() {
     ]);
     assert_contains!(err, "cannot load pretrained weights");
     assert_contains!(err, "vgg11");
+}
+
+/// torchvision's densenet121 feature tensors in file order (as make_weights.py writes them), each with the
+/// path it must land on in the branch; None for `num_batches_tracked`, which burn does not keep.
+fn densenet_layout() -> Vec<Option<(String, &'static str)>> {
+    let mut out = Vec::new();
+    let norm = |out: &mut Vec<Option<(String, &'static str)>>, path: String| {
+        for (what, burn) in [
+            ("weight", "gamma"),
+            ("bias", "beta"),
+            ("running_mean", "running_mean"),
+            ("running_var", "running_var"),
+        ] {
+            out.push(Some((format!("{path}.{burn}"), what)));
+        }
+        out.push(None);
+    };
+    out.push(Some(("backbone.dense.conv0.weight".into(), "weight")));
+    norm(&mut out, "backbone.dense.norm0".into());
+    for (b, layers) in [6, 12, 24, 16].into_iter().enumerate() {
+        for l in 0..layers {
+            let p = format!("backbone.dense.blocks.{b}.{l}");
+            norm(&mut out, format!("{p}.norm1"));
+            out.push(Some((format!("{p}.conv1.weight"), "weight")));
+            norm(&mut out, format!("{p}.norm2"));
+            out.push(Some((format!("{p}.conv2.weight"), "weight")));
+        }
+        if b < 3 {
+            norm(&mut out, format!("backbone.dense.transitions.{b}.norm"));
+            out.push(Some((
+                format!("backbone.dense.transitions.{b}.conv.weight"),
+                "weight",
+            )));
+        }
+    }
+    norm(&mut out, "backbone.dense.norm5".into());
+    out
+}
+
+#[test]
+fn densenet121_weights_load_value_by_value_under_both_torchvision_namings() {
+    let Some(python) = python() else { return };
+    let wd = Workdir::new();
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/pretrained/make_weights.py");
+    let status = std::process::Command::new(python)
+        .arg(&script)
+        .arg(wd.join("w"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    std::fs::write(
+        wd.join("tiny.csv"),
+        "key,room,x,y,panorama\nk1,A,0,0,a.png\nk2,B,1,0,b.png\n",
+    )
+    .unwrap();
+    let layout = densenet_layout();
+    let expected = layout.iter().flatten().count();
+    for file in ["w/densenet121.safetensors", "w/densenet121.pth"] {
+        let run = file.replace(['/', '.'], "-");
+        // Without --imagenet: the normalisation follows --pretrained.
+        let out = wd.ok(&[
+            "train",
+            "--data",
+            "tiny.csv",
+            "--arch",
+            "densenet",
+            "--input",
+            "32x32",
+            "--head",
+            "8-4",
+            "--pretrained",
+            file,
+            "--epochs",
+            "0",
+            "--out",
+            &run,
+        ]);
+        assert_contains!(out, &format!("{expected} feature tensors of densenet"));
+        let config: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(wd.join(&run).join("config.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(config["imagenet"], true, "--imagenet follows --pretrained");
+        let tensors = saved(&wd, &run, Arch::Densenet, [32, 32]);
+        for (t, entry) in layout.iter().enumerate() {
+            let Some((path, what)) = entry else { continue };
+            let v = tensors
+                .get(path)
+                .unwrap_or_else(|| panic!("{file}: {path} not in the model"));
+            // make_weights.py writes a variance as f32(1 + |v|), computed in f64: within an ulp of ours.
+            let ok = |i: usize, x: f32| {
+                let v = value(t as u64, i as u64);
+                if *what == "running_var" {
+                    (x - (1.0 + v.abs())).abs() <= 2e-7
+                } else {
+                    x == v
+                }
+            };
+            assert!(
+                v.iter().enumerate().all(|(i, &x)| ok(i, x)),
+                "{file}: {path} (file tensor {t})"
+            );
+        }
+    }
 }

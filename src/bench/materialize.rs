@@ -105,6 +105,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         quality: o.quality,
         shard_size: 4096,
         zstd_level: o.zstd_level,
+        k_b: None,
     };
     let config = Config::new(Plan::paper(), &sources, &settings)?;
     let temp = match &o.out {

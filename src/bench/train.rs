@@ -72,6 +72,8 @@ pub fn step(arch: &str, h: usize, w: usize, batch: usize, steps: usize) -> Resul
         arch: Arch::parse(arch)?,
         head: vec![500, 500, 5],
         input: [h, w],
+        // The network bench/train_torch.py builds: pooled to 4 × 16, so the figures compare.
+        pool: Some(crate::train::model::LEGACY_POOL),
     };
     let mut trainer = Trainer::new(&spec, 0.001, 0.9, 2.0, 1)?;
     let mut rng = crate::seed::rng(1);

@@ -99,6 +99,7 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         quality: args.quality,
         shard_size: args.shard_size,
         zstd_level: args.zstd_level,
+        k_b: coldforge::sets::kb::recorded(set)?.map(|kb| kb.metres),
     };
     settings.check()?;
     let worker = args

@@ -37,8 +37,9 @@ pub struct PairsArgs {
     /// Seed.
     #[arg(long, default_value_t = 1, value_name = "S")]
     pub seed: u64,
-    /// K_b in metres for the pose task (default: sets.json beside --from, else the largest distance
-    /// between two images of the pools).
+    /// K_b in metres for the pose task (default: the building's, recorded in sets.json or unwrap.json
+    /// beside --from or in a shard folder's materialize.json; else the largest distance between two images
+    /// of the pools).
     #[arg(long, value_name = "M")]
     pub kb: Option<f64>,
     /// Allow pairing an image with itself.

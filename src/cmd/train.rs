@@ -40,7 +40,8 @@ pub struct TrainArgs {
     /// Share of same-room pairs.
     #[arg(long, default_value_t = 0.5, value_name = "P")]
     pub same: f64,
-    /// K_b in metres for the pose task (default: the largest distance between two training images).
+    /// K_b in metres for the pose task (default: the building's, recorded in sets.json or unwrap.json beside
+    /// --data or in a shard folder's materialize.json; else the largest distance between two training images).
     #[arg(long, value_name = "M")]
     pub kb: Option<f64>,
     /// Pairs per epoch (default: the number of training images, as the paper does).
@@ -68,8 +69,8 @@ pub struct TrainArgs {
     /// SGD momentum.
     #[arg(long, default_value_t = 0.9)]
     pub momentum: f64,
-    /// Contrastive-loss margin α.
-    #[arg(long, default_value_t = 2.0)]
+    /// Contrastive-loss margin α (1: descriptor distance on the scale of the labels, which lie in [0, 1]).
+    #[arg(long, default_value_t = 1.0)]
     pub margin: f64,
     /// Input size HxW (images are area-averaged to it), e.g. 32x128 for quick CPU runs.
     #[arg(long, default_value = "128x512", value_name = "HxW")]
@@ -77,9 +78,16 @@ pub struct TrainArgs {
     /// Seed of the weights and the pairs.
     #[arg(long, default_value_t = 1, value_name = "S")]
     pub seed: u64,
-    /// Normalise inputs with ImageNet's mean and deviation (for pretrained weights).
-    #[arg(long)]
+    /// Normalise inputs with ImageNet's mean and deviation (the default with --pretrained).
+    #[arg(long, conflicts_with = "no_imagenet")]
     pub imagenet: bool,
+    /// Do not normalise with ImageNet's statistics, even with --pretrained.
+    #[arg(long)]
+    pub no_imagenet: bool,
+    /// Adaptive average pool before the head, HxW cells per channel (e.g. 4x16), or `none`: the head
+    /// flattens the last convolutional layer as it is (the paper's reading).
+    #[arg(long, default_value = "none", value_name = "none|HxW")]
+    pub pool: String,
     /// torchvision-layout feature weights (features.N.weight …) from a .pth or .safetensors file.
     #[arg(long, value_name = "FILE")]
     pub pretrained: Option<PathBuf>,
@@ -164,6 +172,9 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         config.backend,
         session.sampler.first().origin
     );
+    if config.task == coldforge::pairs::Task::Pose {
+        println!("  K_b = {} m ({})", config.k_b, config.k_b_origin);
+    }
     let bar = global.bars();
     bar.start("train", (config.epochs * steps) as u64);
     bar.set_position((state.epochs_done * steps + state.steps_done) as u64);
@@ -243,10 +254,25 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         margin: args.margin,
         input: [h as usize, w as usize],
         seed: args.seed,
-        imagenet: args.imagenet,
+        imagenet: match (args.imagenet, args.no_imagenet) {
+            (true, _) => Some(true),
+            (_, true) => Some(false),
+            _ => None,
+        },
+        pool: parse_pool(&args.pool)?,
         pretrained: args.pretrained.clone(),
         skip_bad_samples: args.skip_bad_samples,
     })
+}
+
+/// `--pool`: `none`, or cells `HxW`.
+fn parse_pool(text: &str) -> anyhow::Result<Option<[usize; 2]>> {
+    if text == "none" {
+        return Ok(None);
+    }
+    let (h, w) = parse_size(text)
+        .map_err(|e| anyhow::anyhow!("--pool {text}: give `none` or cells like 4x16 ({e})"))?;
+    Ok(Some([h as usize, w as usize]))
 }
 
 /// Runs `evaluate`.

@@ -66,6 +66,11 @@ pub struct Config {
     pub zstd_level: i32,
     /// Source keys, in order.
     pub sources: Vec<String>,
+    /// The building's K_b (m), carried from the sources' sets.json or unwrap.json for the pose task
+    /// ([`crate::sets::kb`]); absent when none was recorded (and in older folders). Labels, not bytes,
+    /// depend on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k_b: Option<f64>,
 }
 
 /// The settings of a new dataset (what `Config` records besides the plan and the sources).
@@ -83,6 +88,8 @@ pub struct Settings {
     pub shard_size: usize,
     /// zstd level of the sample frames.
     pub zstd_level: i32,
+    /// The building's K_b, recorded for the pose task (None: not known).
+    pub k_b: Option<f64>,
 }
 
 impl Settings {
@@ -122,6 +129,7 @@ impl Config {
             shard_size: settings.shard_size,
             zstd_level: settings.zstd_level,
             sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
+            k_b: settings.k_b,
         };
         // Sample numbers are u32 (the shard order of 977,856 samples is 4 MB, not 8).
         if u32::try_from(config.total()).is_err() {
@@ -223,6 +231,7 @@ mod tests {
             shard_size: 100,
             zstd_level: 3,
             sources: (0..7).map(|k| format!("s{k}")).collect(),
+            k_b: None,
         };
         let o = config.order();
         let mut sorted = o.clone();

@@ -130,8 +130,9 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
         .filter_map(|(i, r)| r.as_ref().err().map(|e| (i, e)))
         .collect();
     let skipped = outcomes.iter().filter(|r| matches!(r, Ok(false))).count();
-    if let Some((rows, extra)) = &frames {
+    if let (Some((rows, extra)), Inputs::Manifest(csv)) = (&frames, &o.inputs) {
         write_panorama_manifest(&o.out, rows, extra, &outcomes)?;
+        write_provenance(o, csv)?;
     }
     if !failures.is_empty() {
         manifest::write_csv(
@@ -177,6 +178,25 @@ fn write_panorama_manifest(
             vec![pano]
         }
     })
+}
+
+/// `unwrap.json` beside `panoramas.csv` (`schemas/unwrap.schema.json`): where the panoramas came from, and
+/// the building's K_b carried from the sets.json beside the manifest, so that `pairs` and `train` given
+/// `panoramas.csv` use the building's K_b ([`crate::sets::kb`]).
+fn write_provenance(o: &Options, manifest: &Path) -> Result<()> {
+    let kb = crate::sets::kb::recorded(manifest)?;
+    crate::files::write_json(
+        &o.out.join("unwrap.json"),
+        &serde_json::json!({
+            "format": crate::formats::UNWRAP,
+            "manifest": manifest,
+            "calibration": o.calib_path,
+            "filter": match o.filter { Filter::Bilinear => "bilinear", Filter::Area => "area" },
+            "size": [o.calib.height, o.calib.width],
+            "k_b": kb.as_ref().map(|k| k.metres),
+            "k_b_origin": kb.map(|k| k.origin),
+        }),
+    )
 }
 
 /// Unwraps one image; Ok(false) when it was already there. The error is the reason rejects.csv gives.

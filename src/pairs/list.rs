@@ -2,8 +2,8 @@
 //! same-room count, and where the pose task's K_b comes from.
 
 use super::{PAIR_COLUMNS, PairSampler, Pool};
+use crate::Result;
 use crate::progress::Progress;
-use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::cell::Cell;
 use std::path::Path;
@@ -59,39 +59,24 @@ pub fn write_pair_list(
         .collect())
 }
 
-/// K_b and where it came from: `given`, else the `k_b` of a sets.json beside the set manifest `from`,
-/// else the largest distance between two images of the pools.
+/// K_b and where it came from: `given`, else the building's recorded for `from` (a sets.json or
+/// unwrap.json beside it, a shard folder's materialize.json: [`crate::sets::kb`]), else the largest distance
+/// between two images of the pools.
 ///
 /// # Errors
-/// A sets.json beside `from` that cannot be read or has no number `k_b`.
+/// A recorded K_b that cannot be read.
 pub fn resolve_k_b(
     given: Option<f64>,
     from: &Path,
     first: &Pool,
     second: Option<&Pool>,
 ) -> Result<(f64, String)> {
-    if let Some(k) = given {
-        return Ok((k, "--kb".into()));
-    }
-    let sets_json = from.parent().map(|d| d.join("sets.json"));
-    if let Some(path) = sets_json.filter(|p| from.is_file() && p.is_file()) {
-        let v: serde_json::Value = crate::files::read_json(&path)
-            .map_err(|e| e.context("expected the sets summary of `coldforge sets`".to_string()))?;
-        let k = v["k_b"].as_f64().ok_or_else(|| {
-            Error::format(
-                &path,
-                None,
-                "no number `k_b` (expected the sets summary of `coldforge sets`); give --kb",
-            )
-        })?;
-        return Ok((k, format!("from {}", path.display())));
-    }
-    let mut all = first.items.iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
-    if let Some(b) = second {
-        all.extend(b.items.iter().map(|i| [i.x, i.y]));
-    }
-    Ok((
-        crate::geom::max_distance(&all),
-        "the largest distance between two images of the pools; give --kb for the building's".into(),
-    ))
+    let kb = crate::sets::kb::resolve(given, from, || {
+        let mut all = first.items.iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
+        if let Some(b) = second {
+            all.extend(b.items.iter().map(|i| [i.x, i.y]));
+        }
+        crate::geom::max_distance(&all)
+    })?;
+    Ok((kb.metres, kb.origin))
 }

@@ -1,6 +1,8 @@
 //! `sets`: the paper's experimental sets (training, visual map, tests per lighting condition) — or any
 //! sets a definition file describes — selected from a frames manifest.
 
+pub mod kb;
+
 use crate::manifest::{self, FrameRecord};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};

@@ -1,6 +1,7 @@
 //! Room discrimination: descriptors of both images of each pair, their distance, and "same room" when the
-//! distance is under a threshold (the paper uses 0.5). Accuracy on same-room pairs, different-room pairs
-//! and overall (the paper's tables), the threshold that maximises overall accuracy, and ROC AUC.
+//! distance is under a threshold (the paper uses 0.5). Accuracy on same-room pairs, on different-room
+//! pairs, balanced ((same + different) / 2: the paper's "global accuracy" in every row of its tables) and
+//! pooled over all pairs; the thresholds that maximise each of the last two; and ROC AUC.
 
 use super::data::{Images, InputSpec, to_input};
 use super::model::Branch;
@@ -95,10 +96,14 @@ pub fn distance(a: &[f32], b: &[f32]) -> f64 {
 /// Accuracy of "same room iff d < threshold". (Fields in name order: eval.json has always listed them so.)
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Accuracy {
+    /// (same_room + different_room) / 2: the paper's "global accuracy", which weighs both kinds of pair
+    /// alike whatever their counts (absent in older eval.json files: NaN).
+    #[serde(default = "nan", deserialize_with = "crate::formats::number_or_nan")]
+    pub balanced: f64,
     /// Share of different-room pairs called different.
     #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub different_room: f64,
-    /// Share of all pairs called right.
+    /// Share of all pairs called right (pooled: weighted by the counts of each kind).
     #[serde(deserialize_with = "crate::formats::number_or_nan")]
     pub overall: f64,
     /// Share of same-room pairs called same.
@@ -114,8 +119,11 @@ pub struct Accuracy {
 pub struct RoomEval {
     /// At the given threshold (0.5, the paper's).
     pub at_threshold: Accuracy,
-    /// At the threshold that maximises overall accuracy.
+    /// At the threshold that maximises overall (pooled) accuracy.
     pub best: Accuracy,
+    /// At the threshold that maximises balanced accuracy (absent in older eval.json files).
+    #[serde(default)]
+    pub best_balanced: Option<Accuracy>,
     /// Different-room pairs.
     pub different_pairs: usize,
     /// Area under the ROC curve of −d as a same-room score (1 = perfect, 0.5 = chance).
@@ -135,19 +143,26 @@ impl RoomEval {
             "Global Test Accuracy",
             "Same Room Accuracy",
             "Different Room Accuracy",
+            "Pooled Accuracy",
         ];
         let percent = |v: f64| format!("{:.2} %", 100.0 * v);
         let mut rows = vec![
             head.map(String::from).to_vec(),
             head.map(|_| "---".to_string()).to_vec(),
         ];
-        for (what, a) in [("", &self.at_threshold), (" (best threshold)", &self.best)] {
+        let mut lines = vec![("", &self.at_threshold)];
+        if let Some(b) = &self.best_balanced {
+            lines.push((" (best threshold)", b));
+        }
+        lines.push((" (best pooled threshold)", &self.best));
+        for (what, a) in lines {
             rows.push(vec![
                 format!("{network}{what}"),
                 format!("{:.4}", a.threshold),
-                percent(a.overall),
+                percent(a.balanced),
                 percent(a.same_room),
                 percent(a.different_room),
+                percent(a.overall),
             ]);
         }
         rows
@@ -172,12 +187,18 @@ fn accuracy(d: &[f64], same: &[bool], threshold: f64) -> Accuracy {
             a as f64 / n as f64
         }
     };
+    let (same_room, different_room) = (share(ss, sn), share(dd, dn));
     Accuracy {
         threshold,
-        same_room: share(ss, sn),
-        different_room: share(dd, dn),
+        same_room,
+        different_room,
+        balanced: (same_room + different_room) / 2.0,
         overall: share(ss + dd, sn + dn),
     }
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// Evaluates distances `d` of pairs whose rooms agree where `same` is true.
@@ -188,6 +209,8 @@ pub fn room_eval(d: &[f64], same: &[bool], threshold: f64) -> RoomEval {
     let mut order: Vec<usize> = (0..d.len()).collect();
     order.sort_by(|&a, &b| d[a].total_cmp(&d[b]));
     let mut best = accuracy(d, same, 0.0);
+    let mut best_balanced = best;
+    let share = |a: usize, n: usize| if n == 0 { 0.0 } else { a as f64 / n as f64 };
     // Sweep: calling pairs with d ≤ order[k] "same".
     let (mut ss, mut dd) = (0usize, different_pairs);
     let mut k = 0;
@@ -201,10 +224,14 @@ pub fn room_eval(d: &[f64], same: &[bool], threshold: f64) -> RoomEval {
             }
             k += 1;
         }
+        let next = order.get(k).map_or(v + 1.0, |&i| d[i]);
         let overall = (ss + dd) as f64 / d.len() as f64;
         if overall > best.overall {
-            let next = order.get(k).map_or(v + 1.0, |&i| d[i]);
             best = accuracy(d, same, (v + next) / 2.0);
+        }
+        let balanced = (share(ss, same_pairs) + share(dd, different_pairs)) / 2.0;
+        if balanced > best_balanced.balanced.max(0.0) || best_balanced.balanced.is_nan() {
+            best_balanced = accuracy(d, same, (v + next) / 2.0);
         }
     }
     RoomEval {
@@ -212,6 +239,7 @@ pub fn room_eval(d: &[f64], same: &[bool], threshold: f64) -> RoomEval {
         different_pairs,
         at_threshold: accuracy(d, same, threshold),
         best,
+        best_balanced: Some(best_balanced),
         roc_auc: roc_auc(d, same),
     }
 }
@@ -263,6 +291,31 @@ mod tests {
         assert!((e.roc_auc - 8.0 / 9.0).abs() < 1e-12);
         // Best: threshold between 0.7 and 0.9 gets 5 of 6 (or between 0.3 and 0.4: also 5); first found wins.
         assert!((e.best.overall - 5.0 / 6.0).abs() < 1e-12, "{e:?}");
+        // Balanced: (same + different) / 2 whatever the counts. Two same-room pairs at 0.1 and 0.6, four
+        // different-room pairs at 0.2, 0.8, 0.9, 1.0: at 0.5, same 1/2 and different 3/4 → balanced 5/8,
+        // pooled 4/6. The best balanced cut is between 0.6 and 0.8 (1 and 3/4 → 7/8); the best pooled cut
+        // is the same one (5 of 6).
+        let (d, same) = (
+            [0.1, 0.6, 0.2, 0.8, 0.9, 1.0],
+            [true, true, false, false, false, false],
+        );
+        let e = room_eval(&d, &same, 0.5);
+        assert_eq!(e.at_threshold.balanced, 5.0 / 8.0);
+        assert_eq!(e.at_threshold.overall, 4.0 / 6.0);
+        let b = e.best_balanced.unwrap();
+        assert_eq!(b.balanced, 7.0 / 8.0);
+        assert!((0.6..0.8).contains(&b.threshold), "{b:?}");
+        // With many more different-room pairs, pooled and balanced part ways: one same pair at 0.5 among
+        // different pairs at 0.1 and nine at 1.0 — pooled is best calling nothing "same" below 0.1 (10 of 11),
+        // balanced is best cutting above 0.5 (same 1, different 9/10 → 0.95).
+        let mut d = vec![0.5, 0.1];
+        d.extend([1.0; 9]);
+        let mut same = vec![true];
+        same.extend([false; 10]);
+        let e = room_eval(&d, &same, 0.5);
+        assert!((e.best.overall - 10.0 / 11.0).abs() < 1e-12, "{e:?}");
+        let b = e.best_balanced.unwrap();
+        assert!((b.balanced - 0.95).abs() < 1e-12, "{b:?}");
         // Ties count half.
         assert_eq!(roc_auc(&[1.0, 1.0], &[true, false]), 0.5);
         assert_eq!(roc_auc(&[0.0, 1.0], &[false, true]), 0.0);

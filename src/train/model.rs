@@ -1,21 +1,25 @@
 //! The Siamese branch: a feature extractor of the paper's table (Simple 1/2, AlexNet, VGG11–19 with and
-//! without batch norm, DenseNet-121), an adaptive average pool to 4 × 16 (as the authors' code does), and a
-//! flattening head of fully connected layers with ReLU between. Both images of a pair go through the same
+//! without batch norm, DenseNet-121), optionally an adaptive average pool (`--pool HxW`; the paper
+//! flattens the last convolutional layer as it is, `--pool none`), and a flattening head of fully
+//! connected layers with ReLU between. Both images of a pair go through the same
 //! module, so the branches share their weights by construction.
 
 use crate::{Error, Result};
 use burn::module::{ModuleMapper, Param, ParamId, RunningState};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::pool::{AdaptiveAvgPool2d, AdaptiveAvgPool2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use burn::tensor::module::{avg_pool2d, max_pool2d};
+use burn::tensor::module::{adaptive_avg_pool2d, avg_pool2d, max_pool2d};
 use burn::tensor::ops::{AvgPoolOptions, MaxPoolOptions};
 use serde::{Deserialize, Serialize};
 
-/// The pooled feature map the head sees: 4 × 16 cells per channel.
-pub const POOLED: [usize; 2] = [4, 16];
+/// The adaptive pool of run folders written before `--pool` existed (their config.json has no `pool`).
+pub const LEGACY_POOL: [usize; 2] = [4, 16];
+
+fn legacy_pool() -> Option<[usize; 2]> {
+    Some(LEGACY_POOL)
+}
 
 /// A feature extractor of the paper's table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -109,9 +113,10 @@ impl Arch {
         }
     }
 
-    /// Whether torchvision-layout weights (`features.N.*`) can be loaded into it.
+    /// Whether torchvision-layout feature weights (`features.*`) can be loaded into it: AlexNet, the VGGs
+    /// and DenseNet-121 (the simple networks are the paper's own).
     pub fn has_torchvision_features(self) -> bool {
-        !matches!(self, Arch::Simple1 | Arch::Simple2 | Arch::Densenet)
+        !matches!(self, Arch::Simple1 | Arch::Simple2)
     }
 
     /// The layer sequence of the sequential architectures (all but DenseNet).
@@ -453,6 +458,11 @@ pub struct ModelSpec {
     pub head: Vec<usize>,
     /// Input height and width.
     pub input: [usize; 2],
+    /// The adaptive average pool between the extractor and the head, height × width cells per channel;
+    /// None: the head sees the last convolutional layer as it is (the paper's reading). Absent in older
+    /// configs, which pooled to 4 × 16.
+    #[serde(default = "legacy_pool")]
+    pub pool: Option<[usize; 2]>,
 }
 
 impl ModelSpec {
@@ -467,9 +477,26 @@ impl ModelSpec {
                 self.head
             )));
         }
+        if self.pool.is_some_and(|p| p.contains(&0)) {
+            return Err(Error::invalid(
+                "--pool: give cells like 4x16 (each at least 1), or none",
+            ));
+        }
         self.arch
             .feature_size(self.input[0], self.input[1])
             .map(|_| ())
+    }
+
+    /// The head's input size: channels × the pooled (or unpooled) feature map.
+    ///
+    /// # Errors
+    /// An input too small for the extractor.
+    pub fn flattened(&self) -> Result<usize> {
+        let [h, w] = match self.pool {
+            Some(p) => p,
+            None => self.arch.feature_size(self.input[0], self.input[1])?,
+        };
+        Ok(self.arch.channels() * h * w)
     }
 
     /// The descriptor's size (the head's last layer).
@@ -498,7 +525,8 @@ pub fn parse_head(text: &str) -> Result<Vec<usize>> {
 #[derive(Module, Debug)]
 pub struct Branch {
     backbone: Backbone,
-    pool: AdaptiveAvgPool2d,
+    #[module(skip)]
+    pool: Option<[usize; 2]>,
     head: Vec<Linear>,
 }
 
@@ -521,7 +549,7 @@ impl Branch {
                 dense: None,
             }
         };
-        let mut inputs = spec.arch.channels() * POOLED[0] * POOLED[1];
+        let mut inputs = spec.flattened()?;
         let mut head = Vec::new();
         for &n in &spec.head {
             head.push(LinearConfig::new(inputs, n).init(device));
@@ -529,7 +557,7 @@ impl Branch {
         }
         let branch = Branch {
             backbone,
-            pool: AdaptiveAvgPool2dConfig::new(POOLED).init(),
+            pool: spec.pool,
             head,
         };
         Ok(branch.map(&mut NumberParams(0)))
@@ -545,18 +573,26 @@ impl Branch {
             self.head.len() >= 2,
             "a penultimate layer needs a head of two layers or more"
         );
-        let x = self.pool.forward(self.backbone.forward(images));
-        let mut x: Tensor<2> = x.flatten(1, 3);
+        let mut x = self.features(images);
         for fc in &self.head[..self.head.len() - 1] {
             x = relu(fc.forward(x));
         }
         x
     }
 
+    /// The extractor's output, pooled when the spec says so, flattened: `[batch, flattened]`.
+    fn features(&self, images: Tensor<4>) -> Tensor<2> {
+        let x = self.backbone.forward(images);
+        let x = match self.pool {
+            Some(cells) => adaptive_avg_pool2d(x, cells),
+            None => x,
+        };
+        x.flatten(1, 3)
+    }
+
     /// Descriptors `[batch, descriptor]` of images `[batch, 3, h, w]`.
     pub fn forward(&self, images: Tensor<4>) -> Tensor<2> {
-        let x = self.pool.forward(self.backbone.forward(images));
-        let mut x: Tensor<2> = x.flatten(1, 3);
+        let mut x = self.features(images);
         let last = self.head.len() - 1;
         for (i, fc) in self.head.iter().enumerate() {
             x = fc.forward(x);
@@ -598,6 +634,7 @@ mod tests {
                 arch,
                 head: vec![8, 5],
                 input: [64, 256],
+                pool: None,
             };
             let ids = |b: Branch| {
                 let mut v = Ids(Vec::new());
@@ -626,26 +663,25 @@ mod tests {
                 Arch::Alexnet => [64, 64],
                 _ => [32, 32],
             };
-            for head in [
-                vec![500, 500, 5],
-                vec![500, 100, 10],
-                vec![1000, 1000, 10],
-                vec![4096, 4096, 1000],
+            for (head, pool) in [
+                (vec![500, 500, 5], None),
+                (vec![500, 500, 5], Some(LEGACY_POOL)),
+                (vec![500, 100, 10], None),
+                (vec![1000, 1000, 10], Some([2, 3])),
+                (vec![4096, 4096, 1000], None),
             ] {
-                if arch == Arch::Densenet && head[0] == 4096 {
-                    continue; // 1024·64 × 4096 weights: a quarter of a GiB, for nothing a smaller head misses
-                }
                 let spec = ModelSpec {
                     arch,
                     head: head.clone(),
                     input,
+                    pool,
                 };
                 let model = Branch::new(&spec, &device).unwrap();
                 let x = Tensor::<4>::zeros([2, 3, input[0], input[1]], &device);
                 assert_eq!(
                     model.forward(x).dims(),
                     [2, *head.last().unwrap()],
-                    "{arch:?} {head:?}"
+                    "{arch:?} {head:?} {pool:?}"
                 );
             }
         }
@@ -677,6 +713,7 @@ mod tests {
             arch: Arch::Simple1,
             head: vec![8, 4],
             input: [8, 32],
+            pool: None,
         };
         let model = Branch::new(&spec, &device).unwrap();
         let x = Tensor::<4>::random([3, 3, 8, 32], burn::tensor::Distribution::Default, &device);

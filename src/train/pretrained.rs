@@ -1,8 +1,13 @@
-//! torchvision-layout feature weights (`features.N.weight`, `features.N.bias`, and for batch norm
-//! `running_mean`, `running_var`) from a PyTorch `.pth` or a safetensors file, into a branch's extractor
-//! (burn-store's importers). torchvision numbers every layer of `features`, ReLU and pooling included;
-//! the indices are mapped onto our parameterised layers in order, and batch-norm names onto burn's.
-//! The classifier (`classifier.*`) is not used: the head is the paper's, trained from scratch.
+//! torchvision-layout feature weights (`features.*`: weights, biases, batch-norm statistics) from a
+//! PyTorch `.pth` or a safetensors file, into a branch's extractor (burn-store's importers).
+//! - AlexNet and the VGGs: torchvision numbers every layer of `features`, ReLU and pooling included
+//!   (`features.N.weight`); the indices are mapped onto our parameterised layers in order.
+//! - DenseNet-121: `features.conv0`, `norm0`, `denseblockB.denselayerL.{norm1,conv1,norm2,conv2}`,
+//!   `transitionT.{norm,conv}`, `norm5` (older checkpoints write `norm.1`, `conv.2`: both are read), mapped
+//!   onto our blocks and transitions, whose indices count from 0 where torchvision's count from 1.
+//!
+//! Batch-norm names map onto burn's (weight → gamma, bias → beta). The classifier (`classifier.*`) is not
+//! used: the head is the paper's, trained from scratch.
 
 use super::model::{Arch, Branch};
 use crate::{Error, Result};
@@ -17,7 +22,7 @@ use std::path::Path;
 pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
     if !arch.has_torchvision_features() {
         return Err(Error::invalid(format!(
-            "{} has no torchvision feature layout; pretrained weights load into alexnet and the vggs",
+            "{} has no torchvision feature layout; pretrained weights load into alexnet, the vggs and densenet",
             arch.name()
         )));
     }
@@ -27,26 +32,28 @@ pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
             file.display()
         )));
     }
-    let from = r"^features\.";
-    let to = "backbone.seq.features.";
-    let only_features = r"^backbone\.seq\.features\.";
+    let (remaps, only_features) = layout(arch);
     let is_safetensors = file.extension().is_some_and(|e| e == "safetensors");
     let result = if is_safetensors {
         let mut store = SafetensorsStore::from_file(file)
             .with_from_adapter(PyTorchToBurnAdapter)
-            .with_key_remapping(from, to)
             .with_regex(only_features)
             .skip_enum_variants(true)
             .map_indices_contiguous(true)
             .allow_partial(true);
+        for (from, to) in remaps {
+            store = store.with_key_remapping(from, *to);
+        }
         model
             .load_from(&mut store)
             .map_err(|e| mismatch(file, arch, &format!("{e}")))?
     } else {
         let mut store = PytorchStore::from_file(file)
-            .with_key_remapping(from, to)
             .with_regex(only_features)
             .allow_partial(true);
+        for (from, to) in remaps {
+            store = store.with_key_remapping(from, *to);
+        }
         model
             .load_from(&mut store)
             .map_err(|e| mismatch(file, arch, &format!("{e}")))?
@@ -82,6 +89,33 @@ pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
         file.display(),
         result.unused.len()
     ))
+}
+
+/// Renames from torchvision's keys to the branch's (applied in order), and the branch's paths that take
+/// weights. Indices that torchvision leaves gaps in (ReLU and pooling layers) or counts from 1 are made
+/// contiguous from 0 by the importer.
+fn layout(arch: Arch) -> (&'static [(&'static str, &'static str)], &'static str) {
+    if arch == Arch::Densenet {
+        (
+            &[
+                (
+                    r"^features\.denseblock(\d+)\.denselayer(\d+)\.(norm|conv)\.?(\d)\.",
+                    "backbone.dense.blocks.$1.$2.$3$4.",
+                ),
+                (
+                    r"^features\.transition(\d+)\.",
+                    "backbone.dense.transitions.$1.",
+                ),
+                (r"^features\.", "backbone.dense."),
+            ],
+            r"^backbone\.dense\.",
+        )
+    } else {
+        (
+            &[(r"^features\.", "backbone.seq.features.")],
+            r"^backbone\.seq\.features\.",
+        )
+    }
 }
 
 /// The importer's report, cut to its counts and first shape mismatches.

@@ -78,6 +78,9 @@ pub struct TrainConfig {
     pub same: f64,
     /// K_b for the pose task (m).
     pub k_b: f64,
+    /// Where K_b came from (`--kb`, a sets.json …); absent in older configs.
+    #[serde(default)]
+    pub k_b_origin: String,
     /// Pairs per epoch.
     pub pairs_per_epoch: usize,
     /// Epochs to train in all.

@@ -22,7 +22,8 @@ pub struct TrainOptions {
     pub task: Task,
     /// Share of same-room pairs.
     pub same: f64,
-    /// K_b for the pose task (None: the largest distance between two training images).
+    /// K_b for the pose task (None: the building's, recorded beside the data ([`crate::sets::kb`]), else
+    /// the largest distance between two training images).
     pub kb: Option<f64>,
     /// Pairs per epoch (None: one per training image).
     pub pairs_per_epoch: Option<usize>,
@@ -46,8 +47,10 @@ pub struct TrainOptions {
     pub input: [usize; 2],
     /// Seed of the weights and the pairs.
     pub seed: u64,
-    /// ImageNet normalisation of the inputs.
-    pub imagenet: bool,
+    /// ImageNet normalisation of the inputs (None: with pretrained weights only).
+    pub imagenet: Option<bool>,
+    /// The adaptive pool before the head (None: none, the paper's reading).
+    pub pool: Option<[usize; 2]>,
     /// torchvision-layout feature weights to start from.
     pub pretrained: Option<PathBuf>,
     /// Leave out samples that cannot be loaded.
@@ -87,6 +90,7 @@ impl TrainConfig {
             arch: Arch::parse(&o.arch)?,
             head,
             input: o.input,
+            pool: o.pool,
         };
         model.validate()?;
         if o.batch == 0 {
@@ -98,17 +102,19 @@ impl TrainConfig {
         }
         if o.pretrained.is_some() && !model.arch.has_torchvision_features() {
             return Err(Error::invalid(format!(
-                "--pretrained: {} has no torchvision feature layout; use alexnet or a vgg",
+                "--pretrained: {} has no torchvision feature layout; use alexnet, a vgg or densenet",
                 model.arch.name()
             )));
         }
+        let kb = crate::sets::kb::resolve(o.kb, &o.data, || pool.max_distance())?;
         Ok(TrainConfig {
             format: crate::formats::TRAIN.into(),
             model,
             data: o.data_spec(),
             task: o.task,
             same: o.same,
-            k_b: o.kb.unwrap_or_else(|| pool.max_distance()),
+            k_b: kb.metres,
+            k_b_origin: kb.origin,
             pairs_per_epoch: o.pairs_per_epoch.unwrap_or(pool.len()),
             epochs: o.epochs.unwrap_or(5),
             batch: o.batch,
@@ -116,7 +122,7 @@ impl TrainConfig {
             momentum: o.momentum,
             margin: o.margin,
             seed: o.seed,
-            imagenet: o.imagenet,
+            imagenet: o.imagenet.unwrap_or(o.pretrained.is_some()),
             pretrained: o.pretrained.clone(),
             backend: super::backend::NAME.into(),
             objective: o.objective,
