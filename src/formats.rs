@@ -16,6 +16,8 @@ pub const LOCALIZE: &str = "coldforge-localize/1";
 pub const CLASSIFY_EVAL: &str = "coldforge-classify-eval/1";
 /// A synthetic building's `synth.json`.
 pub const SYNTH: &str = "coldforge-synth/1";
+/// `coldforge experiment`'s `experiment.json`.
+pub const EXPERIMENT: &str = "coldforge-experiment/1";
 /// `unwrap.json` beside a panorama manifest.
 pub const UNWRAP: &str = "coldforge-unwrap/1";
 /// A model's descriptor cache file (`RUNDIR/descriptors/*.f32`).

@@ -14,6 +14,7 @@ pub mod dataset;
 pub mod demo;
 pub mod draw;
 pub mod error;
+pub mod experiment;
 pub mod files;
 pub mod formats;
 pub mod geom;
@@ -30,6 +31,7 @@ pub mod report;
 pub mod seed;
 pub mod sets;
 pub mod shard;
+pub mod stages;
 pub mod synth;
 pub mod train;
 

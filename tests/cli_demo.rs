@@ -86,8 +86,9 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "effects",
         "materialize",
         "pairs",
-        "train",
-        "evaluate",
+        "cell simple1-t1-",
+        "cell simple1-t2-",
+        "cell simple1-cloudy-",
         "localize",
     ] {
         assert_contains!(out, &format!("stage {stage}: "));
@@ -98,7 +99,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         out,
         "| Descriptor | Global Error | Cloudy Error | Night Error | Sunny Error |"
     );
-    assert_contains!(out, "| siamese | ");
+    assert_contains!(out, "| simple1-t1-pose-");
     assert_contains!(out, "not COLD results");
 
     // Every stage's output exists and validates against its schema.
@@ -129,16 +130,26 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
     validate_csv(&d.join("shards/sources.csv"), "sources.schema.json");
     assert_eq!(
         validate_csv(&d.join("eval-pairs.csv"), "pairs.schema.json"),
-        2000
+        7000
     );
-    let config = json(&d.join("siamese/config.json"));
+    let experiment = json(&d.join("experiment.json"));
+    let cells: Vec<String> = experiment["cells"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(cells.len(), 3, "{cells:?}");
+    let main = d.join("runs").join(&cells[0]);
+    let config = json(&main.join("config.json"));
     assert_schema_valid("train-config.schema.json", &config);
     assert_eq!(config["model"]["arch"], "simple1");
     assert_eq!(
-        validate_csv(&d.join("siamese/metrics.csv"), "metrics.schema.json"),
+        validate_csv(&main.join("metrics.csv"), "metrics.schema.json"),
         1
     );
-    assert_schema_valid("eval.schema.json", &json(&d.join("siamese/eval.json")));
+    assert_schema_valid("eval.schema.json", &json(&main.join("eval.json")));
+    assert_schema_valid("experiment.schema.json", &experiment);
     let loc = json(&d.join("localize/localize.json"));
     assert_schema_valid("localize.schema.json", &loc);
     let names: Vec<&str> = loc["methods"]
@@ -147,7 +158,9 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|m| m["name"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["siamese", "hog", "gist"]);
+    let mut want: Vec<&str> = cells.iter().map(String::as_str).collect();
+    want.extend(["hog", "gist"]);
+    assert_eq!(names, want);
     let conditions: Vec<&String> = loc["methods"][0]["conditions"]
         .as_object()
         .unwrap()
@@ -163,19 +176,24 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .skip(1)
         .map(|s| &s[..s.find('"').unwrap()])
         .collect();
-    assert_eq!(images.len(), 2 + 2 * 3, "{images:?}");
+    // The effects sheet, three loss curves, and a building picture and an error CDF per method.
+    assert_eq!(images.len(), 1 + 3 + 2 * 5, "{images:?}");
     for img in &images {
         assert!(d.join(img).is_file(), "{img}");
     }
     assert_contains!(html, "coldforge synth --out d/building");
     if let Some(check) = page_check(&d.join("report.html")) {
-        assert_eq!(check, "page check: 8 of 8 images shown; no errors");
+        assert_eq!(check, "page check: 14 of 14 images shown; no errors");
     }
 
     // commands.sh, run by hand in an empty folder, gives the same bytes.
     let by_hand = Workdir::new();
     std::fs::create_dir_all(by_hand.join("d")).unwrap();
-    std::fs::copy(d.join("demo-sets.json"), by_hand.join("d/demo-sets.json")).unwrap();
+    std::fs::copy(
+        d.join("sets-definition.json"),
+        by_hand.join("d/sets-definition.json"),
+    )
+    .unwrap();
     let bin_dir = Path::new(env!("CARGO_BIN_EXE_coldforge")).parent().unwrap();
     let path = format!(
         "{}:{}",
@@ -190,12 +208,13 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .status()
         .unwrap();
     assert!(status.success());
+    let model = format!("runs/{}/model.bpk", cells[0]);
     for file in [
         "sets/test4.csv",
         "calib.json",
         "shards/index.json",
         "eval-pairs.csv",
-        "siamese/model.bpk",
+        model.as_str(),
         "localize/queries.csv",
     ] {
         assert!(
@@ -207,15 +226,19 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
 
     // Rerunning reuses everything; changing a training setting reruns training and what follows only.
     let again = wd.ok(&DEMO);
-    assert_eq!(again.matches(": reusing ").count(), 11, "{again}");
+    assert_eq!(again.matches(": reusing ").count(), 12, "{again}");
     let mut two = DEMO.to_vec();
     two[4] = "2";
     let changed = wd.ok(&two);
     assert_contains!(changed, "stage pairs: reusing");
-    assert_contains!(changed, "stage train: simple1");
+    assert_contains!(changed, "stage cell simple1-t1-pose-s40-e2-");
     assert_contains!(changed, "stage localize: global");
+    let experiment = json(&d.join("experiment.json"));
+    let main = d
+        .join("runs")
+        .join(experiment["cells"][0]["name"].as_str().unwrap());
     assert_eq!(
-        validate_csv(&d.join("siamese/metrics.csv"), "metrics.schema.json"),
+        validate_csv(&main.join("metrics.csv"), "metrics.schema.json"),
         2
     );
 }
@@ -229,7 +252,7 @@ fn a_too_small_demo_fails_clearly_and_fresh_starts_over() {
     assert_contains!(e, "has rooms the map does not");
     let again = String::from_utf8_lossy(&wd.run(&small).stdout).to_string();
     assert_contains!(again, "stage synth: reusing");
-    assert_contains!(again, "stage evaluate: reusing");
+    assert_contains!(again, "stage pairs: reusing");
     let mut fresh = small.to_vec();
     fresh.push("--fresh");
     let third = String::from_utf8_lossy(&wd.run(&fresh).stdout).to_string();

@@ -67,7 +67,6 @@ pub type Report = super::Report<Settings, Step>;
 /// # Errors
 /// An unknown architecture, an input the network cannot take.
 pub fn step(arch: &str, h: usize, w: usize, batch: usize, steps: usize) -> Result<Step> {
-    use rand::Rng as _;
     let spec = ModelSpec {
         arch: Arch::parse(arch)?,
         head: vec![500, 500, 5],
@@ -75,7 +74,18 @@ pub fn step(arch: &str, h: usize, w: usize, batch: usize, steps: usize) -> Resul
         // The network bench/train_torch.py builds: pooled to 4 × 16, so the figures compare.
         pool: Some(crate::train::model::LEGACY_POOL),
     };
-    let mut trainer = Trainer::new(&spec, 0.001, 0.9, 2.0, 1)?;
+    step_of(&spec, batch, steps)
+}
+
+/// Times `steps` training steps (after one untimed) of the network `spec` with `batch` pairs of random
+/// images (what `coldforge experiment --budget` sizes its runs by).
+///
+/// # Errors
+/// An invalid spec.
+pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize) -> Result<Step> {
+    use rand::Rng as _;
+    let ([h, w], arch) = (spec.input, spec.arch.name());
+    let mut trainer = Trainer::new(spec, 0.001, 0.9, 2.0, 1)?;
     let mut rng = crate::seed::rng(1);
     let mut pixels = || {
         (0..batch * 3 * h * w)

@@ -109,3 +109,58 @@ pub fn parse_worker(text: &str) -> anyhow::Result<(usize, usize)> {
         _ => anyhow::bail!("--worker `{text}`: expected K/N with 0 ≤ K < N, e.g. 0/4"),
     }
 }
+
+/// How an experiment's (or the demo's) networks train: every cell starts from these.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RecipeArgs {
+    /// Architecture of the localization networks.
+    #[arg(long, default_value = "simple1", value_name = "ARCH")]
+    pub arch: String,
+    /// Network input size.
+    #[arg(long, default_value = "32x128", value_name = "HxW")]
+    pub input: String,
+    /// Training epochs of every cell.
+    #[arg(long, default_value_t = 10, value_name = "E")]
+    pub epochs: usize,
+    /// Training pairs per epoch (default: one per image of training set 1, as the paper's).
+    #[arg(long, value_name = "N")]
+    pub pairs_per_epoch: Option<usize>,
+    /// Learning rate.
+    #[arg(long, default_value_t = 0.01, value_name = "LR")]
+    pub lr: f64,
+    /// Pairs per step.
+    #[arg(long, default_value_t = 16, value_name = "B")]
+    pub batch: usize,
+    /// Share of same-room pairs (the paper's best for localization: 0.4).
+    #[arg(long, default_value_t = 0.4, value_name = "P")]
+    pub same: f64,
+    /// Contrastive margin α.
+    #[arg(long, default_value_t = 1.0)]
+    pub margin: f64,
+    /// `--pool` of `coldforge train`: none (the paper's flattening) or HxW. 4x16 by default here: at
+    /// 32x128 it trains Simple 1 3.5× faster than none.
+    #[arg(long, default_value = "4x16", value_name = "none|HxW")]
+    pub pool: String,
+    /// Head of the localization networks.
+    #[arg(long, default_value = "500-500-5", value_name = "SIZES")]
+    pub head: String,
+}
+
+impl RecipeArgs {
+    /// The library's recipe, with `seed`.
+    pub fn recipe(&self, seed: u64) -> coldforge::experiment::Recipe {
+        coldforge::experiment::Recipe {
+            arch: self.arch.clone(),
+            input: self.input.clone(),
+            epochs: self.epochs,
+            pairs_per_epoch: self.pairs_per_epoch,
+            lr: self.lr,
+            batch: self.batch,
+            same: self.same,
+            margin: self.margin,
+            pool: self.pool.clone(),
+            head: self.head.clone(),
+            seed,
+        }
+    }
+}

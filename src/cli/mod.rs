@@ -107,4 +107,6 @@ pub enum Command {
     Bench(cmd::bench::BenchArgs),
     /// Run the pipeline on a small synthetic building (the main job).
     Demo(cmd::demo::DemoArgs),
+    /// Run the paper's experiments on a building and write its tables with our figures.
+    Experiment(cmd::experiment::ExperimentArgs),
 }

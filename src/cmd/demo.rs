@@ -28,28 +28,16 @@ pub struct DemoArgs {
     /// Seed of the demo building and of every later stage.
     #[arg(long, default_value_t = synth::DEFAULT_SEED, value_name = "S")]
     pub seed: u64,
-    /// Architecture of the trained network.
-    #[arg(long, default_value = "simple1", value_name = "ARCH")]
-    pub arch: String,
-    /// Network input size (the panoramas are 128×512; the paper trains at full size).
-    #[arg(long, default_value = "32x128", value_name = "HxW")]
-    pub input: String,
-    /// Training epochs.
-    #[arg(long, default_value_t = 4, value_name = "E")]
-    pub epochs: usize,
-    /// Training pairs per epoch (default: one per training sample, as the paper).
-    #[arg(long, value_name = "N")]
-    pub pairs_per_epoch: Option<usize>,
-    /// Learning rate (the paper's is 0.001 over 30 epochs; the demo's few epochs need more).
-    #[arg(long, default_value_t = 0.01, value_name = "LR")]
-    pub lr: f64,
+    /// How the comparison table's networks train.
+    #[command(flatten)]
+    pub recipe: crate::cli::args::RecipeArgs,
     /// Start over instead of reusing finished stages.
     #[arg(long)]
     pub fresh: bool,
 }
 
 /// Runs one coldforge command in this process, parsed exactly as the command line would be.
-fn run_command(args: &[String], global: &GlobalArgs) -> coldforge::Result<()> {
+pub(crate) fn run_command(args: &[String], global: &GlobalArgs) -> coldforge::Result<()> {
     let mut argv = vec!["coldforge".to_string()];
     if global.quiet {
         argv.push("--quiet".into());
@@ -70,11 +58,7 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         scale: args.scale,
         seed: args.seed,
-        arch: args.arch.clone(),
-        input: args.input.clone(),
-        epochs: args.epochs,
-        pairs_per_epoch: args.pairs_per_epoch,
-        lr: args.lr,
+        recipe: args.recipe.recipe(args.seed),
         fresh: args.fresh,
     };
     let facts = demo::run(

@@ -5,6 +5,7 @@ pub mod apply;
 pub mod bench;
 pub mod calibrate;
 pub mod demo;
+pub mod experiment;
 pub mod get;
 pub mod ingest;
 pub mod localize;
@@ -38,5 +39,6 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Get(args) => get::run(args, &cli.global),
         Command::Bench(args) => bench::run(args, &cli.global),
         Command::Demo(args) => demo::run(args, &cli.global),
+        Command::Experiment(args) => experiment::run(args, &cli.global),
     }
 }

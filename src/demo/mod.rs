@@ -5,15 +5,18 @@
 
 pub mod report;
 
+use crate::experiment::{self, Layout, Recipe, Table};
 use crate::localize::run::Report as LocalizeReport;
 use crate::sets::Summary as SetsSummary;
 use crate::train::evaluate::PairEval;
 use crate::train::run::{RunDir, TrainConfig};
 use crate::{Error, Result};
 use serde::Serialize;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+pub use crate::stages::{CommandRunner, StageLog, shell_line};
+use crate::stages::{Runner, Stage, p, strings};
 
 /// The demo's settings (`coldforge demo --help` says what each does).
 #[derive(Debug, Clone)]
@@ -24,50 +27,19 @@ pub struct Options {
     pub scale: f64,
     /// Seed of the building and of every later stage.
     pub seed: u64,
-    /// Architecture of the trained network.
-    pub arch: String,
-    /// Network input size, `HxW`.
-    pub input: String,
-    /// Training epochs.
-    pub epochs: usize,
-    /// Training pairs per epoch (None: one per training sample).
-    pub pairs_per_epoch: Option<usize>,
-    /// Learning rate.
-    pub lr: f64,
+    /// How the comparison table's networks train.
+    pub recipe: Recipe,
     /// Start over instead of reusing finished stages.
     pub fresh: bool,
-}
-
-/// Runs one coldforge command (its arguments, without the program name), as the command line would.
-pub type CommandRunner<'a> = dyn FnMut(&[String]) -> Result<()> + 'a;
-
-/// One stage as it ran (or was reused), for the summary and the report.
-#[derive(Debug, Clone, Serialize)]
-pub struct StageLog {
-    /// Its name.
-    pub name: &'static str,
-    /// What it does, in a sentence.
-    #[serde(skip)]
-    pub what: String,
-    /// The commands, each as its arguments (without the program name).
-    #[serde(serialize_with = "shell_lines")]
-    pub commands: Vec<Vec<String>>,
-    /// Seconds, or None when reused.
-    pub seconds: Option<f64>,
-}
-
-fn shell_lines<S: serde::Serializer>(
-    commands: &[Vec<String>],
-    s: S,
-) -> std::result::Result<S::Ok, S::Error> {
-    s.collect_seq(commands.iter().map(|c| shell_line(c)))
 }
 
 /// What the summary and the report show; also `coldforge demo --json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Facts {
-    /// siamese/eval.json.
+    /// The Siamese network on training set 1: its eval.json.
     pub eval: PairEval,
+    /// The comparison table (experiment.json of the demo folder).
+    pub experiment: experiment::Report,
     /// localize/localize.json.
     pub localize: LocalizeReport,
     /// The demo folder.
@@ -85,152 +57,13 @@ pub struct Facts {
     /// The seed.
     #[serde(skip)]
     pub seed: u64,
-    /// siamese/config.json.
+    /// The Siamese network on training set 1: its config.json.
     #[serde(skip)]
     pub config: TrainConfig,
-    /// Training set 2's samples.
-    #[serde(skip)]
-    pub samples: usize,
     /// Calibration error against the truth: centre, inner and outer radius (px).
     #[serde(skip)]
     pub calib_error: [f64; 3],
 }
-
-/// A stage: what it runs, the file whose presence says it finished (written last), what to remove
-/// before running it.
-struct Stage {
-    name: &'static str,
-    what: String,
-    marker: PathBuf,
-    clean: Vec<PathBuf>,
-    commands: Vec<Vec<String>>,
-}
-
-/// Runs stages, reusing finished ones: a stage is finished when its marker exists and it ran with the
-/// same commands; once a stage runs, every later one runs too.
-struct Runner<'a, 'b> {
-    run_command: &'a mut CommandRunner<'b>,
-    say: &'a dyn Fn(&str),
-    fresh: bool,
-    log: Vec<StageLog>,
-    /// DIR/demo-stages.json: each finished stage's commands, so a stage whose commands changed (another
-    /// --scale, --epochs …) runs again instead of being reused.
-    record_path: PathBuf,
-    record: BTreeMap<String, Vec<Vec<String>>>,
-}
-
-impl Runner<'_, '_> {
-    /// Runs `stage` unless it is finished; whether it ran.
-    fn stage(&mut self, stage: Stage) -> Result<bool> {
-        let Stage {
-            name,
-            what,
-            marker,
-            clean,
-            commands,
-        } = stage;
-        let same = self.record.get(name) == Some(&commands);
-        let ran = if !self.fresh && same && marker.exists() {
-            (self.say)(&format!(
-                "stage {name}: reusing {} (pass --fresh to run it again)",
-                marker.display()
-            ));
-            None
-        } else {
-            (self.say)(&format!("stage {name}: {what}"));
-            let t = Instant::now();
-            for p in &clean {
-                remove(p)?;
-            }
-            for c in &commands {
-                (self.say)(&format!("  $ {}", shell_line(c)));
-                (self.run_command)(c)
-                    .map_err(|e| e.context(format!("`{}` failed", shell_line(c))))?;
-            }
-            let s = t.elapsed().as_secs_f64();
-            (self.say)(&format!("stage {name}: {s:.1} s"));
-            self.fresh = true;
-            self.record.insert(name.to_string(), commands.clone());
-            crate::files::write_json(&self.record_path, &self.record)?;
-            Some(s)
-        };
-        self.log.push(StageLog {
-            name,
-            what,
-            commands,
-            seconds: ran,
-        });
-        Ok(ran.is_some())
-    }
-}
-
-fn remove(p: &Path) -> Result<()> {
-    let r = if p.is_dir() {
-        std::fs::remove_dir_all(p)
-    } else if p.exists() {
-        std::fs::remove_file(p)
-    } else {
-        Ok(())
-    };
-    r.map_err(|e| Error::io(p, e))
-}
-
-/// A command line as a shell would take it (arguments quoted where needed).
-pub fn shell_line(args: &[String]) -> String {
-    let quote = |a: &String| {
-        if !a.is_empty()
-            && a.chars()
-                .all(|c| c.is_ascii_alphanumeric() || "-_./=,:@%+".contains(c))
-        {
-            a.clone()
-        } else {
-            format!("'{}'", a.replace('\'', r"'\''"))
-        }
-    };
-    std::iter::once("coldforge".to_string())
-        .chain(args.iter().map(quote))
-        .collect::<Vec<_>>()
-        .join(" ")
-}
-
-fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|s| s.to_string()).collect()
-}
-
-fn p(path: &Path) -> String {
-    path.display().to_string()
-}
-
-/// The sets the demo builds: the paper's, plus training set 2's source (seq2_cloudy3, which `materialize`
-/// multiplies by the plan).
-pub const DEMO_SETS: &str = r#"{
-  "name": "demo",
-  "description": "The paper's sets (Cabrera et al.: COLD-Freiburg part A, path 2), plus training2_source: the frames training set 2 is made from by augmentation.",
-  "building": { "lab": "cold-freiburg", "part": "part_a" },
-  "sets": [
-    { "name": "training1", "sequences": ["seq2_cloudy3", "seq2_night1", "seq2_sunny3"] },
-    { "name": "training2_source", "sequences": ["seq2_cloudy3"] },
-    { "name": "map", "sequences": ["seq2_cloudy3"], "every": 5 },
-    { "name": "test1_cloudy", "sequences": ["seq2_cloudy2"] },
-    { "name": "test2_night", "sequences": ["seq2_night2"] },
-    { "name": "test3_sunny", "sequences": ["seq2_sunny2"] },
-    { "name": "test4", "union": ["test1_cloudy", "test2_night", "test3_sunny"] }
-  ]
-}
-"#;
-
-/// The sets unwrapped into panoramas, each into `panoramas/NAME/`.
-const UNWRAPPED: [&str; 6] = [
-    "training2_source",
-    "map",
-    "test1_cloudy",
-    "test2_night",
-    "test3_sunny",
-    "test4",
-];
-
-/// The test sets localized against the map.
-const TESTS: [&str; 3] = ["test1_cloudy", "test2_night", "test3_sunny"];
 
 fn at(o: &Options, rel: &str) -> PathBuf {
     o.out.join(rel)
@@ -238,7 +71,7 @@ fn at(o: &Options, rel: &str) -> PathBuf {
 
 fn synth_stage(o: &Options) -> Stage {
     Stage {
-        name: "synth",
+        name: "synth".into(),
         what: format!("rendering a synthetic COLD building at scale {}", o.scale),
         marker: at(o, "building/synth.json"),
         clean: vec![],
@@ -255,86 +88,9 @@ fn synth_stage(o: &Options) -> Stage {
     }
 }
 
-fn ingest_stage(o: &Options) -> Stage {
-    Stage {
-        name: "ingest",
-        what: "COLD tree → frames.csv, rooms.csv, rejects.csv".into(),
-        marker: at(o, "manifests/rooms.csv"),
-        clean: vec![at(o, "manifests")],
-        commands: vec![strings(&[
-            "ingest",
-            &p(&at(o, "building")),
-            "--out",
-            &p(&at(o, "manifests")),
-            "--strict",
-        ])],
-    }
-}
-
-fn sets_stage(o: &Options) -> Stage {
-    Stage {
-        name: "sets",
-        what: "the paper's training, map and test sets (+ training set 2's source)".into(),
-        marker: at(o, "sets/sets.json"),
-        clean: vec![at(o, "sets")],
-        commands: vec![strings(&[
-            "sets",
-            "--manifests",
-            &p(&at(o, "manifests")),
-            "--definition",
-            &p(&at(o, "demo-sets.json")),
-            "--out",
-            &p(&at(o, "sets")),
-        ])],
-    }
-}
-
-fn calibrate_stage(o: &Options) -> Stage {
-    Stage {
-        name: "calibrate",
-        what: "estimate the mirror from 40 frames of seq2_cloudy3".into(),
-        marker: at(o, "calib.json"),
-        clean: vec![],
-        commands: vec![strings(&[
-            "calibrate",
-            &p(&at(o, "building/cold-freiburg/part_a/seq2_cloudy3")),
-            "--out",
-            &p(&at(o, "calib.json")),
-            "--frames",
-            "40",
-        ])],
-    }
-}
-
-fn unwrap_stage(o: &Options) -> Stage {
-    let commands = UNWRAPPED
-        .iter()
-        .map(|set| {
-            strings(&[
-                "unwrap",
-                "--manifest",
-                &p(&at(o, &format!("sets/{set}.csv"))),
-                "--calib",
-                &p(&at(o, "calib.json")),
-                "--out",
-                &p(&at(o, &format!("panoramas/{set}"))),
-                "--filter",
-                "area",
-            ])
-        })
-        .collect();
-    Stage {
-        name: "unwrap",
-        what: "each set's omni frames → 128×512 panoramas (area filter)".into(),
-        marker: at(o, "panoramas/test4/panoramas.csv"),
-        clean: vec![at(o, "panoramas")],
-        commands,
-    }
-}
-
 fn effects_stage(o: &Options, first_map_key: &str) -> Stage {
     Stage {
-        name: "effects",
+        name: "effects".into(),
         what: "a contact sheet of every augmentation on one map panorama".into(),
         marker: at(o, "effects-sheet.png"),
         clean: vec![],
@@ -349,140 +105,6 @@ fn effects_stage(o: &Options, first_map_key: &str) -> Stage {
     }
 }
 
-fn materialize_stage(o: &Options) -> Stage {
-    Stage {
-        name: "materialize",
-        what: "training set 2: seq2_cloudy3 × the `small` plan (12 variants; the paper's has 352) → shards"
-            .into(),
-        marker: at(o, "shards-verified.json"),
-        clean: vec![at(o, "shards"), at(o, "shards-verified.json")],
-        commands: vec![
-            strings(&[
-                "materialize",
-                "--plan",
-                "small",
-                "--set",
-                &p(&at(o, "panoramas/training2_source/panoramas.csv")),
-                "--out",
-                &p(&at(o, "shards")),
-                "--seed",
-                &o.seed.to_string(),
-                "--name",
-                "train",
-            ]),
-            strings(&["verify", &p(&at(o, "shards"))]),
-        ],
-    }
-}
-
-fn pairs_stage(o: &Options) -> Stage {
-    Stage {
-        name: "pairs",
-        what: "room-discrimination test pairs over test sets 1–3 (half same room)".into(),
-        marker: at(o, "eval-pairs.csv"),
-        clean: vec![],
-        commands: vec![strings(&[
-            "pairs",
-            "--from",
-            &p(&at(o, "panoramas/test4/panoramas.csv")),
-            "--task",
-            "room",
-            "--same",
-            "0.5",
-            "--count",
-            "2000",
-            "--seed",
-            &o.seed.to_string(),
-            "--out",
-            &p(&at(o, "eval-pairs.csv")),
-        ])],
-    }
-}
-
-fn train_stage(o: &Options, pairs: usize) -> Stage {
-    Stage {
-        name: "train",
-        what: format!(
-            "{} at {}, pose task, 40 % same-room pairs, {pairs} pairs × {} epochs on training set 2",
-            o.arch, o.input, o.epochs
-        ),
-        marker: at(o, &format!("siamese/checkpoints/epoch-{:03}.bpk", o.epochs)),
-        clean: vec![at(o, "siamese")],
-        commands: vec![strings(&[
-            "train",
-            "--data",
-            &p(&at(o, "shards")),
-            "--arch",
-            &o.arch,
-            "--input",
-            &o.input,
-            "--task",
-            "pose",
-            "--same",
-            "0.4",
-            "--pairs-per-epoch",
-            &pairs.to_string(),
-            "--epochs",
-            &o.epochs.to_string(),
-            "--lr",
-            &o.lr.to_string(),
-            "--seed",
-            &o.seed.to_string(),
-            "--out",
-            &p(&at(o, "siamese")),
-        ])],
-    }
-}
-
-fn evaluate_stage(o: &Options) -> Stage {
-    Stage {
-        name: "evaluate",
-        what: "room discrimination on the test pairs".into(),
-        marker: at(o, "siamese/eval.json"),
-        clean: vec![],
-        commands: vec![strings(&[
-            "evaluate",
-            "--model",
-            &p(&at(o, "siamese")),
-            "--pairs",
-            &p(&at(o, "eval-pairs.csv")),
-            "--data",
-            &p(&at(o, "panoramas/test4/panoramas.csv")),
-        ])],
-    }
-}
-
-fn localize_stage(o: &Options) -> Stage {
-    let mut localize = strings(&[
-        "localize",
-        "--model",
-        &p(&at(o, "siamese")),
-        "--descriptor",
-        "hog,gist",
-        "--map",
-        &p(&at(o, "panoramas/map/panoramas.csv")),
-        "--building",
-        &p(&at(o, "building/synth.json")),
-        "--out",
-        &p(&at(o, "localize")),
-        "--test",
-    ]);
-    localize.extend(
-        TESTS
-            .iter()
-            .map(|t| p(&at(o, &format!("panoramas/{t}/panoramas.csv")))),
-    );
-    Stage {
-        name: "localize",
-        what:
-            "global localization of the cloudy, night and sunny test sets: the model, HOG and gist"
-                .into(),
-        marker: at(o, "localize/localize.json"),
-        clean: vec![at(o, "localize")],
-        commands: vec![localize],
-    }
-}
-
 /// Runs the demo: every stage through `run_command` (reusing finished ones), each step told to `say`;
 /// then writes `report.html` and `commands.sh`.
 ///
@@ -491,56 +113,41 @@ fn localize_stage(o: &Options) -> Stage {
 pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str)) -> Result<Facts> {
     let total = Instant::now();
     crate::files::create_dir(&o.out)?;
-    let record_path = at(o, "demo-stages.json");
-    let record = match std::fs::read_to_string(&record_path) {
-        Ok(text) if !o.fresh => serde_json::from_str(&text).unwrap_or_default(),
-        _ => BTreeMap::new(),
-    };
-    let mut r = Runner {
-        run_command,
-        say,
-        fresh: o.fresh,
-        log: Vec::new(),
-        record_path,
-        record,
-    };
+    let mut r = Runner::new(run_command, say, o.fresh, at(o, "demo-stages.json"));
     r.stage(synth_stage(o))?;
-    r.stage(ingest_stage(o))?;
-    // The definition is an input of the sets stage: written every time (the same bytes).
-    crate::files::write_atomic(&at(o, "demo-sets.json"), DEMO_SETS.as_bytes())?;
-    r.stage(sets_stage(o))?;
-    let calibrated = r.stage(calibrate_stage(o))?;
+    let options = experiment::Options {
+        layout: Layout {
+            out: o.out.clone(),
+            building: at(o, "building"),
+            seed: o.seed,
+        },
+        tables: vec![Table::Comparison],
+        recipe: o.recipe.clone(),
+        budget_minutes: None,
+        epochs_given: true,
+        input_given: true,
+        plan: "small".into(),
+        fresh: o.fresh,
+    };
+    let report = experiment::run_with(&options, &mut r, say)?;
     let calib_error = calibration_error(&o.out)?;
-    if calibrated {
-        say(&format!(
-            "  against the synthetic truth: centre {:.2} px, radii {:.2} / {:.2} px",
-            calib_error[0], calib_error[1], calib_error[2]
-        ));
-    }
-    r.stage(unwrap_stage(o))?;
+    say(&format!(
+        "  calibration against the synthetic truth: centre {:.2} px, radii {:.2} / {:.2} px",
+        calib_error[0], calib_error[1], calib_error[2]
+    ));
     r.stage(effects_stage(o, &first_key(&at(o, "sets/map.csv"))?))?;
-    r.stage(materialize_stage(o))?;
-    mark_verified(&o.out)?;
-    r.stage(pairs_stage(o))?;
-    let samples = crate::dataset::read_index(&at(o, "shards"))?.total;
-    r.stage(train_stage(o, o.pairs_per_epoch.unwrap_or(samples).max(1)))?;
-    r.stage(evaluate_stage(o))?;
-    r.stage(localize_stage(o))?;
-
+    let main = experiment::run_dir(&options.layout, &report.cells[0].name);
     let facts = Facts {
-        eval: PairEval::read(&at(o, "siamese/eval.json"))?,
+        eval: PairEval::read(&main.join("eval.json"))?,
         localize: LocalizeReport::read(&at(o, "localize/localize.json"))?,
+        experiment: report,
         out: o.out.clone(),
         total_s: total.elapsed().as_secs_f64(),
         sets: crate::files::read_json(&at(o, "sets/sets.json"))?,
         stages: r.log,
         scale: o.scale,
         seed: o.seed,
-        config: RunDir {
-            dir: at(o, "siamese"),
-        }
-        .read_config()?,
-        samples,
+        config: RunDir { dir: main }.read_config()?,
         calib_error,
     };
     write_commands(&facts)?;
@@ -567,23 +174,6 @@ fn first_key(set: &Path) -> Result<String> {
         )));
     }
     Ok(table.text(0, "key").to_string())
-}
-
-/// The materialize stage's marker: written after `verify` passed (verify itself writes nothing), beside the
-/// shard folder so that the folder holds only what materialize wrote.
-fn mark_verified(out: &Path) -> Result<()> {
-    let marker = out.join("shards-verified.json");
-    if !marker.exists() {
-        let path = out.join("shards/index.json");
-        let index = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
-        use sha2::Digest;
-        let digest = format!("{:x}", sha2::Sha256::digest(&index));
-        let text = format!(
-            "{{\"verified\": true, \"index_sha256\": \"{digest}\", \"by\": \"coldforge verify\"}}\n"
-        );
-        crate::files::write_atomic(&marker, text.as_bytes())?;
-    }
-    Ok(())
 }
 
 /// DIR/commands.sh: every stage's commands, to rerun by hand from the folder the demo ran in.
@@ -625,7 +215,11 @@ mod tests {
 
     #[test]
     fn the_demo_sets_parse_as_a_definition() {
-        let def = crate::sets::Definition::parse(DEMO_SETS, Path::new("demo-sets.json")).unwrap();
+        let def = crate::sets::Definition::parse(
+            crate::experiment::prepare::SETS,
+            Path::new("sets-definition.json"),
+        )
+        .unwrap();
         assert_eq!(def.sets.len(), 7);
     }
 }

@@ -180,8 +180,13 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
     let _ = writeln!(
         h,
         "<p>Training set 2: seq2_cloudy3 × the <code>small</code> plan (12 variants per panorama; the paper's \
-         plan has 352) = {} samples in shards, verified against their index.</p>",
-        f.samples
+         plan has 352), in shards verified against their index. Training set 1: {} cloudy, night and sunny \
+         images.</p>",
+        f.experiment
+            .sets
+            .iter()
+            .find(|(n, _)| n == "training1")
+            .map_or(0, |(_, c)| *c)
     );
 
     h.push_str("<h2>4. Training</h2>\n");
@@ -211,7 +216,18 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
         c.momentum,
         escape(&c.backend)
     );
-    h.push_str(&figure("siamese/loss.png", "Contrastive loss per epoch"));
+    let _ = writeln!(
+        h,
+        "<p>The comparison table trains the same network three times: on training set 1, on training set 2 \
+         (the augmentations), and on the cloudy images of training set 2 without augmentation. The figures \
+         below the table are the first one's.</p>"
+    );
+    for cell in &f.experiment.cells {
+        h.push_str(&figure(
+            &format!("runs/{}/loss.png", cell.name),
+            &format!("Contrastive loss per epoch: {}", cell.name),
+        ));
+    }
 
     h.push_str("<h2>5. Room discrimination</h2>\n");
     let r = &f.eval.result;
@@ -296,7 +312,7 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
         let _ = write!(
             h,
             "<h3>{} <small>({})</small></h3>\n<p>{}</p>\n<pre>",
-            escape(s.name),
+            escape(&s.name),
             escape(&time),
             escape(&s.what)
         );

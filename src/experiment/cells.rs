@@ -1,0 +1,544 @@
+//! The cells of each table: what each trains on and how, as `coldforge train` arguments, and the budget
+//! that sizes them.
+
+use super::Layout;
+use crate::stages::p;
+use crate::{Error, Result};
+use serde::Serialize;
+
+/// A table of the paper (and two of ours: the margin and the pooling it leaves open).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Table {
+    /// The paper's comparison: Siamese on training set 1, Siamese + augmentation (training set 2), HOG,
+    /// gist; and the same network on cloudy images without augmentation.
+    Comparison,
+    /// Same-room share of the training pairs (localization, training set 1).
+    Ratios,
+    /// Augmentation (training set 2): 1 epoch 50/50, half the epochs and all of them at 40/60.
+    Augmentation,
+    /// Room discrimination per architecture.
+    Architectures,
+    /// Room discrimination, batch 16 against the paper's 256.
+    Batch,
+    /// Room discrimination per head.
+    Heads,
+    /// Ours: the contrastive margin α = 1 against α = 2 (localization, training set 1).
+    Margin,
+    /// Ours: flattening the last convolutional layer against an adaptive 4 × 16 pool.
+    Pool,
+}
+
+impl Table {
+    /// Every table, in the order `all` runs them.
+    pub const ALL: [Table; 8] = [
+        Table::Comparison,
+        Table::Ratios,
+        Table::Augmentation,
+        Table::Architectures,
+        Table::Batch,
+        Table::Heads,
+        Table::Margin,
+        Table::Pool,
+    ];
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Table::Comparison => "comparison",
+            Table::Ratios => "ratios",
+            Table::Augmentation => "augmentation",
+            Table::Architectures => "architectures",
+            Table::Batch => "batch",
+            Table::Heads => "heads",
+            Table::Margin => "margin",
+            Table::Pool => "pool",
+        }
+    }
+
+    /// Whether its figures are localization errors (else room discrimination).
+    pub fn localizes(self) -> bool {
+        matches!(
+            self,
+            Table::Comparison | Table::Ratios | Table::Augmentation | Table::Margin | Table::Pool
+        )
+    }
+}
+
+/// What a cell trains on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Training {
+    /// Training set 1: cloudy, night and sunny images (panoramas/training1).
+    Set1,
+    /// Training set 2: cloudy images × the plan's augmentations (the shards).
+    Set2,
+    /// The cloudy images of training set 2 without augmentation (panoramas/training2_source).
+    CloudyOnly,
+}
+
+impl Training {
+    fn data(self, l: &Layout) -> String {
+        match self {
+            Training::Set1 => p(&l.at("panoramas/training1/panoramas.csv")),
+            Training::Set2 => p(&l.at("shards")),
+            Training::CloudyOnly => p(&l.at("panoramas/training2_source/panoramas.csv")),
+        }
+    }
+
+    fn label(self) -> &'static str {
+        match self {
+            Training::Set1 => "training set 1",
+            Training::Set2 => "training set 2",
+            Training::CloudyOnly => "cloudy images, no augmentation",
+        }
+    }
+}
+
+/// How every cell trains; each cell changes one or two of these.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recipe {
+    /// Architecture of the localization cells.
+    pub arch: String,
+    /// Input size, `HxW`.
+    pub input: String,
+    /// Epochs.
+    pub epochs: usize,
+    /// Pairs per epoch (None: one per training image).
+    pub pairs_per_epoch: Option<usize>,
+    /// Learning rate.
+    pub lr: f64,
+    /// Pairs per step.
+    pub batch: usize,
+    /// Share of same-room pairs of the localization cells (the paper's best: 0.4).
+    pub same: f64,
+    /// Contrastive margin.
+    pub margin: f64,
+    /// `--pool`.
+    pub pool: String,
+    /// Head of the localization cells.
+    pub head: String,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// One cell: a run folder, the table row it fills, and the arguments that make it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    /// Its run folder's name (`runs/NAME`; also its method name in localize.json).
+    pub name: String,
+    /// The tables (and row labels) it fills.
+    pub rows: Vec<(Table, String)>,
+    /// What it trains on.
+    pub training: Training,
+    /// A sentence for the stage log.
+    #[serde(skip)]
+    pub what: String,
+    /// `coldforge train` arguments (without `--out`).
+    pub train_args: Vec<String>,
+    /// Whether it is localized.
+    pub localize: bool,
+    /// Epochs it trains.
+    pub epochs: usize,
+    /// Pairs per epoch.
+    pub pairs_per_epoch: usize,
+}
+
+/// What a cell changes in the recipe.
+#[derive(Debug, Clone, Default)]
+pub struct Change {
+    arch: Option<String>,
+    task_room: bool,
+    same: Option<f64>,
+    epochs: Option<usize>,
+    batch: Option<usize>,
+    margin: Option<f64>,
+    pool: Option<String>,
+    head: Option<String>,
+}
+
+/// Every cell of `tables`, cells with the same arguments merged (a row of several tables is trained once).
+pub fn all(tables: &[Table], r: &Recipe, l: &Layout, set2_samples: usize) -> Vec<Cell> {
+    let mut cells: Vec<Cell> = Vec::new();
+    for &t in tables {
+        for (label, training, change) in rows(t, r) {
+            let arch = change.arch.as_deref().unwrap_or(&r.arch);
+            let fits = crate::train::model::Arch::parse(arch)
+                .and_then(|a| size(&r.input).and_then(|[h, w]| a.feature_size(h, w)))
+                .is_ok();
+            if !fits {
+                continue; // the report lists the row as not run: the input is too small for it
+            }
+            let cell = make(t, &label, training, &change, r, l, set2_samples);
+            match cells.iter_mut().find(|c| c.train_args == cell.train_args) {
+                Some(same) => {
+                    same.rows.push((t, label));
+                    same.localize |= cell.localize;
+                }
+                None => cells.push(cell),
+            }
+        }
+    }
+    cells
+}
+
+/// The paper's rows of table `t`, as changes to the recipe.
+pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
+    let pct = |s: f64| format!("{:.0}/{:.0}", 100.0 * s, 100.0 * (1.0 - s));
+    match t {
+        Table::Comparison => vec![
+            ("Siamese".into(), Training::Set1, Change::default()),
+            (
+                "Siamese + augmentation".into(),
+                Training::Set2,
+                Change::default(),
+            ),
+            (
+                "Siamese, cloudy only (no augmentation)".into(),
+                Training::CloudyOnly,
+                Change::default(),
+            ),
+        ],
+        Table::Ratios => [0.8, 0.5, 0.4, 0.3, 0.2]
+            .into_iter()
+            .map(|s| {
+                (
+                    pct(s),
+                    Training::Set1,
+                    Change {
+                        same: Some(s),
+                        ..Change::default()
+                    },
+                )
+            })
+            .collect(),
+        Table::Augmentation => vec![
+            (
+                "1 epoch, 50/50".into(),
+                Training::Set2,
+                Change {
+                    epochs: Some(1),
+                    same: Some(0.5),
+                    ..Change::default()
+                },
+            ),
+            (
+                format!("{} epochs, {}", r.epochs.div_ceil(2), pct(r.same)),
+                Training::Set2,
+                Change {
+                    epochs: Some(r.epochs.div_ceil(2)),
+                    ..Change::default()
+                },
+            ),
+            (
+                format!("{} epochs, {}", r.epochs, pct(r.same)),
+                Training::Set2,
+                Change::default(),
+            ),
+        ],
+        Table::Architectures => crate::train::model::Arch::ALL
+            .into_iter()
+            .map(|a| {
+                (
+                    a.name().to_string(),
+                    Training::Set1,
+                    Change {
+                        arch: Some(a.name().into()),
+                        task_room: true,
+                        same: Some(0.5),
+                        ..Change::default()
+                    },
+                )
+            })
+            .collect(),
+        Table::Batch => [16, 256]
+            .into_iter()
+            .map(|b| {
+                (
+                    format!("batch {b}, 5/95"),
+                    Training::Set1,
+                    Change {
+                        task_room: true,
+                        same: Some(0.05),
+                        batch: Some(b),
+                        ..Change::default()
+                    },
+                )
+            })
+            .collect(),
+        Table::Heads => ["500-500-5", "500-100-10", "1000-1000-10"]
+            .into_iter()
+            .map(|h| {
+                (
+                    h.to_string(),
+                    Training::Set1,
+                    Change {
+                        task_room: true,
+                        same: Some(0.1),
+                        head: Some(h.into()),
+                        ..Change::default()
+                    },
+                )
+            })
+            .collect(),
+        Table::Margin => [1.0, 2.0]
+            .into_iter()
+            .map(|m| {
+                (
+                    format!("α = {m}"),
+                    Training::Set1,
+                    Change {
+                        margin: Some(m),
+                        ..Change::default()
+                    },
+                )
+            })
+            .collect(),
+        Table::Pool => ["none", "4x16"]
+            .into_iter()
+            .map(|pool| {
+                (
+                    format!("pool {pool}"),
+                    Training::Set1,
+                    Change {
+                        pool: Some(pool.into()),
+                        ..Change::default()
+                    },
+                )
+            })
+            .collect(),
+    }
+}
+
+fn make(
+    t: Table,
+    label: &str,
+    training: Training,
+    c: &Change,
+    r: &Recipe,
+    l: &Layout,
+    set2_samples: usize,
+) -> Cell {
+    let arch = c.arch.clone().unwrap_or_else(|| r.arch.clone());
+    let same = c.same.unwrap_or(r.same);
+    let epochs = c.epochs.unwrap_or(r.epochs);
+    let batch = c.batch.unwrap_or(r.batch);
+    let margin = c.margin.unwrap_or(r.margin);
+    let pool = c.pool.clone().unwrap_or_else(|| r.pool.clone());
+    let head = c.head.clone().unwrap_or_else(|| r.head.clone());
+    let task = if c.task_room { "room" } else { "pose" };
+    // An epoch of training set 2 is as long as one of training set 1 unless given (the paper's epochs are
+    // 977,856 pairs there; here that would cost the budget of every other cell).
+    let images = training_images(training, l, set2_samples);
+    let pairs = r.pairs_per_epoch.unwrap_or(images).max(1);
+    let mut args = vec![
+        "--data".to_string(),
+        training.data(l),
+        "--arch".into(),
+        arch.clone(),
+        "--input".into(),
+        r.input.clone(),
+        "--task".into(),
+        task.into(),
+        "--same".into(),
+        same.to_string(),
+        "--pairs-per-epoch".into(),
+        pairs.to_string(),
+        "--epochs".into(),
+        epochs.to_string(),
+        "--batch".into(),
+        batch.to_string(),
+        "--lr".into(),
+        r.lr.to_string(),
+        "--margin".into(),
+        margin.to_string(),
+        "--pool".into(),
+        pool.clone(),
+        "--head".into(),
+        head.clone(),
+        "--seed".into(),
+        r.seed.to_string(),
+    ];
+    args.shrink_to_fit();
+    let slug = |s: &str| {
+        s.chars()
+            .map(|ch| {
+                if ch.is_ascii_alphanumeric() {
+                    ch.to_ascii_lowercase()
+                } else {
+                    '-'
+                }
+            })
+            .collect::<String>()
+    };
+    let name = format!(
+        "{}-{}-{task}-s{}-e{epochs}-b{batch}-m{}-p{}-h{}",
+        arch,
+        match training {
+            Training::Set1 => "t1",
+            Training::Set2 => "t2",
+            Training::CloudyOnly => "cloudy",
+        },
+        (same * 100.0).round(),
+        slug(&margin.to_string()),
+        slug(&pool),
+        slug(&head),
+    );
+    Cell {
+        name,
+        rows: vec![(t, label.to_string())],
+        training,
+        what: format!(
+            "{arch} on {} ({task} task, {:.0} % same-room pairs, {epochs} epochs × {pairs} pairs, batch {batch}, α {margin}, pool {pool}, head {head})",
+            training.label(),
+            100.0 * same
+        ),
+        train_args: args,
+        localize: t.localizes(),
+        epochs,
+        pairs_per_epoch: pairs,
+    }
+}
+
+/// Images of a training set: set 1 and the cloudy-only set from their manifests, set 2 from its index.
+fn training_images(t: Training, l: &Layout, set2_samples: usize) -> usize {
+    let rows = |rel: &str| {
+        crate::manifest::Table::read(&l.at(rel), &["key"])
+            .map(|t| t.len())
+            .unwrap_or(1)
+    };
+    match t {
+        Training::Set1 => rows("panoramas/training1/panoramas.csv"),
+        // As long as an epoch of set 1, so the comparison trains every network on as many pairs.
+        Training::Set2 => rows("panoramas/training1/panoramas.csv").min(set2_samples),
+        Training::CloudyOnly => rows("panoramas/training1/panoramas.csv"),
+    }
+}
+
+/// How a budget sized the experiment (printed before it starts, and in experiment.json).
+#[derive(Debug, Clone, Serialize)]
+pub struct Sizing {
+    /// The budget, minutes.
+    pub budget_minutes: f64,
+    /// The training step measured for each distinct network (arch, input, batch): seconds.
+    pub step_seconds: Vec<(String, f64)>,
+    /// The training the cells are estimated to take at the chosen size, minutes.
+    pub estimated_minutes: f64,
+    /// The chosen epochs.
+    pub epochs: usize,
+    /// The chosen input.
+    pub input: String,
+    /// The sentence printed.
+    pub line: String,
+}
+
+/// Sizes `recipe` to `minutes`: the epochs (unless given) and the input (unless given: the largest of
+/// 64×256 and 32×128 that allows 8 epochs), from one measured training step per distinct network.
+///
+/// # Errors
+/// A budget too small for one epoch of every cell at the smallest input.
+pub fn fit_budget(
+    recipe: &mut Recipe,
+    tables: &[Table],
+    l: &Layout,
+    set2_samples: usize,
+    minutes: f64,
+    epochs_given: bool,
+    input_given: bool,
+) -> Result<Sizing> {
+    let inputs: Vec<String> = if input_given {
+        vec![recipe.input.clone()]
+    } else {
+        vec!["64x256".into(), "32x128".into()]
+    };
+    let budget_s = minutes * 60.0 * 0.85; // the rest: preparation, evaluation, localization
+    let mut last = None;
+    for input in &inputs {
+        let mut r = recipe.clone();
+        r.input = input.clone();
+        r.epochs = 1;
+        let cells = all(tables, &r, l, set2_samples);
+        let (per_epoch_s, steps) = epoch_seconds(&cells, &r)?;
+        let fit = (budget_s / per_epoch_s).floor() as usize;
+        let epochs = if epochs_given {
+            recipe.epochs
+        } else {
+            fit.clamp(1, 60)
+        };
+        let est = per_epoch_s * epochs as f64 / 60.0;
+        last = Some((input.clone(), epochs, est, steps, fit));
+        if fit >= 8 || epochs_given && fit >= recipe.epochs {
+            break;
+        }
+    }
+    let (input, epochs, est, steps, fit) = last.expect("at least one input");
+    if fit == 0 {
+        return Err(Error::invalid(format!(
+            "--budget {minutes} min: one epoch of every cell takes about {:.1} min at {input}; give a larger budget or fewer tables",
+            est / epochs as f64
+        )));
+    }
+    recipe.input = input.clone();
+    recipe.epochs = epochs;
+    Ok(Sizing {
+        budget_minutes: minutes,
+        step_seconds: steps,
+        estimated_minutes: est,
+        epochs,
+        input: input.clone(),
+        line: format!(
+            "{minutes} min → input {input}, {epochs} epochs per cell (training estimated at {est:.1} min from one timed step per network)"
+        ),
+    })
+}
+
+/// Seconds one epoch of every cell takes, from one timed step per distinct network; and those steps.
+fn epoch_seconds(cells: &[Cell], r: &Recipe) -> Result<(f64, Vec<(String, f64)>)> {
+    let mut steps: Vec<(String, f64)> = Vec::new();
+    let mut total = 0.0;
+    for c in cells {
+        let arg = |flag: &str| {
+            c.train_args
+                .iter()
+                .position(|a| a == flag)
+                .map(|i| c.train_args[i + 1].clone())
+                .unwrap_or_default()
+        };
+        let (arch, head, pool, batch) =
+            (arg("--arch"), arg("--head"), arg("--pool"), arg("--batch"));
+        let key = format!("{arch} {} batch {batch} pool {pool} head {head}", r.input);
+        let step_s = match steps.iter().find(|(k, _)| *k == key) {
+            Some((_, s)) => *s,
+            None => {
+                let spec = crate::train::model::ModelSpec {
+                    arch: crate::train::model::Arch::parse(&arch)?,
+                    head: crate::train::model::parse_head(&head)?,
+                    input: size(&r.input)?,
+                    pool: if pool == "none" {
+                        None
+                    } else {
+                        Some(size(&pool)?)
+                    },
+                };
+                let s = match crate::bench::train::step_of(&spec, batch.parse().unwrap_or(16), 1)? {
+                    crate::bench::train::Step::Measured { step_s, .. } => step_s,
+                    _ => 0.0,
+                };
+                steps.push((key, s));
+                s
+            }
+        };
+        let batch: usize = batch.parse().unwrap_or(16);
+        // The loader and the bookkeeping add about a tenth to the model's step.
+        total += 1.1 * step_s * c.pairs_per_epoch.div_ceil(batch) as f64;
+    }
+    Ok((total.max(1e-9), steps))
+}
+
+/// `HxW` as [h, w].
+fn size(text: &str) -> Result<[usize; 2]> {
+    text.split_once('x')
+        .and_then(|(h, w)| Some([h.parse().ok()?, w.parse().ok()?]))
+        .filter(|s: &[usize; 2]| s[0] > 0 && s[1] > 0)
+        .ok_or_else(|| Error::invalid(format!("`{text}`: expected a size like 32x128")))
+}

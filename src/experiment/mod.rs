@@ -1,0 +1,178 @@
+//! `coldforge experiment`: the paper's experiments on a building, each cell an ordinary `train` +
+//! `evaluate` run folder (and one `localize` over every localization cell and the HOG and gist
+//! baselines), every command run through [`crate::stages`] so reruns reuse finished cells and a killed
+//! experiment resumes. Then `experiment.json`, `tables.md` and `report.html` hold the paper's tables with
+//! our figures beside the paper's own ([`paper`]).
+
+pub mod cells;
+pub mod paper;
+pub mod prepare;
+pub mod report;
+
+pub use cells::{Cell, Recipe, Table, Training};
+pub use prepare::Layout;
+pub use report::Report;
+
+use crate::stages::{CommandRunner, Runner, Stage, p, strings};
+use crate::{Error, Result};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// What `coldforge experiment` runs (`coldforge experiment --help` says what each does).
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Where the building is and where everything goes.
+    pub layout: Layout,
+    /// The tables to run.
+    pub tables: Vec<Table>,
+    /// How every cell trains (cells change one or two settings of it).
+    pub recipe: Recipe,
+    /// Minutes the whole experiment may take: sizes epochs (and the input, when not given).
+    pub budget_minutes: Option<f64>,
+    /// Whether `recipe.epochs` was given (a budget does not override it).
+    pub epochs_given: bool,
+    /// Whether `recipe.input` was given.
+    pub input_given: bool,
+    /// The plan training set 2 is materialized with.
+    pub plan: String,
+    /// Start over.
+    pub fresh: bool,
+}
+
+/// Runs the experiment: the preparation stages, then every cell, then the localization, then the
+/// report files.
+///
+/// # Errors
+/// A stage fails; a budget too small for one epoch of every cell; an output cannot be read back.
+pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str)) -> Result<Report> {
+    crate::files::create_dir(&o.layout.out)?;
+    let mut runner = Runner::new(run_command, say, o.fresh, o.layout.at("stages.json"));
+    run_with(o, &mut runner, say)
+}
+
+/// [`run`] through a runner the caller holds (the demo's, which runs its own stages around these).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) -> Result<Report> {
+    let started = Instant::now();
+    let l = &o.layout;
+    prepare::run(l, &o.plan, runner)?;
+    let samples = crate::dataset::read_index(&l.at("shards"))?.total;
+    let mut recipe = o.recipe.clone();
+    let sizing = match o.budget_minutes {
+        Some(minutes) => Some(cells::fit_budget(
+            &mut recipe,
+            &o.tables,
+            l,
+            samples,
+            minutes,
+            o.epochs_given,
+            o.input_given,
+        )?),
+        None => None,
+    };
+    if let Some(s) = &sizing {
+        say(&format!("budget: {}", s.line));
+    }
+    let cells = cells::all(&o.tables, &recipe, l, samples);
+    for cell in &cells {
+        runner.stage(cell_stage(l, cell))?;
+    }
+    let localized: Vec<&Cell> = cells.iter().filter(|c| c.localize).collect();
+    runner.stage(localize_stage(l, &localized))?;
+    let report = report::Report::gather(o, &recipe, sizing, &cells, started, runner.log.clone())?;
+    report.write(&l.out)?;
+    Ok(report)
+}
+
+/// A cell's stage: train, then evaluate room discrimination on the test-4 pairs.
+fn cell_stage(l: &Layout, cell: &Cell) -> Stage {
+    let run = l.at(&format!("runs/{}", cell.name));
+    let mut train = strings(&["train", "--out", &p(&run)]);
+    train.extend(cell.train_args.iter().cloned());
+    Stage {
+        name: format!("cell {}", cell.name),
+        what: cell.what.clone(),
+        marker: run.join("eval.json"),
+        clean: vec![run.clone()],
+        commands: vec![
+            train,
+            strings(&[
+                "evaluate",
+                "--model",
+                &p(&run),
+                "--pairs",
+                &p(&l.at(prepare::EVAL_PAIRS)),
+                "--data",
+                &p(&l.at("panoramas/test4/panoramas.csv")),
+            ]),
+        ],
+    }
+}
+
+/// One `localize` of the test sets against the map: every localization cell's model, HOG and gist.
+fn localize_stage(l: &Layout, cells: &[&Cell]) -> Stage {
+    let mut args = strings(&["localize"]);
+    for c in cells {
+        args.push("--model".into());
+        args.push(p(&l.at(&format!("runs/{}", c.name))));
+    }
+    args.extend(strings(&[
+        "--descriptor",
+        "hog,gist",
+        "--map",
+        &p(&l.at("panoramas/map/panoramas.csv")),
+        "--out",
+        &p(&l.at("localize")),
+    ]));
+    if l.building.join("synth.json").is_file() {
+        args.push("--building".into());
+        args.push(p(&l.building.join("synth.json")));
+    }
+    args.push("--test".into());
+    args.extend(
+        prepare::TESTS
+            .iter()
+            .map(|t| p(&l.at(&format!("panoramas/{t}/panoramas.csv")))),
+    );
+    Stage {
+        name: "localize".into(),
+        what: "global localization of the cloudy, night and sunny test sets: every model, HOG and gist"
+            .into(),
+        marker: l.at("localize/localize.json"),
+        clean: vec![l.at("localize")],
+        commands: vec![args],
+    }
+}
+
+/// Parses `--table` names (`all` is every table).
+///
+/// # Errors
+/// An unknown name.
+pub fn parse_tables(names: &[String]) -> Result<Vec<Table>> {
+    let mut out = Vec::new();
+    for n in names {
+        if n == "all" {
+            out.extend(Table::ALL);
+            continue;
+        }
+        let t = Table::ALL
+            .into_iter()
+            .find(|t| t.name() == n)
+            .ok_or_else(|| {
+                Error::invalid(format!(
+                    "--table {n}: known tables are {}, all",
+                    Table::ALL.map(Table::name).join(", ")
+                ))
+            })?;
+        out.push(t);
+    }
+    out.dedup();
+    Ok(out)
+}
+
+/// Where a cell's run folder is.
+pub fn run_dir(l: &Layout, cell: &str) -> PathBuf {
+    l.at(&format!("runs/{cell}"))
+}

@@ -1,0 +1,366 @@
+//! The experiment's results: `experiment.json` (`schemas/experiment.schema.json`), `tables.md` (the
+//! paper's tables, ours beside the paper's figures) and `report.html` (the tables, each cell's loss curve,
+//! the error CDF of each method).
+
+use super::cells::{Cell, Recipe, Sizing, Table, Training};
+use super::{Options, paper};
+use crate::Result;
+use crate::localize::run::Report as LocalizeReport;
+use crate::stages::{StageLog, shell_line};
+use crate::train::evaluate::PairEval;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// One row of a table: ours beside the paper's.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// The row's label (the paper's where it has the row).
+    pub label: String,
+    /// The method: a cell's run folder name, `hog` or `gist`; None when the row was not run.
+    pub method: Option<String>,
+    /// Ours: localization error (m) cloudy / night / sunny, or room discrimination (%) global
+    /// (balanced) / same / different. None when not run.
+    pub ours: Option<[f64; 3]>,
+    /// The paper's figures for the row (COLD), where it has them.
+    pub paper: Option<[f64; 3]>,
+    /// Why a row was not run.
+    pub note: Option<String>,
+}
+
+/// One table.
+#[derive(Debug, Clone, Serialize)]
+pub struct TableReport {
+    /// Which.
+    pub table: Table,
+    /// `localization` (mean error, m) or `room` (accuracy at the 0.5 threshold, %).
+    pub figures: &'static str,
+    /// Its rows.
+    pub rows: Vec<Row>,
+}
+
+/// One cell's outcome.
+#[derive(Debug, Clone, Serialize)]
+pub struct CellResult {
+    /// Its run folder's name.
+    pub name: String,
+    /// What it trained on.
+    pub training: Training,
+    /// Epochs.
+    pub epochs: usize,
+    /// Pairs per epoch.
+    pub pairs_per_epoch: usize,
+    /// The last epoch's mean loss.
+    pub final_loss: f64,
+    /// Room discrimination at the 0.5 threshold: balanced, same, different (fractions), and ROC AUC.
+    pub room: [f64; 4],
+    /// Mean localization error (m) cloudy / night / sunny, for localized cells.
+    pub localization: Option<[f64; 3]>,
+    /// The `coldforge train` command.
+    pub command: String,
+}
+
+/// experiment.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Format tag.
+    pub format: &'static str,
+    /// The building.
+    pub building: PathBuf,
+    /// Whether it is coldforge's synthetic building (a synth.json beside it): then no figure is a COLD
+    /// result.
+    pub synthetic: bool,
+    /// Images per set.
+    pub sets: Vec<(String, usize)>,
+    /// How every cell trained.
+    pub recipe: Recipe,
+    /// How the budget sized it, when one was given.
+    pub sizing: Option<Sizing>,
+    /// The tables.
+    pub tables: Vec<TableReport>,
+    /// Every cell.
+    pub cells: Vec<CellResult>,
+    /// Seconds in all.
+    pub seconds: f64,
+    /// Every stage, its commands and seconds (None: reused).
+    pub stages: Vec<StageLog>,
+}
+
+const CONDITIONS: [&str; 3] = ["cloudy", "night", "sunny"];
+
+impl Report {
+    /// Reads every cell's results back and lays out the tables.
+    ///
+    /// # Errors
+    /// A cell's eval.json or metrics, or localize.json, cannot be read.
+    pub fn gather(
+        o: &Options,
+        recipe: &Recipe,
+        sizing: Option<Sizing>,
+        cells: &[Cell],
+        started: Instant,
+        stages: Vec<StageLog>,
+    ) -> Result<Report> {
+        let l = &o.layout;
+        let localize = LocalizeReport::read(&l.at("localize/localize.json"))?;
+        let errors = |method: &str| -> Option<[f64; 3]> {
+            let m = localize.methods.iter().find(|m| m.name == method)?;
+            Some(CONDITIONS.map(|c| m.conditions.get(c).map_or(f64::NAN, |s| s.mean_error_m)))
+        };
+        let mut results = Vec::new();
+        for c in cells {
+            let run = super::run_dir(l, &c.name);
+            let eval = PairEval::read(&run.join("eval.json"))?.result;
+            let losses = crate::train::run::RunDir { dir: run.clone() }.read_losses()?;
+            let mut train = vec![
+                "train".to_string(),
+                "--out".into(),
+                run.display().to_string(),
+            ];
+            train.extend(c.train_args.iter().cloned());
+            results.push(CellResult {
+                name: c.name.clone(),
+                training: c.training,
+                epochs: c.epochs,
+                pairs_per_epoch: c.pairs_per_epoch,
+                final_loss: losses.last().map_or(f64::NAN, |(_, l)| *l),
+                room: [
+                    eval.at_threshold.balanced,
+                    eval.at_threshold.same_room,
+                    eval.at_threshold.different_room,
+                    eval.roc_auc,
+                ],
+                localization: if c.localize { errors(&c.name) } else { None },
+                command: shell_line(&train),
+            });
+        }
+        let mut tables = Vec::new();
+        for &t in &o.tables {
+            let mut rows = Vec::new();
+            for (i, (label, _, _)) in super::cells::rows(t, recipe).into_iter().enumerate() {
+                let cell = cells
+                    .iter()
+                    .position(|c| c.rows.iter().any(|(ct, cl)| *ct == t && *cl == label));
+                let ours = cell.and_then(|k| {
+                    let r = &results[k];
+                    if t.localizes() {
+                        r.localization
+                    } else {
+                        Some([r.room[0], r.room[1], r.room[2]].map(|v| 100.0 * v))
+                    }
+                });
+                let paper = if t.localizes() {
+                    paper::localization(t, i, &label)
+                } else {
+                    paper::room(t, &label)
+                };
+                rows.push(Row {
+                    method: cell.map(|k| results[k].name.clone()),
+                    note: cell
+                        .is_none()
+                        .then(|| format!("not run: input {} is too small for it", recipe.input)),
+                    label,
+                    ours,
+                    paper,
+                });
+            }
+            if t == Table::Comparison {
+                for b in ["hog", "gist"] {
+                    rows.push(Row {
+                        label: b.into(),
+                        method: Some(b.into()),
+                        ours: errors(b),
+                        paper: paper::localization(t, 0, b),
+                        note: None,
+                    });
+                }
+            }
+            tables.push(TableReport {
+                table: t,
+                figures: if t.localizes() {
+                    "localization"
+                } else {
+                    "room"
+                },
+                rows,
+            });
+        }
+        let sets: crate::sets::Summary = crate::files::read_json(&l.at("sets/sets.json"))?;
+        Ok(Report {
+            format: crate::formats::EXPERIMENT,
+            building: l.building.clone(),
+            synthetic: l.building.join("synth.json").is_file(),
+            sets: sets
+                .sets
+                .iter()
+                .map(|s| (s.name.clone(), s.count))
+                .collect(),
+            recipe: recipe.clone(),
+            sizing,
+            tables,
+            cells: results,
+            seconds: started.elapsed().as_secs_f64(),
+            stages,
+        })
+    }
+
+    /// Writes experiment.json, tables.md and report.html into `out`.
+    ///
+    /// # Errors
+    /// A write failure.
+    pub fn write(&self, out: &Path) -> Result<()> {
+        crate::files::write_json(&out.join("experiment.json"), self)?;
+        crate::files::write_atomic(&out.join("tables.md"), self.markdown().as_bytes())?;
+        crate::files::write_atomic(&out.join("report.html"), self.html(out).as_bytes())
+    }
+
+    /// What every table states first: the building, the sizes, the budget.
+    pub fn preamble(&self) -> Vec<String> {
+        let r = &self.recipe;
+        let mut lines = vec![
+            format!(
+                "Building: {}{}.",
+                self.building.display(),
+                if self.synthetic {
+                    " (coldforge's synthetic building: no figure here is a COLD result; the paper's column is COLD's)"
+                } else {
+                    ""
+                }
+            ),
+            format!(
+                "Sets: {}.",
+                self.sets
+                    .iter()
+                    .map(|(n, c)| format!("{n} {c}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            format!(
+                "Every cell: {} at {}, {} epochs, batch {}, lr {}, α {}, pool {}, head {}, seed {} (cells change what their row names).",
+                r.arch, r.input, r.epochs, r.batch, r.lr, r.margin, r.pool, r.head, r.seed
+            ),
+        ];
+        if let Some(s) = &self.sizing {
+            lines.push(format!("Budget: {}.", s.line));
+        }
+        lines.push(format!(
+            "{:.1} minutes in all (reused stages not counted again).",
+            self.seconds / 60.0
+        ));
+        lines
+    }
+
+    /// The rows of table `t` for printing: header, separator, body.
+    pub fn table_rows(&self, t: &TableReport) -> Vec<Vec<String>> {
+        let (unit, heads) = if t.figures == "localization" {
+            ("m", ["Cloudy", "Night", "Sunny"])
+        } else {
+            ("%", ["Global", "Same room", "Different room"])
+        };
+        let mut head = vec!["Row".to_string()];
+        head.extend(heads.iter().map(|h| format!("{h} (ours, {unit})")));
+        head.extend(heads.iter().map(|h| format!("{h} (paper, {unit})")));
+        let fmt = |v: Option<[f64; 3]>, digits: usize| -> Vec<String> {
+            match v {
+                Some(v) => v.iter().map(|x| format!("{x:.digits$}")).collect(),
+                None => vec!["—".into(); 3],
+            }
+        };
+        let digits = if t.figures == "localization" { 3 } else { 2 };
+        let mut rows = vec![head.clone(), head.iter().map(|_| "---".into()).collect()];
+        for r in &t.rows {
+            let mut row = vec![match &r.note {
+                Some(n) => format!("{} ({n})", r.label),
+                None => r.label.clone(),
+            }];
+            row.extend(fmt(r.ours, digits));
+            row.extend(fmt(r.paper, digits));
+            rows.push(row);
+        }
+        rows
+    }
+
+    fn markdown(&self) -> String {
+        let mut s = String::from("# Experiment tables\n\n");
+        for l in self.preamble() {
+            s.push_str(&l);
+            s.push('\n');
+        }
+        for t in &self.tables {
+            s.push_str(&format!(
+                "\n## {}\n\n{}\n\n",
+                t.table.name(),
+                if t.figures == "localization" {
+                    "Mean localization error against the visual map."
+                } else {
+                    "Room discrimination on the test-4 pairs at the 0.5 threshold; global = (same + different) / 2, as the paper's."
+                }
+            ));
+            for row in self.table_rows(t) {
+                s.push_str(&format!("| {} |\n", row.join(" | ")));
+            }
+        }
+        s.push_str("\n## Commands\n\n```sh\n");
+        for st in &self.stages {
+            for c in &st.commands {
+                s.push_str(&shell_line(c));
+                s.push('\n');
+            }
+        }
+        s.push_str("```\n");
+        s
+    }
+
+    fn html(&self, out: &Path) -> String {
+        let esc = |t: &str| {
+            t.replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
+        };
+        let mut h = String::from(
+            "<!doctype html><meta charset=\"utf-8\"><title>coldforge experiment</title>\n<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}table{border-collapse:collapse;margin:0.6em 0 1.2em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}td:first-child,th:first-child{text-align:left}img{max-width:100%}</style>\n<h1>coldforge experiment</h1>\n",
+        );
+        for l in self.preamble() {
+            h.push_str(&format!("<p>{}</p>\n", esc(&l)));
+        }
+        for t in &self.tables {
+            h.push_str(&format!("<h2>{}</h2>\n<table>\n", t.table.name()));
+            for (i, row) in self.table_rows(t).iter().enumerate() {
+                if i == 1 {
+                    continue;
+                }
+                let tag = if i == 0 { "th" } else { "td" };
+                h.push_str("<tr>");
+                for c in row {
+                    h.push_str(&format!("<{tag}>{}</{tag}>", esc(c)));
+                }
+                h.push_str("</tr>\n");
+            }
+            h.push_str("</table>\n");
+        }
+        h.push_str("<h2>Loss curves</h2>\n");
+        for c in &self.cells {
+            let png = format!("runs/{}/loss.png", c.name);
+            if out.join(&png).is_file() {
+                h.push_str(&format!(
+                    "<figure><img src=\"{png}\" alt=\"loss of {0}\"><figcaption>{0}</figcaption></figure>\n",
+                    esc(&c.name)
+                ));
+            }
+        }
+        h.push_str("<h2>Error CDFs</h2>\n");
+        if let Ok(entries) = std::fs::read_dir(out.join("localize")) {
+            let mut names: Vec<String> = entries
+                .filter_map(|e| e.ok()?.file_name().into_string().ok())
+                .filter(|n| n.starts_with("cdf-") && n.ends_with(".png"))
+                .collect();
+            names.sort();
+            for n in names {
+                h.push_str(&format!(
+                    "<figure><img src=\"localize/{n}\" alt=\"{n}\"><figcaption>{n}</figcaption></figure>\n"
+                ));
+            }
+        }
+        h
+    }
+}
