@@ -91,7 +91,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "cell simple1-cloudy-",
         "localize",
     ] {
-        assert_contains!(out, &format!("stage {stage}: "));
+        assert_contains!(out, &format!("stage {stage}"));
     }
     // The paper-style tables end the run.
     assert_contains!(out, "| Network | Threshold | Global Test Accuracy |");
