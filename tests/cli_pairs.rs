@@ -143,15 +143,7 @@ fn shard_samples_inherit_their_source_and_pair_with_the_map_only_when_asked() {
     let wd = Workdir::new();
     building_with_sets(&wd, "6");
     crate::util::training_panoramas(&wd, "16x64");
-    wd.ok(&[
-        "materialize",
-        "--plan",
-        "small",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "sh",
-    ]);
+    crate::util::small_shards(&wd);
     for row in csv_rows_as_json(&wd.join("sh/sources.csv"), "sources.schema.json") {
         assert_schema_valid("sources.schema.json", &row);
     }

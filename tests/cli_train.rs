@@ -225,15 +225,7 @@ fn the_plan_makes_augmented_samples_on_the_fly_and_shards_train_too() {
     // The pool is every source × the plan's 12 variants.
     assert_contains!(out, "× plan small");
     assert_contains!(out, "epoch 1: loss");
-    wd.ok(&[
-        "materialize",
-        "--plan",
-        "small",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "sh",
-    ]);
+    crate::util::small_shards(&wd);
     let out = wd.ok(&[
         "train",
         "--data",
@@ -266,15 +258,7 @@ fn k_b_is_the_buildings_in_pairs_and_in_train_whatever_data_they_are_given() {
     let unwrap = json("p/unwrap.json");
     assert_schema_valid("unwrap.schema.json", &unwrap);
     assert_eq!(unwrap["k_b"].as_f64(), Some(building));
-    wd.ok(&[
-        "materialize",
-        "--plan",
-        "small",
-        "--set",
-        "p/panoramas.csv",
-        "--out",
-        "sh",
-    ]);
+    crate::util::small_shards(&wd);
     assert_eq!(json("sh/materialize.json")["k_b"].as_f64(), Some(building));
     assert_schema_valid("index.schema.json", &json("sh/index.json"));
     // Training set 1 spans less than the building: the images at hand would give a smaller K_b.

@@ -59,24 +59,33 @@ fn train_with(wd: &Workdir, arch: &str, input: &str, weights: &str, out: &str) -
     ])
 }
 
-#[test]
-fn torchvision_feature_weights_load_from_pth_and_safetensors() {
-    let Some(python) = python() else { return };
+/// A workdir with `files` of make_weights.py in `w/`, and `tiny.csv`: a set that names two rooms (no image
+/// is read for --epochs 0). None when there is no Python to run the script.
+fn weights(files: &[&str]) -> Option<Workdir> {
+    let python = python()?;
     let wd = Workdir::new();
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("fixtures/pretrained/make_weights.py");
     let status = std::process::Command::new(python)
         .arg(&script)
         .arg(wd.join("w"))
+        .args(files)
         .status()
         .unwrap();
     assert!(status.success());
-    // No image is read for --epochs 0; the set only has to name two rooms.
     std::fs::write(
         wd.join("tiny.csv"),
         "key,room,x,y,panorama\nk1,A,0,0,a.png\nk2,B,1,0,b.png\n",
     )
     .unwrap();
+    Some(wd)
+}
+
+#[test]
+fn torchvision_feature_weights_load_from_pth_and_safetensors() {
+    let Some(wd) = weights(&["alexnet.pth", "alexnet.safetensors", "vgg11_bn.pth"]) else {
+        return;
+    };
     for file in ["w/alexnet.pth", "w/alexnet.safetensors"] {
         let run = file.replace(['/', '.'], "-");
         let out = train_with(&wd, "alexnet", "64x64", file, &run);
@@ -185,21 +194,9 @@ fn densenet_layout() -> Vec<Option<(String, &'static str)>> {
 
 #[test]
 fn densenet121_weights_load_value_by_value_under_both_torchvision_namings() {
-    let Some(python) = python() else { return };
-    let wd = Workdir::new();
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/pretrained/make_weights.py");
-    let status = std::process::Command::new(python)
-        .arg(&script)
-        .arg(wd.join("w"))
-        .status()
-        .unwrap();
-    assert!(status.success());
-    std::fs::write(
-        wd.join("tiny.csv"),
-        "key,room,x,y,panorama\nk1,A,0,0,a.png\nk2,B,1,0,b.png\n",
-    )
-    .unwrap();
+    let Some(wd) = weights(&["densenet121.safetensors", "densenet121.pth"]) else {
+        return;
+    };
     let layout = densenet_layout();
     let expected = layout.iter().flatten().count();
     for file in ["w/densenet121.safetensors", "w/densenet121.pth"] {

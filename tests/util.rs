@@ -195,6 +195,19 @@ pub fn training_panoramas(wd: &Workdir, size: &str) {
     ]);
 }
 
+/// `training_panoramas` × the `small` plan (12 variants) materialized into `sh/`.
+pub fn small_shards(wd: &Workdir) {
+    wd.ok(&[
+        "materialize",
+        "--plan",
+        "small",
+        "--set",
+        "p/panoramas.csv",
+        "--out",
+        "sh",
+    ]);
+}
+
 /// Whether a test may run that needs an outside tool: `found` says whether the tool is there. Without it
 /// the test is skipped with a message naming what to install — unless `COLDFORGE_REQUIRE_<TOOL>` is set
 /// (scripts/test and CI set it for what they provide), when a missing tool fails the test.

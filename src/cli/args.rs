@@ -96,6 +96,16 @@ pub fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
     })
 }
 
+/// Parses `--pool`: `none`, or cells `HxW`.
+pub fn parse_pool(text: &str) -> anyhow::Result<Option<[usize; 2]>> {
+    if text == "none" {
+        return Ok(None);
+    }
+    let (h, w) = parse_size(text)
+        .map_err(|e| anyhow::anyhow!("--pool {text}: give `none` or cells like 4x16 ({e})"))?;
+    Ok(Some([h as usize, w as usize]))
+}
+
 /// Parses `--worker K/N` (0 ≤ K < N).
 pub fn parse_worker(text: &str) -> anyhow::Result<(usize, usize)> {
     let parsed = text.split_once('/').and_then(|(k, n)| {
@@ -116,12 +126,12 @@ pub struct RecipeArgs {
     /// Architecture of the localization networks.
     #[arg(long, default_value = "simple1", value_name = "ARCH")]
     pub arch: String,
-    /// Network input size.
-    #[arg(long, default_value = "32x128", value_name = "HxW")]
-    pub input: String,
-    /// Training epochs of every cell.
-    #[arg(long, default_value_t = 10, value_name = "E")]
-    pub epochs: usize,
+    /// Network input size [default: 32x128].
+    #[arg(long, value_name = "HxW")]
+    pub input: Option<String>,
+    /// Training epochs of every cell [default: 10].
+    #[arg(long, value_name = "E")]
+    pub epochs: Option<usize>,
     /// Training pairs per epoch (default: one per image of training set 1, as the paper's).
     #[arg(long, value_name = "N")]
     pub pairs_per_epoch: Option<usize>,
@@ -148,19 +158,20 @@ pub struct RecipeArgs {
 
 impl RecipeArgs {
     /// The library's recipe, with `seed`.
-    pub fn recipe(&self, seed: u64) -> coldforge::experiment::Recipe {
-        coldforge::experiment::Recipe {
-            arch: self.arch.clone(),
-            input: self.input.clone(),
-            epochs: self.epochs,
+    pub fn recipe(&self, seed: u64) -> anyhow::Result<coldforge::experiment::Recipe> {
+        let (h, w) = parse_size(self.input.as_deref().unwrap_or("32x128"))?;
+        Ok(coldforge::experiment::Recipe {
+            arch: coldforge::train::model::Arch::parse(&self.arch)?,
+            input: [h as usize, w as usize],
+            epochs: self.epochs.unwrap_or(10),
             pairs_per_epoch: self.pairs_per_epoch,
             lr: self.lr,
             batch: self.batch,
             same: self.same,
             margin: self.margin,
-            pool: self.pool.clone(),
-            head: self.head.clone(),
+            pool: parse_pool(&self.pool)?,
+            head: coldforge::train::model::parse_head(&self.head)?,
             seed,
-        }
+        })
     }
 }

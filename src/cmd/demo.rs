@@ -58,7 +58,7 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         scale: args.scale,
         seed: args.seed,
-        recipe: args.recipe.recipe(args.seed),
+        recipe: args.recipe.recipe(args.seed)?,
         fresh: args.fresh,
     };
     let facts = demo::run(

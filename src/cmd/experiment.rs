@@ -44,8 +44,6 @@ pub struct ExperimentArgs {
 
 /// Runs `experiment`.
 pub fn run(args: &ExperimentArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let given =
-        |flag: &str| std::env::args().any(|a| a == flag || a.starts_with(&format!("{flag}=")));
     let options = experiment::Options {
         layout: Layout {
             out: args.out.clone(),
@@ -53,10 +51,10 @@ pub fn run(args: &ExperimentArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             seed: args.seed,
         },
         tables: experiment::parse_tables(&args.table)?,
-        recipe: args.recipe.recipe(args.seed),
+        recipe: args.recipe.recipe(args.seed)?,
         budget_minutes: args.budget,
-        epochs_given: args.budget.is_none() || given("--epochs"),
-        input_given: args.budget.is_none() || given("--input"),
+        epochs_given: args.budget.is_none() || args.recipe.epochs.is_some(),
+        input_given: args.budget.is_none() || args.recipe.input.is_some(),
         plan: args.plan.clone(),
         fresh: args.fresh,
     };

@@ -2,7 +2,7 @@
 //! accuracy on a pair list.
 
 use crate::cli::GlobalArgs;
-use crate::cli::args::{ObjectiveArg, TaskArg, parse_size};
+use crate::cli::args::{ObjectiveArg, TaskArg, parse_pool, parse_size};
 use crate::cli::print_json;
 use anyhow::bail;
 use clap::Args;
@@ -263,16 +263,6 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         pretrained: args.pretrained.clone(),
         skip_bad_samples: args.skip_bad_samples,
     })
-}
-
-/// `--pool`: `none`, or cells `HxW`.
-fn parse_pool(text: &str) -> anyhow::Result<Option<[usize; 2]>> {
-    if text == "none" {
-        return Ok(None);
-    }
-    let (h, w) = parse_size(text)
-        .map_err(|e| anyhow::anyhow!("--pool {text}: give `none` or cells like 4x16 ({e})"))?;
-    Ok(Some([h as usize, w as usize]))
 }
 
 /// Runs `evaluate`.

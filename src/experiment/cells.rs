@@ -3,6 +3,7 @@
 
 use super::Layout;
 use crate::stages::p;
+use crate::train::model::{Arch, LEGACY_POOL, ModelSpec};
 use crate::{Error, Result};
 use serde::Serialize;
 
@@ -99,12 +100,12 @@ impl Training {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Recipe {
     /// Architecture of the localization cells.
-    pub arch: String,
-    /// Input size, `HxW`.
-    pub input: String,
+    pub arch: Arch,
+    /// Input height and width.
+    pub input: [usize; 2],
     /// Epochs.
     pub epochs: usize,
-    /// Pairs per epoch (None: one per training image).
+    /// Pairs per epoch (None: one per image of training set 1).
     pub pairs_per_epoch: Option<usize>,
     /// Learning rate.
     pub lr: f64,
@@ -114,16 +115,34 @@ pub struct Recipe {
     pub same: f64,
     /// Contrastive margin.
     pub margin: f64,
-    /// `--pool`.
-    pub pool: String,
+    /// The adaptive pool before the head (None: none).
+    pub pool: Option<[usize; 2]>,
     /// Head of the localization cells.
-    pub head: String,
+    pub head: Vec<usize>,
     /// Seed.
     pub seed: u64,
 }
 
-/// One cell: a run folder, the table row it fills, and the arguments that make it.
-#[derive(Debug, Clone, Serialize)]
+/// `HxW`, as the command line writes a size.
+pub fn size_text([h, w]: [usize; 2]) -> String {
+    format!("{h}x{w}")
+}
+
+/// `--pool`'s text: `none` or `HxW`.
+pub fn pool_text(pool: Option<[usize; 2]>) -> String {
+    pool.map_or_else(|| "none".into(), size_text)
+}
+
+/// `--head`'s text: sizes joined by `-`.
+pub fn head_text(head: &[usize]) -> String {
+    head.iter()
+        .map(usize::to_string)
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
+/// One cell: a run folder, the table rows it fills, and what it trains.
+#[derive(Debug, Clone)]
 pub struct Cell {
     /// Its run folder's name (`runs/NAME`; also its method name in localize.json).
     pub name: String,
@@ -132,12 +151,15 @@ pub struct Cell {
     /// What it trains on.
     pub training: Training,
     /// A sentence for the stage log.
-    #[serde(skip)]
     pub what: String,
-    /// `coldforge train` arguments (without `--out`).
+    /// `coldforge train` arguments (without `--out`), made from the fields below.
     pub train_args: Vec<String>,
     /// Whether it is localized.
     pub localize: bool,
+    /// The network.
+    pub spec: ModelSpec,
+    /// Pairs per step.
+    pub batch: usize,
     /// Epochs it trains.
     pub epochs: usize,
     /// Pairs per epoch.
@@ -147,29 +169,47 @@ pub struct Cell {
 /// What a cell changes in the recipe.
 #[derive(Debug, Clone, Default)]
 pub struct Change {
-    arch: Option<String>,
+    arch: Option<Arch>,
     task_room: bool,
     same: Option<f64>,
     epochs: Option<usize>,
     batch: Option<usize>,
     margin: Option<f64>,
-    pool: Option<String>,
-    head: Option<String>,
+    pool: Option<Option<[usize; 2]>>,
+    head: Option<Vec<usize>>,
 }
 
-/// Every cell of `tables`, cells with the same arguments merged (a row of several tables is trained once).
-pub fn all(tables: &[Table], r: &Recipe, l: &Layout, set2_samples: usize) -> Vec<Cell> {
+/// How many pairs an epoch has by default: one per image of training set 1 (the paper's), for every
+/// training set, so the comparison trains every network on as many pairs (training set 2: at most one per
+/// sample; the cloudy-only set's fewer images are drawn again).
+#[derive(Debug, Clone, Copy)]
+pub struct EpochPairs {
+    /// Images of training set 1.
+    pub set1_images: usize,
+    /// Samples of training set 2.
+    pub set2_samples: usize,
+}
+
+impl EpochPairs {
+    /// The default pairs per epoch of `training`.
+    fn of(self, training: Training) -> usize {
+        match training {
+            Training::Set2 => self.set1_images.min(self.set2_samples),
+            Training::Set1 | Training::CloudyOnly => self.set1_images,
+        }
+    }
+}
+
+/// Every cell of `tables` whose network fits the input, cells with the same arguments merged (a row of
+/// several tables is trained once).
+pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<Cell> {
     let mut cells: Vec<Cell> = Vec::new();
     for &t in tables {
         for (label, training, change) in rows(t, r) {
-            let arch = change.arch.as_deref().unwrap_or(&r.arch);
-            let fits = crate::train::model::Arch::parse(arch)
-                .and_then(|a| size(&r.input).and_then(|[h, w]| a.feature_size(h, w)))
-                .is_ok();
-            if !fits {
+            let cell = make(t, &label, training, &change, r, l, epoch);
+            if cell.spec.validate().is_err() {
                 continue; // the report lists the row as not run: the input is too small for it
             }
-            let cell = make(t, &label, training, &change, r, l, set2_samples);
             match cells.iter_mut().find(|c| c.train_args == cell.train_args) {
                 Some(same) => {
                     same.rows.push((t, label));
@@ -236,14 +276,14 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 Change::default(),
             ),
         ],
-        Table::Architectures => crate::train::model::Arch::ALL
+        Table::Architectures => Arch::ALL
             .into_iter()
             .map(|a| {
                 (
                     a.name().to_string(),
                     Training::Set1,
                     Change {
-                        arch: Some(a.name().into()),
+                        arch: Some(a),
                         task_room: true,
                         same: Some(0.5),
                         ..Change::default()
@@ -266,16 +306,16 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Heads => ["500-500-5", "500-100-10", "1000-1000-10"]
+        Table::Heads => [vec![500, 500, 5], vec![500, 100, 10], vec![1000, 1000, 10]]
             .into_iter()
             .map(|h| {
                 (
-                    h.to_string(),
+                    head_text(&h),
                     Training::Set1,
                     Change {
                         task_room: true,
                         same: Some(0.1),
-                        head: Some(h.into()),
+                        head: Some(h),
                         ..Change::default()
                     },
                 )
@@ -294,14 +334,14 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Pool => ["none", "4x16"]
+        Table::Pool => [None, Some(LEGACY_POOL)]
             .into_iter()
             .map(|pool| {
                 (
-                    format!("pool {pool}"),
+                    format!("pool {}", pool_text(pool)),
                     Training::Set1,
                     Change {
-                        pool: Some(pool.into()),
+                        pool: Some(pool),
                         ..Change::default()
                     },
                 )
@@ -317,49 +357,43 @@ fn make(
     c: &Change,
     r: &Recipe,
     l: &Layout,
-    set2_samples: usize,
+    epoch: EpochPairs,
 ) -> Cell {
-    let arch = c.arch.clone().unwrap_or_else(|| r.arch.clone());
+    let spec = ModelSpec {
+        arch: c.arch.unwrap_or(r.arch),
+        head: c.head.clone().unwrap_or_else(|| r.head.clone()),
+        input: r.input,
+        pool: c.pool.unwrap_or(r.pool),
+    };
     let same = c.same.unwrap_or(r.same);
     let epochs = c.epochs.unwrap_or(r.epochs);
     let batch = c.batch.unwrap_or(r.batch);
     let margin = c.margin.unwrap_or(r.margin);
-    let pool = c.pool.clone().unwrap_or_else(|| r.pool.clone());
-    let head = c.head.clone().unwrap_or_else(|| r.head.clone());
     let task = if c.task_room { "room" } else { "pose" };
-    // An epoch of training set 2 is as long as one of training set 1 unless given (the paper's epochs are
-    // 977,856 pairs there; here that would cost the budget of every other cell).
-    let images = training_images(training, l, set2_samples);
-    let pairs = r.pairs_per_epoch.unwrap_or(images).max(1);
-    let mut args = vec![
-        "--data".to_string(),
-        training.data(l),
-        "--arch".into(),
-        arch.clone(),
-        "--input".into(),
-        r.input.clone(),
-        "--task".into(),
-        task.into(),
-        "--same".into(),
-        same.to_string(),
-        "--pairs-per-epoch".into(),
-        pairs.to_string(),
-        "--epochs".into(),
-        epochs.to_string(),
-        "--batch".into(),
-        batch.to_string(),
-        "--lr".into(),
-        r.lr.to_string(),
-        "--margin".into(),
-        margin.to_string(),
-        "--pool".into(),
-        pool.clone(),
-        "--head".into(),
-        head.clone(),
-        "--seed".into(),
-        r.seed.to_string(),
-    ];
-    args.shrink_to_fit();
+    let pairs = r.pairs_per_epoch.unwrap_or(epoch.of(training)).max(1);
+    let (arch, pool, head) = (
+        spec.arch.name(),
+        pool_text(spec.pool),
+        head_text(&spec.head),
+    );
+    let train_args = [
+        ("--data", training.data(l)),
+        ("--arch", arch.to_string()),
+        ("--input", size_text(spec.input)),
+        ("--task", task.into()),
+        ("--same", same.to_string()),
+        ("--pairs-per-epoch", pairs.to_string()),
+        ("--epochs", epochs.to_string()),
+        ("--batch", batch.to_string()),
+        ("--lr", r.lr.to_string()),
+        ("--margin", margin.to_string()),
+        ("--pool", pool.clone()),
+        ("--head", head.clone()),
+        ("--seed", r.seed.to_string()),
+    ]
+    .into_iter()
+    .flat_map(|(flag, value)| [flag.to_string(), value])
+    .collect();
     let slug = |s: &str| {
         s.chars()
             .map(|ch| {
@@ -372,8 +406,7 @@ fn make(
             .collect::<String>()
     };
     let name = format!(
-        "{}-{}-{task}-s{}-e{epochs}-b{batch}-m{}-p{}-h{}",
-        arch,
+        "{arch}-{}-{task}-s{}-e{epochs}-b{batch}-m{}-p{}-h{}",
         match training {
             Training::Set1 => "t1",
             Training::Set2 => "t2",
@@ -393,25 +426,12 @@ fn make(
             training.label(),
             100.0 * same
         ),
-        train_args: args,
+        train_args,
         localize: t.localizes(),
+        spec,
+        batch,
         epochs,
         pairs_per_epoch: pairs,
-    }
-}
-
-/// Images of a training set: set 1 and the cloudy-only set from their manifests, set 2 from its index.
-fn training_images(t: Training, l: &Layout, set2_samples: usize) -> usize {
-    let rows = |rel: &str| {
-        crate::manifest::Table::read(&l.at(rel), &["key"])
-            .map(|t| t.len())
-            .unwrap_or(1)
-    };
-    match t {
-        Training::Set1 => rows("panoramas/training1/panoramas.csv"),
-        // As long as an epoch of set 1, so the comparison trains every network on as many pairs.
-        Training::Set2 => rows("panoramas/training1/panoramas.csv").min(set2_samples),
-        Training::CloudyOnly => rows("panoramas/training1/panoramas.csv"),
     }
 }
 
@@ -441,24 +461,24 @@ pub fn fit_budget(
     recipe: &mut Recipe,
     tables: &[Table],
     l: &Layout,
-    set2_samples: usize,
+    epoch: EpochPairs,
     minutes: f64,
     epochs_given: bool,
     input_given: bool,
 ) -> Result<Sizing> {
-    let inputs: Vec<String> = if input_given {
-        vec![recipe.input.clone()]
+    let inputs = if input_given {
+        vec![recipe.input]
     } else {
-        vec!["64x256".into(), "32x128".into()]
+        vec![[64, 256], [32, 128]]
     };
     let budget_s = minutes * 60.0 * 0.85; // the rest: preparation, evaluation, localization
     let mut last = None;
-    for input in &inputs {
+    for input in inputs {
         let mut r = recipe.clone();
-        r.input = input.clone();
+        r.input = input;
         r.epochs = 1;
-        let cells = all(tables, &r, l, set2_samples);
-        let (per_epoch_s, steps) = epoch_seconds(&cells, &r)?;
+        let cells = all(tables, &r, l, epoch);
+        let (per_epoch_s, steps) = epoch_seconds(&cells)?;
         let fit = (budget_s / per_epoch_s).floor() as usize;
         let epochs = if epochs_given {
             recipe.epochs
@@ -466,61 +486,50 @@ pub fn fit_budget(
             fit.clamp(1, 60)
         };
         let est = per_epoch_s * epochs as f64 / 60.0;
-        last = Some((input.clone(), epochs, est, steps, fit));
+        last = Some((input, epochs, est, steps, fit));
         if fit >= 8 || epochs_given && fit >= recipe.epochs {
             break;
         }
     }
     let (input, epochs, est, steps, fit) = last.expect("at least one input");
+    let input_text = size_text(input);
     if fit == 0 {
         return Err(Error::invalid(format!(
-            "--budget {minutes} min: one epoch of every cell takes about {:.1} min at {input}; give a larger budget or fewer tables",
+            "--budget {minutes} min: one epoch of every cell takes about {:.1} min at {input_text}; give a larger budget or fewer tables",
             est / epochs as f64
         )));
     }
-    recipe.input = input.clone();
+    recipe.input = input;
     recipe.epochs = epochs;
     Ok(Sizing {
         budget_minutes: minutes,
         step_seconds: steps,
         estimated_minutes: est,
         epochs,
-        input: input.clone(),
+        input: input_text.clone(),
         line: format!(
-            "{minutes} min → input {input}, {epochs} epochs per cell (training estimated at {est:.1} min from one timed step per network)"
+            "{minutes} min → input {input_text}, {epochs} epochs per cell (training estimated at {est:.1} min from one timed step per network)"
         ),
     })
 }
 
 /// Seconds one epoch of every cell takes, from one timed step per distinct network; and those steps.
-fn epoch_seconds(cells: &[Cell], r: &Recipe) -> Result<(f64, Vec<(String, f64)>)> {
+fn epoch_seconds(cells: &[Cell]) -> Result<(f64, Vec<(String, f64)>)> {
     let mut steps: Vec<(String, f64)> = Vec::new();
     let mut total = 0.0;
     for c in cells {
-        let arg = |flag: &str| {
-            c.train_args
-                .iter()
-                .position(|a| a == flag)
-                .map(|i| c.train_args[i + 1].clone())
-                .unwrap_or_default()
-        };
-        let (arch, head, pool, batch) =
-            (arg("--arch"), arg("--head"), arg("--pool"), arg("--batch"));
-        let key = format!("{arch} {} batch {batch} pool {pool} head {head}", r.input);
+        let key = format!(
+            "{} {} batch {} pool {} head {}",
+            c.spec.arch.name(),
+            size_text(c.spec.input),
+            c.batch,
+            pool_text(c.spec.pool),
+            head_text(&c.spec.head)
+        );
         let step_s = match steps.iter().find(|(k, _)| *k == key) {
             Some((_, s)) => *s,
             None => {
-                let spec = crate::train::model::ModelSpec {
-                    arch: crate::train::model::Arch::parse(&arch)?,
-                    head: crate::train::model::parse_head(&head)?,
-                    input: size(&r.input)?,
-                    pool: if pool == "none" {
-                        None
-                    } else {
-                        Some(size(&pool)?)
-                    },
-                };
-                let s = match crate::bench::train::step_of(&spec, batch.parse().unwrap_or(16), 1)? {
+                let s = match crate::bench::train::step_of(&c.spec, c.batch, 1)? {
                     crate::bench::train::Step::Measured { step_s, .. } => step_s,
                     _ => 0.0,
                 };
@@ -528,17 +537,8 @@ fn epoch_seconds(cells: &[Cell], r: &Recipe) -> Result<(f64, Vec<(String, f64)>)
                 s
             }
         };
-        let batch: usize = batch.parse().unwrap_or(16);
         // The loader and the bookkeeping add about a tenth to the model's step.
-        total += 1.1 * step_s * c.pairs_per_epoch.div_ceil(batch) as f64;
+        total += 1.1 * step_s * c.pairs_per_epoch.div_ceil(c.batch) as f64;
     }
     Ok((total.max(1e-9), steps))
-}
-
-/// `HxW` as [h, w].
-fn size(text: &str) -> Result<[usize; 2]> {
-    text.split_once('x')
-        .and_then(|(h, w)| Some([h.parse().ok()?, w.parse().ok()?]))
-        .filter(|s: &[usize; 2]| s[0] > 0 && s[1] > 0)
-        .ok_or_else(|| Error::invalid(format!("`{text}`: expected a size like 32x128")))
 }

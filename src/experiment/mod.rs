@@ -58,14 +58,21 @@ pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) ->
     let started = Instant::now();
     let l = &o.layout;
     prepare::run(l, &o.plan, runner)?;
-    let samples = crate::dataset::read_index(&l.at("shards"))?.total;
+    let epoch = cells::EpochPairs {
+        set1_images: crate::manifest::Table::read(
+            &l.at("panoramas/training1/panoramas.csv"),
+            &["key"],
+        )?
+        .len(),
+        set2_samples: crate::dataset::read_index(&l.at("shards"))?.total,
+    };
     let mut recipe = o.recipe.clone();
     let sizing = match o.budget_minutes {
         Some(minutes) => Some(cells::fit_budget(
             &mut recipe,
             &o.tables,
             l,
-            samples,
+            epoch,
             minutes,
             o.epochs_given,
             o.input_given,
@@ -75,7 +82,7 @@ pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) ->
     if let Some(s) = &sizing {
         say(&format!("budget: {}", s.line));
     }
-    let cells = cells::all(&o.tables, &recipe, l, samples);
+    let cells = cells::all(&o.tables, &recipe, l, epoch);
     for cell in &cells {
         runner.stage(cell_stage(l, cell))?;
     }
@@ -88,7 +95,7 @@ pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) ->
 
 /// A cell's stage: train, then evaluate room discrimination on the test-4 pairs.
 fn cell_stage(l: &Layout, cell: &Cell) -> Stage {
-    let run = l.at(&format!("runs/{}", cell.name));
+    let run = run_dir(l, &cell.name);
     let mut train = strings(&["train", "--out", &p(&run)]);
     train.extend(cell.train_args.iter().cloned());
     Stage {
@@ -116,7 +123,7 @@ fn localize_stage(l: &Layout, cells: &[&Cell]) -> Stage {
     let mut args = strings(&["localize"]);
     for c in cells {
         args.push("--model".into());
-        args.push(p(&l.at(&format!("runs/{}", c.name))));
+        args.push(p(&run_dir(l, &c.name)));
     }
     args.extend(strings(&[
         "--descriptor",

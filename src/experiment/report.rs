@@ -156,9 +156,12 @@ impl Report {
                 };
                 rows.push(Row {
                     method: cell.map(|k| results[k].name.clone()),
-                    note: cell
-                        .is_none()
-                        .then(|| format!("not run: input {} is too small for it", recipe.input)),
+                    note: cell.is_none().then(|| {
+                        format!(
+                            "not run: input {} is too small for it",
+                            super::cells::size_text(recipe.input)
+                        )
+                    }),
                     label,
                     ours,
                     paper,
@@ -237,7 +240,15 @@ impl Report {
             ),
             format!(
                 "Every cell: {} at {}, {} epochs, batch {}, lr {}, α {}, pool {}, head {}, seed {} (cells change what their row names).",
-                r.arch, r.input, r.epochs, r.batch, r.lr, r.margin, r.pool, r.head, r.seed
+                r.arch.name(),
+                super::cells::size_text(r.input),
+                r.epochs,
+                r.batch,
+                r.lr,
+                r.margin,
+                super::cells::pool_text(r.pool),
+                super::cells::head_text(&r.head),
+                r.seed
             ),
         ];
         if let Some(s) = &self.sizing {

@@ -191,7 +191,7 @@ fn write_provenance(o: &Options, manifest: &Path) -> Result<()> {
             "format": crate::formats::UNWRAP,
             "manifest": manifest,
             "calibration": o.calib_path,
-            "filter": match o.filter { Filter::Bilinear => "bilinear", Filter::Area => "area" },
+            "filter": o.filter,
             "size": [o.calib.height, o.calib.width],
             "k_b": kb.as_ref().map(|k| k.metres),
             "k_b_origin": kb.map(|k| k.origin),

@@ -230,7 +230,7 @@ pub fn room_eval(d: &[f64], same: &[bool], threshold: f64) -> RoomEval {
             best = accuracy(d, same, (v + next) / 2.0);
         }
         let balanced = (share(ss, same_pairs) + share(dd, different_pairs)) / 2.0;
-        if balanced > best_balanced.balanced.max(0.0) || best_balanced.balanced.is_nan() {
+        if balanced > best_balanced.balanced || best_balanced.balanced.is_nan() {
             best_balanced = accuracy(d, same, (v + next) / 2.0);
         }
     }
