@@ -6,6 +6,7 @@ mod util;
 mod cli_classify;
 mod cli_demo;
 mod cli_effects;
+mod cli_experiment;
 mod cli_general;
 mod cli_ingest;
 mod cli_localize;

@@ -44,10 +44,12 @@ impl GlobalArgs {
         progress::Bars::new(self.quiet)
     }
 
-    /// Prints `message` on stdout unless `--quiet`.
+    /// Prints `message` unless `--quiet`: on stdout, or on stderr with `--json` (stdout is the JSON's).
     pub fn say(&self, message: &str) {
-        if !self.quiet {
-            println!("{message}");
+        match (self.quiet, self.json) {
+            (true, _) => {}
+            (false, false) => println!("{message}"),
+            (false, true) => eprintln!("{message}"),
         }
     }
 }

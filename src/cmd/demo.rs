@@ -39,7 +39,8 @@ pub struct DemoArgs {
 /// Runs one coldforge command in this process, parsed exactly as the command line would be.
 pub(crate) fn run_command(args: &[String], global: &GlobalArgs) -> coldforge::Result<()> {
     let mut argv = vec!["coldforge".to_string()];
-    if global.quiet {
+    // With --json, stdout holds only the JSON: the commands' own summaries would break it.
+    if global.quiet || global.json {
         argv.push("--quiet".into());
     }
     argv.extend(args.iter().cloned());

@@ -82,6 +82,9 @@ pub fn run(args: &PairsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             "epochs": summaries,
         }));
     }
+    if global.quiet {
+        return Ok(());
+    }
     let (a, b) = (sampler.first(), sampler.second());
     println!(
         "pairs: {} × {} epoch(s) → {} (task {}, seed {})",

@@ -144,7 +144,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         setup::start(&rundir, &options(args)?)?
     };
     if let Some(report) = &session.pretrained {
-        println!("pretrained: {report}");
+        global.say(&format!("pretrained: {report}"));
     }
     let (config, state) = (session.config, session.state);
     let stop = Arc::new(AtomicBool::new(false));
@@ -158,7 +158,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         });
     }
     let steps = config.pairs_per_epoch.div_ceil(config.batch);
-    println!(
+    global.say(&format!(
         "train: {} + head {:?} at {}x{}, {} task, {} pairs/epoch × {} epochs (batch {}, {} steps/epoch), backend {}; from {}",
         config.model.arch.name(),
         config.model.head,
@@ -171,9 +171,9 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         steps,
         config.backend,
         session.sampler.first().origin
-    );
+    ));
     if config.task == coldforge::pairs::Task::Pose {
-        println!("  K_b = {} m ({})", config.k_b, config.k_b_origin);
+        global.say(&format!("  K_b = {} m ({})", config.k_b, config.k_b_origin));
     }
     let bar = global.bars();
     bar.start("train", (config.epochs * steps) as u64);
@@ -192,7 +192,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     )?;
     bar.finish();
     for (epoch, loss) in rundir.read_losses()? {
-        println!("  epoch {epoch}: loss {loss:.5}");
+        global.say(&format!("  epoch {epoch}: loss {loss:.5}"));
     }
     if let Ok(mut skipped) = csv::Reader::from_path(rundir.skipped()) {
         eprintln!(
@@ -210,10 +210,10 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    println!(
+    global.say(&format!(
         "run: {} (model.bpk, metrics.csv, loss.png)",
         args.out.display()
-    );
+    ));
     if config.objective == Objective::Classify {
         if let Some(data) = &args.eval_data {
             classify_and_report(&rundir, std::slice::from_ref(data), global)?;
@@ -299,8 +299,10 @@ fn evaluate_and_report(
     if global.json {
         return print_json(&report);
     }
-    print_table(report.arch.name(), &report.result);
-    println!("  written: {}", rundir.dir.join("eval.json").display());
+    if !global.quiet {
+        print_table(report.arch.name(), &report.result);
+        println!("  written: {}", rundir.dir.join("eval.json").display());
+    }
     Ok(())
 }
 
@@ -314,7 +316,9 @@ fn classify_and_report(
     if global.json {
         return print_json(&report);
     }
-    print_classify(&report, &rundir.dir.join("classify-eval.json"));
+    if !global.quiet {
+        print_classify(&report, &rundir.dir.join("classify-eval.json"));
+    }
     Ok(())
 }
 

@@ -456,7 +456,7 @@ pub struct Sizing {
 /// 64×256 and 32×128 that allows 8 epochs), from one measured training step per distinct network.
 ///
 /// # Errors
-/// A budget too small for one epoch of every cell at the smallest input.
+/// A budget too small for one epoch of every cell at the smallest input, or for the epochs given.
 pub fn fit_budget(
     recipe: &mut Recipe,
     tables: &[Table],
@@ -497,6 +497,11 @@ pub fn fit_budget(
         return Err(Error::invalid(format!(
             "--budget {minutes} min: one epoch of every cell takes about {:.1} min at {input_text}; give a larger budget or fewer tables",
             est / epochs as f64
+        )));
+    }
+    if epochs_given && fit < epochs {
+        return Err(Error::invalid(format!(
+            "--epochs {epochs} at {input_text} takes about {est:.1} min of training, more than --budget {minutes} min allows (about {fit} epochs); give fewer epochs, a larger budget, or leave --epochs out to let the budget choose"
         )));
     }
     recipe.input = input;
@@ -541,4 +546,78 @@ fn epoch_seconds(cells: &[Cell]) -> Result<(f64, Vec<(String, f64)>)> {
         total += 1.1 * step_s * c.pairs_per_epoch.div_ceil(c.batch) as f64;
     }
     Ok((total.max(1e-9), steps))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn recipe() -> Recipe {
+        Recipe {
+            arch: Arch::Simple1,
+            input: [32, 128],
+            epochs: 4,
+            pairs_per_epoch: None,
+            lr: 0.01,
+            batch: 16,
+            same: 0.4,
+            margin: 1.0,
+            pool: Some(LEGACY_POOL),
+            head: vec![500, 500, 5],
+            seed: 1,
+        }
+    }
+
+    fn layout() -> Layout {
+        Layout {
+            out: "e".into(),
+            building: "b".into(),
+            seed: 1,
+        }
+    }
+
+    const EPOCH: EpochPairs = EpochPairs {
+        set1_images: 800,
+        set2_samples: 300,
+    };
+
+    #[test]
+    fn rows_with_the_same_arguments_share_one_cell() {
+        let tables = [Table::Comparison, Table::Ratios, Table::Margin, Table::Pool];
+        let cells = all(&tables, &recipe(), &layout(), EPOCH);
+        // Comparison 3 + ratios 4 others + α = 2 + pool none: the 40/60, α = 1 and 4 × 16 rows are the
+        // comparison's Siamese cell.
+        assert_eq!(
+            cells.len(),
+            3 + 4 + 1 + 1,
+            "{:?}",
+            cells.iter().map(|c| &c.name).collect::<Vec<_>>()
+        );
+        let siamese = &cells[0];
+        let labels: Vec<&str> = siamese.rows.iter().map(|(_, l)| l.as_str()).collect();
+        assert_eq!(labels, ["Siamese", "40/60", "α = 1", "pool 4x16"]);
+        assert!(
+            siamese
+                .train_args
+                .windows(2)
+                .any(|w| w == ["--pool", "4x16"])
+        );
+        // An epoch is one pair per image of training set 1, at most one per sample of training set 2.
+        assert_eq!(siamese.pairs_per_epoch, 800);
+        assert_eq!(cells[1].training, Training::Set2);
+        assert_eq!(cells[1].pairs_per_epoch, 300);
+        let names: std::collections::BTreeSet<&str> =
+            cells.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names.len(), cells.len(), "names are unique");
+    }
+
+    #[test]
+    fn networks_the_input_is_too_small_for_are_left_out() {
+        let cells = all(&[Table::Architectures], &recipe(), &layout(), EPOCH);
+        let archs: Vec<Arch> = cells.iter().map(|c| c.spec.arch).collect();
+        // AlexNet's map vanishes below about 63 pixels high; every other extractor takes 32 × 128.
+        assert!(!archs.contains(&Arch::Alexnet));
+        assert_eq!(archs.len(), Arch::ALL.len() - 1);
+        assert!(cells.iter().all(|c| !c.localize));
+    }
 }
