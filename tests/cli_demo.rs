@@ -100,6 +100,8 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "| Descriptor | Global Error | Cloudy Error | Night Error | Sunny Error |"
     );
     assert_contains!(out, "| simple1-t1-pose-");
+    // It says plainly where the learned descriptor stands against HOG and gist.
+    assert_contains!(out, "Siamese: ahead of HOG and gist");
     assert_contains!(out, "not COLD results");
 
     // Every stage's output exists and validates against its schema.

@@ -93,6 +93,9 @@ fn print_summary(f: &Facts) {
     println!("ROC AUC {:.4}", r.roc_auc);
     println!("\nmean localization error (the paper's comparison table)");
     print_rows(&report::localization_rows(&f.localize));
+    for line in f.experiment.standing() {
+        println!("{line}");
+    }
     println!("\nstage times");
     for s in &f.stages {
         println!(

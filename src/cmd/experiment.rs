@@ -74,6 +74,11 @@ pub fn run(args: &ExperimentArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         for t in &report.tables {
             println!("\n{}", t.table.name());
             print_rows(&report.table_rows(t));
+            if t.table == experiment::Table::Comparison {
+                for line in report.standing() {
+                    println!("{line}");
+                }
+            }
         }
         println!(
             "\nwritten: {} · {} · {}",

@@ -248,6 +248,9 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
         loc.map.images
     );
     h.push_str(&table(&localization_rows(loc)));
+    for line in f.experiment.standing() {
+        let _ = writeln!(h, "<p><b>{}</b></p>", escape(&line));
+    }
     for m in &loc.methods {
         let name = &m.name;
         let _ = writeln!(

@@ -291,6 +291,69 @@ impl Report {
         rows
     }
 
+    /// Where each learned row of the comparison table stands against HOG and gist, condition by
+    /// condition: one sentence per row, saying plainly where it is not ahead (empty without that table).
+    pub fn standing(&self) -> Vec<String> {
+        let Some(t) = self.tables.iter().find(|t| t.table == Table::Comparison) else {
+            return Vec::new();
+        };
+        let baseline = |name: &str| t.rows.iter().find(|r| r.label == name).and_then(|r| r.ours);
+        let (Some(hog), Some(gist)) = (baseline("hog"), baseline("gist")) else {
+            return Vec::new();
+        };
+        let mut lines = Vec::new();
+        for row in t
+            .rows
+            .iter()
+            .filter(|r| r.label != "hog" && r.label != "gist")
+        {
+            let Some(ours) = row.ours else { continue };
+            let (mut ahead, mut behind) = (Vec::new(), Vec::new());
+            for (i, c) in CONDITIONS.iter().enumerate() {
+                let losers: Vec<&str> = [("HOG", hog[i]), ("gist", gist[i])]
+                    .into_iter()
+                    .filter(|(_, b)| ours[i] >= *b)
+                    .map(|(n, _)| n)
+                    .collect();
+                if losers.is_empty() {
+                    ahead.push(c.to_string());
+                } else {
+                    behind.push(format!(
+                        "{c} ({:.2} m; {})",
+                        ours[i],
+                        losers
+                            .iter()
+                            .map(|n| {
+                                let v = if *n == "HOG" { hog[i] } else { gist[i] };
+                                format!("{n} {v:.2} m")
+                            })
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ));
+                }
+            }
+            lines.push(if behind.is_empty() {
+                format!("{}: ahead of HOG and gist in every condition.", row.label)
+            } else {
+                format!(
+                    "{}: ahead of HOG and gist {}; not ahead {}.",
+                    row.label,
+                    if ahead.is_empty() {
+                        "in no condition".to_string()
+                    } else {
+                        format!("under {} light", ahead.join(", "))
+                    },
+                    behind
+                        .iter()
+                        .map(|b| format!("under {b}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )
+            });
+        }
+        lines
+    }
+
     fn markdown(&self) -> String {
         let mut s = String::from("# Experiment tables\n\n");
         for l in self.preamble() {
@@ -309,6 +372,12 @@ impl Report {
             ));
             for row in self.table_rows(t) {
                 s.push_str(&format!("| {} |\n", row.join(" | ")));
+            }
+            if t.table == Table::Comparison {
+                s.push('\n');
+                for line in self.standing() {
+                    s.push_str(&format!("- {line}\n"));
+                }
             }
         }
         s.push_str("\n## Commands\n\n```sh\n");
@@ -348,6 +417,11 @@ impl Report {
                 h.push_str("</tr>\n");
             }
             h.push_str("</table>\n");
+            if t.table == Table::Comparison {
+                for line in self.standing() {
+                    h.push_str(&format!("<p>{}</p>\n", esc(&line)));
+                }
+            }
         }
         h.push_str("<h2>Loss curves</h2>\n");
         for c in &self.cells {
@@ -373,5 +447,64 @@ impl Report {
             }
         }
         h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(label: &str, ours: [f64; 3]) -> Row {
+        Row {
+            label: label.into(),
+            method: Some(label.into()),
+            ours: Some(ours),
+            paper: None,
+            note: None,
+        }
+    }
+
+    #[test]
+    fn the_standing_names_every_condition_a_network_is_not_ahead_in() {
+        let report = Report {
+            format: crate::formats::EXPERIMENT,
+            building: "b".into(),
+            synthetic: true,
+            sets: Vec::new(),
+            recipe: Recipe {
+                arch: crate::train::model::Arch::Simple1,
+                input: [32, 128],
+                epochs: 1,
+                pairs_per_epoch: None,
+                lr: 0.01,
+                batch: 16,
+                same: 0.4,
+                margin: 1.0,
+                pool: None,
+                head: vec![500, 500, 5],
+                seed: 1,
+            },
+            sizing: None,
+            tables: vec![TableReport {
+                table: Table::Comparison,
+                figures: "localization",
+                rows: vec![
+                    row("Siamese", [1.0, 5.0, 2.0]),
+                    row("Siamese + augmentation", [0.5, 1.0, 1.0]),
+                    row("hog", [2.6, 2.8, 2.5]),
+                    row("gist", [1.5, 3.8, 1.5]),
+                ],
+            }],
+            cells: Vec::new(),
+            seconds: 0.0,
+            stages: Vec::new(),
+        };
+        assert_eq!(
+            report.standing(),
+            [
+                "Siamese: ahead of HOG and gist under cloudy light; not ahead under night (5.00 m; HOG 2.80 m, gist 3.80 m), under sunny (2.00 m; gist 1.50 m).",
+                "Siamese + augmentation: ahead of HOG and gist in every condition.",
+            ]
+        );
     }
 }
