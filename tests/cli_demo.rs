@@ -7,8 +7,8 @@ use serde_json::Value;
 use std::path::Path;
 use std::process::Command;
 
-/// The demo at the test's size: the default building (scale 0.1), one short epoch.
-const DEMO: [&str; 7] = [
+/// The demo at the test's size: the default building (scale 0.1), one short epoch of each network.
+const DEMO: [&str; 9] = [
     "demo",
     "--out",
     "d",
@@ -16,6 +16,8 @@ const DEMO: [&str; 7] = [
     "1",
     "--pairs-per-epoch",
     "160",
+    "--classifier-epochs",
+    "1",
 ];
 
 fn json(path: &Path) -> Value {
@@ -86,9 +88,12 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "effects",
         "materialize",
         "pairs",
-        "cell simple1-t1-",
-        "cell simple1-t2-",
-        "cell simple1-cloudy-",
+        "cell simple1-t1-classify-",
+        "cell simple1-t1-pose-",
+        "cell simple1-t2-classify-",
+        "cell simple1-t2-pose-",
+        "cell simple1-cloudy-classify-",
+        "cell simple1-cloudy-pose-",
         "localize",
     ] {
         assert_contains!(out, &format!("stage {stage}"));
@@ -141,11 +146,17 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|c| c["name"].as_str().unwrap().to_string())
         .collect();
-    assert_eq!(cells.len(), 3, "{cells:?}");
-    let main = d.join("runs").join(&cells[0]);
+    // Per training set, a room classifier and the Siamese network that starts from it.
+    assert_eq!(cells.len(), 6, "{cells:?}");
+    let main = d.join("runs").join(&cells[1]);
     let config = json(&main.join("config.json"));
     assert_schema_valid("train-config.schema.json", &config);
     assert_eq!(config["model"]["arch"], "simple1");
+    assert!(config["init"].as_str().unwrap().ends_with(&cells[0]));
+    assert_schema_valid(
+        "train-config.schema.json",
+        &json(&d.join("runs").join(&cells[0]).join("config.json")),
+    );
     assert_eq!(
         validate_csv(&main.join("metrics.csv"), "metrics.schema.json"),
         1
@@ -160,7 +171,11 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|m| m["name"].as_str().unwrap())
         .collect();
-    let mut want: Vec<&str> = cells.iter().map(String::as_str).collect();
+    // Training set 1's classifier (the CNN row) and the three Siamese networks, then the baselines.
+    let mut want: Vec<&str> = vec![&cells[0], &cells[1], &cells[3], &cells[5]]
+        .into_iter()
+        .map(String::as_str)
+        .collect();
     want.extend(["hog", "gist"]);
     assert_eq!(names, want);
     let conditions: Vec<&String> = loc["methods"][0]["conditions"]
@@ -178,14 +193,14 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .skip(1)
         .map(|s| &s[..s.find('"').unwrap()])
         .collect();
-    // The effects sheet, three loss curves, and a building picture and an error CDF per method.
-    assert_eq!(images.len(), 1 + 3 + 2 * 5, "{images:?}");
+    // The effects sheet, six loss curves, and a building picture and an error CDF per method.
+    assert_eq!(images.len(), 1 + 6 + 2 * 6, "{images:?}");
     for img in &images {
         assert!(d.join(img).is_file(), "{img}");
     }
     assert_contains!(html, "coldforge synth --out d/building");
     if let Some(check) = page_check(&d.join("report.html")) {
-        assert_eq!(check, "page check: 14 of 14 images shown; no errors");
+        assert_eq!(check, "page check: 19 of 19 images shown; no errors");
     }
 
     // commands.sh, run by hand in an empty folder, gives the same bytes.
@@ -210,7 +225,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .status()
         .unwrap();
     assert!(status.success());
-    let model = format!("runs/{}/model.bpk", cells[0]);
+    let model = format!("runs/{}/model.bpk", cells[1]);
     for file in [
         "sets/test4.csv",
         "calib.json",
@@ -228,7 +243,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
 
     // Rerunning reuses everything; changing a training setting reruns training and what follows only.
     let again = wd.ok(&DEMO);
-    assert_eq!(again.matches(": reusing ").count(), 12, "{again}");
+    assert_eq!(again.matches(": reusing ").count(), 15, "{again}");
     let mut two = DEMO.to_vec();
     two[4] = "2";
     let changed = wd.ok(&two);
@@ -238,7 +253,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
     let experiment = json(&d.join("experiment.json"));
     let main = d
         .join("runs")
-        .join(experiment["cells"][0]["name"].as_str().unwrap());
+        .join(experiment["cells"][1]["name"].as_str().unwrap());
     assert_eq!(
         validate_csv(&main.join("metrics.csv"), "metrics.schema.json"),
         2
@@ -248,10 +263,14 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
 #[test]
 fn a_too_small_demo_fails_clearly_and_fresh_starts_over() {
     let wd = Workdir::new();
-    // A 0.2 % building's map misses rooms: localization refuses it, naming them.
+    // A 0.2 % building's training set misses rooms: the room classifier's evaluation refuses the test
+    // sets, naming the rooms (the map misses them too: localization would refuse next).
     let small = ["demo", "--out", "d", "--scale", "0.002", "--epochs", "1"];
     let e = wd.fails(&small);
-    assert_contains!(e, "has rooms the map does not");
+    assert_contains!(
+        e,
+        "test1_cloudy/panoramas.csv has rooms the classifier was not trained on"
+    );
     let again = String::from_utf8_lossy(&wd.run(&small).stdout).to_string();
     assert_contains!(again, "stage synth: reusing");
     assert_contains!(again, "stage pairs: reusing");

@@ -4,7 +4,7 @@
 use crate::util::{Workdir, assert_schema_valid};
 use serde_json::Value;
 
-const QUICK: [&str; 12] = [
+const QUICK: [&str; 14] = [
     "experiment",
     "--building",
     "b",
@@ -16,6 +16,8 @@ const QUICK: [&str; 12] = [
     "1",
     "--pairs-per-epoch",
     "32",
+    "--classifier-epochs",
+    "1",
     "--json",
 ];
 
@@ -29,12 +31,33 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
         serde_json::from_slice(&std::fs::read(wd.join("e/experiment.json")).unwrap()).unwrap();
     assert_eq!(on_disk["tables"], report["tables"]);
     assert_eq!(report["synthetic"], true);
-    // Three comparison networks, plus pool none; the pool table's 4 × 16 row is the comparison's cell.
+    // Three comparison networks, each after the room classifier it starts from (training set 1's is the
+    // CNN row), plus pool 4 × 16 and its classifier; the pool table's `none` row is the comparison's cell.
     let cells = report["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 4, "{cells:?}");
+    assert_eq!(cells.len(), 8, "{cells:?}");
     for c in cells {
         let run = wd.join("e/runs").join(c["name"].as_str().unwrap());
-        assert!(run.join("eval.json").is_file() && run.join("model.bpk").is_file());
+        let classifier = c["classifier"].as_bool().unwrap();
+        let eval = if classifier {
+            "classify-eval.json"
+        } else {
+            "eval.json"
+        };
+        assert!(run.join(eval).is_file() && run.join("model.bpk").is_file());
+        assert_eq!(c["room"].is_null(), classifier);
+        assert_eq!(c["room_accuracy"].is_null(), !classifier);
+        let config: Value =
+            serde_json::from_slice(&std::fs::read(run.join("config.json")).unwrap()).unwrap();
+        if !classifier {
+            // It started from a classifier of the list, on the same training set.
+            let init = config["init"].as_str().unwrap();
+            let from = cells
+                .iter()
+                .find(|o| init.ends_with(&format!("runs/{}", o["name"].as_str().unwrap())))
+                .unwrap_or_else(|| panic!("{init} is not a cell"));
+            assert_eq!(from["classifier"], true);
+            assert_eq!(from["training"], c["training"]);
+        }
         assert_eq!(c["pairs_per_epoch"], 32);
         assert!(
             c["command"]
@@ -57,6 +80,7 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
             "Siamese",
             "Siamese + augmentation",
             "Siamese, cloudy only (no augmentation)",
+            "CNN (room classifier)",
             "hog",
             "gist"
         ]
@@ -70,21 +94,25 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
     }
     // The paper's column: its comparison table (COLD).
     assert_eq!(comparison["rows"][0]["paper"][1], 0.4547);
-    assert_eq!(comparison["rows"][3]["paper"][2], 0.8198);
+    assert_eq!(
+        comparison["rows"][3]["paper"][0], 0.0509,
+        "the paper's AlexNet row"
+    );
+    assert_eq!(comparison["rows"][4]["paper"][2], 0.8198);
     assert!(comparison["rows"][2]["paper"].is_null());
     let pool = &report["tables"][1];
-    assert_eq!(pool["rows"][1]["method"], comparison["rows"][0]["method"]);
+    assert_eq!(pool["rows"][0]["method"], comparison["rows"][0]["method"]);
     let tables = std::fs::read_to_string(wd.join("e/tables.md")).unwrap();
     assert_contains!(tables, "## comparison");
     assert_contains!(tables, "no figure here is a COLD result");
     assert_contains!(tables, "coldforge localize --model");
     assert!(wd.join("e/report.html").is_file());
 
-    // A rerun reuses every stage: 6 of preparation, 4 cells, the localization.
+    // A rerun reuses every stage: 6 of preparation, 8 cells, the localization.
     let mut plain = QUICK.to_vec();
     plain.pop();
     let again = wd.ok(&plain);
-    assert_eq!(again.matches(": reusing ").count(), 11, "{again}");
+    assert_eq!(again.matches(": reusing ").count(), 15, "{again}");
     assert_contains!(again, "| Siamese | ");
 
     // A budget with the epochs and input given keeps them (the cells are reused) and says how it sized.

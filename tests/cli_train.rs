@@ -299,3 +299,94 @@ fn k_b_is_the_buildings_in_pairs_and_in_train_whatever_data_they_are_given() {
     assert_eq!(config["k_b"].as_f64(), Some(40.0));
     assert_eq!(config["k_b_origin"], "--kb");
 }
+
+#[test]
+fn init_starts_from_another_runs_weights_and_refuses_a_mismatch() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    wd.ok(&[
+        "train",
+        "--out",
+        "cls",
+        "--objective",
+        "classify",
+        "--data",
+        "p/panoramas.csv",
+        "--arch",
+        "simple2",
+        "--input",
+        "16x64",
+        "--head",
+        "32-32",
+        "--epochs",
+        "1",
+        "--pairs-per-epoch",
+        "64",
+        "--imagenet",
+    ]);
+    let out = train(
+        &wd,
+        "from-cls",
+        &["--init", "cls", "--head", "32-32-5", "--epochs", "1"],
+    );
+    assert_contains!(out, "init: ");
+    assert_contains!(out, "the last layer drawn afresh");
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wd.join("from-cls/config.json")).unwrap()).unwrap();
+    assert_schema_valid("train-config.schema.json", &config);
+    assert_eq!(config["init"], "cls");
+    assert_eq!(
+        config["imagenet"], true,
+        "normalised as the starting run was"
+    );
+    // Another head below the last layer, another extractor, a folder that is not a run: refused.
+    let e = wd.fails(&[
+        "train",
+        "--out",
+        "x",
+        "--data",
+        "p/panoramas.csv",
+        "--arch",
+        "simple2",
+        "--input",
+        "16x64",
+        "--head",
+        "64-32-5",
+        "--init",
+        "cls",
+    ]);
+    assert_contains!(
+        e,
+        "--init cls: it trained simple2 at 16x64, pool none, head 32-32-"
+    );
+    assert_contains!(e, "every head layer but the last must match");
+    let e = wd.fails(&[
+        "train",
+        "--out",
+        "x",
+        "--data",
+        "p/panoramas.csv",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+        "--head",
+        "32-32-5",
+        "--init",
+        "cls",
+    ]);
+    assert_contains!(e, "this run is simple1");
+    let e = wd.fails(&[
+        "train",
+        "--out",
+        "x",
+        "--data",
+        "p/panoramas.csv",
+        "--input",
+        "16x64",
+        "--init",
+        "p",
+    ]);
+    assert_contains!(e, "not a run folder");
+    assert!(!wd.join("x").exists(), "nothing written for a refused run");
+}

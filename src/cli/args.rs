@@ -129,7 +129,7 @@ pub struct RecipeArgs {
     /// Network input size [default: 32x128].
     #[arg(long, value_name = "HxW")]
     pub input: Option<String>,
-    /// Training epochs of every cell [default: 10].
+    /// Training epochs of every Siamese cell [default: 5: each starts from a trained room classifier].
     #[arg(long, value_name = "E")]
     pub epochs: Option<usize>,
     /// Training pairs per epoch (default: one per image of training set 1, as the paper's).
@@ -147,13 +147,19 @@ pub struct RecipeArgs {
     /// Contrastive margin α.
     #[arg(long, default_value_t = 1.0)]
     pub margin: f64,
-    /// `--pool` of `coldforge train`: none (the paper's flattening) or HxW. 4x16 by default here: at
-    /// 32x128 it trains Simple 1 3.5× faster than none.
-    #[arg(long, default_value = "4x16", value_name = "none|HxW")]
+    /// `--pool` of `coldforge train`: none (the paper's flattening) or HxW.
+    #[arg(long, default_value = "none", value_name = "none|HxW")]
     pub pool: String,
     /// Head of the localization networks.
     #[arg(long, default_value = "500-500-5", value_name = "SIZES")]
     pub head: String,
+    /// Where the Siamese networks start: `classifier` (a room classifier of the same network trained
+    /// first on the same training set: our stand-in for ImageNet weights) or `scratch` (random weights).
+    #[arg(long, default_value = "classifier", value_name = "classifier|scratch")]
+    pub init: String,
+    /// Epochs of the room classifiers (the CNN row, and the Siamese networks' start).
+    #[arg(long, default_value_t = 10, value_name = "E")]
+    pub classifier_epochs: usize,
 }
 
 impl RecipeArgs {
@@ -163,7 +169,7 @@ impl RecipeArgs {
         Ok(coldforge::experiment::Recipe {
             arch: coldforge::train::model::Arch::parse(&self.arch)?,
             input: [h as usize, w as usize],
-            epochs: self.epochs.unwrap_or(10),
+            epochs: self.epochs.unwrap_or(5),
             pairs_per_epoch: self.pairs_per_epoch,
             lr: self.lr,
             batch: self.batch,
@@ -171,6 +177,11 @@ impl RecipeArgs {
             margin: self.margin,
             pool: parse_pool(&self.pool)?,
             head: coldforge::train::model::parse_head(&self.head)?,
+            init: coldforge::experiment::Init::parse(&self.init)?,
+            classifier_epochs: match self.classifier_epochs {
+                0 => anyhow::bail!("--classifier-epochs 0: a classifier trains at least one epoch"),
+                e => e,
+            },
             seed,
         })
     }

@@ -91,6 +91,11 @@ pub struct TrainArgs {
     /// torchvision-layout feature weights (features.N.weight …) from a .pth or .safetensors file.
     #[arg(long, value_name = "FILE")]
     pub pretrained: Option<PathBuf>,
+    /// Start from another run's weights (its --out folder): the extractor and every head layer but the
+    /// last, which is drawn afresh; e.g. a room classifier (`--objective classify`) trained on the same
+    /// images, as a pretrained-like start made here.
+    #[arg(long, value_name = "RUNDIR", conflicts_with = "pretrained")]
+    pub init: Option<PathBuf>,
     /// The run folder.
     #[arg(long, value_name = "RUNDIR")]
     pub out: PathBuf,
@@ -144,7 +149,12 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         setup::start(&rundir, &options(args)?)?
     };
     if let Some(report) = &session.pretrained {
-        global.say(&format!("pretrained: {report}"));
+        let from = if session.config.init.is_some() {
+            "init"
+        } else {
+            "pretrained"
+        };
+        global.say(&format!("{from}: {report}"));
     }
     let (config, state) = (session.config, session.state);
     let stop = Arc::new(AtomicBool::new(false));
@@ -158,13 +168,16 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         });
     }
     let steps = config.pairs_per_epoch.div_ceil(config.batch);
+    let (what, per) = match config.objective {
+        Objective::Classify => ("room classifier".to_string(), "images"),
+        Objective::Siamese => (format!("{} task", config.task.as_str()), "pairs"),
+    };
     global.say(&format!(
-        "train: {} + head {:?} at {}x{}, {} task, {} pairs/epoch × {} epochs (batch {}, {} steps/epoch), backend {}; from {}",
+        "train: {} + head {:?} at {}x{}, {what}, {} {per}/epoch × {} epochs (batch {}, {} steps/epoch), backend {}; from {}",
         config.model.arch.name(),
         config.model.head,
         config.model.input[0],
         config.model.input[1],
-        config.task.as_str(),
         config.pairs_per_epoch,
         config.epochs,
         config.batch,
@@ -172,7 +185,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         config.backend,
         session.sampler.first().origin
     ));
-    if config.task == coldforge::pairs::Task::Pose {
+    if config.objective == Objective::Siamese && config.task == coldforge::pairs::Task::Pose {
         global.say(&format!("  K_b = {} m ({})", config.k_b, config.k_b_origin));
     }
     let bar = global.bars();
@@ -261,6 +274,7 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         },
         pool: parse_pool(&args.pool)?,
         pretrained: args.pretrained.clone(),
+        init: args.init.clone(),
         skip_bad_samples: args.skip_bad_samples,
     })
 }

@@ -136,7 +136,15 @@ pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str))
         calib_error[0], calib_error[1], calib_error[2]
     ));
     r.stage(effects_stage(o, &first_key(&at(o, "sets/map.csv"))?))?;
-    let main = experiment::run_dir(&options.layout, &report.cells[0].name);
+    // The figures under the table are the Siamese network of training set 1 (the comparison's first row).
+    let siamese = report
+        .cells
+        .iter()
+        .find(|c| !c.classifier && c.training == experiment::Training::Set1)
+        .ok_or_else(|| {
+            Error::invalid("the comparison table trained no Siamese network on training set 1")
+        })?;
+    let main = experiment::run_dir(&options.layout, &siamese.name);
     let facts = Facts {
         eval: PairEval::read(&main.join("eval.json"))?,
         localize: LocalizeReport::read(&at(o, "localize/localize.json"))?,

@@ -219,13 +219,20 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
     let _ = writeln!(
         h,
         "<p>The comparison table trains the same network three times: on training set 1, on training set 2 \
-         (the augmentations), and on the cloudy images of training set 2 without augmentation. The figures \
-         below the table are the first one's.</p>"
+         (the augmentations), and on the cloudy images of training set 2 without augmentation; with \
+         <code>--init classifier</code> (the default) each starts from a room classifier trained first on its \
+         own training set, and training set 1's classifier is the CNN row. The figures below the table are \
+         the Siamese network of training set 1.</p>"
     );
     for cell in &f.experiment.cells {
+        let what = if cell.classifier {
+            "Cross-entropy loss per epoch (room classifier)"
+        } else {
+            "Contrastive loss per epoch"
+        };
         h.push_str(&figure(
             &format!("runs/{}/loss.png", cell.name),
-            &format!("Contrastive loss per epoch: {}", cell.name),
+            &format!("{what}: {}", cell.name),
         ));
     }
 

@@ -96,6 +96,43 @@ impl Training {
     }
 }
 
+/// Where a Siamese cell's weights start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Init {
+    /// Drawn at random (the paper's networks without ImageNet weights).
+    Scratch,
+    /// A room classifier of the same network trained first on the same training set (`coldforge train
+    /// --objective classify`): its extractor and head but the last layer start the Siamese run (`--init`).
+    /// Our stand-in for the paper's ImageNet pretraining, which cannot be downloaded here; it sees only
+    /// the cell's own training images and their room labels.
+    Classifier,
+}
+
+impl Init {
+    /// Parses `scratch` or `classifier`.
+    ///
+    /// # Errors
+    /// Another word.
+    pub fn parse(text: &str) -> Result<Init> {
+        match text {
+            "scratch" => Ok(Init::Scratch),
+            "classifier" => Ok(Init::Classifier),
+            _ => Err(Error::invalid(format!(
+                "--init {text}: give scratch or classifier"
+            ))),
+        }
+    }
+
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Init::Scratch => "scratch",
+            Init::Classifier => "classifier",
+        }
+    }
+}
+
 /// How every cell trains; each cell changes one or two of these.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Recipe {
@@ -119,6 +156,11 @@ pub struct Recipe {
     pub pool: Option<[usize; 2]>,
     /// Head of the localization cells.
     pub head: Vec<usize>,
+    /// Where the Siamese cells' weights start.
+    pub init: Init,
+    /// Epochs of the room classifiers (the comparison's CNN row, and each Siamese cell's start with
+    /// [`Init::Classifier`]); the budget does not change them.
+    pub classifier_epochs: usize,
     /// Seed.
     pub seed: u64,
 }
@@ -162,13 +204,16 @@ pub struct Cell {
     pub batch: usize,
     /// Epochs it trains.
     pub epochs: usize,
-    /// Pairs per epoch.
+    /// Pairs per epoch (images per epoch for a classifier).
     pub pairs_per_epoch: usize,
+    /// Whether it is a room classifier (`--objective classify`), described by its penultimate layer.
+    pub classifier: bool,
 }
 
 /// What a cell changes in the recipe.
 #[derive(Debug, Clone, Default)]
 pub struct Change {
+    classify: bool,
     arch: Option<Arch>,
     task_room: bool,
     same: Option<f64>,
@@ -204,23 +249,48 @@ impl EpochPairs {
 /// several tables is trained once).
 pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<Cell> {
     let mut cells: Vec<Cell> = Vec::new();
+    let mut add = |cell: Cell| match cells.iter_mut().find(|c| c.train_args == cell.train_args) {
+        Some(same) => {
+            same.rows.extend(cell.rows);
+            same.localize |= cell.localize;
+        }
+        None => cells.push(cell),
+    };
     for &t in tables {
         for (label, training, change) in rows(t, r) {
             let cell = make(t, &label, training, &change, r, l, epoch);
             if cell.spec.validate().is_err() {
                 continue; // the report lists the row as not run: the input is too small for it
             }
-            match cells.iter_mut().find(|c| c.train_args == cell.train_args) {
-                Some(same) => {
-                    same.rows.push((t, label));
-                    same.localize |= cell.localize;
-                }
-                None => cells.push(cell),
+            if !cell.classifier && r.init == Init::Classifier {
+                // The classifier it starts from trains first (a cell of no row unless one names it).
+                let mut start = classifier(training, &change, r, l, epoch);
+                start.rows.clear();
+                start.localize = false;
+                add(start);
             }
+            add(cell);
         }
     }
     cells
 }
+
+/// The room classifier of `training` that a Siamese cell with change `c` starts from (and the
+/// comparison's CNN row): the same extractor, input and pool, the head but its last layer.
+fn classifier(training: Training, c: &Change, r: &Recipe, l: &Layout, epoch: EpochPairs) -> Cell {
+    let change = Change {
+        classify: true,
+        arch: c.arch,
+        pool: c.pool,
+        head: c.head.clone(),
+        batch: c.batch,
+        ..Change::default()
+    };
+    make(Table::Comparison, CNN_ROW, training, &change, r, l, epoch)
+}
+
+/// The comparison's row of a room classifier's descriptor (the paper's AlexNet of Cebollada et al. 2022).
+pub const CNN_ROW: &str = "CNN (room classifier)";
 
 /// The paper's rows of table `t`, as changes to the recipe.
 pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
@@ -237,6 +307,14 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 "Siamese, cloudy only (no augmentation)".into(),
                 Training::CloudyOnly,
                 Change::default(),
+            ),
+            (
+                CNN_ROW.into(),
+                Training::Set1,
+                Change {
+                    classify: true,
+                    ..Change::default()
+                },
             ),
         ],
         Table::Ratios => [0.8, 0.5, 0.4, 0.3, 0.2]
@@ -365,18 +443,66 @@ fn make(
         input: r.input,
         pool: c.pool.unwrap_or(r.pool),
     };
+    let batch = c.batch.unwrap_or(r.batch);
+    let pairs = r.pairs_per_epoch.unwrap_or(epoch.of(training)).max(1);
+    let (arch, pool) = (spec.arch.name(), pool_text(spec.pool));
+    let t_name = match training {
+        Training::Set1 => "t1",
+        Training::Set2 => "t2",
+        Training::CloudyOnly => "cloudy",
+    };
+    let flags = |pairs: &[(&str, String)]| -> Vec<String> {
+        pairs
+            .iter()
+            .flat_map(|(flag, value)| [flag.to_string(), value.clone()])
+            .collect()
+    };
+    if c.classify {
+        // The head but its last layer; `train` adds one output per room.
+        let head = head_text(&spec.head[..spec.head.len() - 1]);
+        let epochs = r.classifier_epochs;
+        let mut train_args = flags(&[
+            ("--data", training.data(l)),
+            ("--objective", "classify".into()),
+            ("--arch", arch.to_string()),
+            ("--input", size_text(spec.input)),
+            ("--pairs-per-epoch", pairs.to_string()),
+            ("--epochs", epochs.to_string()),
+            ("--batch", batch.to_string()),
+            ("--lr", r.lr.to_string()),
+            ("--pool", pool.clone()),
+            ("--head", head.clone()),
+            ("--seed", r.seed.to_string()),
+        ]);
+        // Centred inputs: from [0, 1] inputs the classifier does not leave the majority room at lr 0.01.
+        train_args.push("--imagenet".into());
+        return Cell {
+            name: format!(
+                "{arch}-{t_name}-classify-e{epochs}-b{batch}-p{}-h{}",
+                slug(&pool),
+                slug(&head)
+            ),
+            rows: vec![(t, label.to_string())],
+            training,
+            what: format!(
+                "{arch} room classifier on {} ({epochs} epochs × {pairs} images, batch {batch}, pool {pool}, head {head}-rooms)",
+                training.label()
+            ),
+            train_args,
+            localize: t.localizes(),
+            spec,
+            batch,
+            epochs,
+            pairs_per_epoch: pairs,
+            classifier: true,
+        };
+    }
     let same = c.same.unwrap_or(r.same);
     let epochs = c.epochs.unwrap_or(r.epochs);
-    let batch = c.batch.unwrap_or(r.batch);
     let margin = c.margin.unwrap_or(r.margin);
     let task = if c.task_room { "room" } else { "pose" };
-    let pairs = r.pairs_per_epoch.unwrap_or(epoch.of(training)).max(1);
-    let (arch, pool, head) = (
-        spec.arch.name(),
-        pool_text(spec.pool),
-        head_text(&spec.head),
-    );
-    let train_args = [
+    let head = head_text(&spec.head);
+    let mut train_args = flags(&[
         ("--data", training.data(l)),
         ("--arch", arch.to_string()),
         ("--input", size_text(spec.input)),
@@ -390,39 +516,28 @@ fn make(
         ("--pool", pool.clone()),
         ("--head", head.clone()),
         ("--seed", r.seed.to_string()),
-    ]
-    .into_iter()
-    .flat_map(|(flag, value)| [flag.to_string(), value])
-    .collect();
-    let slug = |s: &str| {
-        s.chars()
-            .map(|ch| {
-                if ch.is_ascii_alphanumeric() {
-                    ch.to_ascii_lowercase()
-                } else {
-                    '-'
-                }
-            })
-            .collect::<String>()
-    };
-    let name = format!(
-        "{arch}-{}-{task}-s{}-e{epochs}-b{batch}-m{}-p{}-h{}",
-        match training {
-            Training::Set1 => "t1",
-            Training::Set2 => "t2",
-            Training::CloudyOnly => "cloudy",
-        },
+    ]);
+    let mut name = format!(
+        "{arch}-{t_name}-{task}-s{}-e{epochs}-b{batch}-m{}-p{}-h{}",
         (same * 100.0).round(),
         slug(&margin.to_string()),
         slug(&pool),
         slug(&head),
     );
+    let mut start = String::new();
+    if r.init == Init::Classifier {
+        let from = classifier(training, c, r, l, epoch);
+        train_args.push("--init".into());
+        train_args.push(p(&super::run_dir(l, &from.name)));
+        name.push_str("-init");
+        start = format!(", from the room classifier {}", from.name);
+    }
     Cell {
         name,
         rows: vec![(t, label.to_string())],
         training,
         what: format!(
-            "{arch} on {} ({task} task, {:.0} % same-room pairs, {epochs} epochs × {pairs} pairs, batch {batch}, α {margin}, pool {pool}, head {head})",
+            "{arch} on {} ({task} task, {:.0} % same-room pairs, {epochs} epochs × {pairs} pairs, batch {batch}, α {margin}, pool {pool}, head {head}{start})",
             training.label(),
             100.0 * same
         ),
@@ -432,7 +547,21 @@ fn make(
         batch,
         epochs,
         pairs_per_epoch: pairs,
+        classifier: false,
     }
+}
+
+/// A name part: lower-case letters and digits, anything else `-`.
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|ch| {
+            if ch.is_ascii_alphanumeric() {
+                ch.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect()
 }
 
 /// How a budget sized the experiment (printed before it starts, and in experiment.json).
@@ -478,25 +607,25 @@ pub fn fit_budget(
         r.input = input;
         r.epochs = 1;
         let cells = all(tables, &r, l, epoch);
-        let (per_epoch_s, steps) = epoch_seconds(&cells)?;
-        let fit = (budget_s / per_epoch_s).floor() as usize;
+        let (per_epoch_s, fixed_s, steps) = epoch_seconds(&cells)?;
+        let fit = ((budget_s - fixed_s).max(0.0) / per_epoch_s).floor() as usize;
         let epochs = if epochs_given {
             recipe.epochs
         } else {
             fit.clamp(1, 60)
         };
-        let est = per_epoch_s * epochs as f64 / 60.0;
-        last = Some((input, epochs, est, steps, fit));
+        let est = (fixed_s + per_epoch_s * epochs as f64) / 60.0;
+        last = Some((input, epochs, est, steps, fit, per_epoch_s / 60.0));
         if fit >= 8 || epochs_given && fit >= recipe.epochs {
             break;
         }
     }
-    let (input, epochs, est, steps, fit) = last.expect("at least one input");
+    let (input, epochs, est, steps, fit, epoch_min) = last.expect("at least one input");
     let input_text = size_text(input);
     if fit == 0 {
         return Err(Error::invalid(format!(
-            "--budget {minutes} min: one epoch of every cell takes about {:.1} min at {input_text}; give a larger budget or fewer tables",
-            est / epochs as f64
+            "--budget {minutes} min: one epoch of every cell takes about {epoch_min:.1} min at {input_text} (after the room classifiers' {:.1} min); give a larger budget, fewer tables or --init scratch",
+            est - epochs as f64 * epoch_min
         )));
     }
     if epochs_given && fit < epochs {
@@ -518,10 +647,14 @@ pub fn fit_budget(
     })
 }
 
-/// Seconds one epoch of every cell takes, from one timed step per distinct network; and those steps.
-fn epoch_seconds(cells: &[Cell]) -> Result<(f64, Vec<(String, f64)>)> {
-    let mut steps: Vec<(String, f64)> = Vec::new();
-    let mut total = 0.0;
+/// What each distinct network's timed step took: (arch input batch pool head, seconds).
+type Steps = Vec<(String, f64)>;
+
+/// Seconds one epoch of every Siamese cell takes, and the seconds of the classifiers (whose epochs the
+/// budget does not change), from one timed step per distinct network; and those steps.
+fn epoch_seconds(cells: &[Cell]) -> Result<(f64, f64, Steps)> {
+    let mut steps: Steps = Vec::new();
+    let (mut per_epoch, mut fixed) = (0.0, 0.0);
     for c in cells {
         let key = format!(
             "{} {} batch {} pool {} head {}",
@@ -543,9 +676,15 @@ fn epoch_seconds(cells: &[Cell]) -> Result<(f64, Vec<(String, f64)>)> {
             }
         };
         // The loader and the bookkeeping add about a tenth to the model's step.
-        total += 1.1 * step_s * c.pairs_per_epoch.div_ceil(c.batch) as f64;
+        let epoch_s = 1.1 * step_s * c.pairs_per_epoch.div_ceil(c.batch) as f64;
+        if c.classifier {
+            // One image per sample where a pair step has two.
+            fixed += 0.55 * epoch_s * c.epochs as f64;
+        } else {
+            per_epoch += epoch_s;
+        }
     }
-    Ok((total.max(1e-9), steps))
+    Ok((per_epoch.max(1e-9), fixed, steps))
 }
 
 #[cfg(test)]
@@ -564,6 +703,8 @@ mod tests {
             margin: 1.0,
             pool: Some(LEGACY_POOL),
             head: vec![500, 500, 5],
+            init: Init::Scratch,
+            classifier_epochs: 3,
             seed: 1,
         }
     }
@@ -585,11 +726,11 @@ mod tests {
     fn rows_with_the_same_arguments_share_one_cell() {
         let tables = [Table::Comparison, Table::Ratios, Table::Margin, Table::Pool];
         let cells = all(&tables, &recipe(), &layout(), EPOCH);
-        // Comparison 3 + ratios 4 others + α = 2 + pool none: the 40/60, α = 1 and 4 × 16 rows are the
-        // comparison's Siamese cell.
+        // Comparison 3 + its CNN + ratios 4 others + α = 2 + pool none: the 40/60, α = 1 and 4 × 16 rows
+        // are the comparison's Siamese cell.
         assert_eq!(
             cells.len(),
-            3 + 4 + 1 + 1,
+            3 + 1 + 4 + 1 + 1,
             "{:?}",
             cells.iter().map(|c| &c.name).collect::<Vec<_>>()
         );
@@ -609,6 +750,62 @@ mod tests {
         let names: std::collections::BTreeSet<&str> =
             cells.iter().map(|c| c.name.as_str()).collect();
         assert_eq!(names.len(), cells.len(), "names are unique");
+    }
+
+    #[test]
+    fn a_classifier_start_trains_first_on_the_same_set_and_is_the_cnn_row() {
+        let r = Recipe {
+            init: Init::Classifier,
+            pool: None,
+            ..recipe()
+        };
+        let cells = all(&[Table::Comparison], &r, &layout(), EPOCH);
+        let names: Vec<&str> = cells.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(cells.len(), 6, "{names:?}");
+        for pair in cells.chunks(2) {
+            let (start, siamese) = (&pair[0], &pair[1]);
+            assert!(start.classifier && !siamese.classifier, "{names:?}");
+            assert_eq!(start.training, siamese.training, "the same training set");
+            let at = siamese
+                .train_args
+                .iter()
+                .position(|a| a == "--init")
+                .unwrap();
+            assert_eq!(
+                siamese.train_args[at + 1],
+                p(&super::super::run_dir(&layout(), &start.name))
+            );
+            assert!(siamese.name.ends_with("-init"));
+            assert!(
+                start
+                    .train_args
+                    .windows(2)
+                    .any(|w| w == ["--objective", "classify"])
+            );
+            assert!(
+                start
+                    .train_args
+                    .windows(2)
+                    .any(|w| w == ["--head", "500-500"])
+            );
+            assert!(start.train_args.windows(2).any(|w| w == ["--epochs", "3"]));
+            assert!(start.train_args.contains(&"--imagenet".to_string()));
+        }
+        // Training set 1's classifier is the CNN row too, localized; the others only start a network.
+        assert_eq!(cells[0].rows, [(Table::Comparison, CNN_ROW.to_string())]);
+        assert!(cells[0].localize);
+        assert!(cells[2].rows.is_empty() && !cells[2].localize);
+        assert_eq!(cells[2].training, Training::Set2);
+        assert_eq!(cells[4].training, Training::CloudyOnly);
+        // From scratch, the CNN row is still trained, and no Siamese cell names --init.
+        let scratch = all(&[Table::Comparison], &recipe(), &layout(), EPOCH);
+        assert_eq!(scratch.len(), 4);
+        assert!(
+            scratch
+                .iter()
+                .all(|c| !c.train_args.contains(&"--init".to_string()))
+        );
+        assert_eq!(scratch.iter().filter(|c| c.classifier).count(), 1);
     }
 
     #[test]

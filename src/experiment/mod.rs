@@ -9,7 +9,7 @@ pub mod paper;
 pub mod prepare;
 pub mod report;
 
-pub use cells::{Cell, Recipe, Table, Training};
+pub use cells::{Cell, Init, Recipe, Table, Training};
 pub use prepare::Layout;
 pub use report::Report;
 
@@ -93,28 +93,38 @@ pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) ->
     Ok(report)
 }
 
-/// A cell's stage: train, then evaluate room discrimination on the test-4 pairs.
+/// A cell's stage: train, then evaluate room discrimination on the test-4 pairs (a classifier: its
+/// room accuracy on the three test sets).
 fn cell_stage(l: &Layout, cell: &Cell) -> Stage {
     let run = run_dir(l, &cell.name);
     let mut train = strings(&["train", "--out", &p(&run)]);
     train.extend(cell.train_args.iter().cloned());
+    let (evaluate, marker) = if cell.classifier {
+        let mut e = strings(&["evaluate", "--model", &p(&run), "--data"]);
+        e.extend(
+            prepare::TESTS
+                .iter()
+                .map(|t| p(&l.at(&format!("panoramas/{t}/panoramas.csv")))),
+        );
+        (e, run.join("classify-eval.json"))
+    } else {
+        let e = strings(&[
+            "evaluate",
+            "--model",
+            &p(&run),
+            "--pairs",
+            &p(&l.at(prepare::EVAL_PAIRS)),
+            "--data",
+            &p(&l.at("panoramas/test4/panoramas.csv")),
+        ]);
+        (e, run.join("eval.json"))
+    };
     Stage {
         name: format!("cell {}", cell.name),
         what: cell.what.clone(),
-        marker: run.join("eval.json"),
+        marker,
         clean: vec![run.clone()],
-        commands: vec![
-            train,
-            strings(&[
-                "evaluate",
-                "--model",
-                &p(&run),
-                "--pairs",
-                &p(&l.at(prepare::EVAL_PAIRS)),
-                "--data",
-                &p(&l.at("panoramas/test4/panoramas.csv")),
-            ]),
-        ],
+        commands: vec![train, evaluate],
     }
 }
 
@@ -125,9 +135,10 @@ fn localize_stage(l: &Layout, cells: &[&Cell]) -> Stage {
         args.push("--model".into());
         args.push(p(&run_dir(l, &c.name)));
     }
+    let cnn = cells.iter().any(|c| c.classifier);
     args.extend(strings(&[
         "--descriptor",
-        "hog,gist",
+        if cnn { "cnn,hog,gist" } else { "hog,gist" },
         "--map",
         &p(&l.at("panoramas/map/panoramas.csv")),
         "--out",

@@ -12,7 +12,8 @@ pub fn localization(table: Table, index: usize, label: &str) -> Option<[f64; 3]>
             ("Siamese + augmentation", [0.0325, 0.2573, 0.9913]),
             ("hog", [0.1634, 0.4509, 0.8198]),
             ("gist", [0.0519, 1.065, 0.8839]),
-            ("AlexNet (Cebollada et al. 2022)", [0.0509, 0.2880, 0.3894]),
+            // The paper's "AlexNet (Cebollada et al. 2022)": one CNN classifying rooms, its fc7 the descriptor.
+            (super::cells::CNN_ROW, [0.0509, 0.2880, 0.3894]),
         ],
         // VGG16, training set 1, 500-500-5, batch 16, 30 epochs.
         Table::Ratios => &[

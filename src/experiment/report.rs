@@ -52,8 +52,13 @@ pub struct CellResult {
     pub pairs_per_epoch: usize,
     /// The last epoch's mean loss.
     pub final_loss: f64,
-    /// Room discrimination at the 0.5 threshold: balanced, same, different (fractions), and ROC AUC.
-    pub room: [f64; 4],
+    /// Whether it is a room classifier (its descriptor: the head's penultimate layer).
+    pub classifier: bool,
+    /// Room discrimination at the 0.5 threshold: balanced, same, different (fractions), and ROC AUC; None
+    /// for a classifier.
+    pub room: Option<[f64; 4]>,
+    /// A classifier's room accuracy over the three test sets (fraction); None for a Siamese cell.
+    pub room_accuracy: Option<f64>,
     /// Mean localization error (m) cloudy / night / sunny, for localized cells.
     pub localization: Option<[f64; 3]>,
     /// The `coldforge train` command.
@@ -110,7 +115,23 @@ impl Report {
         let mut results = Vec::new();
         for c in cells {
             let run = super::run_dir(l, &c.name);
-            let eval = PairEval::read(&run.join("eval.json"))?.result;
+            let (room, room_accuracy) = if c.classifier {
+                let path = run.join("classify-eval.json");
+                let e: crate::train::evaluate::ClassifyEval = crate::files::read_json(&path)?;
+                crate::formats::check(&path, &e.format, crate::formats::CLASSIFY_EVAL)?;
+                (None, Some(e.overall.accuracy))
+            } else {
+                let eval = PairEval::read(&run.join("eval.json"))?.result;
+                (
+                    Some([
+                        eval.at_threshold.balanced,
+                        eval.at_threshold.same_room,
+                        eval.at_threshold.different_room,
+                        eval.roc_auc,
+                    ]),
+                    None,
+                )
+            };
             let losses = crate::train::run::RunDir { dir: run.clone() }.read_losses()?;
             let mut train = vec![
                 "train".to_string(),
@@ -124,12 +145,9 @@ impl Report {
                 epochs: c.epochs,
                 pairs_per_epoch: c.pairs_per_epoch,
                 final_loss: losses.last().map_or(f64::NAN, |(_, l)| *l),
-                room: [
-                    eval.at_threshold.balanced,
-                    eval.at_threshold.same_room,
-                    eval.at_threshold.different_room,
-                    eval.roc_auc,
-                ],
+                classifier: c.classifier,
+                room,
+                room_accuracy,
                 localization: if c.localize { errors(&c.name) } else { None },
                 command: shell_line(&train),
             });
@@ -146,7 +164,8 @@ impl Report {
                     if t.localizes() {
                         r.localization
                     } else {
-                        Some([r.room[0], r.room[1], r.room[2]].map(|v| 100.0 * v))
+                        r.room
+                            .map(|room| [room[0], room[1], room[2]].map(|v| 100.0 * v))
                     }
                 });
                 let paper = if t.localizes() {
@@ -250,6 +269,16 @@ impl Report {
                 super::cells::head_text(&r.head),
                 r.seed
             ),
+            match r.init {
+                super::Init::Classifier => format!(
+                    "Every Siamese cell starts from a room classifier of the same network trained first on the same training set ({} epochs, `--init`): our stand-in for the paper's ImageNet weights, made from the cell's own training images and room labels.",
+                    r.classifier_epochs
+                ),
+                super::Init::Scratch => format!(
+                    "Every Siamese cell starts from random weights; the CNN row is a room classifier trained {} epochs.",
+                    r.classifier_epochs
+                ),
+            },
         ];
         if let Some(s) = &self.sizing {
             lines.push(format!("Budget: {}.", s.line));
@@ -482,6 +511,8 @@ mod tests {
                 margin: 1.0,
                 pool: None,
                 head: vec![500, 500, 5],
+                init: crate::experiment::Init::Classifier,
+                classifier_epochs: 10,
                 seed: 1,
             },
             sizing: None,

@@ -563,6 +563,11 @@ impl Branch {
         Ok(branch.map(&mut NumberParams(0)))
     }
 
+    /// The number of head layers.
+    pub fn head_len(&self) -> usize {
+        self.head.len()
+    }
+
     /// The activations of the head's penultimate layer (after its ReLU), `[batch, head[len − 2]]`: a room
     /// classifier's descriptor (AlexNet's fc7 with the 4096-4096-rooms head).
     ///

@@ -99,6 +99,10 @@ pub struct TrainConfig {
     pub imagenet: bool,
     /// Pretrained feature weights loaded at the start (a .pth or .safetensors file).
     pub pretrained: Option<PathBuf>,
+    /// The run whose extractor and head (all but the last layer) started this one (`--init`); absent in
+    /// older configs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
     /// The backend that trained it.
     pub backend: String,
     /// Siamese (pairs) or classify (rooms); absent in older configs: siamese.
@@ -270,6 +274,21 @@ impl Trainer {
         r
     }
 
+    /// Loads another run's weights (`model.bpk`) into the model: the extractor and every head layer but
+    /// the last, which keeps its fresh weights; returns what was loaded.
+    ///
+    /// # Errors
+    /// A missing file or one whose tensors do not fit (naming the file).
+    pub fn load_init(&mut self, weights: &Path) -> Result<String> {
+        let mut m = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let r = load_all_but_last_layer(&mut m, weights);
+        self.model = Some(m);
+        r
+    }
+
     /// The model without autodiff, for descriptors.
     pub fn inference_model(&self) -> Branch {
         self.model().valid()
@@ -305,6 +324,51 @@ pub fn load_model_into(model: &mut Branch, path: &Path) -> Result<()> {
             format!("cannot load the weights (another architecture or head?): {e:?}"),
         )
     })
+}
+
+/// Loads [`save_model`]'s weights of `path` into `model`, all but the head's last layer.
+fn load_all_but_last_layer(model: &mut Branch, path: &Path) -> Result<String> {
+    let last = model.head_len() - 1;
+    // Everything but `head.{last}.*`: the regex crate has no look-ahead, so name what is kept.
+    let kept = format!(
+        "^(backbone\\.|head\\.({})\\.)",
+        (0..last)
+            .map(|i| i.to_string())
+            .collect::<Vec<_>>()
+            .join("|")
+    );
+    let mut store = BurnpackStore::from_file(path)
+        .auto_extension(false)
+        .with_regex(&kept)
+        .allow_partial(true);
+    let result = model.load_from(&mut store).map_err(|e| {
+        Error::format(
+            path,
+            None,
+            format!("cannot load the weights to start from: {e:?}"),
+        )
+    })?;
+    if let Some(e) = result.errors.first() {
+        return Err(Error::format(path, None, format!("{e:?}")));
+    }
+    let missing: Vec<&str> = result
+        .missing
+        .iter()
+        .map(|(p, _)| p.as_str())
+        .filter(|p| !p.starts_with(&format!("head.{last}.")))
+        .collect();
+    if let Some(first) = missing.first() {
+        return Err(Error::format(
+            path,
+            None,
+            format!("{} tensor(s) missing, e.g. {first}", missing.len()),
+        ));
+    }
+    Ok(format!(
+        "{} tensors (extractor and head layers 1–{last}) from {}; the last layer drawn afresh",
+        result.applied.len(),
+        path.display()
+    ))
 }
 
 /// Where a run stands (state.json): epochs finished, and steps into the next one.
@@ -661,4 +725,72 @@ fn append_metrics(run: &RunDir, m: &EpochMetrics) -> Result<()> {
     ));
     f.write_all(text.as_bytes())
         .map_err(|e| Error::io(&path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::model::Arch;
+
+    fn spec(head: &[usize]) -> ModelSpec {
+        ModelSpec {
+            arch: Arch::Simple1,
+            head: head.to_vec(),
+            input: [8, 32],
+            pool: Some([2, 4]),
+        }
+    }
+
+    fn to_vec(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_to_vec().unwrap()
+    }
+
+    #[test]
+    fn an_init_run_gives_its_extractor_and_head_but_the_last_layer() {
+        let dir = tempfile::tempdir().unwrap();
+        let weights = dir.path().join("model.bpk");
+        // A "classifier" with 3 outputs, and a fresh Siamese branch of another seed with 5.
+        let from = Trainer::new(&spec(&[6, 3]), 0.01, 0.9, 1.0, 7).unwrap();
+        save_model(from.model(), &weights).unwrap();
+        let mut to = Trainer::new(&spec(&[6, 5]), 0.01, 0.9, 1.0, 8).unwrap();
+        let device = super::super::backend::inference();
+        let x = Tensor::<4>::from_data(
+            TensorData::new(
+                (0..2 * 3 * 8 * 32)
+                    .map(|i| (i % 17) as f32 / 17.0)
+                    .collect::<Vec<f32>>(),
+                [2, 3, 8, 32],
+            ),
+            &device,
+        );
+        let before = to_vec(to.inference_model().penultimate(x.clone()));
+        let fresh_last = to_vec(to.inference_model().forward(x.clone()));
+        let report = to.load_init(&weights).unwrap();
+        assert!(report.contains("the last layer drawn afresh"), "{report}");
+        let want = to_vec(from.inference_model().penultimate(x.clone()));
+        let got = to_vec(to.inference_model().penultimate(x.clone()));
+        assert_eq!(
+            got, want,
+            "the extractor and the first head layer are the init run's"
+        );
+        assert_ne!(
+            before, want,
+            "the seeds differ, so the check is not vacuous"
+        );
+        // The last layer kept its fresh weights: the output differs from before only through the
+        // layers below it, so it is not the old output either.
+        let out = to_vec(to.inference_model().forward(x));
+        assert_eq!(out.len(), 2 * 5);
+        assert_ne!(out, fresh_last);
+        // Weights of another extractor are refused, naming the file.
+        let other = ModelSpec {
+            arch: Arch::Simple2,
+            ..spec(&[6, 3])
+        };
+        let simple2 = Trainer::new(&other, 0.01, 0.9, 1.0, 7).unwrap();
+        let wrong = dir.path().join("simple2.bpk");
+        save_model(simple2.model(), &wrong).unwrap();
+        let e = to.load_init(&wrong).unwrap_err().to_string();
+        assert!(e.contains("simple2.bpk"), "{e}");
+    }
 }

@@ -53,6 +53,8 @@ pub struct TrainOptions {
     pub pool: Option<[usize; 2]>,
     /// torchvision-layout feature weights to start from.
     pub pretrained: Option<PathBuf>,
+    /// Another coldforge run to start from: its extractor and every head layer but the last.
+    pub init: Option<PathBuf>,
     /// Leave out samples that cannot be loaded.
     pub skip_bad_samples: bool,
 }
@@ -106,7 +108,24 @@ impl TrainConfig {
                 model.arch.name()
             )));
         }
+        let init = match &o.init {
+            Some(dir) => {
+                if o.pretrained.is_some() {
+                    return Err(Error::invalid(
+                        "--init and --pretrained both set where the weights start: give one",
+                    ));
+                }
+                Some(init_from(dir, &model)?)
+            }
+            None => None,
+        };
         let kb = crate::sets::kb::resolve(o.kb, &o.data, || pool.max_distance())?;
+        // The inputs are normalised as the weights were trained: ImageNet's for torchvision weights, the
+        // starting run's for --init.
+        let imagenet = o.imagenet.unwrap_or(match &init {
+            Some((_, from)) => from.imagenet,
+            None => o.pretrained.is_some(),
+        });
         Ok(TrainConfig {
             format: crate::formats::TRAIN.into(),
             model,
@@ -122,14 +141,74 @@ impl TrainConfig {
             momentum: o.momentum,
             margin: o.margin,
             seed: o.seed,
-            imagenet: o.imagenet.unwrap_or(o.pretrained.is_some()),
+            imagenet,
             pretrained: o.pretrained.clone(),
+            init: init.map(|(dir, _)| dir),
             backend: super::backend::NAME.into(),
             objective: o.objective,
             rooms,
             skip_bad_samples: o.skip_bad_samples,
         })
     }
+}
+
+/// The run folder `dir` to start a new run of `model` from, with its config: it must have trained weights
+/// of the same extractor, input and pool, and the same head up to the last layer (which is drawn afresh:
+/// the descriptor of a Siamese run, the room outputs of a classifier).
+fn init_from(dir: &std::path::Path, model: &ModelSpec) -> Result<(PathBuf, TrainConfig)> {
+    let from = RunDir {
+        dir: dir.to_path_buf(),
+    };
+    if !from.config().is_file() {
+        return Err(Error::invalid(format!(
+            "--init {}: not a run folder (no config.json); give the --out folder of a finished `coldforge train`",
+            dir.display()
+        )));
+    }
+    let config = from.read_config()?;
+    if !from.model().is_file() {
+        return Err(Error::invalid(format!(
+            "--init {}: no trained weights yet ({} is missing)",
+            dir.display(),
+            from.model().display()
+        )));
+    }
+    let theirs = &config.model;
+    let keep = model.head.len() - 1;
+    let same_head =
+        theirs.head.len() == model.head.len() && theirs.head[..keep] == model.head[..keep];
+    if theirs.arch != model.arch
+        || theirs.input != model.input
+        || theirs.pool != model.pool
+        || !same_head
+    {
+        return Err(Error::invalid(format!(
+            "--init {}: it trained {} at {}x{}, pool {}, head {}; this run is {} at {}x{}, pool {}, head {}: the extractor, input, pool and every head layer but the last must match",
+            dir.display(),
+            theirs.arch.name(),
+            theirs.input[0],
+            theirs.input[1],
+            pool_name(theirs.pool),
+            head_name(&theirs.head),
+            model.arch.name(),
+            model.input[0],
+            model.input[1],
+            pool_name(model.pool),
+            head_name(&model.head),
+        )));
+    }
+    Ok((dir.to_path_buf(), config))
+}
+
+fn pool_name(pool: Option<[usize; 2]>) -> String {
+    pool.map_or("none".into(), |[h, w]| format!("{h}x{w}"))
+}
+
+fn head_name(head: &[usize]) -> String {
+    head.iter()
+        .map(usize::to_string)
+        .collect::<Vec<_>>()
+        .join("-")
 }
 
 /// A run ready to train: its config (written to `config.json`), images, pairs, trainer and how far it got.
@@ -202,8 +281,10 @@ fn session(
     .with_objective(config.objective);
     let state = rundir.read_state()?;
     // Pretrained weights start a run; a resumed run that has trained goes on from its own.
-    let pretrained = match (&config.pretrained, resumed && state != RunState::default()) {
-        (Some(file), false) => Some(trainer.load_pretrained(config.model.arch, file)?),
+    let started = resumed && state != RunState::default();
+    let pretrained = match (&config.pretrained, &config.init, started) {
+        (Some(file), _, false) => Some(trainer.load_pretrained(config.model.arch, file)?),
+        (None, Some(dir), false) => Some(trainer.load_init(&RunDir { dir: dir.clone() }.model())?),
         _ => None,
     };
     crate::files::create_dir(&rundir.dir)?;
