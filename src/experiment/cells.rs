@@ -165,23 +165,8 @@ pub struct Recipe {
     pub seed: u64,
 }
 
-/// `HxW`, as the command line writes a size.
-pub fn size_text([h, w]: [usize; 2]) -> String {
-    format!("{h}x{w}")
-}
-
-/// `--pool`'s text: `none` or `HxW`.
-pub fn pool_text(pool: Option<[usize; 2]>) -> String {
-    pool.map_or_else(|| "none".into(), size_text)
-}
-
-/// `--head`'s text: sizes joined by `-`.
-pub fn head_text(head: &[usize]) -> String {
-    head.iter()
-        .map(usize::to_string)
-        .collect::<Vec<_>>()
-        .join("-")
-}
+// The command line's texts of a size, a pool and a head (the model's, used by `train` too).
+pub use crate::train::model::{head_text, pool_text, size_text};
 
 /// One cell: a run folder, the table rows it fills, and what it trains.
 #[derive(Debug, Clone)]

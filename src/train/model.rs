@@ -505,6 +505,24 @@ impl ModelSpec {
     }
 }
 
+/// `HxW`, as the command line writes a size.
+pub fn size_text([h, w]: [usize; 2]) -> String {
+    format!("{h}x{w}")
+}
+
+/// `--pool`'s text: `none` or `HxW`.
+pub fn pool_text(pool: Option<[usize; 2]>) -> String {
+    pool.map_or_else(|| "none".into(), size_text)
+}
+
+/// `--head`'s text: sizes joined by `-`.
+pub fn head_text(head: &[usize]) -> String {
+    head.iter()
+        .map(usize::to_string)
+        .collect::<Vec<_>>()
+        .join("-")
+}
+
 /// Parses a head like `500-500-5`.
 ///
 /// # Errors

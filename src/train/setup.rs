@@ -3,7 +3,7 @@
 //! [`super::run::train`].
 
 use super::data::Images;
-use super::model::{Arch, ModelSpec, parse_head};
+use super::model::{Arch, ModelSpec, head_text, parse_head, pool_text};
 use super::run::{self, DataSpec, Objective, RunDir, RunState, TrainConfig, Trainer};
 use crate::pairs::{PairSampler, Pool, Task};
 use crate::{Error, Result};
@@ -188,27 +188,16 @@ fn init_from(dir: &std::path::Path, model: &ModelSpec) -> Result<(PathBuf, Train
             theirs.arch.name(),
             theirs.input[0],
             theirs.input[1],
-            pool_name(theirs.pool),
-            head_name(&theirs.head),
+            pool_text(theirs.pool),
+            head_text(&theirs.head),
             model.arch.name(),
             model.input[0],
             model.input[1],
-            pool_name(model.pool),
-            head_name(&model.head),
+            pool_text(model.pool),
+            head_text(&model.head),
         )));
     }
     Ok((dir.to_path_buf(), config))
-}
-
-fn pool_name(pool: Option<[usize; 2]>) -> String {
-    pool.map_or("none".into(), |[h, w]| format!("{h}x{w}"))
-}
-
-fn head_name(head: &[usize]) -> String {
-    head.iter()
-        .map(usize::to_string)
-        .collect::<Vec<_>>()
-        .join("-")
 }
 
 /// A run ready to train: its config (written to `config.json`), images, pairs, trainer and how far it got.
