@@ -130,3 +130,101 @@ fn a_room_classifier_learns_and_localizes_by_its_inner_layer() {
     ]);
     assert_contains!(e, "is a room classifier");
 }
+
+#[test]
+fn a_place_classifier_has_one_output_per_square_of_each_room_and_is_scored_by_room() {
+    let wd = Workdir::new();
+    building_with_sets(&wd, "200");
+    crate::util::training_panoramas(&wd, "32x128");
+    let train = |out: &str, extra: &[&str]| -> Vec<String> {
+        let mut args: Vec<String> = [
+            "train",
+            "--data",
+            "p/panoramas.csv",
+            "--arch",
+            "simple1",
+            "--input",
+            "32x128",
+            "--head",
+            "96-64",
+            "--pairs-per-epoch",
+            "1200",
+            "--epochs",
+            "4",
+            "--lr",
+            "0.01",
+            "--seed",
+            "3",
+            "--imagenet",
+            "--out",
+            out,
+        ]
+        .map(String::from)
+        .to_vec();
+        args.extend(extra.iter().map(|s| s.to_string()));
+        args
+    };
+    let args = train("places", &["--objective", "classify", "--place-cell", "2"]);
+    let out = wd.ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    // The places, worked out here from the manifest's rooms and positions.
+    let mut expected = std::collections::BTreeSet::new();
+    let mut reader = csv::Reader::from_path(wd.join("p/panoramas.csv")).unwrap();
+    let head = reader.headers().unwrap().clone();
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let (x, y, room) = (col("x"), col("y"), col("room"));
+    for r in reader.records() {
+        let r = r.unwrap();
+        let cell = |i: usize| (r[i].parse::<f64>().unwrap() / 2.0).floor() as i64;
+        expected.insert(format!("{}@{},{}", &r[room], cell(x), cell(y)));
+    }
+    assert_contains!(
+        out,
+        &format!("place classifier ({} places of 2 m × 2 m)", expected.len())
+    );
+    let config: Value =
+        serde_json::from_slice(&std::fs::read(wd.join("places/config.json")).unwrap()).unwrap();
+    assert_schema_valid("train-config.schema.json", &config);
+    assert_eq!(config["place_cell"], 2.0);
+    let classes: std::collections::BTreeSet<String> = config["rooms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(classes, expected);
+    assert_eq!(
+        config["model"]["head"],
+        serde_json::json!([96, 64, expected.len()])
+    );
+
+    // Scored by room: the training images' own rooms, against always answering the majority room.
+    let report: Value = serde_json::from_str(&wd.ok(&[
+        "evaluate",
+        "--model",
+        "places",
+        "--data",
+        "p/panoramas.csv",
+        "--json",
+    ]))
+    .unwrap();
+    assert_schema_valid("classify-eval.schema.json", &report);
+    let accuracy = report["overall"]["accuracy"].as_f64().unwrap();
+    let majority = report["majority_share"].as_f64().unwrap();
+    assert!(
+        accuracy > majority + 0.05,
+        "room accuracy {accuracy} against the majority room's share {majority}"
+    );
+
+    // Not for a Siamese run, and a place needs a positive side.
+    let args = train("x", &["--place-cell", "2"]);
+    assert_contains!(
+        wd.fails(&args.iter().map(String::as_str).collect::<Vec<_>>()),
+        "--place-cell is for a classifier"
+    );
+    let args = train("x", &["--objective", "classify", "--place-cell", "0"]);
+    assert_contains!(
+        wd.fails(&args.iter().map(String::as_str).collect::<Vec<_>>()),
+        "--place-cell 0: give the side of a place in metres"
+    );
+    assert!(!wd.join("x").exists());
+}

@@ -112,6 +112,24 @@ fn runs_are_reproducible_resume_and_survive_ctrl_c() {
     };
     // The same seed gives the same run, whatever the thread count.
     assert_eq!(losses("straight"), losses("again"));
+    // A cosine schedule is recorded, changes the steps from the first epoch on, and is as reproducible.
+    let cosine = ["--epochs", "3", "--lr-schedule", "cosine"];
+    train(&wd, "cosine", &cosine);
+    train(
+        &wd,
+        "cosine-again",
+        &[&cosine[..], &["--threads", "1"]].concat(),
+    );
+    assert_eq!(losses("cosine"), losses("cosine-again"));
+    let (constant, decayed) = (losses("straight"), losses("cosine"));
+    assert!(
+        constant.iter().zip(&decayed).all(|(c, d)| c != d),
+        "{constant:?} {decayed:?}"
+    );
+    let config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wd.join("cosine/config.json")).unwrap()).unwrap();
+    assert_schema_valid("train-config.schema.json", &config);
+    assert_eq!(config["lr_schedule"], "cosine");
     // Two epochs, then resumed to three: the same run.
     train(&wd, "resumed", &["--epochs", "2"]);
     assert_contains!(

@@ -6,6 +6,7 @@ use coldforge::omni::Filter;
 use coldforge::pairs::Task;
 use coldforge::shard::Codec;
 use coldforge::train::run::Objective;
+use coldforge::train::schedule::LrSchedule;
 
 /// The `--codec` values.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -78,6 +79,24 @@ impl From<ObjectiveArg> for Objective {
         match o {
             ObjectiveArg::Siamese => Objective::Siamese,
             ObjectiveArg::Classify => Objective::Classify,
+        }
+    }
+}
+
+/// The `--lr-schedule` values.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LrScheduleArg {
+    /// The learning rate at every step.
+    Constant,
+    /// A cosine decay from the learning rate to zero over the run's steps.
+    Cosine,
+}
+
+impl From<LrScheduleArg> for LrSchedule {
+    fn from(s: LrScheduleArg) -> LrSchedule {
+        match s {
+            LrScheduleArg::Constant => LrSchedule::Constant,
+            LrScheduleArg::Cosine => LrSchedule::Cosine,
         }
     }
 }

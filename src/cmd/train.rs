@@ -2,7 +2,7 @@
 //! accuracy on a pair list.
 
 use crate::cli::GlobalArgs;
-use crate::cli::args::{ObjectiveArg, TaskArg, parse_pool, parse_size};
+use crate::cli::args::{LrScheduleArg, ObjectiveArg, TaskArg, parse_pool, parse_size};
 use crate::cli::print_json;
 use anyhow::bail;
 use clap::Args;
@@ -66,6 +66,10 @@ pub struct TrainArgs {
     /// Learning rate.
     #[arg(long, default_value_t = 0.001)]
     pub lr: f64,
+    /// How the learning rate moves over the run: `constant`, or `cosine` (from --lr down to zero at the
+    /// run's last step; with --resume --epochs the decay is recomputed over the new length).
+    #[arg(long, value_enum, default_value = "constant", value_name = "SCHEDULE")]
+    pub lr_schedule: LrScheduleArg,
     /// SGD momentum.
     #[arg(long, default_value_t = 0.9)]
     pub momentum: f64,
@@ -91,6 +95,12 @@ pub struct TrainArgs {
     /// torchvision-layout feature weights (features.N.weight …) from a .pth or .safetensors file.
     #[arg(long, value_name = "FILE")]
     pub pretrained: Option<PathBuf>,
+    /// With --objective classify: classify places, not rooms — each room cut into squares of M metres of
+    /// the x/y grid, one output per square that holds a training image (an image's answer is right when
+    /// its place's room is its room). A place classifier keeps where in a room an image was taken, which a
+    /// room classifier learns to ignore: a better start for --init of a Siamese run.
+    #[arg(long, value_name = "M")]
+    pub place_cell: Option<f64>,
     /// Start from another run's weights (its --out folder): the extractor and every head layer but the
     /// last, which is drawn afresh; e.g. a room classifier (`--objective classify`) trained on the same
     /// images, as a pretrained-like start made here.
@@ -169,7 +179,16 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     }
     let steps = config.pairs_per_epoch.div_ceil(config.batch);
     let (what, per) = match config.objective {
-        Objective::Classify => ("room classifier".to_string(), "images"),
+        Objective::Classify => match config.place_cell {
+            Some(cell) => (
+                format!(
+                    "place classifier ({} places of {cell} m × {cell} m)",
+                    config.rooms.len()
+                ),
+                "images",
+            ),
+            None => ("room classifier".to_string(), "images"),
+        },
         Objective::Siamese => (format!("{} task", config.task.as_str()), "pairs"),
     };
     global.say(&format!(
@@ -263,6 +282,7 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         epochs: args.epochs,
         batch: args.batch,
         lr: args.lr,
+        lr_schedule: args.lr_schedule.into(),
         momentum: args.momentum,
         margin: args.margin,
         input: [h as usize, w as usize],
@@ -276,6 +296,7 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         pretrained: args.pretrained.clone(),
         init: args.init.clone(),
         skip_bad_samples: args.skip_bad_samples,
+        place_cell: args.place_cell,
     })
 }
 

@@ -5,7 +5,7 @@
 use super::data::Images;
 use super::eval::{self, Layer, RoomEval, descriptors_of};
 use super::model::Arch;
-use super::run::RunDir;
+use super::run::{RunDir, TrainConfig};
 use crate::localize::places::PlaceSet;
 use crate::manifest::Table;
 use crate::progress::Progress;
@@ -145,7 +145,8 @@ pub struct ClassifyEval {
     pub model: PathBuf,
     /// The extractor's name.
     pub arch: String,
-    /// The rooms, in output order.
+    /// The classes, in output order: rooms, or places (`ROOM@I,J`) of a place classifier (an image is
+    /// right when its class's room is its room).
     pub rooms: Vec<String>,
     /// Per test set.
     pub sets: Vec<SetAccuracy>,
@@ -159,6 +160,18 @@ pub struct ClassifyEval {
     pub majority_room: String,
     /// Its share: what always answering it would score.
     pub majority_share: f64,
+}
+
+/// The rooms a classifier knows, each once, in output order.
+fn known_rooms(config: &TrainConfig) -> Vec<&str> {
+    let mut rooms: Vec<&str> = Vec::new();
+    for k in 0..config.rooms.len() {
+        let room = config.class_room(k);
+        if !rooms.contains(&room) {
+            rooms.push(room);
+        }
+    }
+    rooms
 }
 
 /// Classifies every image of the panorama manifests `data` with `rundir`'s room classifier; writes
@@ -188,14 +201,14 @@ pub fn evaluate_classifier(
         let unknown: Vec<&str> = set
             .room_counts()
             .into_keys()
-            .filter(|r| !config.rooms.iter().any(|k| k == r))
+            .filter(|r| !(0..config.rooms.len()).any(|k| config.class_room(k) == *r))
             .collect();
         if !unknown.is_empty() {
             return Err(Error::invalid(format!(
                 "{} has rooms the classifier was not trained on: {} (it knows {})",
                 path.display(),
                 unknown.join(", "),
-                config.rooms.join(", ")
+                known_rooms(&config).join(", ")
             )));
         }
         progress.start(&set.name, set.len() as u64);
@@ -219,7 +232,7 @@ pub fn evaluate_classifier(
             let best = (0..s.len())
                 .max_by(|&a, &b| s[a].total_cmp(&s[b]).then(b.cmp(&a)))
                 .expect("one score per room");
-            let right = config.rooms[best] == place.room;
+            let right = config.class_room(best) == place.room;
             result.all.add(right);
             result
                 .conditions

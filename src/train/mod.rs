@@ -1,6 +1,6 @@
 //! The Siamese trainer (burn, on the CPU): architectures and head (`model`), the contrastive loss (`loss`),
 //! images by key and the batch loader (`data`), the run loop and run folder (`run`), a new or resumed
-//! run's config, data and trainer (`setup`), room-discrimination
+//! run's config, data and trainer (`setup`), the learning-rate schedule (`schedule`), room-discrimination
 //! evaluation (`eval`) and the evaluation reports of a run (`evaluate`: eval.json, classify-eval.json),
 //! torchvision weights (`pretrained`), and the one place the backend is chosen
 //! (`backend`).
@@ -13,4 +13,5 @@ pub mod loss;
 pub mod model;
 pub mod pretrained;
 pub mod run;
+pub mod schedule;
 pub mod setup;

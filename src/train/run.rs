@@ -87,8 +87,11 @@ pub struct TrainConfig {
     pub epochs: usize,
     /// Pairs per step.
     pub batch: usize,
-    /// SGD learning rate.
+    /// SGD learning rate (at the first step).
     pub lr: f64,
+    /// How the learning rate moves over the run; absent in older configs: constant.
+    #[serde(default)]
+    pub lr_schedule: super::schedule::LrSchedule,
     /// SGD momentum (dampening 0, as PyTorch's SGD).
     pub momentum: f64,
     /// The contrastive loss's margin α.
@@ -108,9 +111,14 @@ pub struct TrainConfig {
     /// Siamese (pairs) or classify (rooms); absent in older configs: siamese.
     #[serde(default)]
     pub objective: Objective,
-    /// For classify: the room of each output, in order.
+    /// For classify: the class of each output, in order: a room, or with `place_cell` a place
+    /// (`ROOM@I,J`, see [`TrainConfig::class_room`]).
     #[serde(default)]
     pub rooms: Vec<String>,
+    /// For classify: the side in metres of the squares that cut each room into places, one output per
+    /// place (`--place-cell`); absent: one output per room.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub place_cell: Option<f64>,
     /// Leave out samples that cannot be loaded (a damaged shard), listing them in `skipped.csv`, instead
     /// of stopping; absent in older configs: false.
     #[serde(default)]
@@ -118,6 +126,17 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
+    /// The room of output `class` of a classifier: the class itself, or a place's room (`ROOM@I,J`).
+    pub fn class_room(&self, class: usize) -> &str {
+        let name = &self.rooms[class];
+        match self.place_cell {
+            Some(_) => name
+                .rsplit_once('@')
+                .map_or(name.as_str(), |(room, _)| room),
+            None => name,
+        }
+    }
+
     /// The loader's input spec.
     pub fn input(&self) -> InputSpec {
         InputSpec {
@@ -182,6 +201,11 @@ impl Trainer {
         self.model
             .as_ref()
             .expect("the model is present between steps")
+    }
+
+    /// Sets the learning rate of the next steps.
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
     }
 
     /// One step on a batch; returns the batch's mean loss.
@@ -607,6 +631,11 @@ pub fn train(
                 on_step(epoch + 1, step, f32::NAN);
                 continue;
             }
+            trainer.set_lr(config.lr_schedule.rate(
+                config.lr,
+                epoch * steps_per_epoch + step - 1,
+                config.epochs * steps_per_epoch,
+            ));
             let loss = trainer.step(&batch, config.input());
             if !loss.is_finite() {
                 return Err(Error::invalid(format!(

@@ -37,8 +37,10 @@ pub struct TrainOptions {
     pub epochs: Option<usize>,
     /// Pairs per step.
     pub batch: usize,
-    /// Learning rate.
+    /// Learning rate (at the first step).
     pub lr: f64,
+    /// How the learning rate moves over the run.
+    pub lr_schedule: super::schedule::LrSchedule,
     /// SGD momentum.
     pub momentum: f64,
     /// Contrastive-loss margin.
@@ -57,6 +59,8 @@ pub struct TrainOptions {
     pub init: Option<PathBuf>,
     /// Leave out samples that cannot be loaded.
     pub skip_bad_samples: bool,
+    /// For a classifier: classify places (squares of this side in metres within each room), not rooms.
+    pub place_cell: Option<f64>,
 }
 
 impl TrainOptions {
@@ -138,6 +142,7 @@ impl TrainConfig {
             epochs: o.epochs.unwrap_or(5),
             batch: o.batch,
             lr: o.lr,
+            lr_schedule: o.lr_schedule,
             momentum: o.momentum,
             margin: o.margin,
             seed: o.seed,
@@ -147,6 +152,7 @@ impl TrainConfig {
             backend: super::backend::NAME.into(),
             objective: o.objective,
             rooms,
+            place_cell: o.place_cell,
             skip_bad_samples: o.skip_bad_samples,
         })
     }
@@ -228,8 +234,39 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
         )));
     }
     let (images, pool) = options.data_spec().open()?;
+    let pool = match options.place_cell {
+        None => pool,
+        Some(_) if options.objective != Objective::Classify => {
+            return Err(Error::invalid(
+                "--place-cell is for a classifier (--objective classify): a Siamese run's pairs are labelled by room and distance",
+            ));
+        }
+        Some(cell) => places(&pool, cell)?,
+    };
     let config = TrainConfig::new(options, &pool)?;
     session(rundir, config, images, pool, false)
+}
+
+/// `pool` with each room cut into places: the squares of side `cell` metres of the x/y grid (from the
+/// origin) that hold an image, each named `ROOM@I,J` (I = ⌊x / cell⌋, J = ⌊y / cell⌋). A place classifier
+/// has to tell apart positions within a room, which a room classifier is trained to ignore.
+fn places(pool: &Pool, cell: f64) -> Result<Pool> {
+    if !(cell.is_finite() && cell > 0.0) {
+        return Err(Error::invalid(format!(
+            "--place-cell {cell}: give the side of a place in metres, a positive number (e.g. 2)"
+        )));
+    }
+    let rows = pool
+        .items
+        .iter()
+        .map(|it| {
+            // As integers: a float floor of -0.0 would print as "-0", a second name for place 0.
+            let (i, j) = ((it.x / cell).floor() as i64, (it.y / cell).floor() as i64);
+            let place = format!("{}@{i},{j}", pool.rooms[it.room]);
+            (it.key.clone(), place, it.x, it.y)
+        })
+        .collect();
+    Pool::new(&pool.origin, rows)
 }
 
 /// Continues the run in `rundir`, extended to `epochs` in all when given; `skip_bad_samples` may be
@@ -249,6 +286,10 @@ pub fn resume(rundir: &RunDir, epochs: Option<usize>, skip_bad_samples: bool) ->
     }
     config.skip_bad_samples |= skip_bad_samples;
     let (images, pool) = config.data.open()?;
+    let pool = match config.place_cell {
+        Some(cell) => places(&pool, cell)?,
+        None => pool,
+    };
     session(rundir, config, images, pool, true)
 }
 
