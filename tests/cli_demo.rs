@@ -94,6 +94,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "cell simple1-t2-pose-",
         "cell simple1-cloudy-classify-",
         "cell simple1-cloudy-pose-",
+        "cell simple1-t1-places2m-",
         "localize",
     ] {
         assert_contains!(out, &format!("stage {stage}"));
@@ -146,8 +147,13 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|c| c["name"].as_str().unwrap().to_string())
         .collect();
-    // Per training set, a room classifier and the Siamese network that starts from it.
-    assert_eq!(cells.len(), 6, "{cells:?}");
+    // Per training set, a room classifier and the Siamese network that starts from it; then training set
+    // 1's place classifier.
+    assert_eq!(cells.len(), 7, "{cells:?}");
+    assert_eq!(
+        json(&d.join("runs").join(&cells[6]).join("config.json"))["place_cell"],
+        2.0
+    );
     let main = d.join("runs").join(&cells[1]);
     let config = json(&main.join("config.json"));
     assert_schema_valid("train-config.schema.json", &config);
@@ -171,8 +177,9 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|m| m["name"].as_str().unwrap())
         .collect();
-    // Training set 1's classifier (the CNN row) and the three Siamese networks, then the baselines.
-    let mut want: Vec<&str> = vec![&cells[0], &cells[1], &cells[3], &cells[5]]
+    // Training set 1's room classifier (the CNN row), the three Siamese networks and the place
+    // classifier, then the baselines.
+    let mut want: Vec<&str> = vec![&cells[0], &cells[1], &cells[3], &cells[5], &cells[6]]
         .into_iter()
         .map(String::as_str)
         .collect();
@@ -193,14 +200,14 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .skip(1)
         .map(|s| &s[..s.find('"').unwrap()])
         .collect();
-    // The effects sheet, six loss curves, and a building picture and an error CDF per method.
-    assert_eq!(images.len(), 1 + 6 + 2 * 6, "{images:?}");
+    // The effects sheet, seven loss curves, and a building picture and an error CDF per method.
+    assert_eq!(images.len(), 1 + 7 + 2 * 7, "{images:?}");
     for img in &images {
         assert!(d.join(img).is_file(), "{img}");
     }
     assert_contains!(html, "coldforge synth --out d/building");
     if let Some(check) = page_check(&d.join("report.html")) {
-        assert_eq!(check, "page check: 19 of 19 images shown; no errors");
+        assert_eq!(check, "page check: 22 of 22 images shown; no errors");
     }
 
     // commands.sh, run by hand in an empty folder, gives the same bytes.
@@ -243,7 +250,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
 
     // Rerunning reuses everything; changing a training setting reruns training and what follows only.
     let again = wd.ok(&DEMO);
-    assert_eq!(again.matches(": reusing ").count(), 15, "{again}");
+    assert_eq!(again.matches(": reusing ").count(), 16, "{again}");
     let mut two = DEMO.to_vec();
     two[4] = "2";
     let changed = wd.ok(&two);

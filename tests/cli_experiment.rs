@@ -32,9 +32,10 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
     assert_eq!(on_disk["tables"], report["tables"]);
     assert_eq!(report["synthetic"], true);
     // Three comparison networks, each after the room classifier it starts from (training set 1's is the
-    // CNN row), plus pool 4 × 16 and its classifier; the pool table's `none` row is the comparison's cell.
+    // CNN row), the place classifier's row, plus pool 4 × 16 and its classifier; the pool table's `none`
+    // row is the comparison's cell.
     let cells = report["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 8, "{cells:?}");
+    assert_eq!(cells.len(), 9, "{cells:?}");
     for c in cells {
         let run = wd.join("e/runs").join(c["name"].as_str().unwrap());
         let classifier = c["classifier"].as_bool().unwrap();
@@ -57,6 +58,14 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
                 .unwrap_or_else(|| panic!("{init} is not a cell"));
             assert_eq!(from["classifier"], true);
             assert_eq!(from["training"], c["training"]);
+            assert!(
+                !init.contains("places"),
+                "Siamese cells start from room classifiers"
+            );
+        }
+        if classifier {
+            let places = c["name"].as_str().unwrap().contains("-places2m-");
+            assert_eq!(config["place_cell"].as_f64(), places.then_some(2.0));
         }
         assert_eq!(c["pairs_per_epoch"], 32);
         assert!(
@@ -81,6 +90,7 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
             "Siamese + augmentation",
             "Siamese, cloudy only (no augmentation)",
             "CNN (room classifier)",
+            "CNN (place classifier)",
             "hog",
             "gist"
         ]
@@ -98,7 +108,11 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
         comparison["rows"][3]["paper"][0], 0.0509,
         "the paper's AlexNet row"
     );
-    assert_eq!(comparison["rows"][4]["paper"][2], 0.8198);
+    assert!(
+        comparison["rows"][4]["paper"].is_null(),
+        "ours, not the paper's"
+    );
+    assert_eq!(comparison["rows"][5]["paper"][2], 0.8198);
     assert!(comparison["rows"][2]["paper"].is_null());
     let pool = &report["tables"][1];
     assert_eq!(pool["rows"][0]["method"], comparison["rows"][0]["method"]);
@@ -108,11 +122,11 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
     assert_contains!(tables, "coldforge localize --model");
     assert!(wd.join("e/report.html").is_file());
 
-    // A rerun reuses every stage: 6 of preparation, 8 cells, the localization.
+    // A rerun reuses every stage: 6 of preparation, 9 cells, the localization.
     let mut plain = QUICK.to_vec();
     plain.pop();
     let again = wd.ok(&plain);
-    assert_eq!(again.matches(": reusing ").count(), 15, "{again}");
+    assert_eq!(again.matches(": reusing ").count(), 16, "{again}");
     assert_contains!(again, "| Siamese | ");
 
     // A budget with the epochs and input given keeps them (the cells are reused) and says how it sized.

@@ -179,6 +179,10 @@ pub struct RecipeArgs {
     /// Epochs of the room classifiers (the CNN row, and the Siamese networks' start).
     #[arg(long, default_value_t = 10, value_name = "E")]
     pub classifier_epochs: usize,
+    /// The comparison's place-classifier row (ours): a classifier of the M-metre squares of each room
+    /// (`coldforge train --place-cell M`), or `none` for no such row.
+    #[arg(long, default_value = "2", value_name = "M|none")]
+    pub place_cell: String,
 }
 
 impl RecipeArgs {
@@ -200,6 +204,15 @@ impl RecipeArgs {
             classifier_epochs: match self.classifier_epochs {
                 0 => anyhow::bail!("--classifier-epochs 0: a classifier trains at least one epoch"),
                 e => e,
+            },
+            place_cell: match self.place_cell.as_str() {
+                "none" => None,
+                text => match text.parse::<f64>() {
+                    Ok(m) if m.is_finite() && m > 0.0 => Some(m),
+                    _ => anyhow::bail!(
+                        "--place-cell {text}: give the side of a place in metres (e.g. 2), or none"
+                    ),
+                },
             },
             seed,
         })

@@ -221,14 +221,17 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
         "<p>The comparison table trains the same network three times: on training set 1, on training set 2 \
          (the augmentations), and on the cloudy images of training set 2 without augmentation; with \
          <code>--init classifier</code> (the default) each starts from a room classifier trained first on its \
-         own training set, and training set 1's classifier is the CNN row. The figures below the table are \
-         the Siamese network of training set 1.</p>"
+         own training set, and training set 1's classifier is the CNN row. The place-classifier row (ours) \
+         is a classifier of the squares of each room (<code>--place-cell</code>). The figures below the table are the Siamese \
+         network of training set 1.</p>"
     );
     for cell in &f.experiment.cells {
-        let what = if cell.classifier {
-            "Cross-entropy loss per epoch (room classifier)"
-        } else {
+        let what = if !cell.classifier {
             "Contrastive loss per epoch"
+        } else if cell.name.contains("-places") {
+            "Cross-entropy loss per epoch (place classifier)"
+        } else {
+            "Cross-entropy loss per epoch (room classifier)"
         };
         h.push_str(&figure(
             &format!("runs/{}/loss.png", cell.name),

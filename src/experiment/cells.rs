@@ -161,6 +161,9 @@ pub struct Recipe {
     /// Epochs of the room classifiers (the comparison's CNN row, and each Siamese cell's start with
     /// [`Init::Classifier`]); the budget does not change them.
     pub classifier_epochs: usize,
+    /// The side (m) of the squares of the comparison's place-classifier row (`--place-cell`; None: no
+    /// such row).
+    pub place_cell: Option<f64>,
     /// Seed.
     pub seed: u64,
 }
@@ -199,6 +202,8 @@ pub struct Cell {
 #[derive(Debug, Clone, Default)]
 pub struct Change {
     classify: bool,
+    /// A classifier of places (squares of [`Recipe::place_cell`]), not rooms.
+    place: bool,
     arch: Option<Arch>,
     task_room: bool,
     same: Option<f64>,
@@ -277,31 +282,49 @@ fn classifier(training: Training, c: &Change, r: &Recipe, l: &Layout, epoch: Epo
 /// The comparison's row of a room classifier's descriptor (the paper's AlexNet of Cebollada et al. 2022).
 pub const CNN_ROW: &str = "CNN (room classifier)";
 
+/// The comparison's row of a place classifier's descriptor (ours: rooms cut into squares, so the network
+/// has to keep where in a room an image was taken).
+pub const PLACE_ROW: &str = "CNN (place classifier)";
+
 /// The paper's rows of table `t`, as changes to the recipe.
 pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
     let pct = |s: f64| format!("{:.0}/{:.0}", 100.0 * s, 100.0 * (1.0 - s));
     match t {
-        Table::Comparison => vec![
-            ("Siamese".into(), Training::Set1, Change::default()),
-            (
-                "Siamese + augmentation".into(),
-                Training::Set2,
-                Change::default(),
-            ),
-            (
-                "Siamese, cloudy only (no augmentation)".into(),
-                Training::CloudyOnly,
-                Change::default(),
-            ),
-            (
-                CNN_ROW.into(),
-                Training::Set1,
-                Change {
-                    classify: true,
-                    ..Change::default()
-                },
-            ),
-        ],
+        Table::Comparison => {
+            let mut rows = vec![
+                ("Siamese".into(), Training::Set1, Change::default()),
+                (
+                    "Siamese + augmentation".into(),
+                    Training::Set2,
+                    Change::default(),
+                ),
+                (
+                    "Siamese, cloudy only (no augmentation)".into(),
+                    Training::CloudyOnly,
+                    Change::default(),
+                ),
+                (
+                    CNN_ROW.into(),
+                    Training::Set1,
+                    Change {
+                        classify: true,
+                        ..Change::default()
+                    },
+                ),
+            ];
+            if r.place_cell.is_some() {
+                rows.push((
+                    PLACE_ROW.into(),
+                    Training::Set1,
+                    Change {
+                        classify: true,
+                        place: true,
+                        ..Change::default()
+                    },
+                ));
+            }
+            rows
+        }
         Table::Ratios => [0.8, 0.5, 0.4, 0.3, 0.2]
             .into_iter()
             .map(|s| {
@@ -446,6 +469,7 @@ fn make(
         // The head but its last layer; `train` adds one output per room.
         let head = head_text(&spec.head[..spec.head.len() - 1]);
         let epochs = r.classifier_epochs;
+        let place = if c.place { r.place_cell } else { None };
         let mut train_args = flags(&[
             ("--data", training.data(l)),
             ("--objective", "classify".into()),
@@ -461,16 +485,24 @@ fn make(
         ]);
         // Centred inputs: from [0, 1] inputs the classifier does not leave the majority room at lr 0.01.
         train_args.push("--imagenet".into());
+        let (kind, classes) = match place {
+            Some(m) => {
+                train_args.extend(["--place-cell".to_string(), m.to_string()]);
+                (format!("places{}m", slug(&m.to_string())), "places")
+            }
+            None => ("classify".to_string(), "rooms"),
+        };
         return Cell {
             name: format!(
-                "{arch}-{t_name}-classify-e{epochs}-b{batch}-p{}-h{}",
+                "{arch}-{t_name}-{kind}-e{epochs}-b{batch}-p{}-h{}",
                 slug(&pool),
                 slug(&head)
             ),
             rows: vec![(t, label.to_string())],
             training,
             what: format!(
-                "{arch} room classifier on {} ({epochs} epochs × {pairs} images, batch {batch}, pool {pool}, head {head}-rooms)",
+                "{arch} {} classifier on {} ({epochs} epochs × {pairs} images, batch {batch}, pool {pool}, head {head}-{classes})",
+                if place.is_some() { "place" } else { "room" },
                 training.label()
             ),
             train_args,
@@ -690,6 +722,7 @@ mod tests {
             head: vec![500, 500, 5],
             init: Init::Scratch,
             classifier_epochs: 3,
+            place_cell: None,
             seed: 1,
         }
     }
@@ -791,6 +824,40 @@ mod tests {
                 .all(|c| !c.train_args.contains(&"--init".to_string()))
         );
         assert_eq!(scratch.iter().filter(|c| c.classifier).count(), 1);
+    }
+
+    #[test]
+    fn a_place_cell_adds_the_place_classifier_row_of_training_set_1() {
+        let r = Recipe {
+            init: Init::Classifier,
+            place_cell: Some(2.5),
+            ..recipe()
+        };
+        let cells = all(&[Table::Comparison], &r, &layout(), EPOCH);
+        assert_eq!(cells.len(), 7);
+        let place = cells.last().unwrap();
+        assert!(place.classifier && place.localize);
+        assert_eq!(place.training, Training::Set1);
+        assert_eq!(place.rows, [(Table::Comparison, PLACE_ROW.to_string())]);
+        assert!(place.name.contains("-places2-5m-"), "{}", place.name);
+        assert!(
+            place
+                .train_args
+                .windows(2)
+                .any(|w| w == ["--place-cell", "2.5"])
+        );
+        // The Siamese cells still start from room classifiers, which name no place cell.
+        let rooms = cells
+            .iter()
+            .filter(|c| c.classifier && c.name != place.name);
+        assert_eq!(rooms.count(), 3);
+        assert_eq!(
+            cells
+                .iter()
+                .filter(|c| c.train_args.contains(&"--place-cell".to_string()))
+                .count(),
+            1
+        );
     }
 
     #[test]

@@ -280,6 +280,12 @@ impl Report {
                 ),
             },
         ];
+        if let Some(m) = r.place_cell {
+            lines.push(format!(
+                "The place-classifier row (ours, not the paper's): a classifier of the same network whose classes are the {m} m × {m} m squares of each room that hold a training image (`coldforge train --place-cell {m}`), {} epochs, described by its head's penultimate layer.",
+                r.classifier_epochs
+            ));
+        }
         if let Some(s) = &self.sizing {
             lines.push(format!("Budget: {}.", s.line));
         }
@@ -513,6 +519,7 @@ mod tests {
                 head: vec![500, 500, 5],
                 init: crate::experiment::Init::Classifier,
                 classifier_epochs: 10,
+                place_cell: None,
                 seed: 1,
             },
             sizing: None,
