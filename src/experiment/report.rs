@@ -52,7 +52,7 @@ pub struct CellResult {
     pub pairs_per_epoch: usize,
     /// The last epoch's mean loss.
     pub final_loss: f64,
-    /// Whether it is a room classifier (its descriptor: the head's penultimate layer).
+    /// Whether it is a classifier, of rooms or places (its descriptor: the head's penultimate layer).
     pub classifier: bool,
     /// Room discrimination at the 0.5 threshold: balanced, same, different (fractions), and ROC AUC; None
     /// for a classifier.
