@@ -94,7 +94,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "cell simple1-t2-pose-",
         "cell simple1-cloudy-classify-",
         "cell simple1-cloudy-pose-",
-        "cell simple1-t1-places2m-",
+        "cell simple1-t1-places4m-",
         "localize",
     ] {
         assert_contains!(out, &format!("stage {stage}"));
@@ -152,7 +152,7 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
     assert_eq!(cells.len(), 7, "{cells:?}");
     assert_eq!(
         json(&d.join("runs").join(&cells[6]).join("config.json"))["place_cell"],
-        2.0
+        4.0
     );
     let main = d.join("runs").join(&cells[1]);
     let config = json(&main.join("config.json"));

@@ -64,8 +64,8 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
             );
         }
         if classifier {
-            let places = c["name"].as_str().unwrap().contains("-places2m-");
-            assert_eq!(config["place_cell"].as_f64(), places.then_some(2.0));
+            let places = c["name"].as_str().unwrap().contains("-places4m-");
+            assert_eq!(config["place_cell"].as_f64(), places.then_some(4.0));
         }
         assert_eq!(c["pairs_per_epoch"], 32);
         assert!(

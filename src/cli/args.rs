@@ -181,7 +181,7 @@ pub struct RecipeArgs {
     pub classifier_epochs: usize,
     /// The comparison's place-classifier row (ours): a classifier of the M-metre squares of each room
     /// (`coldforge train --place-cell M`), or `none` for no such row.
-    #[arg(long, default_value = "2", value_name = "M|none")]
+    #[arg(long, default_value = "4", value_name = "M|none")]
     pub place_cell: String,
 }
 
@@ -210,7 +210,7 @@ impl RecipeArgs {
                 text => match text.parse::<f64>() {
                     Ok(m) if m.is_finite() && m > 0.0 => Some(m),
                     _ => anyhow::bail!(
-                        "--place-cell {text}: give the side of a place in metres (e.g. 2), or none"
+                        "--place-cell {text}: give the side of a place in metres (e.g. 4), or none"
                     ),
                 },
             },
