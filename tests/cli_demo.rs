@@ -90,9 +90,9 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         "pairs",
         "cell simple1-t1-classify-",
         "cell simple1-t1-pose-",
-        "cell simple1-t2-classify-",
+        "cell simple1-t2-places4m-",
         "cell simple1-t2-pose-",
-        "cell simple1-cloudy-classify-",
+        "cell simple1-cloudy-places4m-",
         "cell simple1-cloudy-pose-",
         "cell simple1-t1-places4m-",
         "localize",
@@ -147,13 +147,14 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|c| c["name"].as_str().unwrap().to_string())
         .collect();
-    // Per training set, a room classifier and the Siamese network that starts from it; then training set
-    // 1's place classifier.
+    // Per training set, a place classifier and the Siamese network that starts from it (training set
+    // 1's is the place-classifier row); then training set 1's room classifier, the CNN row.
     assert_eq!(cells.len(), 7, "{cells:?}");
     assert_eq!(
-        json(&d.join("runs").join(&cells[6]).join("config.json"))["place_cell"],
+        json(&d.join("runs").join(&cells[0]).join("config.json"))["place_cell"],
         4.0
     );
+    assert!(json(&d.join("runs").join(&cells[6]).join("config.json"))["place_cell"].is_null());
     let main = d.join("runs").join(&cells[1]);
     let config = json(&main.join("config.json"));
     assert_schema_valid("train-config.schema.json", &config);
@@ -177,8 +178,8 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .iter()
         .map(|m| m["name"].as_str().unwrap())
         .collect();
-    // Training set 1's room classifier (the CNN row), the three Siamese networks and the place
-    // classifier, then the baselines.
+    // Training set 1's place classifier, the three Siamese networks and the room classifier (the CNN
+    // row), then the baselines.
     let mut want: Vec<&str> = vec![&cells[0], &cells[1], &cells[3], &cells[5], &cells[6]]
         .into_iter()
         .map(String::as_str)

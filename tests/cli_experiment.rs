@@ -31,9 +31,9 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
         serde_json::from_slice(&std::fs::read(wd.join("e/experiment.json")).unwrap()).unwrap();
     assert_eq!(on_disk["tables"], report["tables"]);
     assert_eq!(report["synthetic"], true);
-    // Three comparison networks, each after the room classifier it starts from (training set 1's is the
-    // CNN row), the place classifier's row, plus pool 4 × 16 and its classifier; the pool table's `none`
-    // row is the comparison's cell.
+    // Three comparison networks, each after the place classifier it starts from (training set 1's is the
+    // place classifier's row), the CNN row (a room classifier), plus pool 4 × 16 and its place
+    // classifier; the pool table's `none` row is the comparison's cell.
     let cells = report["cells"].as_array().unwrap();
     assert_eq!(cells.len(), 9, "{cells:?}");
     for c in cells {
@@ -59,9 +59,10 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
             assert_eq!(from["classifier"], true);
             assert_eq!(from["training"], c["training"]);
             assert!(
-                !init.contains("places"),
-                "Siamese cells start from room classifiers"
+                init.contains("-places4m-"),
+                "Siamese cells start from place classifiers (--init places, the default): {init}"
             );
+            assert!(c["name"].as_str().unwrap().ends_with("-initplaces4m"));
         }
         if classifier {
             let places = c["name"].as_str().unwrap().contains("-places4m-");
@@ -158,4 +159,12 @@ fn a_small_grid_writes_the_papers_tables_reuses_its_cells_and_sizes_a_budget() {
         "e",
     ]);
     assert_contains!(e, "known tables are comparison, ratios");
+    // A place-classifier start needs squares to classify.
+    let mut no_squares = plain.clone();
+    no_squares.extend(["--init", "places", "--place-cell", "none"]);
+    let e = wd.fails(&no_squares);
+    assert_contains!(
+        e,
+        "--init places starts each Siamese network from a place classifier"
+    );
 }

@@ -172,11 +172,12 @@ pub struct RecipeArgs {
     /// Head of the localization networks.
     #[arg(long, default_value = "500-500-5", value_name = "SIZES")]
     pub head: String,
-    /// Where the Siamese networks start: `classifier` (a room classifier of the same network trained
-    /// first on the same training set: our stand-in for ImageNet weights) or `scratch` (random weights).
-    #[arg(long, default_value = "classifier", value_name = "classifier|scratch")]
+    /// Where the Siamese networks start: `places` (a place classifier of the same network trained first
+    /// on the same training set, with --place-cell's squares: our stand-in for ImageNet weights), `rooms`
+    /// (a room classifier instead) or `scratch` (random weights).
+    #[arg(long, default_value = "places", value_name = "places|rooms|scratch")]
     pub init: String,
-    /// Epochs of the room classifiers (the CNN row, and the Siamese networks' start).
+    /// Epochs of the classifiers (the CNN rows, and the Siamese networks' start).
     #[arg(long, default_value_t = 10, value_name = "E")]
     pub classifier_epochs: usize,
     /// The comparison's place-classifier row (ours): a classifier of the M-metre squares of each room
@@ -189,7 +190,7 @@ impl RecipeArgs {
     /// The library's recipe, with `seed`.
     pub fn recipe(&self, seed: u64) -> anyhow::Result<coldforge::experiment::Recipe> {
         let (h, w) = parse_size(self.input.as_deref().unwrap_or("32x128"))?;
-        Ok(coldforge::experiment::Recipe {
+        let recipe = coldforge::experiment::Recipe {
             arch: coldforge::train::model::Arch::parse(&self.arch)?,
             input: [h as usize, w as usize],
             epochs: self.epochs.unwrap_or(5),
@@ -215,6 +216,8 @@ impl RecipeArgs {
                 },
             },
             seed,
-        })
+        };
+        recipe.check()?;
+        Ok(recipe)
     }
 }

@@ -220,10 +220,11 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
         h,
         "<p>The comparison table trains the same network three times: on training set 1, on training set 2 \
          (the augmentations), and on the cloudy images of training set 2 without augmentation; with \
-         <code>--init classifier</code> (the default) each starts from a room classifier trained first on its \
-         own training set, and training set 1's classifier is the CNN row. The place-classifier row (ours) \
-         is a classifier of the squares of each room (<code>--place-cell</code>). The figures below the table are the Siamese \
-         network of training set 1.</p>"
+         <code>--init places</code> (the default) each starts from a place classifier (one class per square \
+         of each room, <code>--place-cell</code>) trained first on its own training set, and training set 1's \
+         is the place-classifier row (ours); the CNN row is a room classifier of training set 1 (with \
+         <code>--init rooms</code> the Siamese networks start from room classifiers). The figures below the \
+         table are the Siamese network of training set 1.</p>"
     );
     for cell in &f.experiment.cells {
         let what = if !cell.classifier {

@@ -106,29 +106,39 @@ pub enum Init {
     /// --objective classify`): its extractor and head but the last layer start the Siamese run (`--init`).
     /// Our stand-in for the paper's ImageNet pretraining, which cannot be downloaded here; it sees only
     /// the cell's own training images and their room labels.
-    Classifier,
+    Rooms,
+    /// The same with a place classifier (`--place-cell`'s squares of each room): it keeps where in a room
+    /// an image was taken, which a room classifier is trained to ignore.
+    Places,
 }
 
 impl Init {
-    /// Parses `scratch` or `classifier`.
+    /// Parses `scratch`, `rooms` or `places`.
     ///
     /// # Errors
     /// Another word.
     pub fn parse(text: &str) -> Result<Init> {
         match text {
             "scratch" => Ok(Init::Scratch),
-            "classifier" => Ok(Init::Classifier),
+            "rooms" => Ok(Init::Rooms),
+            "places" => Ok(Init::Places),
             _ => Err(Error::invalid(format!(
-                "--init {text}: give scratch or classifier"
+                "--init {text}: give places, rooms or scratch"
             ))),
         }
+    }
+
+    /// Whether each Siamese cell starts from a classifier trained first.
+    pub fn from_classifier(self) -> bool {
+        self != Init::Scratch
     }
 
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
         match self {
             Init::Scratch => "scratch",
-            Init::Classifier => "classifier",
+            Init::Rooms => "rooms",
+            Init::Places => "places",
         }
     }
 }
@@ -158,14 +168,29 @@ pub struct Recipe {
     pub head: Vec<usize>,
     /// Where the Siamese cells' weights start.
     pub init: Init,
-    /// Epochs of the room classifiers (the comparison's CNN row, and each Siamese cell's start with
-    /// [`Init::Classifier`]); the budget does not change them.
+    /// Epochs of the classifiers (the comparison's CNN rows, and each Siamese cell's start unless
+    /// [`Init::Scratch`]); the budget does not change them.
     pub classifier_epochs: usize,
     /// The side (m) of the squares of the comparison's place-classifier row (`--place-cell`; None: no
     /// such row).
     pub place_cell: Option<f64>,
     /// Seed.
     pub seed: u64,
+}
+
+impl Recipe {
+    /// Refuses settings that contradict each other.
+    ///
+    /// # Errors
+    /// `--init places` without `--place-cell`.
+    pub fn check(&self) -> Result<()> {
+        if self.init == Init::Places && self.place_cell.is_none() {
+            return Err(Error::invalid(
+                "--init places starts each Siamese network from a place classifier, but --place-cell is none: give the squares' side with --place-cell M, or --init rooms or scratch",
+            ));
+        }
+        Ok(())
+    }
 }
 
 // The command line's texts of a size, a pool and a head (the model's, used by `train` too).
@@ -252,7 +277,7 @@ pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<C
             if cell.spec.validate().is_err() {
                 continue; // the report lists the row as not run: the input is too small for it
             }
-            if !cell.classifier && r.init == Init::Classifier {
+            if !cell.classifier && r.init.from_classifier() {
                 // The classifier it starts from trains first (a cell of no row unless one names it).
                 let mut start = classifier(training, &change, r, l, epoch);
                 start.rows.clear();
@@ -265,18 +290,22 @@ pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<C
     cells
 }
 
-/// The room classifier of `training` that a Siamese cell with change `c` starts from (and the
-/// comparison's CNN row): the same extractor, input and pool, the head but its last layer.
+/// The classifier of `training` that a Siamese cell with change `c` starts from (a place classifier
+/// with [`Init::Places`], else a room classifier: then also the comparison's CNN row): the same
+/// extractor, input and pool, the head but its last layer.
 fn classifier(training: Training, c: &Change, r: &Recipe, l: &Layout, epoch: EpochPairs) -> Cell {
+    let place = r.init == Init::Places;
     let change = Change {
         classify: true,
+        place,
         arch: c.arch,
         pool: c.pool,
         head: c.head.clone(),
         batch: c.batch,
         ..Change::default()
     };
-    make(Table::Comparison, CNN_ROW, training, &change, r, l, epoch)
+    let row = if place { PLACE_ROW } else { CNN_ROW };
+    make(Table::Comparison, row, training, &change, r, l, epoch)
 }
 
 /// The comparison's row of a room classifier's descriptor (the paper's AlexNet of Cebollada et al. 2022).
@@ -542,12 +571,16 @@ fn make(
         slug(&head),
     );
     let mut start = String::new();
-    if r.init == Init::Classifier {
+    if r.init.from_classifier() {
         let from = classifier(training, c, r, l, epoch);
         train_args.push("--init".into());
         train_args.push(p(&super::run_dir(l, &from.name)));
-        name.push_str("-init");
-        start = format!(", from the room classifier {}", from.name);
+        let (suffix, kind) = match r.place_cell.filter(|_| r.init == Init::Places) {
+            Some(m) => (format!("-initplaces{}m", slug(&m.to_string())), "place"),
+            None => ("-init".to_string(), "room"),
+        };
+        name.push_str(&suffix);
+        start = format!(", from the {kind} classifier {}", from.name);
     }
     Cell {
         name,
@@ -773,7 +806,7 @@ mod tests {
     #[test]
     fn a_classifier_start_trains_first_on_the_same_set_and_is_the_cnn_row() {
         let r = Recipe {
-            init: Init::Classifier,
+            init: Init::Rooms,
             pool: None,
             ..recipe()
         };
@@ -827,9 +860,69 @@ mod tests {
     }
 
     #[test]
+    fn a_places_start_is_each_training_sets_place_classifier_and_training_set_1s_is_the_place_row()
+    {
+        let r = Recipe {
+            init: Init::Places,
+            place_cell: Some(2.5),
+            pool: None,
+            ..recipe()
+        };
+        let cells = all(&[Table::Comparison], &r, &layout(), EPOCH);
+        let names: Vec<&str> = cells.iter().map(|c| c.name.as_str()).collect();
+        // Per training set a place classifier then its Siamese network; then the room classifier (CNN row).
+        assert_eq!(cells.len(), 7, "{names:?}");
+        for pair in cells[..6].chunks(2) {
+            let (start, siamese) = (&pair[0], &pair[1]);
+            assert!(start.classifier && !siamese.classifier, "{names:?}");
+            assert_eq!(start.training, siamese.training);
+            assert!(
+                start
+                    .train_args
+                    .windows(2)
+                    .any(|w| w == ["--place-cell", "2.5"]),
+                "{names:?}"
+            );
+            let at = siamese
+                .train_args
+                .iter()
+                .position(|a| a == "--init")
+                .unwrap();
+            assert_eq!(
+                siamese.train_args[at + 1],
+                p(&super::super::run_dir(&layout(), &start.name))
+            );
+            assert!(
+                siamese.name.ends_with("-initplaces2-5m"),
+                "{}",
+                siamese.name
+            );
+        }
+        // Training set 1's start is the place row (trained once); the CNN row is its room classifier.
+        assert_eq!(cells[0].rows, [(Table::Comparison, PLACE_ROW.to_string())]);
+        assert!(cells[0].localize && cells[2].rows.is_empty() && !cells[2].localize);
+        let cnn = &cells[6];
+        assert!(cnn.classifier && cnn.localize);
+        assert_eq!(cnn.rows, [(Table::Comparison, CNN_ROW.to_string())]);
+        assert!(!cnn.train_args.contains(&"--place-cell".to_string()));
+        // Without squares there is no place classifier to start from.
+        let refused = Recipe {
+            place_cell: None,
+            ..r
+        }
+        .check()
+        .unwrap_err()
+        .to_string();
+        assert!(
+            refused.contains("--init places") && refused.contains("--place-cell"),
+            "{refused}"
+        );
+    }
+
+    #[test]
     fn a_place_cell_adds_the_place_classifier_row_of_training_set_1() {
         let r = Recipe {
-            init: Init::Classifier,
+            init: Init::Rooms,
             place_cell: Some(2.5),
             ..recipe()
         };

@@ -55,6 +55,7 @@ pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str))
 /// # Errors
 /// As [`run`].
 pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) -> Result<Report> {
+    o.recipe.check()?;
     let started = Instant::now();
     let l = &o.layout;
     prepare::run(l, &o.plan, runner)?;

@@ -270,8 +270,12 @@ impl Report {
                 r.seed
             ),
             match r.init {
-                super::Init::Classifier => format!(
+                super::Init::Rooms => format!(
                     "Every Siamese cell starts from a room classifier of the same network trained first on the same training set ({} epochs, `--init`): our stand-in for the paper's ImageNet weights, made from the cell's own training images and room labels.",
+                    r.classifier_epochs
+                ),
+                super::Init::Places => format!(
+                    "Every Siamese cell starts from a place classifier of the same network trained first on the same training set ({} epochs, `--init`; its classes the squares of the place-classifier row below): our stand-in for the paper's ImageNet weights, made from the cell's own training images, rooms and positions.",
                     r.classifier_epochs
                 ),
                 super::Init::Scratch => format!(
@@ -517,7 +521,7 @@ mod tests {
                 margin: 1.0,
                 pool: None,
                 head: vec![500, 500, 5],
-                init: crate::experiment::Init::Classifier,
+                init: crate::experiment::Init::Rooms,
                 classifier_epochs: 10,
                 place_cell: None,
                 seed: 1,
