@@ -67,20 +67,39 @@ fn shards_verify_read_by_key_and_regenerate() {
     let all =
         zstd::decode_all(std::fs::File::open(wd.join("s/train-000000.tar.zst")).unwrap()).unwrap();
     let mut archive = tar::Archive::new(&all[..]);
-    let mut names = Vec::new();
+    let (mut names, mut rooms, mut cls) =
+        (Vec::new(), Vec::new(), std::collections::BTreeMap::new());
     for e in archive.entries().unwrap() {
         let mut e = e.unwrap();
         let name = e.path().unwrap().to_string_lossy().into_owned();
+        let mut text = String::new();
         if name.ends_with(".json") {
-            let mut text = String::new();
             std::io::Read::read_to_string(&mut e, &mut text).unwrap();
             let meta: serde_json::Value = serde_json::from_str(&text).unwrap();
             assert_schema_valid("sample.schema.json", &meta);
-            assert_eq!(format!("{}.json", meta["key"].as_str().unwrap()), name);
+            let key = meta["key"].as_str().unwrap().to_string();
+            assert_eq!(format!("{key}.json"), name);
+            rooms.push((key, meta["room"].as_str().unwrap().to_string()));
+        } else if let Some(key) = name.strip_suffix(".cls") {
+            std::io::Read::read_to_string(&mut e, &mut text).unwrap();
+            cls.insert(key.to_string(), text);
         }
         names.push(name);
     }
-    assert_eq!(names.len(), 32);
+    // 16 samples of KEY.jpg, KEY.json and KEY.cls (the room's position in index.json's classes).
+    assert_eq!(names.len(), 48);
+    let classes: Vec<&str> = index["config"]["classes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap())
+        .collect();
+    assert!(classes.len() >= 2 && classes.is_sorted(), "{classes:?}");
+    for (key, room) in &rooms {
+        let want = classes.iter().position(|c| c == room).unwrap();
+        assert_eq!(cls[key], want.to_string(), "{key} in {room}");
+    }
+    assert_eq!(rooms.len(), 16);
     let sources_in_shard: std::collections::BTreeSet<String> = names
         .iter()
         .map(|n| n.rsplit_once("-v").unwrap().0.to_string())
@@ -200,7 +219,7 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
         "{}",
         String::from_utf8_lossy(&tar.stderr)
     );
-    assert_eq!(String::from_utf8_lossy(&tar.stdout).lines().count(), 32);
+    assert_eq!(String::from_utf8_lossy(&tar.stdout).lines().count(), 48);
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop_webdataset.py");
     let py = Command::new(&python)
         .arg(&script)
@@ -215,6 +234,123 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
         String::from_utf8_lossy(&py.stderr)
     );
     assert_contains!(String::from_utf8_lossy(&py.stdout), "read 90 samples");
+}
+
+#[test]
+fn plain_tar_shards_hold_the_same_samples_and_are_read_by_tar_webdataset_and_wids() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "z", &[]);
+    let out = materialize(&wd, "t", &["--container", "tar"]);
+    assert_contains!(out, "90 samples in 6 shards");
+    wd.ok(&["verify", "t"]);
+    let json = |p: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(wd.join(p)).unwrap()).unwrap()
+    };
+    let (z, t) = (json("z/index.json"), json("t/index.json"));
+    assert_schema_valid("index.schema.json", &t);
+    assert_eq!(t["config"]["container"], "tar");
+    assert!(
+        z["config"].get("container").is_none(),
+        "the default is left unwritten"
+    );
+    assert_eq!(t["shards"][0]["name"], "train-000000.tar");
+    // The same keys, and the same image bytes and metadata, in either container.
+    let keys: Vec<&String> = t["samples"].as_object().unwrap().keys().collect();
+    assert_eq!(
+        keys,
+        z["samples"].as_object().unwrap().keys().collect::<Vec<_>>()
+    );
+    for key in keys.iter().step_by(17) {
+        wd.ok(&["get", "t", key, "--out", "t.jpg"]);
+        wd.ok(&["get", "z", key, "--out", "z.jpg"]);
+        assert_eq!(
+            std::fs::read(wd.join("t.jpg")).unwrap(),
+            std::fs::read(wd.join("z.jpg")).unwrap()
+        );
+        assert_eq!(
+            std::fs::read(wd.join("t.json")).unwrap(),
+            std::fs::read(wd.join("z.json")).unwrap()
+        );
+    }
+    // The wids index beside index.json: every shard in order, with its count and size.
+    let wids = json("t/shardindex.json");
+    assert_schema_valid("wids-index.schema.json", &wids);
+    for (w, s) in wids["shardlist"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(t["shards"].as_array().unwrap())
+    {
+        assert_eq!(
+            (&w["url"], &w["nsamples"], &w["filesize"]),
+            (&s["name"], &s["samples"], &s["bytes"])
+        );
+    }
+    assert!(!wd.join("z/shardindex.json").exists());
+    // Plain tar lists it with no decompressor.
+    let tar = Command::new("tar")
+        .args(["-tf", "t/train-000000.tar"])
+        .current_dir(wd.path())
+        .output()
+        .unwrap();
+    assert!(
+        tar.status.success(),
+        "{}",
+        String::from_utf8_lossy(&tar.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&tar.stdout).lines().count(), 48);
+    // pairs and train read it as they read the zstd container.
+    let pairs = |dir: &str| {
+        let out = format!("{dir}-pairs.csv");
+        wd.ok(&[
+            "pairs", "--from", dir, "--count", "40", "--seed", "4", "--out", &out,
+        ]);
+        std::fs::read(wd.join(out)).unwrap()
+    };
+    assert_eq!(pairs("t"), pairs("z"));
+    let trained = wd.ok(&[
+        "train",
+        "--data",
+        "t",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+        "--epochs",
+        "1",
+        "--pairs-per-epoch",
+        "16",
+        "--out",
+        "run-t",
+    ]);
+    assert_contains!(trained, "epoch 1: loss");
+    // A damaged byte in a plain-tar shard is found by verify, naming the shard.
+    let path = wd.join("t/train-000002.tar");
+    let good = std::fs::read(&path).unwrap();
+    let mut raw = good.clone();
+    raw[700] ^= 0x10;
+    std::fs::write(&path, raw).unwrap();
+    assert_contains!(wd.fails(&["verify", "t"]), "train-000002.tar");
+    std::fs::write(&path, good).unwrap();
+    // Python: webdataset straight from the files and wids through shardindex.json.
+    let Some(python) = python() else { return };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop_webdataset.py");
+    let py = Command::new(&python)
+        .arg(&script)
+        .arg(wd.join("t"))
+        .output()
+        .unwrap();
+    assert!(
+        py.status.success(),
+        "{} tests/interop_webdataset.py failed:\n{}{}",
+        python.display(),
+        String::from_utf8_lossy(&py.stdout),
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let said = String::from_utf8_lossy(&py.stdout);
+    assert_contains!(said, "read 90 samples");
+    assert_contains!(said, "wids read 90 samples");
 }
 
 #[test]

@@ -24,6 +24,8 @@ pub struct Options {
     pub quality: u8,
     /// zstd level.
     pub zstd_level: i32,
+    /// The shard container.
+    pub container: crate::shard::Container,
     /// Where to write the shards (None: a temporary folder in `scratch`, removed afterwards).
     pub out: Option<PathBuf>,
 }
@@ -45,6 +47,8 @@ pub struct Report {
     pub codec: Codec,
     /// JPEG quality.
     pub quality: u8,
+    /// The shard container.
+    pub container: crate::shard::Container,
     /// The JPEG encoder of this build.
     pub encoder: String,
     /// Threads.
@@ -105,6 +109,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         quality: o.quality,
         shard_size: 4096,
         zstd_level: o.zstd_level,
+        container: o.container,
         k_b: None,
     };
     let config = Config::new(Plan::paper(), &sources, &settings)?;
@@ -134,6 +139,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         images: config.total(),
         codec: o.codec,
         quality: o.quality,
+        container: o.container,
         encoder: config.encoder.clone(),
         threads: rayon::current_num_threads(),
         seconds,

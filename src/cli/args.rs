@@ -4,7 +4,7 @@
 use clap::ValueEnum;
 use coldforge::omni::Filter;
 use coldforge::pairs::Task;
-use coldforge::shard::Codec;
+use coldforge::shard::{Codec, Container};
 use coldforge::train::run::Objective;
 use coldforge::train::schedule::LrSchedule;
 
@@ -25,6 +25,25 @@ impl From<CodecArg> for Codec {
             CodecArg::Jpg => Codec::Jpg,
             CodecArg::Png => Codec::Png,
             CodecArg::Npy => Codec::Npy,
+        }
+    }
+}
+
+/// The `--container` values.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ContainerArg {
+    /// Each sample its own zstd frame (`NAME-XXXXXX.tar.zst`).
+    #[value(name = "tar.zst")]
+    TarZst,
+    /// Plain POSIX tar (`NAME-XXXXXX.tar`) with a wids index, for readers without zstd.
+    Tar,
+}
+
+impl From<ContainerArg> for Container {
+    fn from(c: ContainerArg) -> Container {
+        match c {
+            ContainerArg::TarZst => Container::TarZst,
+            ContainerArg::Tar => Container::Tar,
         }
     }
 }

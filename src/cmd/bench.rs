@@ -1,7 +1,7 @@
 //! `coldforge bench`: built-in benchmarks a user can run on their own machine (`coldforge::bench` measures;
 //! this file prints, and starts one process per training configuration).
 
-use crate::cli::args::{CodecArg, parse_size};
+use crate::cli::args::{CodecArg, ContainerArg, parse_size};
 use crate::cli::{GlobalArgs, print_json};
 use anyhow::Context;
 use clap::{Args, Subcommand};
@@ -124,6 +124,9 @@ pub struct MaterializeBench {
     /// zstd level of the sample frames.
     #[arg(long, default_value_t = 3, value_name = "L")]
     pub zstd_level: i32,
+    /// Shard container.
+    #[arg(long, value_enum, default_value_t = ContainerArg::TarZst)]
+    pub container: ContainerArg,
     /// Where to write the shards (default: a temporary folder under --out's parent, removed afterwards).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -242,6 +245,7 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
             codec: b.codec.into(),
             quality: b.quality,
             zstd_level: b.zstd_level,
+            container: b.container.into(),
             out: b.out.clone(),
         },
         Path::new("."),
@@ -251,12 +255,13 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
         return print_json(&r);
     }
     println!(
-        "bench materialize: {} sources × {} = {} images ({:?}, q{}), {} threads: {:.1} s, {:.0} images/s, {:.0} bytes/image, peak RSS {:.0} MiB",
+        "bench materialize: {} sources × {} = {} images ({:?}, q{}, .{}), {} threads: {:.1} s, {:.0} images/s, {:.0} bytes/image, peak RSS {:.0} MiB",
         r.sources,
         r.variants,
         r.images,
         r.codec,
         r.quality,
+        r.container.ext(),
         r.threads,
         r.seconds,
         r.images_per_second,

@@ -1,6 +1,6 @@
 //! `coldforge materialize`: a plan × a set of panoramas → sharded archives.
 
-use crate::cli::args::{CodecArg, parse_worker};
+use crate::cli::args::{CodecArg, ContainerArg, parse_worker};
 use crate::cli::{GlobalArgs, print_json};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Materialize an augmented training set: every source panorama × every variant of the plan, written as
-/// WebDataset shards (`NAME-000000.tar.zst`: per sample `KEY.<jpg|png|npy>` + `KEY.json`, each sample one
-/// zstd frame) and `index.json`. Samples are spread over shards by a seeded permutation. Deterministic for
+/// WebDataset shards (`NAME-000000.tar.zst`: per sample `KEY.<jpg|png|npy>`, `KEY.json` and `KEY.cls`,
+/// each sample one zstd frame; or plain `NAME-000000.tar` with `--container tar`, plus a wids index
+/// `shardindex.json`) and `index.json`. Samples are spread over shards by a seeded permutation. Deterministic for
 /// a plan, seed and set; a killed run resumes (complete shards are kept); `--worker K/N` writes the shards
 /// of worker K of N and `--merge` assembles index.json once all are there.
 #[derive(Debug, Args)]
@@ -35,6 +36,10 @@ pub struct MaterializeArgs {
     /// Image codec.
     #[arg(long, value_enum, default_value_t = CodecArg::Jpg)]
     pub codec: CodecArg,
+    /// Shard container: per-sample zstd frames, or plain tar (for wids, DALI, `tar`; JPEG and PNG hardly
+    /// compress, so it is about as small).
+    #[arg(long, value_enum, default_value_t = ContainerArg::TarZst)]
+    pub container: ContainerArg,
     /// JPEG quality.
     #[arg(long, default_value_t = 95, value_name = "Q", value_parser = clap::value_parser!(u8).range(1..=100))]
     pub quality: u8,
@@ -99,6 +104,7 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         quality: args.quality,
         shard_size: args.shard_size,
         zstd_level: args.zstd_level,
+        container: args.container.into(),
         k_b: coldforge::sets::kb::recorded(set)?.map(|kb| kb.metres),
     };
     settings.check()?;

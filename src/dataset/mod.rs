@@ -23,7 +23,7 @@ pub use write::{Report, materialize, regenerate, write_index};
 use crate::manifest::FrameRecord;
 use crate::plan::Plan;
 use crate::seed;
-use crate::shard::{Codec, Location, ShardInfo};
+use crate::shard::{Codec, Container, Location, ShardInfo};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -64,6 +64,13 @@ pub struct Config {
     pub shard_size: usize,
     /// zstd level of the sample frames.
     pub zstd_level: i32,
+    /// How the shards hold their samples (absent: the zstd container, as in older folders).
+    #[serde(default, skip_serializing_if = "Container::is_default")]
+    pub container: Container,
+    /// The room names of the sources, sorted: a sample's `KEY.cls` member is its room's position here.
+    /// Absent in folders written before the member existed (their samples have none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub classes: Vec<String>,
     /// Source keys, in order.
     pub sources: Vec<String>,
     /// The building's K_b (m), carried from the sources' sets.json or unwrap.json for the pose task
@@ -88,6 +95,8 @@ pub struct Settings {
     pub shard_size: usize,
     /// zstd level of the sample frames.
     pub zstd_level: i32,
+    /// How the shards hold their samples.
+    pub container: Container,
     /// The building's K_b, recorded for the pose task (None: not known).
     pub k_b: Option<f64>,
 }
@@ -128,6 +137,13 @@ impl Config {
             encoder: crate::image_io::jpeg_encoder_name().into(),
             shard_size: settings.shard_size,
             zstd_level: settings.zstd_level,
+            container: settings.container,
+            classes: sources
+                .iter()
+                .map(|s| s.frame.room.clone())
+                .collect::<std::collections::BTreeSet<_>>()
+                .into_iter()
+                .collect(),
             sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
             k_b: settings.k_b,
         };
@@ -154,9 +170,19 @@ impl Config {
         self.total().div_ceil(self.shard_size.max(1))
     }
 
-    /// The file name of shard `s`.
+    /// The file name of shard `s` (`NAME-XXXXXX.tar.zst` or `.tar`).
     pub fn shard_name(&self, s: usize) -> String {
-        format!("{}-{s:06}.tar.zst", self.name)
+        format!("{}-{s:06}.{}", self.name, self.container.ext())
+    }
+
+    /// The `.cls` number of `room`: its position in [`Config::classes`] (None in older folders, and for
+    /// a room the sources did not have).
+    pub fn class_of(&self, room: &str) -> Option<u32> {
+        let i = self
+            .classes
+            .binary_search_by(|c| c.as_str().cmp(room))
+            .ok()?;
+        u32::try_from(i).ok()
     }
 
     /// The seeded order of all samples: `order[j]` = source × variants + variant.
@@ -230,6 +256,8 @@ mod tests {
             encoder: crate::image_io::jpeg_encoder_name().into(),
             shard_size: 100,
             zstd_level: 3,
+            container: Container::TarZst,
+            classes: Vec::new(),
             sources: (0..7).map(|k| format!("s{k}")).collect(),
             k_b: None,
         };

@@ -66,14 +66,16 @@ impl Index {
                 ),
             )
         };
-        let (name, image, json) = shard::read_sample(&path, offset, length).map_err(fail)?;
+        let sample =
+            shard::read_sample(&path, self.config.container, offset, length).map_err(fail)?;
         let want = format!("{key}.{}", self.config.codec.ext());
-        if name != want {
+        if sample.image_name != want {
             return Err(fail(format!(
-                "the index points at member {name}, not {want}: index and shard do not match"
+                "the index points at member {}, not {want}: index and shard do not match",
+                sample.image_name
             )));
         }
-        Ok((image, json))
+        Ok((sample.image, sample.json))
     }
 
     /// Checks that the index agrees with itself: its totals, its shard list against its config (count

@@ -2,7 +2,7 @@
 
 use super::Index;
 use crate::progress::Progress;
-use crate::shard::{self, SampleMeta};
+use crate::shard::{self, Container, SampleMeta};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
@@ -19,8 +19,9 @@ pub struct Problem {
 }
 
 /// Checks every shard against the index: present, size, SHA-256, sample count; every sample's frame
-/// decompresses, its members are `KEY.<ext>` and `KEY.json`, its image decodes, its metadata parses and
-/// names its key. Returns every problem found.
+/// decompresses, its members are `KEY.<ext>`, `KEY.json` and (where the index has classes) `KEY.cls`,
+/// its image decodes, its metadata parses and names its key, its class is its room's. Returns every
+/// problem found.
 pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem> {
     use sha2::Digest;
     let mut by_shard: Vec<Vec<(&String, u64, u64)>> = vec![Vec::new(); index.shards.len()];
@@ -75,27 +76,43 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
                     ),
                 ));
             }
-            found.extend(check_tiling(&bytes, keys).into_iter().map(|m| p(None, m)));
+            found.extend(
+                check_tiling(&bytes, keys, index.config.container)
+                    .into_iter()
+                    .map(|m| p(None, m)),
+            );
             for &(key, o, l) in keys {
                 progress.advance(1);
                 let check = || -> std::result::Result<(), String> {
-                    let (img_name, img, json) =
-                        shard::read_sample_from(std::io::Cursor::new(&bytes), o, l)?;
+                    let sample = shard::read_sample_from(
+                        std::io::Cursor::new(&bytes),
+                        index.config.container,
+                        o,
+                        l,
+                    )?;
                     let want = format!("{key}.{}", index.config.codec.ext());
-                    if img_name != want {
+                    if sample.image_name != want {
                         return Err(format!(
-                            "the index points at member {img_name}, not {want}: index and shard do not match"
+                            "the index points at member {}, not {want}: index and shard do not match",
+                            sample.image_name
                         ));
                     }
                     index
                         .config
                         .codec
-                        .decode(&img)
+                        .decode(&sample.image)
                         .map_err(|e| format!("image does not decode: {e}"))?;
-                    let meta: SampleMeta = serde_json::from_slice(&json)
+                    let meta: SampleMeta = serde_json::from_slice(&sample.json)
                         .map_err(|e| format!("metadata does not match its schema: {e}"))?;
                     if &meta.key != key {
                         return Err(format!("metadata names key {}", meta.key));
+                    }
+                    let want = index.config.class_of(&meta.room);
+                    if sample.class != want {
+                        return Err(format!(
+                            "its .cls member is {:?}, but room {} is class {want:?} of index.json",
+                            sample.class, meta.room
+                        ));
                     }
                     Ok(())
                 };
@@ -113,7 +130,7 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
 
 /// Checks that a shard is its samples' frames back to back from byte 0, then the end-of-archive frame,
 /// so that damage outside every sample (between frames, or in the end frame) is found too.
-fn check_tiling(bytes: &[u8], keys: &[(&String, u64, u64)]) -> Vec<String> {
+fn check_tiling(bytes: &[u8], keys: &[(&String, u64, u64)], container: Container) -> Vec<String> {
     let mut spans: Vec<(u64, u64)> = keys.iter().map(|&(_, o, l)| (o, l)).collect();
     spans.sort_unstable();
     let mut problems = Vec::new();
@@ -128,7 +145,12 @@ fn check_tiling(bytes: &[u8], keys: &[(&String, u64, u64)]) -> Vec<String> {
     }
     let size = bytes.len() as u64;
     let tail = bytes.get(end as usize..).unwrap_or_default();
-    let ok = zstd::decode_all(tail).is_ok_and(|t| t.len() == 1024 && t.iter().all(|&b| b == 0));
+    let ok = match container {
+        Container::TarZst => {
+            zstd::decode_all(tail).is_ok_and(|t| t.len() == 1024 && t.iter().all(|&b| b == 0))
+        }
+        Container::Tar => tail.len() == 1024 && tail.iter().all(|&b| b == 0),
+    };
     if end <= size && !ok {
         problems.push(format!(
             "the end-of-archive frame (bytes {end}..{size}) is missing or damaged"
@@ -144,17 +166,20 @@ mod tests {
 
     #[test]
     fn tiling_finds_gaps_and_a_damaged_end_frame() {
-        let end = shard::end_frame().unwrap();
-        let (a, b) = (String::from("a"), String::from("b"));
-        let mut file = vec![7u8; 30];
-        file.extend(&end);
-        assert!(check_tiling(&file, &[(&a, 0, 10), (&b, 10, 20)]).is_empty());
-        let gap = check_tiling(&file, &[(&a, 0, 10), (&b, 12, 18)]);
-        assert_eq!(gap.len(), 1, "{gap:?}");
-        assert!(gap[0].starts_with("bytes 10..12 belong to no sample"));
-        let last = file.len() - 3;
-        file[last] ^= 1;
-        let damaged = check_tiling(&file, &[(&a, 0, 10), (&b, 10, 20)]);
-        assert!(damaged[0].contains("end-of-archive frame"), "{damaged:?}");
+        for container in [Container::TarZst, Container::Tar] {
+            let end = shard::end_frame(container).unwrap();
+            let (a, b) = (String::from("a"), String::from("b"));
+            let mut file = vec![7u8; 30];
+            file.extend(&end);
+            let spans = [(&a, 0, 10), (&b, 10, 20)];
+            assert!(check_tiling(&file, &spans, container).is_empty());
+            let gap = check_tiling(&file, &[(&a, 0, 10), (&b, 12, 18)], container);
+            assert_eq!(gap.len(), 1, "{gap:?}");
+            assert!(gap[0].starts_with("bytes 10..12 belong to no sample"));
+            let last = file.len() - 3;
+            file[last] ^= 1;
+            let damaged = check_tiling(&file, &spans, container);
+            assert!(damaged[0].contains("end-of-archive frame"), "{damaged:?}");
+        }
     }
 }

@@ -115,10 +115,16 @@ fn make_sample(config: &Config, sources: &[Source], i: u32) -> Result<(String, V
     };
     let json = serde_json::to_vec(&meta).expect("metadata serializes");
     let data = config.codec.encode(&img, config.quality)?;
-    Ok((
-        key.clone(),
-        shard::sample_frame(&key, config.codec.ext(), &data, &json, config.zstd_level)?,
-    ))
+    let frame = shard::sample_frame(
+        config.container,
+        &key,
+        config.codec.ext(),
+        &data,
+        &json,
+        config.class_of(&src.frame.room),
+        config.zstd_level,
+    )?;
+    Ok((key, frame))
 }
 
 /// Writes the shards of `worker` (k, n) — all of them for (0, 1) — skipping complete ones, and, when every
@@ -175,8 +181,11 @@ pub fn materialize(
             report.written += 1;
             report.samples_written += samples.len();
             let name = config.shard_name(s);
+            let container = config.container;
             pending =
-                Some(scope.spawn(move || write_with_sidecar(&shard_path, &side, name, &samples)));
+                Some(scope.spawn(move || {
+                    write_with_sidecar(&shard_path, container, &side, name, &samples)
+                }));
         }
         if let Some(last) = pending.take() {
             last.join().expect("the shard writer does not panic")?;
@@ -197,12 +206,16 @@ pub fn materialize(
 /// shard counts as done only with its sidecar, so a run killed between the two rewrites it, identically.
 fn write_with_sidecar(
     shard_path: &Path,
+    container: shard::Container,
     side: &Path,
     name: String,
     samples: &[(String, Vec<u8>)],
 ) -> Result<()> {
-    let (bytes, sha256, spans) =
-        shard::write_shard(shard_path, samples.iter().map(|(_, f)| f.as_slice()))?;
+    let (bytes, sha256, spans) = shard::write_shard(
+        shard_path,
+        container,
+        samples.iter().map(|(_, f)| f.as_slice()),
+    )?;
     let sidecar = Sidecar {
         shard: ShardInfo {
             name,
@@ -257,9 +270,34 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         shards,
         samples,
     };
+    if index.config.container == shard::Container::Tar {
+        crate::files::write_atomic(
+            &out.join(WIDS_INDEX),
+            &serde_json::to_vec_pretty(&wids_index(&index)).expect("a wids index serializes"),
+        )?;
+    }
     crate::files::write_atomic(
         &out.join("index.json"),
         &serde_json::to_vec(&index).expect("an index serializes"),
     )?;
     Ok(index)
+}
+
+/// The file beside `index.json` that wids (webdataset's indexed reader) opens in a folder of plain-tar
+/// shards (`schemas/wids-index.schema.json`).
+pub const WIDS_INDEX: &str = "shardindex.json";
+
+/// A wids shard index (`wids-shard-index-v1`): the shards by relative path, each with its sample count
+/// and size, so `wids.ShardListDataset("DIR/shardindex.json")` opens them in order.
+fn wids_index(index: &Index) -> serde_json::Value {
+    serde_json::json!({
+        "__kind__": "wids-shard-index-v1",
+        "wids_version": 1,
+        "name": index.config.name,
+        "shardlist": index.shards.iter().map(|s| serde_json::json!({
+            "url": s.name,
+            "nsamples": s.samples,
+            "filesize": s.bytes,
+        })).collect::<Vec<_>>(),
+    })
 }

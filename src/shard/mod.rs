@@ -1,6 +1,8 @@
-//! Sharded archives in WebDataset layout (docs/formats.md): each shard a POSIX tar compressed
-//! with zstd, where every sample (`KEY.<ext>` + `KEY.json`) is its own zstd frame, so a sample can be read
-//! by seeking to its frame; a final frame holds the tar's end-of-archive blocks.
+//! Sharded archives in WebDataset layout (docs/formats.md): each shard one POSIX tar holding, per sample,
+//! `KEY.<ext>`, `KEY.json` and `KEY.cls` (the room's class number). In the default container
+//! ([`Container::TarZst`]) every sample is its own zstd frame, so a sample can be read by seeking to its
+//! frame, and a final frame holds the tar's end-of-archive blocks; in the plain one ([`Container::Tar`])
+//! the same members lie uncompressed, one seek per sample too.
 
 use crate::augment::Recipe;
 use crate::{Error, Result};
@@ -128,6 +130,52 @@ fn from_npy(bytes: &[u8]) -> std::result::Result<image::RgbImage, String> {
         .ok_or_else(|| format!("{} data bytes for shape ({h}, {w}, 3)", data.len()))
 }
 
+/// How a shard file holds its samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Container {
+    /// `NAME-XXXXXX.tar.zst`: every sample its own zstd frame (with its checksum); the tar's end blocks
+    /// a last frame. `zstd -dc` gives one plain tar.
+    #[default]
+    #[serde(rename = "tar.zst")]
+    TarZst,
+    /// `NAME-XXXXXX.tar`: a plain POSIX tar, for readers that take no compression (wids, DALI, `tar`).
+    /// JPEG and PNG payloads hardly compress, so it costs little room (docs/shards.md).
+    #[serde(rename = "tar")]
+    Tar,
+}
+
+impl Container {
+    /// The shard file's extension.
+    pub fn ext(self) -> &'static str {
+        match self {
+            Container::TarZst => "tar.zst",
+            Container::Tar => "tar",
+        }
+    }
+
+    /// Whether this is the default container (which `materialize.json` leaves unwritten, as older
+    /// folders have it).
+    pub fn is_default(&self) -> bool {
+        *self == Container::default()
+    }
+
+    /// One sample's tar bytes as the container stores them.
+    fn seal(self, tar: Vec<u8>, level: i32) -> Result<Vec<u8>> {
+        match self {
+            Container::TarZst => compress(&tar, level),
+            Container::Tar => Ok(tar),
+        }
+    }
+
+    /// The tar bytes of one stored sample (bounded: a frame may not claim more than a sample holds).
+    fn open(self, frame: &[u8]) -> std::result::Result<std::borrow::Cow<'_, [u8]>, String> {
+        match self {
+            Container::TarZst => decompress_bounded(frame).map(std::borrow::Cow::Owned),
+            Container::Tar => Ok(std::borrow::Cow::Borrowed(frame)),
+        }
+    }
+}
+
 /// A sample's metadata, `KEY.json` (`schemas/sample.schema.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -195,20 +243,27 @@ fn tar_member(name: &str, data: &[u8]) -> Vec<u8> {
     out
 }
 
-/// One sample as a zstd frame (with its content size and checksum) holding its two tar members.
+/// One sample as `container` stores it: its tar members `KEY.<ext>`, `KEY.json` and, when a class is
+/// given, `KEY.cls` (the class number as decimal text, as WebDataset readers expect it); in the zstd
+/// container one frame with its content size and checksum.
 ///
 /// # Errors
 /// A compressor failure.
 pub fn sample_frame(
+    container: Container,
     key: &str,
     ext: &str,
     image: &[u8],
     meta_json: &[u8],
+    class: Option<u32>,
     level: i32,
 ) -> Result<Vec<u8>> {
     let mut tar = tar_member(&format!("{key}.{ext}"), image);
     tar.extend(tar_member(&format!("{key}.json"), meta_json));
-    compress(&tar, level)
+    if let Some(c) = class {
+        tar.extend(tar_member(&format!("{key}.cls"), c.to_string().as_bytes()));
+    }
+    container.seal(tar, level)
 }
 
 fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
@@ -223,28 +278,37 @@ fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
     enc.finish().map_err(err)
 }
 
-/// The last frame of every shard: the tar's two zero blocks.
-pub fn end_frame() -> Result<Vec<u8>> {
-    compress(&[0u8; 1024], 3)
+/// The last frame of every shard: the tar's two zero blocks, as `container` stores them.
+///
+/// # Errors
+/// A compressor failure.
+pub fn end_frame(container: Container) -> Result<Vec<u8>> {
+    container.seal(vec![0u8; 1024], 3)
 }
 
 /// A written shard: its size, its SHA-256 (hex) and each sample frame's (offset, length).
 pub type Written = (u64, String, Vec<(u64, u64)>);
 
-/// Writes `frames` (in order) and the end frame to `path` under a temporary name, then renames it into
-/// place. Returns the shard's size, SHA-256 and each frame's (offset, length).
+/// Writes `frames` (in order) and `container`'s end frame to `path` under a temporary name, then
+/// renames it into place. Returns the shard's size, SHA-256 and each frame's (offset, length).
 ///
 /// # Errors
 /// Any write failure, naming the file (a full disk included); the temporary file is removed.
-pub fn write_shard<'a>(path: &Path, frames: impl IntoIterator<Item = &'a [u8]>) -> Result<Written> {
-    let tmp = path.with_extension("zst.tmp-coldforge");
+pub fn write_shard<'a>(
+    path: &Path,
+    container: Container,
+    frames: impl IntoIterator<Item = &'a [u8]>,
+) -> Result<Written> {
+    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
+    tmp_name.push(".tmp-coldforge");
+    let tmp = path.with_file_name(tmp_name);
     let result = (|| -> Result<Written> {
         let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
         let mut hasher = sha2::Sha256::new();
         let mut offset = 0u64;
         let mut spans = Vec::new();
-        let end = end_frame()?;
+        let end = end_frame(container)?;
         let mut put = |f: &[u8]| -> Result<()> {
             w.write_all(f).map_err(|e| Error::io(&tmp, e))?;
             hasher.update(f);
@@ -295,21 +359,33 @@ fn decompress_bounded(frame: &[u8]) -> std::result::Result<Vec<u8>, String> {
     Ok(out)
 }
 
-/// The two members of a sample read back: (image member name, image bytes, json bytes).
-pub type SampleBytes = (String, Vec<u8>, Vec<u8>);
+/// A sample read back: its image member's name and bytes, its metadata, and its class number where the
+/// shard has a `KEY.cls` member (folders written before it have none).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SampleBytes {
+    /// The image member's name (`KEY.<ext>`).
+    pub image_name: String,
+    /// The encoded image.
+    pub image: Vec<u8>,
+    /// `KEY.json`.
+    pub json: Vec<u8>,
+    /// `KEY.cls`, parsed.
+    pub class: Option<u32>,
+}
 
-/// Reads and decompresses the frame at `offset..offset+length` of a shard and splits its tar members.
+/// Reads the sample stored at `offset..offset+length` of a shard and splits its tar members.
 ///
 /// # Errors
 /// A read failure, a frame that does not decompress (a flipped byte fails its checksum), or members that
-/// are not `KEY.<ext>` then `KEY.json`.
+/// are not `KEY.<ext>`, `KEY.json` (and `KEY.cls`).
 pub fn read_sample(
     shard: &Path,
+    container: Container,
     offset: u64,
     length: u64,
 ) -> std::result::Result<SampleBytes, String> {
     let f = std::fs::File::open(shard).map_err(|e| format!("cannot open: {e}"))?;
-    read_sample_from(f, offset, length)
+    read_sample_from(f, container, offset, length)
 }
 
 /// [`read_sample`] over any seekable reader (a file, or bytes in memory).
@@ -318,6 +394,7 @@ pub fn read_sample(
 /// As [`read_sample`]; a span past the end is refused before anything is allocated for it.
 pub fn read_sample_from(
     mut input: impl Read + Seek,
+    container: Container,
     offset: u64,
     length: u64,
 ) -> std::result::Result<SampleBytes, String> {
@@ -329,6 +406,11 @@ pub fn read_sample_from(
             "the index puts the sample at bytes {offset}+{length}, past the end ({size} bytes): the shard is truncated or replaced"
         ));
     }
+    if length > MAX_SAMPLE_BYTES {
+        return Err(format!(
+            "the index gives the sample {length} bytes, more than a sample may hold ({MAX_SAMPLE_BYTES})"
+        ));
+    }
     input
         .seek(SeekFrom::Start(offset))
         .map_err(|e| format!("cannot seek: {e}"))?;
@@ -336,16 +418,16 @@ pub fn read_sample_from(
     input
         .read_exact(&mut frame)
         .map_err(|e| format!("cannot read {length} bytes at {offset}: {e}"))?;
-    split_frame(&frame)
+    split_frame(&frame, container)
 }
 
-/// The two tar members of one sample's zstd frame.
+/// The tar members of one stored sample.
 ///
 /// # Errors
 /// A frame that does not decompress (a flipped byte fails its checksum), decompresses to more than a
-/// sample may hold, or whose members are not `KEY.<ext>` then `KEY.json`.
-pub fn split_frame(frame: &[u8]) -> std::result::Result<SampleBytes, String> {
-    let tar = decompress_bounded(frame)?;
+/// sample may hold, or whose members are not `KEY.<ext>` then `KEY.json` (then `KEY.cls`, a number).
+pub fn split_frame(frame: &[u8], container: Container) -> std::result::Result<SampleBytes, String> {
+    let tar = container.open(frame)?;
     let mut archive = tar::Archive::new(&tar[..]);
     let mut members = Vec::new();
     for entry in archive.entries().map_err(|e| format!("not a tar: {e}"))? {
@@ -361,13 +443,36 @@ pub fn split_frame(frame: &[u8]) -> std::result::Result<SampleBytes, String> {
             .map_err(|e| format!("cannot read member {name}: {e}"))?;
         members.push((name, data));
     }
-    match <[(String, Vec<u8>); 2]>::try_from(members) {
-        Ok([(img_name, img), (json_name, json)]) if json_name.ends_with(".json") => {
-            Ok((img_name, img, json))
-        }
-        Ok(_) => Err("members are not KEY.<ext> then KEY.json".into()),
-        Err(m) => Err(format!("{} members, not 2", m.len())),
+    let mut members = members.into_iter();
+    let (Some((image_name, image)), Some((json_name, json))) = (members.next(), members.next())
+    else {
+        return Err("fewer than 2 members: a sample is KEY.<ext> then KEY.json".into());
+    };
+    let stem = image_name.split_once('.').map_or("", |(k, _)| k);
+    if stem.is_empty() || json_name != format!("{stem}.json") {
+        return Err(format!(
+            "members {image_name}, {json_name} are not KEY.<ext> then KEY.json"
+        ));
     }
+    let class = match members.next() {
+        None => None,
+        Some((name, text)) if name == format!("{stem}.cls") => Some(
+            std::str::from_utf8(&text)
+                .ok()
+                .and_then(|t| t.parse::<u32>().ok())
+                .ok_or_else(|| format!("member {name} is not a class number"))?,
+        ),
+        Some((name, _)) => return Err(format!("unexpected member {name} after {json_name}")),
+    };
+    if let Some((name, _)) = members.next() {
+        return Err(format!("unexpected member {name}: a sample has at most 3"));
+    }
+    Ok(SampleBytes {
+        image_name,
+        image,
+        json,
+        class,
+    })
 }
 
 #[cfg(test)]
@@ -408,37 +513,110 @@ mod tests {
     }
 
     #[test]
-    fn a_shard_reads_back_by_offset_and_as_one_tar() {
-        let d = tempfile::tempdir().unwrap();
-        let path = d.path().join("t-000000.tar.zst");
-        let frames: Vec<Vec<u8>> = (0..3)
-            .map(|k| sample_frame(&format!("k{k}"), "jpg", &[k as u8; 700], b"{}", 3).unwrap())
-            .collect();
-        let (bytes, sha, spans) = write_shard(&path, frames.iter().map(Vec::as_slice)).unwrap();
-        assert_eq!(std::fs::metadata(&path).unwrap().len(), bytes);
-        assert_eq!(sha.len(), 64);
-        let (name, img, json) = read_sample(&path, spans[1].0, spans[1].1).unwrap();
-        assert_eq!(
-            (name.as_str(), img, json),
-            ("k1.jpg", vec![1u8; 700], b"{}".to_vec())
-        );
-        // The whole file is one zstd stream holding one tar.
-        let all = zstd::decode_all(std::fs::File::open(&path).unwrap()).unwrap();
-        let names: Vec<String> = tar::Archive::new(&all[..])
-            .entries()
-            .unwrap()
-            .map(|e| e.unwrap().path().unwrap().to_string_lossy().into_owned())
-            .collect();
-        assert_eq!(
-            names,
-            [
-                "k0.jpg", "k0.json", "k1.jpg", "k1.json", "k2.jpg", "k2.json"
-            ]
-        );
-        // A flipped byte inside a frame is caught by its checksum.
-        let mut raw = std::fs::read(&path).unwrap();
-        raw[(spans[2].0 + spans[2].1 / 2) as usize] ^= 0x40;
-        std::fs::write(&path, raw).unwrap();
-        assert!(read_sample(&path, spans[2].0, spans[2].1).is_err());
+    fn a_shard_reads_back_by_offset_and_as_one_tar_in_either_container() {
+        for container in [Container::TarZst, Container::Tar] {
+            let d = tempfile::tempdir().unwrap();
+            let path = d.path().join(format!("t-000000.{}", container.ext()));
+            let frames: Vec<Vec<u8>> = (0..3)
+                .map(|k| {
+                    let class = (k != 0).then_some(k as u32 + 40);
+                    sample_frame(
+                        container,
+                        &format!("k{k}"),
+                        "jpg",
+                        &[k as u8; 700],
+                        b"{}",
+                        class,
+                        3,
+                    )
+                    .unwrap()
+                })
+                .collect();
+            let (bytes, sha, spans) =
+                write_shard(&path, container, frames.iter().map(Vec::as_slice)).unwrap();
+            assert_eq!(std::fs::metadata(&path).unwrap().len(), bytes);
+            assert_eq!(sha.len(), 64);
+            let s = read_sample(&path, container, spans[1].0, spans[1].1).unwrap();
+            assert_eq!(
+                (s.image_name.as_str(), s.image, s.json, s.class),
+                ("k1.jpg", vec![1u8; 700], b"{}".to_vec(), Some(41))
+            );
+            assert_eq!(
+                read_sample(&path, container, spans[0].0, spans[0].1)
+                    .unwrap()
+                    .class,
+                None
+            );
+            // The whole file is one tar (through one zstd stream in the zstd container), ending in
+            // exactly the two zero blocks.
+            let raw = std::fs::read(&path).unwrap();
+            let all = match container {
+                Container::TarZst => zstd::decode_all(&raw[..]).unwrap(),
+                Container::Tar => raw.clone(),
+            };
+            assert!(all.ends_with(&[0u8; 1024]));
+            let names: Vec<String> = tar::Archive::new(&all[..])
+                .entries()
+                .unwrap()
+                .map(|e| e.unwrap().path().unwrap().to_string_lossy().into_owned())
+                .collect();
+            assert_eq!(
+                names,
+                [
+                    "k0.jpg", "k0.json", "k1.jpg", "k1.json", "k1.cls", "k2.jpg", "k2.json",
+                    "k2.cls"
+                ]
+            );
+            // A sample read as the other container fails instead of giving wrong bytes.
+            let other = match container {
+                Container::TarZst => Container::Tar,
+                Container::Tar => Container::TarZst,
+            };
+            assert!(read_sample(&path, other, spans[1].0, spans[1].1).is_err());
+            if container == Container::TarZst {
+                // A flipped byte inside a frame is caught by its checksum.
+                let mut raw = raw;
+                raw[(spans[2].0 + spans[2].1 / 2) as usize] ^= 0x40;
+                std::fs::write(&path, raw).unwrap();
+                assert!(read_sample(&path, container, spans[2].0, spans[2].1).is_err());
+            }
+        }
+    }
+
+    #[test]
+    fn members_must_be_image_json_then_an_optional_class_number() {
+        let member = |name: &str, data: &[u8]| tar_member(name, data);
+        let frame = |parts: &[(&str, &[u8])]| -> Vec<u8> {
+            parts.iter().flat_map(|(n, d)| member(n, d)).collect()
+        };
+        let ok = frame(&[("a.png", b"x"), ("a.json", b"{}"), ("a.cls", b"7")]);
+        assert_eq!(split_frame(&ok, Container::Tar).unwrap().class, Some(7));
+        for (bad, why) in [
+            (frame(&[("a.png", b"x")]), "fewer than 2"),
+            (
+                frame(&[("a.png", b"x"), ("b.json", b"{}")]),
+                "not KEY.<ext> then KEY.json",
+            ),
+            (
+                frame(&[("a.png", b"x"), ("a.json", b"{}"), ("a.cls", b"seven")]),
+                "not a class number",
+            ),
+            (
+                frame(&[("a.png", b"x"), ("a.json", b"{}"), ("a.txt", b"7")]),
+                "unexpected member a.txt",
+            ),
+            (
+                frame(&[
+                    ("a.png", b"x"),
+                    ("a.json", b"{}"),
+                    ("a.cls", b"7"),
+                    ("a.txt", b""),
+                ]),
+                "at most 3",
+            ),
+        ] {
+            let e = split_frame(&bad, Container::Tar).unwrap_err();
+            assert!(e.contains(why), "{e}");
+        }
     }
 }

@@ -10,7 +10,7 @@ use coldforge::cold::{FrameName, SequenceId};
 use coldforge::manifest::{self, Table};
 use coldforge::omni::{Calibration, Filter, UnwrapMap};
 use coldforge::plan::Plan;
-use coldforge::shard::{self, Codec, SampleMeta};
+use coldforge::shard::{self, Codec, Container, SampleMeta};
 use std::path::Path;
 
 /// Where fuzz input claims to come from, in error messages.
@@ -240,20 +240,31 @@ pub fn index_json(data: &[u8]) {
 }
 
 /// A shard's bytes: the first four bytes choose a span (as an index entry would), the rest is the file.
-/// The span is read as `get` reads it; the whole file is also split as one frame, and every sample read
-/// has its image decoded and its metadata parsed, as `verify` does.
+/// The span is read as `get` reads it; the whole file is also split as one frame, each in both
+/// containers, and every sample read has its image decoded and its metadata parsed, as `verify` does.
 pub fn shard_bytes(data: &[u8]) {
     let Some((head, file)) = data.split_first_chunk::<4>() else {
         return;
     };
     let offset = u64::from(u16::from_le_bytes([head[0], head[1]]));
     let length = u64::from(u16::from_le_bytes([head[2], head[3]]));
-    let samples = [
-        shard::read_sample_from(std::io::Cursor::new(file), offset, length),
-        shard::split_frame(file),
-    ];
+    let mut samples = Vec::new();
+    for container in [Container::TarZst, Container::Tar] {
+        samples.push(shard::read_sample_from(
+            std::io::Cursor::new(file),
+            container,
+            offset,
+            length,
+        ));
+        samples.push(shard::split_frame(file, container));
+    }
     for sample in samples {
-        let (name, img, json) = match sample {
+        let shard::SampleBytes {
+            image_name: name,
+            image: img,
+            json,
+            ..
+        } = match sample {
             Ok(s) => s,
             Err(e) => {
                 drop(e);

@@ -1,0 +1,293 @@
+"""coldforge from Python: shard folders by key, labelled pairs, bit-exact effects and a PyTorch-ready
+pair dataset, all computed by the coldforge library itself (the same bytes and pairs as the command line).
+
+    import coldforge
+    shards = coldforge.Shards("shards")               # a folder written by `coldforge materialize`
+    image, meta = shards["seq2_cloudy3-00012-v117"]   # H x W x 3 uint8, dict
+    sampler = coldforge.PairSampler("sets/training1.csv", task="pose", seed=1)
+    for a_key, b_key, label in sampler.epoch(0): ...
+    out = coldforge.Recipe("brightness(-50); rotate(115)")(image)
+    ds = coldforge.PairDataset("shards", task="pose", size=(128, 512))   # torch DataLoader-ready
+
+docs/python.md describes the API; every error is a Python exception carrying the library's message.
+"""
+
+from __future__ import annotations
+
+import json as _json
+import os as _os
+from typing import Any, Callable, Iterator, Optional, Sequence, Tuple
+
+from . import _native
+
+__all__ = [
+    "Shards",
+    "PairSampler",
+    "PairDataset",
+    "Recipe",
+    "Plan",
+    "Images",
+    "__version__",
+]
+
+__version__: str = _native.__version__
+Recipe = _native.Recipe
+Plan = _native.Plan
+Images = _native.Images
+
+
+class Shards:
+    """A shard folder (`coldforge materialize`), read by key with one seek per sample.
+
+    `len(shards)`, `shards.keys()`, `key in shards`, `shards[key] -> (image, meta)` (H x W x 3 uint8
+    array, the sample's metadata as a dict), `shards.raw(key)` (the stored image bytes, as
+    `coldforge get` writes them) and `shards.verify()` (problems as dicts, empty when sound).
+    Pickles as its path and reopens lazily, so DataLoader worker processes each open their own.
+    """
+
+    def __init__(self, path: "str | _os.PathLike[str]") -> None:
+        self._path = _os.fspath(path)
+        self._native: Optional[_native.Shards] = _native.Shards(self._path)
+
+    def _open(self) -> _native.Shards:
+        if self._native is None:
+            self._native = _native.Shards(self._path)
+        return self._native
+
+    @property
+    def path(self) -> str:
+        return self._path
+
+    @property
+    def config(self) -> dict:
+        """The folder's dataset (`materialize.json`): plan, seed, codec, container, classes, sources."""
+        return _json.loads(self._open().config_json())
+
+    def __len__(self) -> int:
+        return len(self._open())
+
+    def __contains__(self, key: object) -> bool:
+        return isinstance(key, str) and key in self._open()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.keys())
+
+    def keys(self) -> list:
+        return self._open().keys()
+
+    def __getitem__(self, key: str) -> Tuple[Any, dict]:
+        image, meta = self._open().get(key)
+        return image, _json.loads(meta)
+
+    def raw(self, key: str) -> bytes:
+        return self._open().raw(key)
+
+    def verify(self) -> list:
+        return [
+            {"shard": shard, "key": key, "problem": problem}
+            for shard, key, problem in self._open().verify()
+        ]
+
+    def __getstate__(self) -> dict:
+        return {"path": self._path}
+
+    def __setstate__(self, state: dict) -> None:
+        self._path = state["path"]
+        self._native = None
+
+    def __repr__(self) -> str:
+        return f"coldforge.Shards({self._path!r})"
+
+
+class PairSampler:
+    """Labelled pairs exactly as `coldforge pairs` draws them, over a set manifest or a shard folder.
+
+    `sampler.epoch(e)` gives epoch `e`'s pairs as (a_key, b_key, label) tuples in `coldforge pairs`'s
+    order; `task="room"` labels 0 (same room) / 1, `task="pose"` distance / K_b within a room and 1 across.
+    With `plan`, the pools are every variant of that plan of every panorama (keys SOURCE-vNNN).
+    """
+
+    def __init__(
+        self,
+        source: "str | _os.PathLike[str]",
+        task: str = "room",
+        same: float = 0.5,
+        seed: int = 0,
+        kb: Optional[float] = None,
+        count: Optional[int] = None,
+        with_: "Optional[str | _os.PathLike[str]]" = None,
+        allow_self: bool = False,
+        plan: Optional[str] = None,
+        plan_seed: int = 1,
+    ) -> None:
+        self._args = dict(
+            source=_os.fspath(source),
+            task=task,
+            same=same,
+            seed=seed,
+            kb=kb,
+            count=count,
+            with_=None if with_ is None else _os.fspath(with_),
+            allow_self=allow_self,
+            plan=plan,
+            plan_seed=plan_seed,
+        )
+        self._native: Optional[_native.PairSampler] = _native.PairSampler(**self._args)
+
+    def _open(self) -> _native.PairSampler:
+        if self._native is None:
+            self._native = _native.PairSampler(**self._args)
+        return self._native
+
+    def __len__(self) -> int:
+        return len(self._open())
+
+    @property
+    def k_b(self) -> float:
+        return self._open().k_b
+
+    @property
+    def k_b_from(self) -> str:
+        return self._open().k_b_from
+
+    def epoch(self, epoch: int) -> Iterator[Tuple[str, str, float]]:
+        return iter(self._open().epoch(epoch))
+
+    def epoch_arrays(self, epoch: int):
+        """Epoch `epoch` as (first indices, second indices, labels) NumPy arrays into `keys(0)`/`keys(1)`."""
+        return self._open().epoch_arrays(epoch)
+
+    def keys(self, which: int = 0) -> list:
+        return self._open().keys(which)
+
+    def __getstate__(self) -> dict:
+        return {"args": self._args}
+
+    def __setstate__(self, state: dict) -> None:
+        self._args = state["args"]
+        self._native = None
+
+    def __repr__(self) -> str:
+        a = self._args
+        return f"coldforge.PairSampler({a['source']!r}, task={a['task']!r}, same={a['same']}, seed={a['seed']})"
+
+
+class PairDataset:
+    """A map-style dataset of labelled pairs for PyTorch (or anything that indexes).
+
+    `dataset[i] -> (a, b, label)`: the two images as float32 3 x H x W arrays in [0, 1] at `size`
+    (H, W) — the coldforge trainer's own conversion (area-averaged; ImageNet-normalised with
+    `imagenet=True`) — and the label as a float32; torch tensors with `as_tensor=True`. Epoch `e`'s pairs
+    are `PairSampler(...).epoch(e)`; `set_epoch(e)` moves on. The pairs depend only on the arguments and
+    the epoch, never on the worker count, so a DataLoader with any `num_workers` and a
+    DistributedSampler over any number of ranks see the same pairs. With `plan` ("paper", "small" or a
+    plan file) the images are that plan's variants made on the fly (`source` a panorama manifest), the
+    same pixels `materialize` stores. `transform`, if given, is applied to each image array (after the
+    conversion) before the tensor is made.
+    """
+
+    def __init__(
+        self,
+        source: "str | _os.PathLike[str]",
+        task: str = "room",
+        same: float = 0.5,
+        seed: int = 0,
+        epoch: int = 0,
+        size: Tuple[int, int] = (128, 512),
+        transform: Optional[Callable[[Any], Any]] = None,
+        kb: Optional[float] = None,
+        count: Optional[int] = None,
+        plan: Optional[str] = None,
+        plan_seed: int = 1,
+        imagenet: bool = False,
+        as_tensor: bool = False,
+    ) -> None:
+        if len(size) != 2 or any(int(s) <= 0 for s in size):
+            raise ValueError(f"size {size!r}: give (H, W), both positive")
+        self.source = _os.fspath(source)
+        self.size = (int(size[0]), int(size[1]))
+        self.transform = transform
+        self.imagenet = imagenet
+        self.as_tensor = as_tensor
+        self._sampler_args = dict(
+            task=task, same=same, seed=seed, kb=kb, count=count, plan=plan, plan_seed=plan_seed
+        )
+        self._plan = plan
+        self._plan_seed = plan_seed
+        self._epoch = int(epoch)
+        self._sampler: Optional[PairSampler] = PairSampler(self.source, **self._sampler_args)
+        self._images: Optional[_native.Images] = None
+        self._pairs: Optional[tuple] = None
+        self._pairs_epoch: Optional[int] = None
+        self._len = len(self._sampler)
+
+    def set_epoch(self, epoch: int) -> None:
+        self._epoch = int(epoch)
+
+    @property
+    def epoch(self) -> int:
+        return self._epoch
+
+    @property
+    def k_b(self) -> float:
+        return self._open_sampler().k_b
+
+    def __len__(self) -> int:
+        return self._len
+
+    def _open_sampler(self) -> PairSampler:
+        if self._sampler is None:
+            self._sampler = PairSampler(self.source, **self._sampler_args)
+        return self._sampler
+
+    def _epoch_pairs(self) -> tuple:
+        if self._pairs is None or self._pairs_epoch != self._epoch:
+            sampler = self._open_sampler()
+            a, b, labels = sampler.epoch_arrays(self._epoch)
+            self._pairs = (sampler.keys(0), sampler.keys(1), a, b, labels)
+            self._pairs_epoch = self._epoch
+        return self._pairs
+
+    def pair(self, index: int) -> Tuple[str, str, float]:
+        """The keys and label of pair `index` of the current epoch."""
+        if not 0 <= index < self._len:
+            raise IndexError(f"pair {index} of {self._len}")
+        first, second, a, b, labels = self._epoch_pairs()
+        return first[int(a[index])], second[int(b[index])], float(labels[index])
+
+    def __getitem__(self, index: int):
+        index = int(index)
+        if index < 0:
+            index += self._len
+        a_key, b_key, label = self.pair(index)
+        if self._images is None:
+            self._images = _native.Images(self.source, self._plan, self._plan_seed)
+        a = self._images.input(a_key, self.size, self.imagenet)
+        b = self._images.input(b_key, self.size, self.imagenet)
+        if self.transform is not None:
+            a, b = self.transform(a), self.transform(b)
+        import numpy as np
+
+        label = np.float32(label)
+        if self.as_tensor:
+            import torch
+
+            return torch.as_tensor(a), torch.as_tensor(b), torch.tensor(label)
+        return a, b, label
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_sampler"] = None
+        state["_images"] = None
+        state["_pairs"] = None
+        state["_pairs_epoch"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+    def __repr__(self) -> str:
+        return (
+            f"coldforge.PairDataset({self.source!r}, task={self._sampler_args['task']!r}, "
+            f"epoch={self._epoch}, size={self.size}, pairs={self._len})"
+        )

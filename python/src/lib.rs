@@ -1,0 +1,550 @@
+//! `coldforge._native`: the Python binding of the coldforge library (docs/python.md). Each class wraps
+//! one library type and only converts — paths and texts in, NumPy arrays and Python values out — so that
+//! Python sees the same bytes, pairs and labels as the command line. The GIL is released while images
+//! are read, decoded, augmented and resized. `coldforge/__init__.py` adds the Python-only parts (the
+//! map-style `PairDataset`, metadata as dicts).
+
+use coldforge::augment;
+use coldforge::dataset::{self, Index};
+use coldforge::pairs::{self, PairConfig, Pool, Task};
+use coldforge::plan;
+use coldforge::train::data::{Images as LibImages, to_input};
+use pyo3::exceptions::{PyFileNotFoundError, PyKeyError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyByteArray, PyBytes, PyTuple};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+/// A library error as the Python exception a user expects, with the library's message (which names the
+/// file, row or field and what to do): a missing file is `FileNotFoundError`, anything else `ValueError`.
+fn py_err(e: coldforge::Error) -> PyErr {
+    let message = e.to_string();
+    let mut cause: &coldforge::Error = &e;
+    while let coldforge::Error::Context { error, .. } = cause {
+        cause = error;
+    }
+    match cause {
+        coldforge::Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(message)
+        }
+        _ => PyValueError::new_err(message),
+    }
+}
+
+// Arrays cross through NumPy's own Python API (`frombuffer`, `tobytes`) rather than a Rust NumPy crate:
+// one copy each way, and the extension shares every compiled dependency with the library's own build.
+
+/// `data` (native-endian elements of `dtype`) as a writable NumPy array of `shape`.
+fn to_array<'py>(
+    py: Python<'py>,
+    data: &[u8],
+    shape: &[usize],
+    dtype: &str,
+) -> PyResult<Bound<'py, PyAny>> {
+    let buffer = PyByteArray::new(py, data);
+    py.import("numpy")?
+        .call_method1("frombuffer", (buffer, dtype))?
+        .call_method1("reshape", (PyTuple::new(py, shape)?,))
+}
+
+/// An image as an H × W × 3 uint8 array.
+fn image_array<'py>(py: Python<'py>, img: &image::RgbImage) -> PyResult<Bound<'py, PyAny>> {
+    let (w, h) = img.dimensions();
+    to_array(py, img.as_raw(), &[h as usize, w as usize, 3], "uint8")
+}
+
+/// float32 values as an array of `shape`.
+fn f32_array<'py>(py: Python<'py>, values: &[f32], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    to_array(py, &bytes, shape, "float32")
+}
+
+/// A NumPy H × W × 3 uint8 array (any strides) as an image, or a `TypeError` saying what was given.
+fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
+    let py = array.py();
+    let ndarray = py.import("numpy")?.getattr("ndarray")?;
+    if !array.is_instance(&ndarray)? {
+        let given = array
+            .get_type()
+            .name()
+            .map_or_else(|_| "an object".into(), |n| n.to_string());
+        return Err(PyTypeError::new_err(format!(
+            "expected a NumPy array of shape (H, W, 3) and dtype uint8, got {given}"
+        )));
+    }
+    let shape: Vec<usize> = array.getattr("shape")?.extract()?;
+    let dtype = array.getattr("dtype")?.str()?.to_string();
+    if shape.len() != 3 || shape[2] != 3 || dtype != "uint8" {
+        return Err(PyTypeError::new_err(format!(
+            "expected a NumPy array of shape (H, W, 3) and dtype uint8, got shape {shape:?} and dtype {dtype}"
+        )));
+    }
+    let (h, w) = (shape[0], shape[1]);
+    let (Ok(h32), Ok(w32)) = (u32::try_from(h), u32::try_from(w)) else {
+        return Err(PyValueError::new_err(format!(
+            "an image of shape {shape:?} is too large"
+        )));
+    };
+    if h == 0 || w == 0 {
+        return Err(PyValueError::new_err(format!(
+            "an image of shape {shape:?} has no pixels"
+        )));
+    }
+    // `tobytes` gives C order whatever the strides.
+    let bytes = array.call_method0("tobytes")?;
+    let data = bytes.cast::<PyBytes>()?.as_bytes().to_vec();
+    Ok(image::RgbImage::from_raw(w32, h32, data).expect("the shape was checked"))
+}
+
+/// A shard folder (`coldforge materialize`), read by key: one seek per sample. Pickles as its path and
+/// reads its index again on first use, so each DataLoader worker process opens its own.
+#[pyclass(module = "coldforge._native", frozen)]
+struct Shards {
+    dir: PathBuf,
+    index: OnceLock<Index>,
+}
+
+impl Shards {
+    fn index(&self) -> PyResult<&Index> {
+        if let Some(index) = self.index.get() {
+            return Ok(index);
+        }
+        let index = dataset::read_index(&self.dir).map_err(py_err)?;
+        Ok(self.index.get_or_init(|| index))
+    }
+
+    fn read(&self, py: Python<'_>, key: &str) -> PyResult<(Vec<u8>, Vec<u8>)> {
+        let index = self.index()?;
+        if !index.samples.contains_key(key) {
+            return Err(PyKeyError::new_err(format!(
+                "{}: no sample with key `{key}` in index.json ({} samples)",
+                self.dir.display(),
+                index.total
+            )));
+        }
+        py.detach(|| index.read(&self.dir, key)).map_err(py_err)
+    }
+}
+
+#[pymethods]
+impl Shards {
+    /// Opens the shard folder `path` (its `index.json` is read and checked now).
+    #[new]
+    fn new(path: PathBuf) -> PyResult<Self> {
+        let shards = Shards {
+            dir: path,
+            index: OnceLock::new(),
+        };
+        shards.index()?;
+        Ok(shards)
+    }
+
+    /// The folder.
+    #[getter]
+    fn path(&self) -> PathBuf {
+        self.dir.clone()
+    }
+
+    fn __len__(&self) -> PyResult<usize> {
+        Ok(self.index()?.total)
+    }
+
+    fn __contains__(&self, key: &str) -> PyResult<bool> {
+        Ok(self.index()?.samples.contains_key(key))
+    }
+
+    /// Every key, sorted.
+    fn keys(&self) -> PyResult<Vec<String>> {
+        Ok(self.index()?.samples.keys().cloned().collect())
+    }
+
+    /// The folder's dataset: `materialize.json` as JSON text.
+    fn config_json(&self) -> PyResult<String> {
+        Ok(serde_json::to_string(&self.index()?.config).expect("a config serializes"))
+    }
+
+    /// Sample `key`: its decoded image (H × W × 3 uint8) and its metadata (`KEY.json`, as bytes).
+    fn get<'py>(
+        &self,
+        py: Python<'py>,
+        key: &str,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyBytes>)> {
+        let (bytes, json) = self.read(py, key)?;
+        let index = self.index()?;
+        let img = py
+            .detach(|| index.config.codec.decode(&bytes))
+            .map_err(|e| {
+                PyValueError::new_err(format!("{}: sample {key}: {e}", self.dir.display()))
+            })?;
+        Ok((image_array(py, &img)?, PyBytes::new(py, &json)))
+    }
+
+    /// The stored image bytes of `key` (JPEG, PNG or .npy), exactly as `coldforge get` writes them.
+    fn raw<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyBytes>> {
+        let (bytes, _) = self.read(py, key)?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    /// Checks every shard and sample as `coldforge verify` does; returns the problems as (shard, key or
+    /// None, problem) — empty when the folder is sound.
+    fn verify(&self, py: Python<'_>) -> PyResult<Vec<(String, Option<String>, String)>> {
+        let index = self.index()?;
+        let problems =
+            py.detach(|| dataset::verify(&self.dir, index, &coldforge::progress::Silent));
+        Ok(problems
+            .into_iter()
+            .map(|p| (p.shard, p.key, p.problem))
+            .collect())
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let path = slf.get().dir.clone();
+        Ok((slf.get_type().into_any(), PyTuple::new(slf.py(), [path])?))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Shards({:?})", self.dir.display().to_string())
+    }
+}
+
+/// Images by key from any source the trainer takes — a shard folder, a panorama manifest, or a
+/// panorama manifest with a plan (variants made on the fly, as `materialize` makes them) — and their
+/// network inputs.
+#[pyclass(module = "coldforge._native", frozen)]
+struct Images {
+    images: LibImages,
+}
+
+#[pymethods]
+impl Images {
+    /// Opens `source` (a shard folder or a panorama manifest; with `plan`, every variant of that plan —
+    /// `paper`, `small` or a plan file — of every panorama, under `plan_seed`).
+    #[new]
+    #[pyo3(signature = (source, plan=None, plan_seed=1))]
+    fn new(source: PathBuf, plan: Option<&str>, plan_seed: u64) -> PyResult<Self> {
+        let (images, _) = open_images(&source, plan, plan_seed)?;
+        Ok(Images { images })
+    }
+
+    /// The image of `key` (H × W × 3 uint8).
+    fn load<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
+        let img = py.detach(|| self.images.load(key)).map_err(py_err)?;
+        image_array(py, &img)
+    }
+
+    /// The network input of `key`: 3 × H × W float32 in [0, 1] at `size` (H, W), area-averaged, with
+    /// ImageNet normalisation when `imagenet` — the trainer's own conversion.
+    #[pyo3(signature = (key, size, imagenet=false))]
+    fn input<'py>(
+        &self,
+        py: Python<'py>,
+        key: &str,
+        size: (usize, usize),
+        imagenet: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (h, w) = check_size(size)?;
+        let data = py
+            .detach(|| {
+                self.images
+                    .load(key)
+                    .map(|img| to_input(&img, h, w, imagenet))
+            })
+            .map_err(py_err)?;
+        f32_array(py, &data, &[3, h, w])
+    }
+}
+
+fn check_size((h, w): (usize, usize)) -> PyResult<(usize, usize)> {
+    if h == 0 || w == 0 || h > 8192 || w > 8192 {
+        return Err(PyValueError::new_err(format!(
+            "size ({h}, {w}): give (H, W) with each side from 1 to 8192"
+        )));
+    }
+    Ok((h, w))
+}
+
+fn open_images(source: &Path, plan: Option<&str>, plan_seed: u64) -> PyResult<(LibImages, Pool)> {
+    if !source.exists() {
+        return Err(PyFileNotFoundError::new_err(format!(
+            "{}: no such shard folder or manifest",
+            source.display()
+        )));
+    }
+    let opened = match plan {
+        Some(p) => LibImages::planned(source, load_plan(p)?, plan_seed),
+        None if source.is_dir() => LibImages::shards(source),
+        None => LibImages::panoramas(source),
+    };
+    opened.map_err(py_err)
+}
+
+fn load_plan(name: &str) -> PyResult<plan::Plan> {
+    if Path::new(name).is_file() {
+        plan::Plan::load(Path::new(name))
+    } else {
+        plan::Plan::preset(name)
+    }
+    .map_err(py_err)
+}
+
+/// Labelled pairs exactly as `coldforge pairs` draws them, over a set manifest or a shard folder.
+#[pyclass(module = "coldforge._native", frozen)]
+struct PairSampler {
+    sampler: pairs::PairSampler,
+    k_b_from: String,
+}
+
+#[pymethods]
+impl PairSampler {
+    /// `task`: "room" (0 same room, 1 different) or "pose" (distance / K_b within a room, 1 across);
+    /// `same`: share of same-room pairs; `kb`: K_b in metres (default: the building's recorded one);
+    /// `count`: pairs per epoch (default: the images of `source`); `with_`: draw second images there.
+    #[new]
+    #[pyo3(signature = (source, task="room", same=0.5, seed=0, kb=None, count=None, with_=None, allow_self=false, plan=None, plan_seed=1))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        source: PathBuf,
+        task: &str,
+        same: f64,
+        seed: u64,
+        kb: Option<f64>,
+        count: Option<usize>,
+        with_: Option<PathBuf>,
+        allow_self: bool,
+        plan: Option<&str>,
+        plan_seed: u64,
+    ) -> PyResult<Self> {
+        let task = match task {
+            "room" => Task::Room,
+            "pose" => Task::Pose,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "task `{other}`: use \"room\" or \"pose\""
+                )));
+            }
+        };
+        let pool = |p: &Path| -> PyResult<Pool> {
+            if !p.exists() {
+                return Err(PyFileNotFoundError::new_err(format!(
+                    "{}: no such set manifest or shard folder",
+                    p.display()
+                )));
+            }
+            match plan {
+                Some(name) => Ok(open_images(p, Some(name), plan_seed)?.1),
+                None => Pool::open(p).map_err(py_err),
+            }
+        };
+        let first = pool(&source)?;
+        let second = with_.as_deref().map(pool).transpose()?;
+        let (k_b, k_b_from) =
+            pairs::list::resolve_k_b(kb, &source, &first, second.as_ref()).map_err(py_err)?;
+        let config = PairConfig {
+            task,
+            same,
+            k_b,
+            count: count.unwrap_or(first.len()),
+            seed,
+            allow_self,
+        };
+        let sampler = pairs::PairSampler::new(first, second, config).map_err(py_err)?;
+        Ok(PairSampler { sampler, k_b_from })
+    }
+
+    /// Pairs per epoch.
+    fn __len__(&self) -> usize {
+        self.sampler.config().count
+    }
+
+    /// K_b (m) that pose labels are divided by.
+    #[getter]
+    fn k_b(&self) -> f64 {
+        self.sampler.config().k_b
+    }
+
+    /// Where K_b came from.
+    #[getter]
+    fn k_b_from(&self) -> String {
+        self.k_b_from.clone()
+    }
+
+    /// Epoch `epoch`'s pairs: (a_key, b_key, label), in `coldforge pairs`'s order.
+    fn epoch(&self, py: Python<'_>, epoch: u64) -> Vec<(String, String, f64)> {
+        let (a, b) = (self.sampler.first(), self.sampler.second());
+        py.detach(|| {
+            self.sampler
+                .epoch(epoch)
+                .map(|p| (a.items[p.a].key.clone(), b.items[p.b].key.clone(), p.label))
+                .collect()
+        })
+    }
+
+    /// Epoch `epoch`'s pairs as three arrays: first and second image indices into `keys(0)` and
+    /// `keys(1)`, and labels (float64) — for samplers of millions of pairs.
+    #[allow(clippy::type_complexity)]
+    fn epoch_arrays<'py>(
+        &self,
+        py: Python<'py>,
+        epoch: u64,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+        let pairs: Vec<pairs::Pair> = py.detach(|| self.sampler.epoch(epoch).collect());
+        let n = [pairs.len()];
+        let bytes =
+            |f: &dyn Fn(&pairs::Pair) -> [u8; 8]| -> Vec<u8> { pairs.iter().flat_map(f).collect() };
+        Ok((
+            to_array(py, &bytes(&|p| (p.a as u64).to_ne_bytes()), &n, "uint64")?,
+            to_array(py, &bytes(&|p| (p.b as u64).to_ne_bytes()), &n, "uint64")?,
+            to_array(py, &bytes(&|p| p.label.to_ne_bytes()), &n, "float64")?,
+        ))
+    }
+
+    /// The image keys of the first (`which=0`) or second (`which=1`) pool, in index order.
+    #[pyo3(signature = (which=0))]
+    fn keys(&self, which: usize) -> PyResult<Vec<String>> {
+        let pool = match which {
+            0 => self.sampler.first(),
+            1 => self.sampler.second(),
+            _ => {
+                return Err(PyValueError::new_err(
+                    "which: 0 (first images) or 1 (second)",
+                ));
+            }
+        };
+        Ok(pool.items.iter().map(|i| i.key.clone()).collect())
+    }
+}
+
+/// A recipe of effects (`"brightness(-50); rotate(115)"`), applied bit-exactly as `coldforge apply`
+/// applies it.
+#[pyclass(module = "coldforge._native", frozen)]
+struct Recipe {
+    recipe: augment::Recipe,
+}
+
+#[pymethods]
+impl Recipe {
+    /// Parses recipe text (docs/effects.md gives every effect and its parameters).
+    #[new]
+    fn new(text: &str) -> PyResult<Self> {
+        augment::Recipe::parse(text)
+            .map(|recipe| Recipe { recipe })
+            .map_err(|e| PyValueError::new_err(format!("recipe `{text}`: {e}")))
+    }
+
+    /// Parses recipe text (the same as the constructor).
+    #[staticmethod]
+    fn parse(text: &str) -> PyResult<Self> {
+        Recipe::new(text)
+    }
+
+    /// The recipe as JSON (`schemas/recipe.schema.json`), as `apply --recipe-json` reads it.
+    fn to_json(&self) -> String {
+        serde_json::to_string(&self.recipe).expect("a recipe serializes")
+    }
+
+    /// Applies the recipe to an H × W × 3 uint8 array; returns a new array.
+    fn __call__<'py>(
+        &self,
+        py: Python<'py>,
+        image: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let img = from_array(image)?;
+        let out = py.detach(|| self.recipe.apply(&img));
+        image_array(py, &out)
+    }
+
+    fn __str__(&self) -> String {
+        self.recipe.to_string()
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Recipe({:?})", self.recipe.to_string())
+    }
+
+    fn __eq__(&self, other: &Self) -> bool {
+        self.recipe == other.recipe
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let text = slf.get().recipe.to_string();
+        Ok((slf.get_type().into_any(), PyTuple::new(slf.py(), [text])?))
+    }
+}
+
+/// An augmentation plan (`paper`, `small`, or a plan file): the recipe of each variant of each source.
+#[pyclass(module = "coldforge._native", frozen)]
+struct Plan {
+    plan: plan::Plan,
+    spec: String,
+}
+
+#[pymethods]
+impl Plan {
+    /// `spec`: a preset name (`paper`, `small`) or a plan file (JSON).
+    #[new]
+    fn new(spec: &str) -> PyResult<Self> {
+        Ok(Plan {
+            plan: load_plan(spec)?,
+            spec: spec.to_string(),
+        })
+    }
+
+    /// The plan's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.plan.name.clone()
+    }
+
+    /// Variants per source.
+    fn variants(&self) -> usize {
+        self.plan.variants()
+    }
+
+    fn __len__(&self) -> usize {
+        self.plan.variants()
+    }
+
+    /// The recipe of variant `variant` of `source_key` under `seed` (materialize's `--seed`, default 1)
+    /// for an image of `size` (H, W): the one `materialize` applies and `get --regenerate` checks.
+    #[pyo3(signature = (source_key, variant, seed=1, size=(128, 512)))]
+    fn recipe(
+        &self,
+        source_key: &str,
+        variant: usize,
+        seed: u64,
+        size: (usize, usize),
+    ) -> PyResult<Recipe> {
+        let (h, w) = check_size(size)?;
+        self.plan
+            .recipe(seed, source_key, variant, w as u32, h as u32)
+            .map(|recipe| Recipe { recipe })
+            .map_err(|e| PyValueError::new_err(format!("plan {}: {e}", self.plan.name)))
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Plan({:?})", self.spec)
+    }
+
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let spec = slf.get().spec.clone();
+        Ok((slf.get_type().into_any(), PyTuple::new(slf.py(), [spec])?))
+    }
+}
+
+/// The native part of the `coldforge` package.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Shards>()?;
+    m.add_class::<Images>()?;
+    m.add_class::<PairSampler>()?;
+    m.add_class::<Recipe>()?;
+    m.add_class::<Plan>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

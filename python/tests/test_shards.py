@@ -1,0 +1,82 @@
+"""Shards: the stored bytes by key, decoded images and metadata, verify, pickling, both containers."""
+
+import io
+import json
+import pickle
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import coldforge
+from conftest import cf
+
+
+@pytest.mark.parametrize("folder", ["z", "t", "n"])
+def test_bytes_and_metadata_equal_coldforge_get(building, folder):
+    shards = coldforge.Shards(building / folder)
+    keys = shards.keys()
+    index = json.loads((building / folder / "index.json").read_text())
+    assert keys == sorted(index["samples"])
+    assert len(shards) == index["total"] == len(index["config"]["sources"]) * 5
+    ext = index["config"]["codec"]
+    for key in keys[::7]:
+        out = building / f"get-{folder}.{ext}"
+        cf("get", folder, key, "--out", out.name, cwd=building)
+        assert shards.raw(key) == out.read_bytes()
+        image, meta = shards[key]
+        assert meta == json.loads((building / f"get-{folder}.json").read_text())
+        assert meta["key"] == key and key in shards
+        want = np.load(out) if ext == "npy" else np.asarray(Image.open(out).convert("RGB"))
+        assert image.dtype == np.uint8 and image.shape == (32, 128, 3)
+        if ext == "jpg":
+            # Two JPEG decoders (the library's and PIL's libjpeg) upsample chroma differently.
+            assert np.abs(image.astype(int) - want.astype(int)).max() <= 4
+        else:
+            np.testing.assert_array_equal(image, want)
+
+
+def test_both_containers_hold_the_same_images(building):
+    z, t = coldforge.Shards(building / "z"), coldforge.Shards(building / "t")
+    assert z.keys() == t.keys()
+    assert t.config["container"] == "tar" and "container" not in z.config
+    for key in z.keys()[::5]:
+        assert z.raw(key) == t.raw(key)
+
+
+def test_verify_finds_nothing_in_a_sound_folder_and_the_damage_in_another(building, tmp_path):
+    import shutil
+
+    assert coldforge.Shards(building / "t").verify() == []
+    bad = tmp_path / "bad"
+    shutil.copytree(building / "t", bad)
+    shard = bad / "train-000001.tar"
+    raw = bytearray(shard.read_bytes())
+    raw[600] ^= 0x20
+    shard.write_bytes(bytes(raw))
+    problems = coldforge.Shards(bad).verify()
+    assert problems and all(p["shard"] == "train-000001.tar" for p in problems), problems
+    assert any("SHA-256" in p["problem"] for p in problems)
+
+
+def test_pickles_as_its_path_and_reopens(building):
+    shards = coldforge.Shards(building / "z")
+    key = shards.keys()[3]
+    again = pickle.loads(pickle.dumps(shards))
+    assert again.path == shards.path
+    np.testing.assert_array_equal(again[key][0], shards[key][0])
+    assert len(pickle.dumps(shards)) < 300, "the pickle is the path, not the index"
+
+
+def test_bad_input_raises_with_the_library_message(building, tmp_path):
+    with pytest.raises(FileNotFoundError, match="index.json"):
+        coldforge.Shards(tmp_path / "nowhere")
+    shards = coldforge.Shards(building / "z")
+    with pytest.raises(KeyError, match="no sample with key `nope`"):
+        shards["nope"]
+    with pytest.raises(KeyError):
+        shards.raw("nope")
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "index.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not a shard index"):
+        coldforge.Shards(tmp_path / "broken")
