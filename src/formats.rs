@@ -22,6 +22,8 @@ pub const EXPERIMENT: &str = "coldforge-experiment/1";
 pub const UNWRAP: &str = "coldforge-unwrap/1";
 /// A model's descriptor cache file (`RUNDIR/descriptors/*.f32`).
 pub const DESCRIPTORS: &str = "coldforge-descriptors/1";
+/// An exported model's architecture file (`MODEL.json` beside `MODEL.safetensors`).
+pub const EXPORT: &str = "coldforge-export/1";
 
 /// Checks the tag `found` in `path` against `expected`.
 ///

@@ -408,3 +408,62 @@ fn init_starts_from_another_runs_weights_and_refuses_a_mismatch() {
     assert_contains!(e, "not a run folder");
     assert!(!wd.join("x").exists(), "nothing written for a refused run");
 }
+
+#[test]
+fn export_writes_safetensors_and_an_architecture_file_and_refuses_bad_requests() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    train(&wd, "r", &["--epochs", "1", "--pool", "2x8"]);
+    let out = wd.ok(&["export", "--model", "r", "--out", "r.safetensors"]);
+    assert_contains!(out, "simple2");
+    let spec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(wd.join("r.json")).unwrap()).unwrap();
+    assert_schema_valid("export.schema.json", &spec);
+    assert_eq!(spec["pool"], serde_json::json!([2, 8]));
+    // The head's first layer in PyTorch's [out, in]: 500 outputs from 32 channels × 2 × 8 cells.
+    let tensors = spec["tensors"].as_array().unwrap();
+    let head0 = tensors
+        .iter()
+        .find(|t| t["name"] == "head.0.weight")
+        .unwrap();
+    assert_eq!(head0["shape"], serde_json::json!([500, 512]));
+    assert!(
+        tensors
+            .iter()
+            .any(|t| t["name"] == "backbone.seq.features.0.weight")
+    );
+    // Checkpoint 0 (the initial weights) differs from the trained ones.
+    wd.ok(&[
+        "export",
+        "--model",
+        "r",
+        "--epoch",
+        "0",
+        "--out",
+        "r0.safetensors",
+    ]);
+    assert_ne!(
+        std::fs::read(wd.join("r0.safetensors")).unwrap(),
+        std::fs::read(wd.join("r.safetensors")).unwrap()
+    );
+    assert_contains!(
+        wd.fails(&["export", "--model", "r", "--out", "r.pt"]),
+        "NAME.safetensors"
+    );
+    assert_contains!(
+        wd.fails(&[
+            "export",
+            "--model",
+            "r",
+            "--epoch",
+            "7",
+            "--out",
+            "x.safetensors"
+        ]),
+        "no checkpoint of epoch 7"
+    );
+    assert_contains!(
+        wd.fails(&["export", "--model", "nowhere", "--out", "x.safetensors"]),
+        "not a run folder"
+    );
+}

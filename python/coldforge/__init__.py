@@ -27,6 +27,7 @@ __all__ = [
     "Recipe",
     "Plan",
     "Images",
+    "load_torch",
     "__version__",
 ]
 
@@ -34,6 +35,16 @@ __version__: str = _native.__version__
 Recipe = _native.Recipe
 Plan = _native.Plan
 Images = _native.Images
+
+
+def load_torch(path: "str | _os.PathLike[str]"):
+    """The branch `coldforge export --model RUNDIR --out PATH` wrote, as a `torch.nn.Module` in eval mode
+    (PATH the .safetensors file; its architecture file PATH.json beside it): `net(x)` on a float32 batch
+    N x 3 x H x W (the trainer's inputs: `Images.input` or `PairDataset` at the export's `input` size)
+    gives the descriptors coldforge gives. `net.spec` is the architecture file."""
+    from . import _torch
+
+    return _torch.load(path)
 
 
 class Shards:

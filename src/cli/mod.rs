@@ -99,6 +99,8 @@ pub enum Command {
     Train(cmd::train::TrainArgs),
     /// Room-discrimination accuracy of a trained model on a pair list.
     Evaluate(cmd::train::EvaluateArgs),
+    /// A trained model as safetensors + an architecture file, for PyTorch (`coldforge.load_torch`).
+    Export(cmd::export::ExportArgs),
     /// Global localization of test sets against the visual map (models and HOG/gist baselines).
     Localize(cmd::localize::LocalizeArgs),
     /// Check a shard folder against its index.

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod demo;
 pub mod experiment;
+pub mod export;
 pub mod get;
 pub mod ingest;
 pub mod localize;
@@ -34,6 +35,7 @@ pub fn run(cli: &Cli) -> anyhow::Result<()> {
         Command::Pairs(args) => pairs::run(args, &cli.global),
         Command::Train(args) => train::run(args, &cli.global),
         Command::Evaluate(args) => train::run_evaluate(args, &cli.global),
+        Command::Export(args) => export::run(args, &cli.global),
         Command::Localize(args) => localize::run(args, &cli.global),
         Command::Verify(args) => verify::run(args, &cli.global),
         Command::Get(args) => get::run(args, &cli.global),

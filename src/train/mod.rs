@@ -9,6 +9,7 @@ pub mod backend;
 pub mod data;
 pub mod eval;
 pub mod evaluate;
+pub mod export;
 pub mod loss;
 pub mod model;
 pub mod pretrained;

@@ -119,6 +119,25 @@ impl Arch {
         !matches!(self, Arch::Simple1 | Arch::Simple2)
     }
 
+    /// The extractor as an exported model's architecture file gives it (docs/python.md): for the
+    /// sequential architectures their op sequence — `conv` (out, k, s, p; with a bias), `norm` (batch
+    /// norm), `relu`, `maxpool` (k, s) — with parameters numbered in order; None for DenseNet-121, which
+    /// the file names instead.
+    pub fn export_ops(self) -> Option<Vec<serde_json::Value>> {
+        if self == Arch::Densenet {
+            return None;
+        }
+        let ops = self.ops().into_iter().map(|op| match op {
+            Op::Conv { out, k, s, p } => {
+                serde_json::json!({"op": "conv", "out": out, "k": k, "s": s, "p": p})
+            }
+            Op::Norm => serde_json::json!({"op": "norm"}),
+            Op::Relu => serde_json::json!({"op": "relu"}),
+            Op::MaxPool { k, s } => serde_json::json!({"op": "maxpool", "k": k, "s": s}),
+        });
+        Some(ops.collect())
+    }
+
     /// The layer sequence of the sequential architectures (all but DenseNet).
     fn ops(self) -> Vec<Op> {
         let conv = |out, k, s, p| Op::Conv { out, k, s, p };
