@@ -55,8 +55,12 @@ fn image_array<'py>(py: Python<'py>, img: &image::RgbImage) -> PyResult<Bound<'p
 
 /// float32 values as an array of `shape`.
 fn f32_array<'py>(py: Python<'py>, values: &[f32], shape: &[usize]) -> PyResult<Bound<'py, PyAny>> {
-    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_ne_bytes()).collect();
-    to_array(py, &bytes, shape, "float32")
+    // SAFETY: the slice covers exactly the values' bytes; f32 has no padding, and NumPy's "float32" is
+    // native-endian, as the values are.
+    let bytes = unsafe {
+        std::slice::from_raw_parts(values.as_ptr().cast::<u8>(), std::mem::size_of_val(values))
+    };
+    to_array(py, bytes, shape, "float32")
 }
 
 /// A NumPy H × W × 3 uint8 array (any strides) as an image, or a `TypeError` saying what was given.
@@ -537,9 +541,27 @@ impl Plan {
     }
 }
 
+/// At import, glibc is told to keep freed image-sized buffers in the heap (mmap only above 32 MiB, trim
+/// only above 256 MiB of free top), as the coldforge binary does: each image read allocates and frees
+/// a few buffers of 0.2–0.8 MB, and returning them to the system after every call made each call fault
+/// its pages in again — half the time of a 128 × 512 input (docs/python.md). `COLDFORGE_MALLOPT=0`
+/// before the import leaves the allocator as it is.
+fn keep_freed_memory() {
+    if std::env::var_os("COLDFORGE_MALLOPT").is_some_and(|v| v == "0") {
+        return;
+    }
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt changes allocator tunables only; glibc takes the main arena's lock for it.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
+    }
+}
+
 /// The native part of the `coldforge` package.
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    keep_freed_memory();
     m.add_class::<Shards>()?;
     m.add_class::<Images>()?;
     m.add_class::<PairSampler>()?;

@@ -158,54 +158,104 @@ fn unknown(key: &str, what: &str) -> Error {
     Error::invalid(format!("image key {key} is not in {what}"))
 }
 
+/// The area-average taps of resampling `n_in` pixels to `n_out`: for each output pixel, the source
+/// pixels it covers and the share of the output each covers (fractional at the edges), flat: output `o`
+/// has taps `start[o]..start[o + 1]` of `index` and `weight`.
+struct Taps {
+    start: Vec<usize>,
+    index: Vec<usize>,
+    weight: Vec<f32>,
+}
+
+impl Taps {
+    fn new(n_in: usize, n_out: usize) -> Taps {
+        let scale = n_in as f64 / n_out as f64;
+        let mut t = Taps {
+            start: vec![0],
+            index: Vec::new(),
+            weight: Vec::new(),
+        };
+        for o in 0..n_out {
+            let (a, b) = (o as f64 * scale, (o + 1) as f64 * scale);
+            let mut i = a.floor() as usize;
+            while (i as f64) < b && i < n_in {
+                let cover = (b.min(i as f64 + 1.0) - a.max(i as f64)) / scale;
+                if cover > 0.0 {
+                    t.index.push(i);
+                    t.weight.push(cover as f32);
+                }
+                i += 1;
+            }
+            t.start.push(t.index.len());
+        }
+        t
+    }
+
+    /// Output `o`'s taps.
+    fn of(&self, o: usize) -> impl Iterator<Item = (usize, f32)> + '_ {
+        let r = self.start[o]..self.start[o + 1];
+        self.index[r.clone()]
+            .iter()
+            .copied()
+            .zip(self.weight[r].iter().copied())
+    }
+}
+
 /// An image as CHW floats in [0, 1] at `h × w`, area-averaged (each output pixel the mean of the source
 /// area it covers, fractional at the edges), optionally normalised with ImageNet's mean and deviation.
+/// Separable: along x into rows of `w` pixels, then along y; each output value is the same sum, in the
+/// same order, whatever the loop layout (the tests hold it to the direct formula bit for bit).
 pub fn to_input(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> {
-    let (sw, sh) = (img.width() as usize, img.height() as usize);
-    // Separable: first along x into [sh][w][3], then along y.
-    let taps = |n_in: usize, n_out: usize| -> Vec<Vec<(usize, f32)>> {
-        let scale = n_in as f64 / n_out as f64;
-        (0..n_out)
-            .map(|o| {
-                let (a, b) = (o as f64 * scale, (o + 1) as f64 * scale);
-                let mut t = Vec::new();
-                let mut i = a.floor() as usize;
-                while (i as f64) < b && i < n_in {
-                    let cover = (b.min(i as f64 + 1.0) - a.max(i as f64)) / scale;
-                    if cover > 0.0 {
-                        t.push((i, cover as f32));
-                    }
-                    i += 1;
-                }
-                t
-            })
-            .collect()
-    };
-    let (tx, ty) = (taps(sw, w), taps(sh, h));
-    let raw = img.as_raw();
-    let mut rows = vec![0f32; sh * w * 3];
-    for y in 0..sh {
-        for (x, t) in tx.iter().enumerate() {
-            for c in 0..3 {
-                rows[(y * w + x) * 3 + c] = t
-                    .iter()
-                    .map(|&(i, k)| k * f32::from(raw[(y * sw + i) * 3 + c]))
-                    .sum();
-            }
-        }
-    }
     const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
     const STD: [f32; 3] = [0.229, 0.224, 0.225];
+    let (sw, sh) = (img.width() as usize, img.height() as usize);
+    let (tx, ty) = (Taps::new(sw, w), Taps::new(sh, h));
+    let raw = img.as_raw();
+    // Pass 1, along x: rows[y][x][c]. At the same width every output has one tap of weight 1, and
+    // -0 + 1·v is v: the pixels themselves.
+    let mut rows = vec![0f32; sh * w * 3];
+    if w == sw {
+        for (r, &v) in rows.iter_mut().zip(raw) {
+            *r = f32::from(v);
+        }
+    }
+    for (src, dst) in raw
+        .chunks_exact(sw * 3)
+        .zip(rows.chunks_exact_mut(w * 3))
+        .filter(|_| w != sw)
+    {
+        for (x, px) in dst.chunks_exact_mut(3).enumerate() {
+            let mut acc = [-0.0f32; 3];
+            for (i, k) in tx.of(x) {
+                let s = &src[i * 3..i * 3 + 3];
+                for c in 0..3 {
+                    acc[c] += k * f32::from(s[c]);
+                }
+            }
+            px.copy_from_slice(&acc);
+        }
+    }
+    // Pass 2, along y, into the three planes.
     let mut out = vec![0f32; 3 * h * w];
-    for (y, t) in ty.iter().enumerate() {
-        for x in 0..w {
-            for c in 0..3 {
-                let v: f32 = t
-                    .iter()
-                    .map(|&(i, k)| k * rows[(i * w + x) * 3 + c])
-                    .sum::<f32>()
-                    / 255.0;
-                out[(c * h + y) * w + x] = if imagenet { (v - MEAN[c]) / STD[c] } else { v };
+    let mut acc = vec![-0.0f32; w * 3];
+    for y in 0..h {
+        if h == sh {
+            // One tap of weight 1 (as along x).
+            acc.copy_from_slice(&rows[y * w * 3..(y + 1) * w * 3]);
+        } else {
+            acc.fill(-0.0);
+            for (i, k) in ty.of(y) {
+                let row = &rows[i * w * 3..(i + 1) * w * 3];
+                for (a, &r) in acc.iter_mut().zip(row) {
+                    *a += k * r;
+                }
+            }
+        }
+        for c in 0..3 {
+            let plane = &mut out[(c * h + y) * w..(c * h + y + 1) * w];
+            for (x, o) in plane.iter_mut().enumerate() {
+                let v = acc[x * 3 + c] / 255.0;
+                *o = if imagenet { (v - MEAN[c]) / STD[c] } else { v };
             }
         }
     }
@@ -463,5 +513,80 @@ impl Loader {
         self.handle
             .take()
             .map_or(Duration::ZERO, |h| h.join().unwrap_or_default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The direct formula, one output value at a time (what `to_input` computed before its loops were
+    /// laid out for speed).
+    fn reference(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> {
+        let (sw, sh) = (img.width() as usize, img.height() as usize);
+        let (tx, ty) = (Taps::new(sw, w), Taps::new(sh, h));
+        let raw = img.as_raw();
+        let mut rows = vec![0f32; sh * w * 3];
+        for y in 0..sh {
+            for x in 0..w {
+                for c in 0..3 {
+                    rows[(y * w + x) * 3 + c] = tx
+                        .of(x)
+                        .map(|(i, k)| k * f32::from(raw[(y * sw + i) * 3 + c]))
+                        .sum();
+                }
+            }
+        }
+        const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+        const STD: [f32; 3] = [0.229, 0.224, 0.225];
+        let mut out = vec![0f32; 3 * h * w];
+        for y in 0..h {
+            for x in 0..w {
+                for c in 0..3 {
+                    let v: f32 = ty
+                        .of(y)
+                        .map(|(i, k)| k * rows[(i * w + x) * 3 + c])
+                        .sum::<f32>()
+                        / 255.0;
+                    out[(c * h + y) * w + x] = if imagenet { (v - MEAN[c]) / STD[c] } else { v };
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn to_input_is_the_direct_area_average_bit_for_bit() {
+        let img = RgbImage::from_fn(128, 40, |x, y| {
+            image::Rgb([(x * 7 + y) as u8, (x * y % 251) as u8, (255 - x) as u8])
+        });
+        for (h, w) in [
+            (40, 128),
+            (10, 32),
+            (16, 64),
+            (13, 50),
+            (40, 77),
+            (7, 200),
+            (80, 256),
+        ] {
+            for imagenet in [false, true] {
+                let got = to_input(&img, h, w, imagenet);
+                let want = reference(&img, h, w, imagenet);
+                assert_eq!(got.len(), 3 * h * w);
+                assert!(
+                    got.iter()
+                        .zip(&want)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "{h}×{w} imagenet {imagenet}"
+                );
+            }
+        }
+        // Same size: the pixels themselves over 255.
+        let same = to_input(&img, 40, 128, false);
+        assert_eq!(same[0], f32::from(img.get_pixel(0, 0)[0]) / 255.0);
+        assert_eq!(
+            same[40 * 128 + 5],
+            f32::from(img.get_pixel(5, 0)[1]) / 255.0
+        );
     }
 }
