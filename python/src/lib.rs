@@ -454,9 +454,10 @@ impl Recipe {
         py: Python<'py>,
         image: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let img = from_array(image)?;
-        let out = py.detach(|| self.recipe.apply(&img));
-        image_array(py, &out)
+        // In place on the one copy `from_array` made.
+        let mut img = from_array(image)?;
+        py.detach(|| self.recipe.apply_mut(&mut img));
+        image_array(py, &img)
     }
 
     fn __str__(&self) -> String {
