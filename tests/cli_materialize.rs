@@ -220,12 +220,16 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
         String::from_utf8_lossy(&tar.stderr)
     );
     assert_eq!(String::from_utf8_lossy(&tar.stdout).lines().count(), 48);
+    assert_contains!(
+        read_with_webdataset(&python, &wd.join("s")),
+        "read 90 samples"
+    );
+}
+
+/// Runs tests/interop_webdataset.py on a shard folder; its output.
+fn read_with_webdataset(python: &Path, dir: &Path) -> String {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop_webdataset.py");
-    let py = Command::new(&python)
-        .arg(&script)
-        .arg(wd.join("s"))
-        .output()
-        .unwrap();
+    let py = Command::new(python).arg(&script).arg(dir).output().unwrap();
     assert!(
         py.status.success(),
         "{} tests/interop_webdataset.py failed (scripts/test installs requirements-test.txt into .venv):\n{}{}",
@@ -233,7 +237,7 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
         String::from_utf8_lossy(&py.stdout),
         String::from_utf8_lossy(&py.stderr)
     );
-    assert_contains!(String::from_utf8_lossy(&py.stdout), "read 90 samples");
+    String::from_utf8_lossy(&py.stdout).into_owned()
 }
 
 #[test]
@@ -335,20 +339,7 @@ fn plain_tar_shards_hold_the_same_samples_and_are_read_by_tar_webdataset_and_wid
     std::fs::write(&path, good).unwrap();
     // Python: webdataset straight from the files and wids through shardindex.json.
     let Some(python) = python() else { return };
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop_webdataset.py");
-    let py = Command::new(&python)
-        .arg(&script)
-        .arg(wd.join("t"))
-        .output()
-        .unwrap();
-    assert!(
-        py.status.success(),
-        "{} tests/interop_webdataset.py failed:\n{}{}",
-        python.display(),
-        String::from_utf8_lossy(&py.stdout),
-        String::from_utf8_lossy(&py.stderr)
-    );
-    let said = String::from_utf8_lossy(&py.stdout);
+    let said = read_with_webdataset(&python, &wd.join("t"));
     assert_contains!(said, "read 90 samples");
     assert_contains!(said, "wids read 90 samples");
 }

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import json as _json
 import os as _os
-from typing import Any, Callable, Iterator, Optional, Sequence, Tuple
+from typing import Any, Callable, Iterator, Optional, Tuple
+
+import numpy as _np
 
 from . import _native
 
@@ -47,7 +49,30 @@ def load_torch(path: "str | _os.PathLike[str]"):
     return _torch.load(path)
 
 
-class Shards:
+class _Reopened:
+    """A native object made from its constructor's arguments, which it pickles as: unpickled (in a
+    DataLoader worker process, say) it makes its own on first use."""
+
+    _native_type: Any
+
+    def __init__(self, **args: Any) -> None:
+        self._args = args
+        self._native = self._native_type(**args)
+
+    def _open(self) -> Any:
+        if self._native is None:
+            self._native = self._native_type(**self._args)
+        return self._native
+
+    def __getstate__(self) -> dict:
+        return {"args": self._args}
+
+    def __setstate__(self, state: dict) -> None:
+        self._args = state["args"]
+        self._native = None
+
+
+class Shards(_Reopened):
     """A shard folder (`coldforge materialize`), read by key with one seek per sample.
 
     `len(shards)`, `shards.keys()`, `key in shards`, `shards[key] -> (image, meta)` (H x W x 3 uint8
@@ -56,18 +81,14 @@ class Shards:
     Pickles as its path and reopens lazily, so DataLoader worker processes each open their own.
     """
 
-    def __init__(self, path: "str | _os.PathLike[str]") -> None:
-        self._path = _os.fspath(path)
-        self._native: Optional[_native.Shards] = _native.Shards(self._path)
+    _native_type = _native.Shards
 
-    def _open(self) -> _native.Shards:
-        if self._native is None:
-            self._native = _native.Shards(self._path)
-        return self._native
+    def __init__(self, path: "str | _os.PathLike[str]") -> None:
+        super().__init__(path=_os.fspath(path))
 
     @property
     def path(self) -> str:
-        return self._path
+        return self._args["path"]
 
     @property
     def config(self) -> dict:
@@ -99,24 +120,19 @@ class Shards:
             for shard, key, problem in self._open().verify()
         ]
 
-    def __getstate__(self) -> dict:
-        return {"path": self._path}
-
-    def __setstate__(self, state: dict) -> None:
-        self._path = state["path"]
-        self._native = None
-
     def __repr__(self) -> str:
-        return f"coldforge.Shards({self._path!r})"
+        return f"coldforge.Shards({self.path!r})"
 
 
-class PairSampler:
+class PairSampler(_Reopened):
     """Labelled pairs exactly as `coldforge pairs` draws them, over a set manifest or a shard folder.
 
     `sampler.epoch(e)` gives epoch `e`'s pairs as (a_key, b_key, label) tuples in `coldforge pairs`'s
     order; `task="room"` labels 0 (same room) / 1, `task="pose"` distance / K_b within a room and 1 across.
     With `plan`, the pools are every variant of that plan of every panorama (keys SOURCE-vNNN).
     """
+
+    _native_type = _native.PairSampler
 
     def __init__(
         self,
@@ -131,7 +147,7 @@ class PairSampler:
         plan: Optional[str] = None,
         plan_seed: int = 1,
     ) -> None:
-        self._args = dict(
+        args = dict(
             source=_os.fspath(source),
             task=task,
             same=same,
@@ -143,12 +159,7 @@ class PairSampler:
             plan=plan,
             plan_seed=plan_seed,
         )
-        self._native: Optional[_native.PairSampler] = _native.PairSampler(**self._args)
-
-    def _open(self) -> _native.PairSampler:
-        if self._native is None:
-            self._native = _native.PairSampler(**self._args)
-        return self._native
+        super().__init__(**args)
 
     def __len__(self) -> int:
         return len(self._open())
@@ -170,13 +181,6 @@ class PairSampler:
 
     def keys(self, which: int = 0) -> list:
         return self._open().keys(which)
-
-    def __getstate__(self) -> dict:
-        return {"args": self._args}
-
-    def __setstate__(self, state: dict) -> None:
-        self._args = state["args"]
-        self._native = None
 
     def __repr__(self) -> str:
         a = self._args
@@ -277,9 +281,7 @@ class PairDataset:
         b = self._images.input(b_key, self.size, self.imagenet)
         if self.transform is not None:
             a, b = self.transform(a), self.transform(b)
-        import numpy as np
-
-        label = np.float32(label)
+        label = _np.float32(label)
         if self.as_tensor:
             import torch
 

@@ -13,7 +13,6 @@ use pyo3::exceptions::{PyFileNotFoundError, PyKeyError, PyTypeError, PyValueErro
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes, PyTuple};
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 /// A library error as the Python exception a user expects, with the library's message (which names the
 /// file, row or field and what to do): a missing file is `FileNotFoundError`, anything else `ValueError`.
@@ -100,25 +99,17 @@ fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
     Ok(image::RgbImage::from_raw(w32, h32, data).expect("the shape was checked"))
 }
 
-/// A shard folder (`coldforge materialize`), read by key: one seek per sample. Pickles as its path and
-/// reads its index again on first use, so each DataLoader worker process opens its own.
+/// A shard folder (`coldforge materialize`), read by key: one seek per sample. Pickles as its path (the
+/// index is read again where it is unpickled, so each DataLoader worker process opens its own).
 #[pyclass(module = "coldforge._native", frozen)]
 struct Shards {
     dir: PathBuf,
-    index: OnceLock<Index>,
+    index: Index,
 }
 
 impl Shards {
-    fn index(&self) -> PyResult<&Index> {
-        if let Some(index) = self.index.get() {
-            return Ok(index);
-        }
-        let index = dataset::read_index(&self.dir).map_err(py_err)?;
-        Ok(self.index.get_or_init(|| index))
-    }
-
     fn read(&self, py: Python<'_>, key: &str) -> PyResult<(Vec<u8>, Vec<u8>)> {
-        let index = self.index()?;
+        let index = &self.index;
         if !index.samples.contains_key(key) {
             return Err(PyKeyError::new_err(format!(
                 "{}: no sample with key `{key}` in index.json ({} samples)",
@@ -135,12 +126,8 @@ impl Shards {
     /// Opens the shard folder `path` (its `index.json` is read and checked now).
     #[new]
     fn new(path: PathBuf) -> PyResult<Self> {
-        let shards = Shards {
-            dir: path,
-            index: OnceLock::new(),
-        };
-        shards.index()?;
-        Ok(shards)
+        let index = dataset::read_index(&path).map_err(py_err)?;
+        Ok(Shards { dir: path, index })
     }
 
     /// The folder.
@@ -149,22 +136,22 @@ impl Shards {
         self.dir.clone()
     }
 
-    fn __len__(&self) -> PyResult<usize> {
-        Ok(self.index()?.total)
+    fn __len__(&self) -> usize {
+        self.index.total
     }
 
-    fn __contains__(&self, key: &str) -> PyResult<bool> {
-        Ok(self.index()?.samples.contains_key(key))
+    fn __contains__(&self, key: &str) -> bool {
+        self.index.samples.contains_key(key)
     }
 
     /// Every key, sorted.
-    fn keys(&self) -> PyResult<Vec<String>> {
-        Ok(self.index()?.samples.keys().cloned().collect())
+    fn keys(&self) -> Vec<String> {
+        self.index.samples.keys().cloned().collect()
     }
 
     /// The folder's dataset: `materialize.json` as JSON text.
-    fn config_json(&self) -> PyResult<String> {
-        Ok(serde_json::to_string(&self.index()?.config).expect("a config serializes"))
+    fn config_json(&self) -> String {
+        serde_json::to_string(&self.index.config).expect("a config serializes")
     }
 
     /// Sample `key`: its decoded image (H × W × 3 uint8) and its metadata (`KEY.json`, as bytes).
@@ -174,12 +161,10 @@ impl Shards {
         key: &str,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyBytes>)> {
         let (bytes, json) = self.read(py, key)?;
-        let index = self.index()?;
-        let img = py
-            .detach(|| index.config.codec.decode(&bytes))
-            .map_err(|e| {
-                PyValueError::new_err(format!("{}: sample {key}: {e}", self.dir.display()))
-            })?;
+        let codec = self.index.config.codec;
+        let img = py.detach(|| codec.decode(&bytes)).map_err(|e| {
+            PyValueError::new_err(format!("{}: sample {key}: {e}", self.dir.display()))
+        })?;
         Ok((image_array(py, &img)?, PyBytes::new(py, &json)))
     }
 
@@ -192,9 +177,8 @@ impl Shards {
     /// Checks every shard and sample as `coldforge verify` does; returns the problems as (shard, key or
     /// None, problem) — empty when the folder is sound.
     fn verify(&self, py: Python<'_>) -> PyResult<Vec<(String, Option<String>, String)>> {
-        let index = self.index()?;
         let problems =
-            py.detach(|| dataset::verify(&self.dir, index, &coldforge::progress::Silent));
+            py.detach(|| dataset::verify(&self.dir, &self.index, &coldforge::progress::Silent));
         Ok(problems
             .into_iter()
             .map(|p| (p.shard, p.key, p.problem))

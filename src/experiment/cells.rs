@@ -817,15 +817,7 @@ mod tests {
             let (start, siamese) = (&pair[0], &pair[1]);
             assert!(start.classifier && !siamese.classifier, "{names:?}");
             assert_eq!(start.training, siamese.training, "the same training set");
-            let at = siamese
-                .train_args
-                .iter()
-                .position(|a| a == "--init")
-                .unwrap();
-            assert_eq!(
-                siamese.train_args[at + 1],
-                p(&super::super::run_dir(&layout(), &start.name))
-            );
+            assert_starts_from(siamese, start);
             assert!(siamese.name.ends_with("-init"));
             assert!(
                 start
@@ -859,6 +851,19 @@ mod tests {
         assert_eq!(scratch.iter().filter(|c| c.classifier).count(), 1);
     }
 
+    /// `siamese` names `start`'s run folder as its `--init`.
+    fn assert_starts_from(siamese: &Cell, start: &Cell) {
+        let at = siamese
+            .train_args
+            .iter()
+            .position(|a| a == "--init")
+            .unwrap();
+        assert_eq!(
+            siamese.train_args[at + 1],
+            p(&super::super::run_dir(&layout(), &start.name))
+        );
+    }
+
     #[test]
     fn a_places_start_is_each_training_sets_place_classifier_and_training_set_1s_is_the_place_row()
     {
@@ -883,15 +888,7 @@ mod tests {
                     .any(|w| w == ["--place-cell", "2.5"]),
                 "{names:?}"
             );
-            let at = siamese
-                .train_args
-                .iter()
-                .position(|a| a == "--init")
-                .unwrap();
-            assert_eq!(
-                siamese.train_args[at + 1],
-                p(&super::super::run_dir(&layout(), &start.name))
-            );
+            assert_starts_from(siamese, start);
             assert!(
                 siamese.name.ends_with("-initplaces2-5m"),
                 "{}",

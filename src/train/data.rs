@@ -218,21 +218,18 @@ pub fn to_input(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> 
         for (r, &v) in rows.iter_mut().zip(raw) {
             *r = f32::from(v);
         }
-    }
-    for (src, dst) in raw
-        .chunks_exact(sw * 3)
-        .zip(rows.chunks_exact_mut(w * 3))
-        .filter(|_| w != sw)
-    {
-        for (x, px) in dst.chunks_exact_mut(3).enumerate() {
-            let mut acc = [-0.0f32; 3];
-            for (i, k) in tx.of(x) {
-                let s = &src[i * 3..i * 3 + 3];
-                for c in 0..3 {
-                    acc[c] += k * f32::from(s[c]);
+    } else {
+        for (src, dst) in raw.chunks_exact(sw * 3).zip(rows.chunks_exact_mut(w * 3)) {
+            for (x, px) in dst.chunks_exact_mut(3).enumerate() {
+                let mut acc = [-0.0f32; 3];
+                for (i, k) in tx.of(x) {
+                    let s = &src[i * 3..i * 3 + 3];
+                    for c in 0..3 {
+                        acc[c] += k * f32::from(s[c]);
+                    }
                 }
+                px.copy_from_slice(&acc);
             }
-            px.copy_from_slice(&acc);
         }
     }
     // Pass 2, along y, into the three planes.

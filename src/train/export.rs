@@ -154,18 +154,24 @@ pub fn export(run: &Path, epoch: Option<usize>, out: &Path) -> Result<Exported> 
 /// # Errors
 /// An unreadable file or a header that is not safetensors'.
 pub fn read_header(path: &Path) -> Result<Vec<TensorInfo>> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    use std::io::Read as _;
     let bad = |m: &str| Error::format(path, None, format!("not a safetensors file: {m}"));
-    let len = bytes
-        .get(..8)
-        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")))
-        .ok_or_else(|| bad("shorter than its header"))?;
-    let header = usize::try_from(len)
-        .ok()
-        .and_then(|n| bytes.get(8..8 + n))
-        .ok_or_else(|| bad("the header runs past the end"))?;
+    // Only the header is read: the tensors may be hundreds of MB.
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut len = [0u8; 8];
+    file.read_exact(&mut len)
+        .map_err(|_| bad("shorter than its header"))?;
+    let len = usize::try_from(u64::from_le_bytes(len))
+        .map_err(|_| bad("the header runs past the end"))?;
+    let size = file.metadata().map_err(|e| Error::io(path, e))?.len();
+    if len as u64 > size.saturating_sub(8) {
+        return Err(bad("the header runs past the end"));
+    }
+    let mut header = vec![0u8; len];
+    file.read_exact(&mut header)
+        .map_err(|e| Error::io(path, e))?;
     let map: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_slice(header).map_err(|e| bad(&e.to_string()))?;
+        serde_json::from_slice(&header).map_err(|e| bad(&e.to_string()))?;
     let mut tensors: Vec<TensorInfo> = map
         .into_iter()
         .filter(|(name, _)| name != "__metadata__")
