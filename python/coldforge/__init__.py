@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json as _json
 import os as _os
-from typing import Any, Callable, Iterator, Optional, Tuple
+from typing import Any, Callable, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as _np
 
@@ -192,7 +192,10 @@ class PairDataset:
 
     `dataset[i] -> (a, b, label)`: the two images as float32 3 x H x W arrays in [0, 1] at `size`
     (H, W) — the coldforge trainer's own conversion (area-averaged; ImageNet-normalised with
-    `imagenet=True`) — and the label as a float32; torch tensors with `as_tensor=True`. Epoch `e`'s pairs
+    `imagenet=True`) — and the label as a float32; torch tensors with `as_tensor=True`. With
+    `dtype="uint8"` the images are the same area average rounded to uint8 (the pixels themselves at the
+    shards' own size): a quarter of the bytes through a DataLoader's worker queues, to be converted
+    (`x.float() / 255`, normalised) where the batch is used, on a GPU say. Epoch `e`'s pairs
     are `PairSampler(...).epoch(e)`; `set_epoch(e)` moves on. The pairs depend only on the arguments and
     the epoch, never on the worker count, so a DataLoader with any `num_workers` and a
     DistributedSampler over any number of ranks see the same pairs. With `plan` ("paper", "small" or a
@@ -216,14 +219,20 @@ class PairDataset:
         plan_seed: int = 1,
         imagenet: bool = False,
         as_tensor: bool = False,
+        dtype: str = "float32",
     ) -> None:
         if len(size) != 2 or any(int(s) <= 0 for s in size):
             raise ValueError(f"size {size!r}: give (H, W), both positive")
         self.source = _os.fspath(source)
         self.size = (int(size[0]), int(size[1]))
         self.transform = transform
+        if dtype not in ("float32", "uint8"):
+            raise ValueError(f"dtype {dtype!r}: give 'float32' or 'uint8'")
+        if dtype == "uint8" and imagenet:
+            raise ValueError("imagenet=True normalises to floats: give dtype='float32' with it")
         self.imagenet = imagenet
         self.as_tensor = as_tensor
+        self.dtype = dtype
         self._sampler_args = dict(
             task=task, same=same, seed=seed, kb=kb, count=count, plan=plan, plan_seed=plan_seed
         )
@@ -271,22 +280,35 @@ class PairDataset:
         return first[int(a[index])], second[int(b[index])], float(labels[index])
 
     def __getitem__(self, index: int):
-        index = int(index)
-        if index < 0:
-            index += self._len
-        a_key, b_key, label = self.pair(index)
+        return self.__getitems__([index])[0]
+
+    def __getitems__(self, indices: Sequence[int]) -> List[tuple]:
+        """Pairs `indices` at once (PyTorch's DataLoader calls this for each batch): one call into the
+        library reads and converts every image of the batch, each distinct one once, with the GIL
+        released. The items are views of one batch array per side."""
+        pairs = []
+        for index in indices:
+            index = int(index)
+            if index < 0:
+                index += self._len
+            pairs.append(self.pair(index))
         if self._images is None:
             self._images = _native.Images(self.source, self._plan, self._plan_seed)
-        a = self._images.input(a_key, self.size, self.imagenet)
-        b = self._images.input(b_key, self.size, self.imagenet)
-        if self.transform is not None:
-            a, b = self.transform(a), self.transform(b)
-        label = _np.float32(label)
+        keys = [p[0] for p in pairs] + [p[1] for p in pairs]
+        batch = self._images.inputs(keys, self.size, self.imagenet, self.dtype == "uint8")
+        n = len(pairs)
         if self.as_tensor:
             import torch
-
-            return torch.as_tensor(a), torch.as_tensor(b), torch.tensor(label)
-        return a, b, label
+        items = []
+        for i, (_, _, label) in enumerate(pairs):
+            a, b = batch[i], batch[n + i]
+            if self.transform is not None:
+                a, b = self.transform(a), self.transform(b)
+            if self.as_tensor:
+                items.append((torch.as_tensor(a), torch.as_tensor(b), torch.tensor(label, dtype=torch.float32)))
+            else:
+                items.append((a, b, _np.float32(label)))
+        return items
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)

@@ -1,7 +1,7 @@
 """Type hints of coldforge's native module (the PyO3 binding in python/src/lib.rs)."""
 
 from os import PathLike
-from typing import Optional, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +26,9 @@ class Images:
     def __init__(self, source: str | PathLike[str], plan: Optional[str] = None, plan_seed: int = 1) -> None: ...
     def load(self, key: str) -> npt.NDArray[np.uint8]: ...
     def input(self, key: str, size: Tuple[int, int], imagenet: bool = False) -> npt.NDArray[np.float32]: ...
+    def inputs(
+        self, keys: Sequence[str], size: Tuple[int, int], imagenet: bool = False, uint8: bool = False
+    ) -> npt.NDArray[Any]: ...
 
 class PairSampler:
     """Labelled pairs exactly as `coldforge pairs` draws them."""

@@ -8,7 +8,8 @@ use coldforge::augment;
 use coldforge::dataset::{self, Index};
 use coldforge::pairs::{self, PairConfig, Pool, Task};
 use coldforge::plan;
-use coldforge::train::data::{Images as LibImages, to_input};
+use coldforge::train::data::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
+use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::{PyFileNotFoundError, PyKeyError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes, PyTuple};
@@ -30,8 +31,9 @@ fn py_err(e: coldforge::Error) -> PyErr {
     }
 }
 
-// Arrays cross through NumPy's own Python API (`frombuffer`, `tobytes`) rather than a Rust NumPy crate:
-// one copy each way, and the extension shares every compiled dependency with the library's own build.
+// Arrays cross through NumPy's own Python API (`frombuffer` out, the buffer protocol in) rather than a
+// Rust NumPy crate: one copy each way, and the extension shares every compiled dependency with the
+// library's own build.
 
 /// `data` (native-endian elements of `dtype`) as a writable NumPy array of `shape`.
 fn to_array<'py>(
@@ -63,6 +65,7 @@ fn f32_array<'py>(py: Python<'py>, values: &[f32], shape: &[usize]) -> PyResult<
 }
 
 /// A NumPy H × W × 3 uint8 array (any strides) as an image, or a `TypeError` saying what was given.
+/// The array's memory is read through the buffer protocol: one copy, into the image.
 fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
     let py = array.py();
     let ndarray = py.import("numpy")?.getattr("ndarray")?;
@@ -75,12 +78,20 @@ fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
             "expected a NumPy array of shape (H, W, 3) and dtype uint8, got {given}"
         )));
     }
-    let shape: Vec<usize> = array.getattr("shape")?.extract()?;
-    let dtype = array.getattr("dtype")?.str()?.to_string();
-    if shape.len() != 3 || shape[2] != 3 || dtype != "uint8" {
-        return Err(PyTypeError::new_err(format!(
+    let wrong = || -> PyResult<PyErr> {
+        let shape: Vec<usize> = array.getattr("shape")?.extract()?;
+        let dtype = array.getattr("dtype")?.str()?.to_string();
+        Ok(PyTypeError::new_err(format!(
             "expected a NumPy array of shape (H, W, 3) and dtype uint8, got shape {shape:?} and dtype {dtype}"
-        )));
+        )))
+    };
+    // A buffer of another element type (or none) is the wrong dtype, said in NumPy's words.
+    let Ok(buffer) = PyBuffer::<u8>::get(array) else {
+        return Err(wrong()?);
+    };
+    let shape = buffer.shape();
+    if shape.len() != 3 || shape[2] != 3 {
+        return Err(wrong()?);
     }
     let (h, w) = (shape[0], shape[1]);
     let (Ok(h32), Ok(w32)) = (u32::try_from(h), u32::try_from(w)) else {
@@ -93,9 +104,8 @@ fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
             "an image of shape {shape:?} has no pixels"
         )));
     }
-    // `tobytes` gives C order whatever the strides.
-    let bytes = array.call_method0("tobytes")?;
-    let data = bytes.cast::<PyBytes>()?.as_bytes().to_vec();
+    // `to_vec` gives C order whatever the strides.
+    let data = buffer.to_vec(py)?;
     Ok(image::RgbImage::from_raw(w32, h32, data).expect("the shape was checked"))
 }
 
@@ -241,6 +251,102 @@ impl Images {
             })
             .map_err(py_err)?;
         f32_array(py, &data, &[3, h, w])
+    }
+
+    /// The network inputs of `keys` as one N × 3 × H × W array (a batch): float32 as `input` gives, or
+    /// with `uint8` the same area average rounded to bytes (no normalisation: convert where the batch
+    /// is used). Each distinct key is read and decoded once, with the GIL released throughout, straight
+    /// into the returned array's memory.
+    #[pyo3(signature = (keys, size, imagenet=false, uint8=false))]
+    fn inputs<'py>(
+        &self,
+        py: Python<'py>,
+        keys: Vec<String>,
+        size: (usize, usize),
+        imagenet: bool,
+        uint8: bool,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let (h, w) = check_size(size)?;
+        if uint8 && imagenet {
+            return Err(PyValueError::new_err(
+                "imagenet=True normalises to floats: it cannot be given with uint8=True (normalise the bytes where you convert them)",
+            ));
+        }
+        let per = 3 * h * w;
+        let width = if uint8 { 1 } else { 4 };
+        let len = keys
+            .len()
+            .checked_mul(per * width)
+            .ok_or_else(|| PyValueError::new_err("the batch is too large"))?;
+        let mut failure = None;
+        let buffer = PyByteArray::new_with(py, len, |bytes| {
+            failure = py
+                .detach(|| self.fill(&keys, h, w, imagenet, uint8, bytes))
+                .err();
+            Ok(())
+        })?;
+        if let Some(e) = failure {
+            return Err(py_err(e));
+        }
+        let shape = PyTuple::new(py, [keys.len(), 3, h, w])?;
+        py.import("numpy")?
+            .call_method1(
+                "frombuffer",
+                (buffer, if uint8 { "uint8" } else { "float32" }),
+            )?
+            .call_method1("reshape", (shape,))
+    }
+}
+
+impl Images {
+    /// Decodes each distinct key of `keys` once and writes its input into every slot that names it.
+    fn fill(
+        &self,
+        keys: &[String],
+        h: usize,
+        w: usize,
+        imagenet: bool,
+        uint8: bool,
+        bytes: &mut [u8],
+    ) -> coldforge::Result<()> {
+        let per = 3 * h * w;
+        let mut first: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
+        if uint8 {
+            for (slot, key) in keys.iter().enumerate() {
+                if let Some(&earlier) = first.get(key.as_str()) {
+                    bytes.copy_within(earlier * per..(earlier + 1) * per, slot * per);
+                    continue;
+                }
+                let img = self.images.load(key)?;
+                to_input_u8_into(&img, h, w, &mut bytes[slot * per..(slot + 1) * per]);
+                first.insert(key, slot);
+            }
+            return Ok(());
+        }
+        // SAFETY (of align_to_mut): any bit pattern is a valid f32; the prefix check below rules out a
+        // misaligned buffer (bytearrays come from malloc, aligned for any scalar).
+        let (prefix, values, _) = unsafe { bytes.align_to_mut::<f32>() };
+        if !prefix.is_empty() {
+            return Err(coldforge::Error::invalid(
+                "internal: the batch buffer is not aligned for float32",
+            ));
+        }
+        for (slot, key) in keys.iter().enumerate() {
+            if let Some(&earlier) = first.get(key.as_str()) {
+                values.copy_within(earlier * per..(earlier + 1) * per, slot * per);
+                continue;
+            }
+            let img = self.images.load(key)?;
+            to_input_into(
+                &img,
+                h,
+                w,
+                imagenet,
+                &mut values[slot * per..(slot + 1) * per],
+            );
+            first.insert(key, slot);
+        }
+        Ok(())
     }
 }
 

@@ -60,6 +60,42 @@ def test_on_the_fly_plan_variants_are_the_stored_pixels(building):
         np.testing.assert_array_equal(a, stored.input(a_key, (32, 128)))
 
 
+def test_batches_are_the_items_and_uint8_is_the_pixels(building):
+    ds = coldforge.PairDataset(building / "z", task="pose", seed=3, count=20, size=(16, 64))
+    order = [3, 0, 3, 19, 7]
+    for got, want in zip(ds.__getitems__(order), [ds[i] for i in order]):
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        assert got[2] == want[2]
+    images = coldforge.Images(building / "z")
+    shards = coldforge.Shards(building / "z")
+    keys = shards.keys()[:3]
+    keys = keys + [keys[0]]  # a repeated key is decoded once and written twice
+    batch = images.inputs(keys, (16, 64))
+    assert batch.shape == (4, 3, 16, 64) and batch.dtype == np.float32
+    np.testing.assert_array_equal(batch, np.stack([images.input(k, (16, 64)) for k in keys]))
+    # uint8 at the shards' own size (32 x 128): the pixels themselves, as planes.
+    raw = images.inputs(keys, (32, 128), uint8=True)
+    assert raw.dtype == np.uint8
+    for k, got in zip(keys, raw):
+        np.testing.assert_array_equal(got, shards[k][0].transpose(2, 0, 1))
+    # Resized: the float average rounded, within half a level.
+    small = images.inputs(keys, (16, 64), uint8=True).astype(np.float32)
+    assert np.abs(small - batch * 255.0).max() <= 0.5 + 1e-3
+    u8 = coldforge.PairDataset(building / "z", task="pose", seed=3, count=20, size=(32, 128), dtype="uint8")
+    a, b, label = u8[3]
+    assert a.dtype == np.uint8 and a.shape == (3, 32, 128)
+    np.testing.assert_array_equal(a, shards[u8.pair(3)[0]][0].transpose(2, 0, 1))
+    with pytest.raises(ValueError, match="dtype 'float16'"):
+        coldforge.PairDataset(building / "z", dtype="float16")
+    with pytest.raises(ValueError, match="imagenet"):
+        coldforge.PairDataset(building / "z", dtype="uint8", imagenet=True)
+    with pytest.raises(ValueError, match="imagenet"):
+        images.inputs(keys, (16, 64), imagenet=True, uint8=True)
+    with pytest.raises(ValueError, match="nope"):
+        images.inputs([keys[0], "nope"], (16, 64))
+
+
 def test_transform_and_bad_sizes(building):
     ds = coldforge.PairDataset(building / "z", count=4, size=(16, 64), transform=lambda x: x[:, :8])
     a, b, _ = ds[0]

@@ -206,19 +206,87 @@ impl Taps {
 /// Separable: along x into rows of `w` pixels, then along y; each output value is the same sum, in the
 /// same order, whatever the loop layout (the tests hold it to the direct formula bit for bit).
 pub fn to_input(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> {
+    let mut out = vec![0f32; 3 * h * w];
+    to_input_into(img, h, w, imagenet, &mut out);
+    out
+}
+
+/// [`to_input`] into `out` (`3 × h × w` values, CHW), without allocating the output: what a caller that
+/// fills one buffer for a whole batch uses.
+///
+/// # Panics
+/// If `out` does not hold exactly `3 × h × w` values (a caller's bug, not an input's).
+pub fn to_input_into(img: &RgbImage, h: usize, w: usize, imagenet: bool, out: &mut [f32]) {
     const MEAN: [f32; 3] = [0.485, 0.456, 0.406];
     const STD: [f32; 3] = [0.229, 0.224, 0.225];
+    area_average(img, h, w, out, |c, v| {
+        let v = v / 255.0;
+        if imagenet { (v - MEAN[c]) / STD[c] } else { v }
+    });
+}
+
+/// The area average of [`to_input`] as CHW bytes: each value rounded to the nearest integer (the pixels
+/// themselves at the image's own size), for a consumer that converts to floats itself (on a GPU, say)
+/// and moves a quarter of the bytes.
+///
+/// # Panics
+/// If `out` does not hold exactly `3 × h × w` values (a caller's bug, not an input's).
+pub fn to_input_u8_into(img: &RgbImage, h: usize, w: usize, out: &mut [u8]) {
     let (sw, sh) = (img.width() as usize, img.height() as usize);
-    let (tx, ty) = (Taps::new(sw, w), Taps::new(sh, h));
-    let raw = img.as_raw();
-    // Pass 1, along x: rows[y][x][c]. At the same width every output has one tap of weight 1, and
-    // -0 + 1·v is v: the pixels themselves.
-    let mut rows = vec![0f32; sh * w * 3];
-    if w == sw {
-        for (r, &v) in rows.iter_mut().zip(raw) {
-            *r = f32::from(v);
+    if (w, h) == (sw, sh) {
+        // The pixels themselves: a transpose to planes.
+        assert_eq!(
+            out.len(),
+            3 * h * w,
+            "the output holds 3 × {h} × {w} values"
+        );
+        let (red, rest) = out.split_at_mut(h * w);
+        let (green, blue) = rest.split_at_mut(h * w);
+        for (i, px) in img.as_raw().chunks_exact(3).enumerate() {
+            red[i] = px[0];
+            green[i] = px[1];
+            blue[i] = px[2];
         }
+        return;
+    }
+    // Every weight set sums to 1, so the average lies in 0..=255 up to rounding. `(v + 0.5) as u8` is
+    // round-half-up, saturating at both ends: `round().clamp(0, 255)` for these values, without a
+    // libm call per value.
+    area_average(img, h, w, out, |_, v| (v + 0.5) as u8);
+}
+
+/// The separable area average of `img` at `h × w` (values in 0..=255), written as CHW through `emit`
+/// (channel, value).
+fn area_average<T>(
+    img: &RgbImage,
+    h: usize,
+    w: usize,
+    out: &mut [T],
+    emit: impl Fn(usize, f32) -> T,
+) {
+    assert_eq!(
+        out.len(),
+        3 * h * w,
+        "the output holds 3 × {h} × {w} values"
+    );
+    let (sw, sh) = (img.width() as usize, img.height() as usize);
+    let raw = img.as_raw();
+    if (w, h) == (sw, sh) {
+        // One tap of weight 1 each way: the pixels themselves, plane by plane.
+        for (c, plane) in out.chunks_exact_mut(h * w).enumerate() {
+            for (o, px) in plane.iter_mut().zip(raw.chunks_exact(3)) {
+                *o = emit(c, f32::from(px[c]));
+            }
+        }
+        return;
+    }
+    let (tx, ty) = (Taps::new(sw, w), Taps::new(sh, h));
+    // Pass 1, along x: rows[y][x][c]. At the same width every output has one tap of weight 1, and
+    // -0 + 1·v is v: the pixels themselves, read straight from the image in pass 2.
+    let rows: Vec<f32> = if w == sw {
+        Vec::new()
     } else {
+        let mut rows = vec![0f32; sh * w * 3];
         for (src, dst) in raw.chunks_exact(sw * 3).zip(rows.chunks_exact_mut(w * 3)) {
             for (x, px) in dst.chunks_exact_mut(3).enumerate() {
                 let mut acc = [-0.0f32; 3];
@@ -231,32 +299,48 @@ pub fn to_input(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> 
                 px.copy_from_slice(&acc);
             }
         }
-    }
+        rows
+    };
+    let row = |i: usize, acc: &mut [f32], k: Option<f32>| {
+        let r = i * w * 3..(i + 1) * w * 3;
+        match (k, w == sw) {
+            (None, true) => {
+                for (a, &v) in acc.iter_mut().zip(&raw[r]) {
+                    *a = f32::from(v);
+                }
+            }
+            (None, false) => acc.copy_from_slice(&rows[r]),
+            (Some(k), true) => {
+                for (a, &v) in acc.iter_mut().zip(&raw[r]) {
+                    *a += k * f32::from(v);
+                }
+            }
+            (Some(k), false) => {
+                for (a, &v) in acc.iter_mut().zip(&rows[r]) {
+                    *a += k * v;
+                }
+            }
+        }
+    };
     // Pass 2, along y, into the three planes.
-    let mut out = vec![0f32; 3 * h * w];
     let mut acc = vec![-0.0f32; w * 3];
     for y in 0..h {
         if h == sh {
             // One tap of weight 1 (as along x).
-            acc.copy_from_slice(&rows[y * w * 3..(y + 1) * w * 3]);
+            row(y, &mut acc, None);
         } else {
             acc.fill(-0.0);
             for (i, k) in ty.of(y) {
-                let row = &rows[i * w * 3..(i + 1) * w * 3];
-                for (a, &r) in acc.iter_mut().zip(row) {
-                    *a += k * r;
-                }
+                row(i, &mut acc, Some(k));
             }
         }
         for c in 0..3 {
             let plane = &mut out[(c * h + y) * w..(c * h + y + 1) * w];
             for (x, o) in plane.iter_mut().enumerate() {
-                let v = acc[x * 3 + c] / 255.0;
-                *o = if imagenet { (v - MEAN[c]) / STD[c] } else { v };
+                *o = emit(c, acc[x * 3 + c]);
             }
         }
     }
-    out
 }
 
 /// A batch ready for the model: both images of each pair as CHW floats, and the labels.
@@ -565,6 +649,8 @@ mod tests {
             (40, 77),
             (7, 200),
             (80, 256),
+            (20, 128),
+            (40, 64),
         ] {
             for imagenet in [false, true] {
                 let got = to_input(&img, h, w, imagenet);
@@ -585,5 +671,35 @@ mod tests {
             same[40 * 128 + 5],
             f32::from(img.get_pixel(5, 0)[1]) / 255.0
         );
+    }
+
+    #[test]
+    fn to_input_u8_is_the_rounded_area_average() {
+        let img = RgbImage::from_fn(128, 40, |x, y| {
+            image::Rgb([(x * 7 + y) as u8, (x * y % 251) as u8, (255 - x) as u8])
+        });
+        // At the image's own size: the pixels themselves, as CHW planes.
+        let mut same = vec![0u8; 3 * 40 * 128];
+        to_input_u8_into(&img, 40, 128, &mut same);
+        for (x, y) in [(0, 0), (5, 0), (127, 39), (64, 17)] {
+            for c in 0..3 {
+                assert_eq!(
+                    same[(c * 40 + y) * 128 + x],
+                    img.get_pixel(x as u32, y as u32)[c]
+                );
+            }
+        }
+        // Resized: within half a level of the direct formula's value.
+        for (h, w) in [(10, 32), (13, 50), (40, 77), (80, 256)] {
+            let mut got = vec![0u8; 3 * h * w];
+            to_input_u8_into(&img, h, w, &mut got);
+            let want = reference(&img, h, w, false);
+            for (g, v) in got.iter().zip(&want) {
+                assert!(
+                    (f32::from(*g) - v * 255.0).abs() <= 0.5 + 1e-3,
+                    "{h}×{w}: {g} vs {v}"
+                );
+            }
+        }
     }
 }
