@@ -17,13 +17,37 @@ pub use recipe::{Recipe, RecipeError};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
+/// An integer parameter written as a JSON float and read from either form.
+mod integral {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+
+    pub fn serialize<S: Serializer>(v: &i32, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_f64(f64::from(*v))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<i32, D::Error> {
+        let v = f64::deserialize(d)?;
+        if v.fract() != 0.0 || v < f64::from(i32::MIN) || v > f64::from(i32::MAX) {
+            return Err(D::Error::custom(format!("{v} is not an integer")));
+        }
+        Ok(v as i32)
+    }
+}
+
 /// One effect with its parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "effect", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Effect {
     /// `out = clamp(I + c)`.
     Brightness {
-        /// The constant added (negative darkens).
+        /// The constant added (negative darkens). Written as a JSON float (`-50.0`), like the `c` of
+        /// contrast and saturation, so that readers which type a JSON field once for every sample
+        /// (Apache Arrow, under Hugging Face `datasets`) see one type; read as an integer or an integral
+        /// float.
+        #[serde(
+            serialize_with = "integral::serialize",
+            deserialize_with = "integral::deserialize"
+        )]
         c: i32,
     },
     /// `out = clamp(round(64 + c·(I − 64)))`.

@@ -433,11 +433,26 @@ mod tests {
         assert_eq!(Recipe::from_json(&r.to_json()).unwrap(), r);
         assert!(
             r.to_json().starts_with(
-                r#"[{"effect":"brightness","c":-50},{"effect":"light","shape":"circle""#
+                r#"[{"effect":"brightness","c":-50.0},{"effect":"light","shape":"circle""#
             ),
             "{}",
             r.to_json()
         );
+    }
+
+    #[test]
+    fn brightness_is_written_as_a_float_and_read_from_either_form() {
+        let want = Recipe(vec![Effect::Brightness { c: -50 }]);
+        assert_eq!(want.to_json(), r#"[{"effect":"brightness","c":-50.0}]"#);
+        for text in [
+            r#"[{"effect":"brightness","c":-50}]"#,
+            r#"[{"effect":"brightness","c":-50.0}]"#,
+        ] {
+            assert_eq!(Recipe::from_json(text).unwrap(), want, "{text}");
+        }
+        let err = Recipe::from_json(r#"[{"effect":"brightness","c":1.5}]"#).unwrap_err();
+        assert!(err.contains("1.5 is not an integer"), "{err}");
+        assert!(Recipe::from_json(r#"[{"effect":"brightness","c":1e12}]"#).is_err());
     }
 
     #[test]
