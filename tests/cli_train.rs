@@ -467,3 +467,87 @@ fn export_writes_safetensors_and_an_architecture_file_and_refuses_bad_requests()
         "not a run folder"
     );
 }
+
+#[test]
+fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
+    let wd = Workdir::new();
+    // bench train measures each configuration's peak resident memory in a process of its own and
+    // reports train's estimate beside it.
+    let mut measured = 0;
+    for pool in ["4x16", "none"] {
+        let out = wd.ok(&[
+            "--json",
+            "bench",
+            "train",
+            "--arch",
+            "simple1,simple2,alexnet",
+            "--input",
+            "32x128,64x256",
+            "--batch",
+            "8",
+            "--steps",
+            "1",
+            "--pool",
+            pool,
+        ]);
+        let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+        for item in report["items"].as_array().unwrap() {
+            let Some(peak) = item["peak_rss_mib"].as_f64() else {
+                continue; // alexnet at 32x128: too small, reported as skipped
+            };
+            let estimate = item["estimated_mib"].as_f64().unwrap();
+            assert!(
+                (estimate - peak).abs() <= 0.2 * peak,
+                "{} at {} pool {pool}: estimated {estimate:.0} MiB, measured {peak:.0} MiB",
+                item["arch"],
+                item["input"]
+            );
+            measured += 1;
+        }
+    }
+    assert_eq!(measured, 10);
+    // A step that cannot fit is refused before anything is allocated or written, saying what to lower.
+    panoramas(&wd);
+    fn train<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+        let mut args = vec![
+            "train",
+            "--out",
+            "x",
+            "--data",
+            "p/panoramas.csv",
+            "--arch",
+            "simple1",
+        ];
+        args.extend_from_slice(extra);
+        args
+    }
+    let err = wd.fails(&train(&["--input", "100000x100000"]));
+    assert_contains!(
+        err,
+        "a training step of simple1 at 100000x100000 with batch 16 needs about"
+    );
+    // Unpooled, the head's first layer is what grows most with the input.
+    assert_contains!(err, "give --pool (e.g. 4x16) or lower --input");
+    let err = wd.fails(&train(&["--input", "100000x100000", "--pool", "4x16"]));
+    assert_contains!(err, "lower --input or --batch");
+    let err = wd.fails(&train(&["--input", "2048x8192", "--max-memory", "24GiB"]));
+    assert_contains!(err, "more than the 24.0 GiB --max-memory");
+    assert!(
+        !wd.join("x").exists(),
+        "nothing is written for a refused run"
+    );
+    assert_contains!(
+        wd.fails(&train(&["--max-memory", "lots"])),
+        "--max-memory lots: give a size such as 8GiB"
+    );
+    // A run that fits says what it will take.
+    let out = wd.ok(&train(&[
+        "--input",
+        "16x64",
+        "--epochs",
+        "0",
+        "--max-memory",
+        "1GiB",
+    ]));
+    assert_contains!(out, "memory: a step needs about");
+}

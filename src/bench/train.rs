@@ -31,6 +31,8 @@ pub enum Step {
         pairs_per_s: f64,
         /// Peak resident memory of the process, MiB.
         peak_rss_mib: Option<f64>,
+        /// The step's peak as `train` estimates it before the first step, MiB.
+        estimated_mib: f64,
         /// The backend.
         backend: String,
     },
@@ -50,6 +52,8 @@ pub enum Step {
 pub struct Settings {
     /// Pairs per step.
     pub batch: usize,
+    /// The adaptive pool before the head (`none` or HxW).
+    pub pool: String,
     /// Timed steps per configuration.
     pub steps: usize,
     /// The backend.
@@ -62,17 +66,24 @@ pub struct Settings {
 pub type Report = super::Report<Settings, Step>;
 
 /// Times `steps` training steps (after one untimed) of `arch` at `h × w` with `batch` pairs of random
-/// images, in this process.
+/// images and the head 500-500-5 after `pool` (bench/train_torch.py's network with 4 × 16), in this
+/// process.
 ///
 /// # Errors
-/// An unknown architecture, an input the network cannot take.
-pub fn step(arch: &str, h: usize, w: usize, batch: usize, steps: usize) -> Result<Step> {
+/// An unknown architecture, an input the network cannot take, a step larger than the memory.
+pub fn step(
+    arch: &str,
+    h: usize,
+    w: usize,
+    batch: usize,
+    steps: usize,
+    pool: Option<[usize; 2]>,
+) -> Result<Step> {
     let spec = ModelSpec {
         arch: Arch::parse(arch)?,
         head: vec![500, 500, 5],
         input: [h, w],
-        // The network bench/train_torch.py builds: pooled to 4 × 16, so the figures compare.
-        pool: Some(crate::train::model::LEGACY_POOL),
+        pool,
     };
     step_of(&spec, batch, steps)
 }
@@ -85,6 +96,8 @@ pub fn step(arch: &str, h: usize, w: usize, batch: usize, steps: usize) -> Resul
 pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize) -> Result<Step> {
     use rand::Rng as _;
     let ([h, w], arch) = (spec.input, spec.arch.name());
+    // What `train` refuses, this refuses too, before allocating anything.
+    let estimate = crate::train::memory::check(spec, 2 * batch, batch, None)?;
     let mut trainer = Trainer::new(spec, 0.001, 0.9, 2.0, 1)?;
     let mut rng = crate::seed::rng(1);
     let mut pixels = || {
@@ -117,6 +130,7 @@ pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize) -> Result<Step> {
         min_step_s: t.min_us * 1e-6,
         pairs_per_s: batch as f64 / (t.median_us * 1e-6),
         peak_rss_mib: super::peak_rss_mib(),
+        estimated_mib: estimate.mib(),
         backend: crate::train::backend::NAME.to_string(),
     })
 }

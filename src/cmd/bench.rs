@@ -86,6 +86,10 @@ pub struct TrainBench {
     /// Timed steps per configuration (after one untimed).
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub steps: usize,
+    /// The adaptive pool before the head, as `train --pool`: HxW, or none (the paper's flattening).
+    /// The default, 4x16, is the network bench/train_torch.py builds, so the figures compare.
+    #[arg(long, default_value = "4x16", value_name = "none|HxW")]
+    pub pool: String,
     /// Run one configuration `ARCH@HxW` in this process (what the benchmark starts for each).
     #[arg(long, hide = true, value_name = "ARCH@HxW")]
     pub one: Option<String>,
@@ -289,12 +293,12 @@ fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
 }
 
 /// One configuration `ARCH@HxW`, measured in this process (a failure is reported, not raised).
-fn train_one(one: &str, batch: usize, steps: usize) -> Step {
+fn train_one(one: &str, batch: usize, steps: usize, pool: Option<[usize; 2]>) -> Step {
     let (arch, input) = one.split_once('@').unwrap_or((one, ""));
     let measured = parse_size(input)
         .map_err(|e| format!("{e:#}"))
         .and_then(|(h, w)| {
-            bench::train::step(arch, h as usize, w as usize, batch, steps)
+            bench::train::step(arch, h as usize, w as usize, batch, steps, pool)
                 .map_err(|e| e.to_string())
         });
     measured.unwrap_or_else(|error| Step::Failed {
@@ -305,16 +309,18 @@ fn train_one(one: &str, batch: usize, steps: usize) -> Step {
 }
 
 fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    let pool = crate::cli::args::parse_pool(&b.pool)?;
     if let Some(one) = &b.one {
-        return print_json(&train_one(one, b.batch, b.steps));
+        return print_json(&train_one(one, b.batch, b.steps, pool));
     }
     let exe = std::env::current_exe().context("cannot find the coldforge executable")?;
     let threads = rayon::current_num_threads();
     if !global.json {
         println!(
-            "bench train: batch {} pairs (2 × {} images), {} timed steps, backend {}, {threads} threads",
+            "bench train: batch {} pairs (2 × {} images), pool {}, {} timed steps, backend {}, {threads} threads",
             b.batch,
             b.batch,
+            b.pool,
             b.steps,
             coldforge::train::backend::NAME,
         );
@@ -328,6 +334,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
                 .args(["--one", &format!("{arch}@{input}")])
                 .args(["--batch", &b.batch.to_string()])
                 .args(["--steps", &b.steps.to_string()])
+                .args(["--pool", &b.pool])
                 .output()
                 .context("cannot start the benchmark process")?;
             let step: Step = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| Step::Failed {
@@ -347,9 +354,10 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
                         step_s,
                         pairs_per_s,
                         peak_rss_mib,
+                        estimated_mib,
                         ..
                     } => println!(
-                        "  {arch:<10} {input:<8} step {step_s:>8.3} s   {pairs_per_s:>8.2} pairs/s   peak RSS {:>7.0} MiB",
+                        "  {arch:<10} {input:<8} step {step_s:>8.3} s   {pairs_per_s:>8.2} pairs/s   peak RSS {:>7.0} MiB (estimated {estimated_mib:.0})",
                         peak_rss_mib.unwrap_or(f64::NAN)
                     ),
                 }
@@ -362,6 +370,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
             bench: "train",
             settings: bench::train::Settings {
                 batch: b.batch,
+                pool: b.pool.clone(),
                 steps: b.steps,
                 backend: coldforge::train::backend::NAME,
                 threads,

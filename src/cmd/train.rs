@@ -116,6 +116,11 @@ pub struct TrainArgs {
     /// stopping at the first; each is listed in RUNDIR/skipped.csv with its error.
     #[arg(long)]
     pub skip_bad_samples: bool,
+    /// The most memory a training step may take (e.g. 8GiB, 512MiB). The step's peak is estimated from
+    /// the network, input and batch before the first step, and a run that would exceed this (default:
+    /// the memory available now) is refused, saying what to lower.
+    #[arg(long, value_name = "SIZE")]
+    pub max_memory: Option<String>,
     /// After training, evaluate room discrimination on this pair list (from `coldforge pairs`).
     #[arg(long, value_name = "CSV")]
     pub eval_pairs: Option<PathBuf>,
@@ -154,7 +159,12 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         dir: args.out.clone(),
     };
     let session = if args.resume {
-        setup::resume(&rundir, args.epochs, args.skip_bad_samples)?
+        setup::resume(
+            &rundir,
+            args.epochs,
+            args.skip_bad_samples,
+            max_memory(args)?,
+        )?
     } else {
         setup::start(&rundir, &options(args)?)?
     };
@@ -207,6 +217,10 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     if config.objective == Objective::Siamese && config.task == coldforge::pairs::Task::Pose {
         global.say(&format!("  K_b = {} m ({})", config.k_b, config.k_b_origin));
     }
+    global.say(&format!(
+        "  memory: a step needs {} (estimated)",
+        session.memory.describe()
+    ));
     let bar = global.bars();
     bar.start("train", (config.epochs * steps) as u64);
     bar.set_position((state.epochs_done * steps + state.steps_done) as u64);
@@ -297,7 +311,16 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         init: args.init.clone(),
         skip_bad_samples: args.skip_bad_samples,
         place_cell: args.place_cell,
+        max_memory: max_memory(args)?,
     })
+}
+
+fn max_memory(args: &TrainArgs) -> anyhow::Result<Option<f64>> {
+    Ok(args
+        .max_memory
+        .as_deref()
+        .map(coldforge::train::memory::parse_size)
+        .transpose()?)
 }
 
 /// Runs `evaluate`.

@@ -11,6 +11,7 @@ pub mod eval;
 pub mod evaluate;
 pub mod export;
 pub mod loss;
+pub mod memory;
 pub mod model;
 pub mod pretrained;
 pub mod run;

@@ -61,6 +61,8 @@ pub struct TrainOptions {
     pub skip_bad_samples: bool,
     /// For a classifier: classify places (squares of this side in metres within each room), not rooms.
     pub place_cell: Option<f64>,
+    /// The most memory a step may take, bytes (None: what the machine has available).
+    pub max_memory: Option<f64>,
 }
 
 impl TrainOptions {
@@ -220,6 +222,8 @@ pub struct Session {
     pub state: RunState,
     /// What loading pretrained weights did, when they were loaded.
     pub pretrained: Option<String>,
+    /// The estimated peak memory of a step.
+    pub memory: super::memory::Estimate,
 }
 
 /// Starts a new run in `rundir`.
@@ -244,7 +248,7 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
         Some(cell) => places(&pool, cell)?,
     };
     let config = TrainConfig::new(options, &pool)?;
-    session(rundir, config, images, pool, false)
+    session(rundir, config, images, pool, false, options.max_memory)
 }
 
 /// `pool` with each room cut into places: the squares of side `cell` metres of the x/y grid (from the
@@ -270,11 +274,16 @@ fn places(pool: &Pool, cell: f64) -> Result<Pool> {
 }
 
 /// Continues the run in `rundir`, extended to `epochs` in all when given; `skip_bad_samples` may be
-/// turned on.
+/// turned on; `max_memory` as [`TrainOptions::max_memory`].
 ///
 /// # Errors
-/// A folder without a run, data that cannot be opened, a write failure.
-pub fn resume(rundir: &RunDir, epochs: Option<usize>, skip_bad_samples: bool) -> Result<Session> {
+/// A folder without a run, data that cannot be opened, a step larger than the memory, a write failure.
+pub fn resume(
+    rundir: &RunDir,
+    epochs: Option<usize>,
+    skip_bad_samples: bool,
+    max_memory: Option<f64>,
+) -> Result<Session> {
     let mut config = rundir.read_config().map_err(|e| {
         e.context(format!(
             "--resume: {} holds no run to continue",
@@ -290,7 +299,7 @@ pub fn resume(rundir: &RunDir, epochs: Option<usize>, skip_bad_samples: bool) ->
         Some(cell) => places(&pool, cell)?,
         None => pool,
     };
-    session(rundir, config, images, pool, true)
+    session(rundir, config, images, pool, true, max_memory)
 }
 
 fn session(
@@ -299,7 +308,14 @@ fn session(
     images: Images,
     pool: Pool,
     resumed: bool,
+    max_memory: Option<f64>,
 ) -> Result<Session> {
+    // Before anything is allocated or written: refuse a step the machine cannot hold.
+    let images_per_step = match config.objective {
+        Objective::Siamese => 2 * config.batch,
+        Objective::Classify => config.batch,
+    };
+    let memory = super::memory::check(&config.model, images_per_step, config.batch, max_memory)?;
     let sampler = run::sampler(&config, pool)?;
     let mut trainer = Trainer::new(
         &config.model,
@@ -326,5 +342,6 @@ fn session(
         trainer,
         state,
         pretrained,
+        memory,
     })
 }
