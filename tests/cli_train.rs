@@ -491,6 +491,7 @@ fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
             pool,
         ]);
         let report: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_schema_valid("bench-train.schema.json", &report);
         for item in report["items"].as_array().unwrap() {
             let Some(peak) = item["peak_rss_mib"].as_f64() else {
                 continue; // alexnet at 32x128: too small, reported as skipped
