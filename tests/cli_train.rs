@@ -509,7 +509,8 @@ fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
     assert_eq!(measured, 10);
     // A step that cannot fit is refused before anything is allocated or written, saying what to lower.
     panoramas(&wd);
-    fn train<'a>(extra: &[&'a str]) -> Vec<&'a str> {
+    // The arguments of a Simple 1 run (the file's `train` helper trains Simple 2 and must succeed).
+    fn simple1<'a>(extra: &[&'a str]) -> Vec<&'a str> {
         let mut args = vec![
             "train",
             "--out",
@@ -522,27 +523,27 @@ fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
         args.extend_from_slice(extra);
         args
     }
-    let err = wd.fails(&train(&["--input", "100000x100000"]));
+    let err = wd.fails(&simple1(&["--input", "100000x100000"]));
     assert_contains!(
         err,
         "a training step of simple1 at 100000x100000 with batch 16 needs about"
     );
     // Unpooled, the head's first layer is what grows most with the input.
     assert_contains!(err, "give --pool (e.g. 4x16) or lower --input");
-    let err = wd.fails(&train(&["--input", "100000x100000", "--pool", "4x16"]));
+    let err = wd.fails(&simple1(&["--input", "100000x100000", "--pool", "4x16"]));
     assert_contains!(err, "lower --input or --batch");
-    let err = wd.fails(&train(&["--input", "2048x8192", "--max-memory", "24GiB"]));
+    let err = wd.fails(&simple1(&["--input", "2048x8192", "--max-memory", "24GiB"]));
     assert_contains!(err, "more than the 24.0 GiB --max-memory");
     assert!(
         !wd.join("x").exists(),
         "nothing is written for a refused run"
     );
     assert_contains!(
-        wd.fails(&train(&["--max-memory", "lots"])),
+        wd.fails(&simple1(&["--max-memory", "lots"])),
         "--max-memory lots: give a size such as 8GiB"
     );
     // A run that fits says what it will take.
-    let out = wd.ok(&train(&[
+    let out = wd.ok(&simple1(&[
         "--input",
         "16x64",
         "--epochs",

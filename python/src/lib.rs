@@ -299,7 +299,8 @@ impl Images {
 }
 
 impl Images {
-    /// Decodes each distinct key of `keys` once and writes its input into every slot that names it.
+    /// Writes the input of each key of `keys` into its slot of `bytes` (3 × h × w values each, float32
+    /// or with `uint8` bytes).
     fn fill(
         &self,
         keys: &[String],
@@ -309,19 +310,10 @@ impl Images {
         uint8: bool,
         bytes: &mut [u8],
     ) -> coldforge::Result<()> {
-        let per = 3 * h * w;
-        let mut first: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
         if uint8 {
-            for (slot, key) in keys.iter().enumerate() {
-                if let Some(&earlier) = first.get(key.as_str()) {
-                    bytes.copy_within(earlier * per..(earlier + 1) * per, slot * per);
-                    continue;
-                }
-                let img = self.images.load(key)?;
-                to_input_u8_into(&img, h, w, &mut bytes[slot * per..(slot + 1) * per]);
-                first.insert(key, slot);
-            }
-            return Ok(());
+            return self.fill_slots(keys, 3 * h * w, bytes, |img, slot| {
+                to_input_u8_into(img, h, w, slot)
+            });
         }
         // SAFETY (of align_to_mut): any bit pattern is a valid f32; the prefix check below rules out a
         // misaligned buffer (bytearrays come from malloc, aligned for any scalar).
@@ -331,18 +323,29 @@ impl Images {
                 "internal: the batch buffer is not aligned for float32",
             ));
         }
+        self.fill_slots(keys, 3 * h * w, values, |img, slot| {
+            to_input_into(img, h, w, imagenet, slot)
+        })
+    }
+
+    /// Slot `i` of `out` (`per` values each) gets `convert` of key `i`'s image; each distinct key is
+    /// decoded once and its slot copied to the later ones that name it.
+    fn fill_slots<T: Copy>(
+        &self,
+        keys: &[String],
+        per: usize,
+        out: &mut [T],
+        convert: impl Fn(&image::RgbImage, &mut [T]),
+    ) -> coldforge::Result<()> {
+        let mut first: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
         for (slot, key) in keys.iter().enumerate() {
             if let Some(&earlier) = first.get(key.as_str()) {
-                values.copy_within(earlier * per..(earlier + 1) * per, slot * per);
+                out.copy_within(earlier * per..(earlier + 1) * per, slot * per);
                 continue;
             }
-            let img = self.images.load(key)?;
-            to_input_into(
-                &img,
-                h,
-                w,
-                imagenet,
-                &mut values[slot * per..(slot + 1) * per],
+            convert(
+                &self.images.load(key)?,
+                &mut out[slot * per..(slot + 1) * per],
             );
             first.insert(key, slot);
         }

@@ -232,26 +232,9 @@ pub fn to_input_into(img: &RgbImage, h: usize, w: usize, imagenet: bool, out: &m
 /// # Panics
 /// If `out` does not hold exactly `3 × h × w` values (a caller's bug, not an input's).
 pub fn to_input_u8_into(img: &RgbImage, h: usize, w: usize, out: &mut [u8]) {
-    let (sw, sh) = (img.width() as usize, img.height() as usize);
-    if (w, h) == (sw, sh) {
-        // The pixels themselves: a transpose to planes.
-        assert_eq!(
-            out.len(),
-            3 * h * w,
-            "the output holds 3 × {h} × {w} values"
-        );
-        let (red, rest) = out.split_at_mut(h * w);
-        let (green, blue) = rest.split_at_mut(h * w);
-        for (i, px) in img.as_raw().chunks_exact(3).enumerate() {
-            red[i] = px[0];
-            green[i] = px[1];
-            blue[i] = px[2];
-        }
-        return;
-    }
-    // Every weight set sums to 1, so the average lies in 0..=255 up to rounding. `(v + 0.5) as u8` is
-    // round-half-up, saturating at both ends: `round().clamp(0, 255)` for these values, without a
-    // libm call per value.
+    // Every weight set sums to 1, so the average lies in 0..=255 up to rounding (at the image's own
+    // size it is the pixel itself). `(v + 0.5) as u8` is round-half-up, saturating at both ends:
+    // `round().clamp(0, 255)` for these values, without a libm call per value.
     area_average(img, h, w, out, |_, v| (v + 0.5) as u8);
 }
 
@@ -301,37 +284,25 @@ fn area_average<T>(
         }
         rows
     };
-    let row = |i: usize, acc: &mut [f32], k: Option<f32>| {
-        let r = i * w * 3..(i + 1) * w * 3;
-        match (k, w == sw) {
-            (None, true) => {
-                for (a, &v) in acc.iter_mut().zip(&raw[r]) {
-                    *a = f32::from(v);
-                }
-            }
-            (None, false) => acc.copy_from_slice(&rows[r]),
-            (Some(k), true) => {
-                for (a, &v) in acc.iter_mut().zip(&raw[r]) {
-                    *a += k * f32::from(v);
-                }
-            }
-            (Some(k), false) => {
-                for (a, &v) in acc.iter_mut().zip(&rows[r]) {
-                    *a += k * v;
-                }
-            }
-        }
-    };
-    // Pass 2, along y, into the three planes.
+    // Pass 2, along y, into the three planes. At the same height the width differs (the same size
+    // returned above), so each output row is its pass-1 row: one tap of weight 1, as along x.
     let mut acc = vec![-0.0f32; w * 3];
     for y in 0..h {
         if h == sh {
-            // One tap of weight 1 (as along x).
-            row(y, &mut acc, None);
+            acc.copy_from_slice(&rows[y * w * 3..(y + 1) * w * 3]);
         } else {
             acc.fill(-0.0);
             for (i, k) in ty.of(y) {
-                row(i, &mut acc, Some(k));
+                let r = i * w * 3..(i + 1) * w * 3;
+                if w == sw {
+                    for (a, &v) in acc.iter_mut().zip(&raw[r]) {
+                        *a += k * f32::from(v);
+                    }
+                } else {
+                    for (a, &v) in acc.iter_mut().zip(&rows[r]) {
+                        *a += k * v;
+                    }
+                }
             }
         }
         for c in 0..3 {
