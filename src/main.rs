@@ -22,8 +22,21 @@ fn keep_freed_memory() {
     }
 }
 
+/// Makes burn's default device the CPU in a build with a GPU backend. burn's own default would be the
+/// GPU there, and it creates a resumed optimizer state on its default device before moving it: a CPU run
+/// on a machine without that GPU would fail. GPUs are used only where `--device` names one. A
+/// `BURN_DEVICE` the user set is kept.
+fn default_device_is_the_cpu() {
+    #[cfg(any(feature = "cuda", feature = "wgpu"))]
+    if std::env::var_os("BURN_DEVICE").is_none() {
+        // SAFETY: called first in main, before any other thread exists to read the environment.
+        unsafe { std::env::set_var("BURN_DEVICE", coldforge::train::backend::NAME) };
+    }
+}
+
 fn main() -> ExitCode {
     keep_freed_memory();
+    default_device_is_the_cpu();
     let cli = match cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {

@@ -5,6 +5,7 @@ mod util;
 
 mod cli_classify;
 mod cli_demo;
+mod cli_device;
 mod cli_effects;
 mod cli_experiment;
 mod cli_general;

@@ -4,6 +4,7 @@
 
 use super::time;
 use crate::Result;
+use crate::train::backend::Compute;
 use crate::train::data::{Batch, InputSpec};
 use crate::train::model::{Arch, ModelSpec};
 use crate::train::run::Trainer;
@@ -29,7 +30,7 @@ pub enum Step {
         min_step_s: f64,
         /// Pairs per second at the median.
         pairs_per_s: f64,
-        /// Peak resident memory of the process, MiB.
+        /// Peak resident memory of the process (host memory, also on a GPU run), MiB.
         peak_rss_mib: Option<f64>,
         /// The step's peak as `train` estimates it before the first step, MiB.
         estimated_mib: f64,
@@ -56,7 +57,7 @@ pub struct Settings {
     pub pool: String,
     /// Timed steps per configuration.
     pub steps: usize,
-    /// The backend.
+    /// The backend (`--device`'s).
     pub backend: &'static str,
     /// Threads.
     pub threads: usize,
@@ -78,6 +79,7 @@ pub fn step(
     batch: usize,
     steps: usize,
     pool: Option<[usize; 2]>,
+    device: Compute,
 ) -> Result<Step> {
     let spec = ModelSpec {
         arch: Arch::parse(arch)?,
@@ -85,20 +87,24 @@ pub fn step(
         input: [h, w],
         pool,
     };
-    step_of(&spec, batch, steps)
+    step_of(&spec, batch, steps, device)
 }
 
 /// Times `steps` training steps (after one untimed) of the network `spec` with `batch` pairs of random
-/// images (what `coldforge experiment --budget` sizes its runs by).
+/// images on `device` (what `coldforge experiment --budget` sizes its runs by, on the CPU).
 ///
 /// # Errors
-/// An invalid spec.
-pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize) -> Result<Step> {
+/// An invalid spec, a step larger than the memory (checked on the CPU only: a GPU's free memory is not
+/// read), a device this build or machine does not have.
+pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize, device: Compute) -> Result<Step> {
     use rand::Rng as _;
     let ([h, w], arch) = (spec.input, spec.arch.name());
     // What `train` refuses, this refuses too, before allocating anything.
-    let estimate = crate::train::memory::check(spec, 2 * batch, batch, None)?;
-    let mut trainer = Trainer::new(spec, 0.001, 0.9, 2.0, 1)?;
+    let estimate = match device {
+        Compute::Cpu => crate::train::memory::check(spec, 2 * batch, batch, None)?,
+        _ => crate::train::memory::Estimate::of(spec, 2 * batch)?,
+    };
+    let mut trainer = Trainer::new(spec, 0.001, 0.9, 2.0, 1, device)?;
     let mut rng = crate::seed::rng(1);
     let mut pixels = || {
         (0..batch * 3 * h * w)
@@ -131,6 +137,6 @@ pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize) -> Result<Step> {
         pairs_per_s: batch as f64 / (t.median_us * 1e-6),
         peak_rss_mib: super::peak_rss_mib(),
         estimated_mib: estimate.mib(),
-        backend: crate::train::backend::NAME.to_string(),
+        backend: device.backend().to_string(),
     })
 }

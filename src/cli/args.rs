@@ -5,6 +5,7 @@ use clap::ValueEnum;
 use coldforge::omni::Filter;
 use coldforge::pairs::Task;
 use coldforge::shard::{Codec, Container};
+use coldforge::train::backend::Compute;
 use coldforge::train::run::Objective;
 use coldforge::train::schedule::LrSchedule;
 
@@ -98,6 +99,28 @@ impl From<ObjectiveArg> for Objective {
         match o {
             ObjectiveArg::Siamese => Objective::Siamese,
             ObjectiveArg::Classify => Objective::Classify,
+        }
+    }
+}
+
+/// The `--device` values.
+#[derive(Debug, Clone, Copy, Default, ValueEnum)]
+pub enum DeviceArg {
+    /// The CPU (every build).
+    #[default]
+    Cpu,
+    /// The first CUDA GPU (a build with `--features cuda`).
+    Cuda,
+    /// The graphics adapter wgpu picks, a GPU first (a build with `--features wgpu`).
+    Wgpu,
+}
+
+impl From<DeviceArg> for Compute {
+    fn from(d: DeviceArg) -> Compute {
+        match d {
+            DeviceArg::Cpu => Compute::Cpu,
+            DeviceArg::Cuda => Compute::Cuda,
+            DeviceArg::Wgpu => Compute::Wgpu,
         }
     }
 }

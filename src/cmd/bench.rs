@@ -1,11 +1,12 @@
 //! `coldforge bench`: built-in benchmarks a user can run on their own machine (`coldforge::bench` measures;
 //! this file prints, and starts one process per training configuration).
 
-use crate::cli::args::{CodecArg, ContainerArg, parse_size};
+use crate::cli::args::{CodecArg, ContainerArg, DeviceArg, parse_size};
 use crate::cli::{GlobalArgs, print_json};
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use coldforge::bench::{self, Timing, train::Step};
+use coldforge::train::backend::Compute;
 use std::path::{Path, PathBuf};
 
 /// Built-in benchmarks. Each reports the median time per item over repeated runs on one thread (the
@@ -93,6 +94,10 @@ pub struct TrainBench {
     /// Run one configuration `ARCH@HxW` in this process (what the benchmark starts for each).
     #[arg(long, hide = true, value_name = "ARCH@HxW")]
     pub one: Option<String>,
+    /// Where the steps run (cuda and wgpu need a build with that cargo feature). On a GPU the peak RSS
+    /// is the host's; the memory check and estimate are the CPU backend's.
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: DeviceArg,
 }
 
 /// Options of `bench pairs`.
@@ -293,12 +298,18 @@ fn effects_bench(b: &EffectsBench, global: &GlobalArgs) -> anyhow::Result<()> {
 }
 
 /// One configuration `ARCH@HxW`, measured in this process (a failure is reported, not raised).
-fn train_one(one: &str, batch: usize, steps: usize, pool: Option<[usize; 2]>) -> Step {
+fn train_one(
+    one: &str,
+    batch: usize,
+    steps: usize,
+    pool: Option<[usize; 2]>,
+    device: Compute,
+) -> Step {
     let (arch, input) = one.split_once('@').unwrap_or((one, ""));
     let measured = parse_size(input)
         .map_err(|e| format!("{e:#}"))
         .and_then(|(h, w)| {
-            bench::train::step(arch, h as usize, w as usize, batch, steps, pool)
+            bench::train::step(arch, h as usize, w as usize, batch, steps, pool, device)
                 .map_err(|e| e.to_string())
         });
     measured.unwrap_or_else(|error| Step::Failed {
@@ -311,10 +322,12 @@ fn train_one(one: &str, batch: usize, steps: usize, pool: Option<[usize; 2]>) ->
 fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
     let pool = crate::cli::args::parse_pool(&b.pool)?;
     if let Some(one) = &b.one {
-        return print_json(&train_one(one, b.batch, b.steps, pool));
+        return print_json(&train_one(one, b.batch, b.steps, pool, b.device.into()));
     }
     let exe = std::env::current_exe().context("cannot find the coldforge executable")?;
     let threads = rayon::current_num_threads();
+    let device: Compute = b.device.into();
+    device.require_built()?;
     if !global.json {
         println!(
             "bench train: batch {} pairs (2 × {} images), pool {}, {} timed steps, backend {}, {threads} threads",
@@ -322,7 +335,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
             b.batch,
             b.pool,
             b.steps,
-            coldforge::train::backend::NAME,
+            device.backend(),
         );
     }
     let mut items = Vec::new();
@@ -335,6 +348,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
                 .args(["--batch", &b.batch.to_string()])
                 .args(["--steps", &b.steps.to_string()])
                 .args(["--pool", &b.pool])
+                .args(["--device", device.name()])
                 .output()
                 .context("cannot start the benchmark process")?;
             let step: Step = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| Step::Failed {
@@ -372,7 +386,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
                 batch: b.batch,
                 pool: b.pool.clone(),
                 steps: b.steps,
-                backend: coldforge::train::backend::NAME,
+                backend: device.backend(),
                 threads,
             },
             items,

@@ -1,7 +1,8 @@
 //! `coldforge localize`: global localization of test sets against the visual map, for trained models and
 //! the paper's HOG and gist baselines side by side.
 
-use crate::cli::{GlobalArgs, args::parse_size, print_json};
+use crate::cli::args::{DeviceArg, parse_size};
+use crate::cli::{GlobalArgs, print_json};
 use clap::Args;
 use coldforge::localize::metrics::Summary;
 use coldforge::localize::run::{self, Options, Report};
@@ -47,6 +48,9 @@ pub struct LocalizeArgs {
     /// Output folder.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Where the models run (cuda and wgpu need a build with that cargo feature).
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: DeviceArg,
 }
 
 /// Runs `localize`.
@@ -67,6 +71,7 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         unwrapper,
         building: args.building.clone(),
         out: args.out.clone(),
+        device: args.device.into(),
     };
     let report = run::run(&options, &global.bars())?;
     if global.json {

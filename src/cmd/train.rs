@@ -2,11 +2,12 @@
 //! accuracy on a pair list.
 
 use crate::cli::GlobalArgs;
-use crate::cli::args::{LrScheduleArg, ObjectiveArg, TaskArg, parse_pool, parse_size};
+use crate::cli::args::{DeviceArg, LrScheduleArg, ObjectiveArg, TaskArg, parse_pool, parse_size};
 use crate::cli::print_json;
 use anyhow::bail;
 use clap::Args;
 use coldforge::progress::Progress as _;
+use coldforge::train::backend::Compute;
 use coldforge::train::eval::RoomEval;
 use coldforge::train::evaluate::{self, ClassifyEval, Count};
 use coldforge::train::run::{self, Ended, Objective, RunDir};
@@ -121,6 +122,11 @@ pub struct TrainArgs {
     /// the memory available now) is refused, saying what to lower.
     #[arg(long, value_name = "SIZE")]
     pub max_memory: Option<String>,
+    /// Where the network runs (cuda and wgpu need a build with that cargo feature). The starting weights
+    /// are the same on every device; a GPU's arithmetic is not bit-identical to the CPU's
+    /// (docs/train.md, "Devices"). A resumed run may change device.
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: DeviceArg,
     /// After training, evaluate room discrimination on this pair list (from `coldforge pairs`).
     #[arg(long, value_name = "CSV")]
     pub eval_pairs: Option<PathBuf>,
@@ -151,6 +157,9 @@ pub struct EvaluateArgs {
     /// Distance under which a pair is called "same room".
     #[arg(long, default_value_t = 0.5)]
     pub threshold: f64,
+    /// Where the network runs (cuda and wgpu need a build with that cargo feature).
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub device: DeviceArg,
 }
 
 /// Runs `train`.
@@ -164,6 +173,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             args.epochs,
             args.skip_bad_samples,
             max_memory(args)?,
+            args.device.into(),
         )?
     } else {
         setup::start(&rundir, &options(args)?)?
@@ -262,7 +272,12 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     ));
     if config.objective == Objective::Classify {
         if let Some(data) = &args.eval_data {
-            classify_and_report(&rundir, std::slice::from_ref(data), global)?;
+            classify_and_report(
+                &rundir,
+                std::slice::from_ref(data),
+                args.device.into(),
+                global,
+            )?;
         }
         return Ok(());
     }
@@ -271,7 +286,14 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             .eval_data
             .clone()
             .unwrap_or_else(|| config.data.path.clone());
-        evaluate_and_report(&rundir, pairs, &data, args.threshold, global)?;
+        evaluate_and_report(
+            &rundir,
+            pairs,
+            &data,
+            args.threshold,
+            args.device.into(),
+            global,
+        )?;
     }
     Ok(())
 }
@@ -312,6 +334,7 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         skip_bad_samples: args.skip_bad_samples,
         place_cell: args.place_cell,
         max_memory: max_memory(args)?,
+        device: args.device.into(),
     })
 }
 
@@ -335,7 +358,7 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
                 args.model.display()
             );
         }
-        return classify_and_report(&rundir, &args.data, global);
+        return classify_and_report(&rundir, &args.data, args.device.into(), global);
     }
     let Some(pairs) = &args.pairs else {
         bail!("--pairs CSV is needed to evaluate a Siamese run (make one with `coldforge pairs`)");
@@ -343,7 +366,14 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
     let [data] = args.data.as_slice() else {
         bail!("a Siamese run is evaluated on one --data (the pairs' images)");
     };
-    evaluate_and_report(&rundir, pairs, data, args.threshold, global)
+    evaluate_and_report(
+        &rundir,
+        pairs,
+        data,
+        args.threshold,
+        args.device.into(),
+        global,
+    )
 }
 
 fn evaluate_and_report(
@@ -351,9 +381,10 @@ fn evaluate_and_report(
     pairs: &Path,
     data: &Path,
     threshold: f64,
+    device: Compute,
     global: &GlobalArgs,
 ) -> anyhow::Result<()> {
-    let report = evaluate::evaluate_pairs(rundir, pairs, data, threshold, &global.bars())?;
+    let report = evaluate::evaluate_pairs(rundir, pairs, data, threshold, device, &global.bars())?;
     if global.json {
         return print_json(&report);
     }
@@ -368,9 +399,10 @@ fn evaluate_and_report(
 fn classify_and_report(
     rundir: &RunDir,
     data: &[PathBuf],
+    device: Compute,
     global: &GlobalArgs,
 ) -> anyhow::Result<()> {
-    let report = evaluate::evaluate_classifier(rundir, data, &global.bars())?;
+    let report = evaluate::evaluate_classifier(rundir, data, device, &global.bars())?;
     if global.json {
         return print_json(&report);
     }

@@ -1,11 +1,12 @@
 //! What turns a panorama into a descriptor: a trained Siamese branch, or one of the paper's baselines
 //! (HOG, gist). A model's descriptors of a set are cached in its run folder (`descriptors/`), keyed by a
-//! SHA-256 of everything they depend on — the weights, the run's config, and every image's key and bytes —
-//! so a cache entry can never be stale.
+//! SHA-256 of everything they depend on — the weights, the run's config, the device when it is a GPU, and
+//! every image's key and bytes — so a cache entry can never be stale.
 
 use super::gist::Gist;
 use super::places::PlaceSet;
 use crate::progress::Progress;
+use crate::train::backend::Compute;
 use crate::train::eval::Layer;
 use crate::train::model::Branch;
 use crate::train::run::{Objective, RunDir, TrainConfig};
@@ -30,6 +31,8 @@ pub enum Method {
         config: Box<TrainConfig>,
         /// The branch with its newest weights.
         branch: Box<Branch>,
+        /// Where the branch runs.
+        device: Compute,
     },
     /// HOG over the grey panorama (see `hog`).
     Hog,
@@ -47,15 +50,15 @@ pub enum Origin {
 }
 
 impl Method {
-    /// The model of a run folder.
+    /// The model of a run folder, run on `device`.
     ///
     /// # Errors
-    /// Not a run folder, no weights.
-    pub fn model(dir: &Path) -> Result<Method> {
+    /// Not a run folder, no weights, a device this build or machine does not have.
+    pub fn model(dir: &Path, device: Compute) -> Result<Method> {
         let run = RunDir {
             dir: dir.to_path_buf(),
         };
-        let (config, branch) = run.load_trained()?;
+        let (config, branch) = run.load_trained(device)?;
         if config.objective == Objective::Classify && config.model.head.len() < 2 {
             return Err(Error::invalid(format!(
                 "{}: a room classifier with a one-layer head has no inner layer to describe with",
@@ -71,6 +74,7 @@ impl Method {
             run,
             config: Box::new(config),
             branch: Box::new(branch),
+            device,
         })
     }
 
@@ -215,9 +219,14 @@ impl Method {
     fn fingerprint(&self, set: &PlaceSet) -> Result<String> {
         let mut h = Sha256::new();
         h.update(CACHE_FORMAT);
-        if let Method::Model { run, .. } = self {
+        if let Method::Model { run, device, .. } = self {
             for file in [run.model(), run.config()] {
                 h.update(std::fs::read(&file).map_err(|e| Error::io(&file, e))?);
+            }
+            // A GPU's descriptors differ from the CPU's in the last bits: each device has its own entries,
+            // so a CPU run never reads a GPU's (the CPU's keys are those of earlier versions).
+            if *device != Compute::Cpu {
+                h.update(device.backend());
             }
         }
         h.update(set.unwrapping_fingerprint());

@@ -10,6 +10,7 @@ use super::picture::{self, Building, Queries};
 use super::places::{Place, PlaceSet};
 use crate::omni::frames::FrameUnwrapper;
 use crate::progress::Progress;
+use crate::train::backend::Compute;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -37,6 +38,8 @@ pub struct Options {
     pub building: Option<PathBuf>,
     /// Output folder.
     pub out: PathBuf,
+    /// Where the models run.
+    pub device: Compute,
 }
 
 /// The columns of queries.csv.
@@ -209,7 +212,7 @@ fn methods(opts: &Options) -> Result<Vec<Method>> {
     let cnn = opts.descriptors.iter().any(|d| d.trim() == "cnn");
     let mut methods = Vec::new();
     for dir in &opts.models {
-        let m = Method::model(dir)?;
+        let m = Method::model(dir, opts.device)?;
         if m.is_classifier() && !cnn {
             return Err(Error::invalid(format!(
                 "{} is a room classifier (`coldforge train --objective classify`): add --descriptor cnn to describe with its penultimate layer",

@@ -58,7 +58,7 @@ pub fn descriptors_of(
     layer: Layer,
     progress: &dyn Progress,
 ) -> Result<Vec<Vec<f32>>> {
-    let device = super::backend::inference();
+    let device = model.device();
     let mut out = Vec::with_capacity(n);
     let batch = batch.max(1);
     for start in (0..n).step_by(batch) {

@@ -2,6 +2,7 @@
 //! room classifier's accuracy per test set, lighting condition and room against the majority-room share
 //! (`classify-eval.json`). Both return typed reports that the command prints and the demo reads.
 
+use super::backend::Compute;
 use super::data::Images;
 use super::eval::{self, Layer, RoomEval, descriptors_of};
 use super::model::Arch;
@@ -45,7 +46,8 @@ impl PairEval {
 }
 
 /// Room discrimination of `rundir`'s branch on the pair list `pairs` (columns a_key, b_key, a_room,
-/// b_room) over the images of `data`, "same room" below `threshold`; writes `RUNDIR/eval.json`.
+/// b_room) over the images of `data`, "same room" below `threshold`, the network on `device`; writes
+/// `RUNDIR/eval.json`.
 ///
 /// # Errors
 /// A run without weights, an unreadable pair list or image, a pair list without pairs.
@@ -54,9 +56,10 @@ pub fn evaluate_pairs(
     pairs: &Path,
     data: &Path,
     threshold: f64,
+    device: Compute,
     progress: &dyn Progress,
 ) -> Result<PairEval> {
-    let (config, model) = rundir.load_trained()?;
+    let (config, model) = rundir.load_trained(device)?;
     let images = if data.is_dir() {
         Images::shards(data)?.0
     } else {
@@ -174,17 +177,18 @@ fn known_rooms(config: &TrainConfig) -> Vec<&str> {
     rooms
 }
 
-/// Classifies every image of the panorama manifests `data` with `rundir`'s room classifier; writes
-/// `RUNDIR/classify-eval.json`.
+/// Classifies every image of the panorama manifests `data` with `rundir`'s room classifier on `device`;
+/// writes `RUNDIR/classify-eval.json`.
 ///
 /// # Errors
 /// A bad or empty manifest, a room the classifier does not know, an image that cannot be loaded.
 pub fn evaluate_classifier(
     rundir: &RunDir,
     data: &[PathBuf],
+    device: Compute,
     progress: &dyn Progress,
 ) -> Result<ClassifyEval> {
-    let (config, model) = rundir.load_trained()?;
+    let (config, model) = rundir.load_trained(device)?;
     let mut sets = Vec::new();
     let mut conditions: BTreeMap<String, Count> = BTreeMap::new();
     let mut per_room: BTreeMap<String, Count> = BTreeMap::new();

@@ -89,7 +89,7 @@ pub fn export(run: &Path, epoch: Option<usize>, out: &Path) -> Result<Exported> 
         dir: run.to_path_buf(),
     };
     let (config, branch) = match epoch {
-        None => dir.load_trained()?,
+        None => dir.load_trained(super::backend::Compute::Cpu)?,
         Some(e) => {
             let config = dir.read_config()?;
             let file = dir.checkpoint(e);

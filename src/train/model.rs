@@ -5,7 +5,7 @@
 //! module, so the branches share their weights by construction.
 
 use crate::{Error, Result};
-use burn::module::{ModuleMapper, Param, ParamId, RunningState};
+use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId, RunningState};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::prelude::*;
@@ -676,6 +676,28 @@ pub struct Branch {
 }
 
 impl Branch {
+    /// The device its weights are on (a branch is never split across devices).
+    pub fn device(&self) -> Device {
+        self.devices()
+            .into_iter()
+            .next()
+            .unwrap_or_else(super::backend::inference)
+    }
+
+    /// The branch with every weight drawn now. burn draws a parameter's starting values lazily, on the
+    /// device where it is first used; drawing them here, on the device the branch was made on, lets a
+    /// branch made on the CPU start from the same numbers wherever it is then moved.
+    pub fn drawn(self) -> Branch {
+        struct Draw;
+        impl ModuleVisitor for Draw {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                let _ = param.val();
+            }
+        }
+        self.visit(&mut Draw);
+        self
+    }
+
     /// A freshly initialised branch.
     ///
     /// # Errors

@@ -2,6 +2,7 @@
 //! epoch loop over the pair sampler with the loader ahead of it, and the run folder — config.json,
 //! metrics.csv, checkpoints, state.json (for --resume and Ctrl-C), loss.png.
 
+use super::backend::Compute;
 use super::data::{Batch, Images, InputSpec, Loader};
 use super::loss::contrastive;
 use super::model::{Branch, ModelSpec};
@@ -159,20 +160,30 @@ pub struct Trainer {
 }
 
 impl Trainer {
-    /// A fresh model (weights drawn from `seed`) and its SGD optimizer.
+    /// A fresh model (weights drawn from `seed`) and its SGD optimizer, training on `compute`.
     ///
     /// # Errors
-    /// An invalid model spec.
+    /// An invalid model spec, a device this build or machine does not have.
     pub fn new(
         spec: &ModelSpec,
         lr: f64,
         momentum: f64,
         margin: f64,
         seed: u64,
+        compute: Compute,
     ) -> Result<Trainer> {
-        let device = super::backend::training();
+        let device = compute.training()?;
+        // The weights are drawn on the CPU whatever the device, so a seed gives the same starting
+        // weights everywhere (a GPU's generator draws other numbers); then they move to the device.
+        let cpu = super::backend::training();
+        cpu.seed(seed);
         device.seed(seed);
-        let model = Branch::new(spec, &device)?;
+        let model = Branch::new(spec, &cpu)?.drawn();
+        let model = if compute == Compute::Cpu {
+            model
+        } else {
+            model.fork(&device)
+        };
         let optim = SgdConfig::new()
             .with_momentum(Some(
                 MomentumConfig::new()
@@ -485,11 +496,11 @@ impl RunDir {
         Ok(config)
     }
 
-    /// The run's model with its newest weights, ready for inference, and its config.
+    /// The run's model with its newest weights, ready for inference on `compute`, and its config.
     ///
     /// # Errors
     /// A missing or malformed config, no weights yet, weights of another architecture.
-    pub fn load_trained(&self) -> Result<(TrainConfig, Branch)> {
+    pub fn load_trained(&self, compute: Compute) -> Result<(TrainConfig, Branch)> {
         if !self.dir.is_dir() {
             return Err(Error::invalid(format!(
                 "{} is not a run folder: give the --out folder of `coldforge train`",
@@ -508,6 +519,10 @@ impl RunDir {
             )));
         }
         load_model_into(&mut model, &weights)?;
+        let model = match compute {
+            Compute::Cpu => model,
+            _ => model.to_device(&compute.inference()?),
+        };
         Ok((config, model))
     }
 
@@ -779,9 +794,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let weights = dir.path().join("model.bpk");
         // A "classifier" with 3 outputs, and a fresh Siamese branch of another seed with 5.
-        let from = Trainer::new(&spec(&[6, 3]), 0.01, 0.9, 1.0, 7).unwrap();
+        let from = Trainer::new(&spec(&[6, 3]), 0.01, 0.9, 1.0, 7, Compute::Cpu).unwrap();
         save_model(from.model(), &weights).unwrap();
-        let mut to = Trainer::new(&spec(&[6, 5]), 0.01, 0.9, 1.0, 8).unwrap();
+        let mut to = Trainer::new(&spec(&[6, 5]), 0.01, 0.9, 1.0, 8, Compute::Cpu).unwrap();
         let device = super::super::backend::inference();
         let x = Tensor::<4>::from_data(
             TensorData::new(
@@ -816,7 +831,7 @@ mod tests {
             arch: Arch::Simple2,
             ..spec(&[6, 3])
         };
-        let simple2 = Trainer::new(&other, 0.01, 0.9, 1.0, 7).unwrap();
+        let simple2 = Trainer::new(&other, 0.01, 0.9, 1.0, 7, Compute::Cpu).unwrap();
         let wrong = dir.path().join("simple2.bpk");
         save_model(simple2.model(), &wrong).unwrap();
         let e = to.load_init(&wrong).unwrap_err().to_string();

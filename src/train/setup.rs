@@ -2,6 +2,7 @@
 //! a resumed run's from its folder; then the data, the pair sampler and the trainer, ready for
 //! [`super::run::train`].
 
+use super::backend::Compute;
 use super::data::Images;
 use super::model::{Arch, ModelSpec, head_text, parse_head, pool_text};
 use super::run::{self, DataSpec, Objective, RunDir, RunState, TrainConfig, Trainer};
@@ -63,6 +64,8 @@ pub struct TrainOptions {
     pub place_cell: Option<f64>,
     /// The most memory a step may take, bytes (None: what the machine has available).
     pub max_memory: Option<f64>,
+    /// Where the network runs.
+    pub device: Compute,
 }
 
 impl TrainOptions {
@@ -151,7 +154,7 @@ impl TrainConfig {
             imagenet,
             pretrained: o.pretrained.clone(),
             init: init.map(|(dir, _)| dir),
-            backend: super::backend::NAME.into(),
+            backend: o.device.backend().into(),
             objective: o.objective,
             rooms,
             place_cell: o.place_cell,
@@ -231,6 +234,7 @@ pub struct Session {
 /// # Errors
 /// A folder that already holds a run, bad data or options (see [`TrainConfig::new`]), a write failure.
 pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
+    options.device.require_built()?;
     if rundir.config().exists() {
         return Err(Error::invalid(format!(
             "{} already holds a run (config.json); continue it with --resume, or give another --out",
@@ -248,7 +252,15 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
         Some(cell) => places(&pool, cell)?,
     };
     let config = TrainConfig::new(options, &pool)?;
-    session(rundir, config, images, pool, false, options.max_memory)
+    session(
+        rundir,
+        config,
+        images,
+        pool,
+        false,
+        options.max_memory,
+        options.device,
+    )
 }
 
 /// `pool` with each room cut into places: the squares of side `cell` metres of the x/y grid (from the
@@ -274,7 +286,8 @@ fn places(pool: &Pool, cell: f64) -> Result<Pool> {
 }
 
 /// Continues the run in `rundir`, extended to `epochs` in all when given; `skip_bad_samples` may be
-/// turned on; `max_memory` as [`TrainOptions::max_memory`].
+/// turned on; `max_memory` and `device` as in [`TrainOptions`] (a run may move between devices: the
+/// weights and optimizer state are plain numbers).
 ///
 /// # Errors
 /// A folder without a run, data that cannot be opened, a step larger than the memory, a write failure.
@@ -283,7 +296,9 @@ pub fn resume(
     epochs: Option<usize>,
     skip_bad_samples: bool,
     max_memory: Option<f64>,
+    device: Compute,
 ) -> Result<Session> {
+    device.require_built()?;
     let mut config = rundir.read_config().map_err(|e| {
         e.context(format!(
             "--resume: {} holds no run to continue",
@@ -294,12 +309,13 @@ pub fn resume(
         config.epochs = e;
     }
     config.skip_bad_samples |= skip_bad_samples;
+    config.backend = device.backend().into();
     let (images, pool) = config.data.open()?;
     let pool = match config.place_cell {
         Some(cell) => places(&pool, cell)?,
         None => pool,
     };
-    session(rundir, config, images, pool, true, max_memory)
+    session(rundir, config, images, pool, true, max_memory, device)
 }
 
 fn session(
@@ -309,13 +325,20 @@ fn session(
     pool: Pool,
     resumed: bool,
     max_memory: Option<f64>,
+    device: Compute,
 ) -> Result<Session> {
     // Before anything is allocated or written: refuse a step the machine cannot hold.
     let images_per_step = match config.objective {
         Objective::Siamese => 2 * config.batch,
         Objective::Classify => config.batch,
     };
-    let memory = super::memory::check(&config.model, images_per_step, config.batch, max_memory)?;
+    // The estimate is the CPU backend's; a GPU's free memory is not read, so there only --max-memory
+    // refuses.
+    let memory = if device == Compute::Cpu || max_memory.is_some() {
+        super::memory::check(&config.model, images_per_step, config.batch, max_memory)?
+    } else {
+        super::memory::Estimate::of(&config.model, images_per_step)?
+    };
     let sampler = run::sampler(&config, pool)?;
     let mut trainer = Trainer::new(
         &config.model,
@@ -323,6 +346,7 @@ fn session(
         config.momentum,
         config.margin,
         config.seed,
+        device,
     )?
     .with_objective(config.objective);
     let state = rundir.read_state()?;
