@@ -1,13 +1,16 @@
 #!/usr/bin/env python3
-"""The training step of `coldforge bench train`, in PyTorch on the CPU, for the ratio in docs/performance.md.
+"""The training step of `coldforge bench train`, in PyTorch (on the CPU, or with --device cuda on a GPU), for
+the ratio in docs/performance.md.
 
 Same networks (the paper's Simple 1/2, torchvision's AlexNet and VGG16 features, written out here so that
 torchvision is not needed), adaptive average pool to 4x16, head 500-500-5 with ReLU between, contrastive
 loss (margin 2), SGD lr 0.001 momentum 0.9, a batch of 16 pairs = 32 images through one forward pass, random
 inputs. Each configuration runs in a process of its own so its peak RSS is its own.
-Needs: pip install torch   (PyPI's wheel runs on the CPU)
+On a GPU the step ends with torch.cuda.synchronize() before the clock stops, and the peak GPU memory
+(torch.cuda.max_memory_allocated) is reported beside the host's peak RSS.
+Needs: pip install torch   (PyPI's wheel runs on the CPU, and on an NVIDIA GPU with its driver)
 Usage: python3 bench/train_torch.py [--arch simple1,simple2,alexnet,vgg16] [--input 128x512,32x128]
-       [--batch 16] [--steps 3] [--threads 2] [--json]
+       [--batch 16] [--steps 3] [--threads 2] [--device cpu|cuda] [--json]
 """
 import argparse
 import json
@@ -49,18 +52,22 @@ def features(arch, nn):
     raise SystemExit(f"unknown architecture {arch}")
 
 
-def one(arch, h, w, batch, steps, threads):
+def one(arch, h, w, batch, steps, threads, device):
     import torch
     import torch.nn as nn
     torch.set_num_threads(threads)
     torch.manual_seed(1)
+    if device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("--device cuda: torch sees no CUDA GPU")
     feats, c = features(arch, nn)
     model = nn.Sequential(feats, nn.AdaptiveAvgPool2d((4, 16)), nn.Flatten(),
                           nn.Linear(c * 64, 500), nn.ReLU(), nn.Linear(500, 500), nn.ReLU(), nn.Linear(500, 5))
+    model = model.to(device)
     opt = torch.optim.SGD(model.parameters(), lr=0.001, momentum=0.9)
-    a = torch.rand(batch, 3, h, w)
-    b = torch.rand(batch, 3, h, w)
-    y = torch.tensor([i % 2 for i in range(batch)], dtype=torch.float32)
+    a = torch.rand(batch, 3, h, w, device=device)
+    b = torch.rand(batch, 3, h, w, device=device)
+    y = torch.tensor([i % 2 for i in range(batch)], dtype=torch.float32, device=device)
+    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
 
     def step():
         both = model(torch.cat([a, b]))
@@ -70,6 +77,7 @@ def one(arch, h, w, batch, steps, threads):
         opt.zero_grad()
         loss.backward()
         opt.step()
+        sync()
 
     step()
     times = []
@@ -78,9 +86,13 @@ def one(arch, h, w, batch, steps, threads):
         step()
         times.append(time.perf_counter() - t)
     med = statistics.median(times)
-    return {"arch": arch, "input": [h, w], "batch": batch, "steps": steps, "step_s": med, "min_step_s": min(times),
-            "pairs_per_s": batch / med, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-            "torch": torch.__version__, "threads": threads}
+    r = {"arch": arch, "input": [h, w], "batch": batch, "steps": steps, "step_s": med, "min_step_s": min(times),
+         "pairs_per_s": batch / med, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+         "torch": torch.__version__, "threads": threads, "device": device}
+    if device == "cuda":
+        r["gpu"] = torch.cuda.get_device_name()
+        r["peak_gpu_mib"] = torch.cuda.max_memory_allocated() / 2**20
+    return r
 
 
 def main():
@@ -90,6 +102,7 @@ def main():
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--steps", type=int, default=3)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     p.add_argument("--json", action="store_true")
     p.add_argument("--one", help=argparse.SUPPRESS)
     a = p.parse_args()
@@ -97,7 +110,7 @@ def main():
         arch, size = a.one.split("@")
         h, w = (int(v) for v in size.split("x"))
         try:
-            print(json.dumps(one(arch, h, w, a.batch, a.steps, a.threads)))
+            print(json.dumps(one(arch, h, w, a.batch, a.steps, a.threads, a.device)))
         except RuntimeError as e:
             print(json.dumps({"arch": arch, "input": [h, w], "error": str(e).splitlines()[0]}))
         return
@@ -105,7 +118,8 @@ def main():
     for size in a.input.split(","):
         for arch in a.arch.split(","):
             out = subprocess.run([sys.executable, __file__, "--one", f"{arch}@{size}", "--batch", str(a.batch),
-                                  "--steps", str(a.steps), "--threads", str(a.threads)], capture_output=True, text=True)
+                                  "--steps", str(a.steps), "--threads", str(a.threads), "--device", a.device],
+                             capture_output=True, text=True)
             r = json.loads(out.stdout) if out.stdout.strip() else {"arch": arch, "input": size, "error": out.stderr[-300:]}
             items.append(r)
             if not a.json:
