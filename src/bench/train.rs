@@ -100,10 +100,7 @@ pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize, device: Compute) ->
     use rand::Rng as _;
     let ([h, w], arch) = (spec.input, spec.arch.name());
     // What `train` refuses, this refuses too, before allocating anything.
-    let estimate = match device {
-        Compute::Cpu => crate::train::memory::check(spec, 2 * batch, batch, None)?,
-        _ => crate::train::memory::Estimate::of(spec, 2 * batch)?,
-    };
+    let estimate = crate::train::memory::check(spec, 2 * batch, batch, None, device)?;
     let mut trainer = Trainer::new(spec, 0.001, 0.9, 2.0, 1, device)?;
     let mut rng = crate::seed::rng(1);
     let mut pixels = || {

@@ -12,6 +12,7 @@
 //! average; docs/performance.md, "memory"), and a test holds the estimate to within 20 % of peaks it
 //! measures. ReLU outputs add nothing measurable (the fit gives them no weight), so they are not counted.
 
+use super::backend::Compute;
 use super::model::{Footprint, ModelSpec};
 use crate::{Error, Result};
 
@@ -136,8 +137,9 @@ pub fn parse_size(text: &str) -> Result<f64> {
     }
 }
 
-/// The estimate of a step of `spec` with `images` images, or an error when it exceeds `limit` (bytes;
-/// None: the memory available now, when it can be read), naming what to lower.
+/// The estimate of a step of `spec` with `images` images on `device`, or an error when it exceeds
+/// `limit` (bytes; None: on the CPU the memory available now, when it can be read; on a GPU, whose free
+/// memory is not read, no limit), naming what to lower.
 ///
 /// # Errors
 /// An input too small for the extractor; a step larger than the limit.
@@ -146,11 +148,13 @@ pub fn check(
     images: usize,
     batch: usize,
     limit: Option<f64>,
+    device: Compute,
 ) -> Result<Estimate> {
     let estimate = Estimate::of(spec, images)?;
-    let (limit, what) = match limit {
-        Some(l) => (Some(l), "--max-memory"),
-        None => (available(), "available"),
+    let (limit, what) = match (limit, device) {
+        (Some(l), _) => (Some(l), "--max-memory"),
+        (None, Compute::Cpu) => (available(), "available"),
+        (None, _) => (None, "available"),
     };
     if let Some(limit) = limit.filter(|&l| estimate.bytes > l) {
         let [h, w] = spec.input;
@@ -223,7 +227,7 @@ mod tests {
     #[test]
     fn a_step_beyond_the_limit_is_refused_with_what_to_lower() {
         let huge = spec(Arch::Simple1, 100_000, 100_000, None);
-        let err = check(&huge, 32, 16, Some(24.0 * GIB))
+        let err = check(&huge, 32, 16, Some(24.0 * GIB), Compute::Cpu)
             .unwrap_err()
             .to_string();
         assert!(
@@ -232,10 +236,12 @@ mod tests {
         );
         assert!(err.contains("more than the 24.0 GiB --max-memory"), "{err}");
         let small = spec(Arch::Simple1, 32, 128, Some([4, 16]));
-        assert!(check(&small, 32, 16, Some(24.0 * GIB)).is_ok());
+        assert!(check(&small, 32, 16, Some(24.0 * GIB), Compute::Cpu).is_ok());
         // Unpooled Simple 1 at 128 × 512: its first head layer (262,144 × 500 weights) dominates.
         let wide = spec(Arch::Simple1, 128, 512, None);
-        let err = check(&wide, 2, 1, Some(GIB)).unwrap_err().to_string();
+        let err = check(&wide, 2, 1, Some(GIB), Compute::Cpu)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("--pool"), "{err}");
     }
 

@@ -332,13 +332,13 @@ fn session(
         Objective::Siamese => 2 * config.batch,
         Objective::Classify => config.batch,
     };
-    // The estimate is the CPU backend's; a GPU's free memory is not read, so there only --max-memory
-    // refuses.
-    let memory = if device == Compute::Cpu || max_memory.is_some() {
-        super::memory::check(&config.model, images_per_step, config.batch, max_memory)?
-    } else {
-        super::memory::Estimate::of(&config.model, images_per_step)?
-    };
+    let memory = super::memory::check(
+        &config.model,
+        images_per_step,
+        config.batch,
+        max_memory,
+        device,
+    )?;
     let sampler = run::sampler(&config, pool)?;
     let mut trainer = Trainer::new(
         &config.model,
