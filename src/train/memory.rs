@@ -7,23 +7,27 @@
 //! — the weights with their gradients and SGD momenta; every image's layer outputs kept for the backward
 //! pass, with their gradients; and the largest convolution's unfolded input, which the backend builds
 //! for the whole step at once ([`Footprint`] counts each). `images` is the step's images: two per pair
-//! for a Siamese network. The constants were fitted to 22 peaks measured with `coldforge bench train`
-//! (five architectures, three input sizes, pooled and not, batches 4 and 16: within 17 %, 6 % on
-//! average; docs/performance.md, "memory"), and a test holds the estimate to within 20 % of peaks it
-//! measures. ReLU outputs add nothing measurable (the fit gives them no weight), so they are not counted.
+//! for a Siamese network. The constants were fitted to 25 peaks measured with `coldforge bench train`
+//! (Simple 1 and 2, AlexNet, VGG11, VGG11-BN, VGG16, DenseNet-121; three input sizes, pooled and not,
+//! batches 4, 8 and 16: within 18 %, 12 % on average; docs/performance.md, "memory"), and a test holds
+//! the estimate to within 20 % of peaks it measures. ReLU outputs add nothing measurable (the fit gives
+//! them no weight), so they are not counted. The workspace weighs little since the convolutions unfold
+//! their input in blocks of a few hundred KiB (vendor/burn-flex/PATCHED.md) rather than whole.
 
 use super::backend::Compute;
 use super::model::{Footprint, ModelSpec};
 use crate::{Error, Result};
 
 /// The process before the network: the binary, the thread pool, the allocator's arenas (bytes).
-const BASE: f64 = 25.0 * MIB;
+const BASE: f64 = 10.0 * MIB;
 /// f32 copies per weight: the weight, its gradient, its momentum and the update's temporary.
 const PER_PARAMETER: f64 = 4.0;
-/// f32 copies per kept layer output: the output and part of its gradient at the peak of the backward.
-const PER_KEPT: f64 = 1.5;
-/// f32 copies per value of the largest unfolded convolution input.
-const PER_WORKSPACE: f64 = 1.0;
+/// f32 copies per kept layer output: the output, its gradient and the backward's temporaries at the
+/// peak of the backward pass.
+const PER_KEPT: f64 = 2.25;
+/// f32 copies per value of the largest unfolded convolution input (fitted: what the convolution paths
+/// that still unfold whole — 1 × 1 kernels, strides above one — hold).
+const PER_WORKSPACE: f64 = 0.12;
 
 const MIB: f64 = 1024.0 * 1024.0;
 const GIB: f64 = 1024.0 * MIB;
