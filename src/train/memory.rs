@@ -9,7 +9,7 @@
 //! for the whole step at once ([`Footprint`] counts each). `images` is the step's images: two per pair
 //! for a Siamese network. The constants were fitted to 25 peaks measured with `coldforge bench train`
 //! (Simple 1 and 2, AlexNet, VGG11, VGG11-BN, VGG16, DenseNet-121; three input sizes, pooled and not,
-//! batches 4, 8 and 16: within 18 %, 12 % on average; docs/performance.md, "memory"), and a test holds
+//! batches 4, 8 and 16: within 19 %, 9 % on average, the test's ten within 16 %; docs/performance.md, "memory"), and a test holds
 //! the estimate to within 20 % of peaks it measures. ReLU outputs add nothing measurable (the fit gives
 //! them no weight), so they are not counted. The workspace weighs little since the convolutions unfold
 //! their input in blocks of a few hundred KiB (vendor/burn-flex/PATCHED.md) rather than whole.
@@ -19,15 +19,15 @@ use super::model::{Footprint, ModelSpec};
 use crate::{Error, Result};
 
 /// The process before the network: the binary, the thread pool, the allocator's arenas (bytes).
-const BASE: f64 = 10.0 * MIB;
+const BASE: f64 = 20.0 * MIB;
 /// f32 copies per weight: the weight, its gradient, its momentum and the update's temporary.
 const PER_PARAMETER: f64 = 4.0;
 /// f32 copies per kept layer output: the output, its gradient and the backward's temporaries at the
 /// peak of the backward pass.
-const PER_KEPT: f64 = 2.25;
+const PER_KEPT: f64 = 2.15;
 /// f32 copies per value of the largest unfolded convolution input (fitted: what the convolution paths
 /// that still unfold whole — 1 × 1 kernels, strides above one — hold).
-const PER_WORKSPACE: f64 = 0.12;
+const PER_WORKSPACE: f64 = 0.10;
 
 const MIB: f64 = 1024.0 * 1024.0;
 const GIB: f64 = 1024.0 * MIB;
