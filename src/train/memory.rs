@@ -9,9 +9,9 @@
 //! for the whole step at once ([`Footprint`] counts each). `images` is the step's images: two per pair
 //! for a Siamese network. The constants were fitted to 25 peaks measured with `coldforge bench train`
 //! (Simple 1 and 2, AlexNet, VGG11, VGG11-BN, VGG16, DenseNet-121; three input sizes, pooled and not,
-//! batches 4, 8 and 16: within 19 %, 9 % on average, the test's ten within 16 %; docs/performance.md, "memory"), and a test holds
-//! the estimate to within 20 % of peaks it measures. ReLU outputs add nothing measurable (the fit gives
-//! them no weight), so they are not counted. The workspace weighs little since the convolutions unfold
+//! batches 4, 8 and 16: within 19 %, 9 % on average, the test's ten within 16 %; docs/performance.md,
+//! "memory"), and a test holds the estimate to within 20 % of peaks it measures. ReLU outputs add
+//! nothing measurable (the fit gives them no weight), so they are not counted. The workspace weighs little since the convolutions unfold
 //! their input in blocks of a few hundred KiB (vendor/burn-flex/PATCHED.md) rather than whole.
 
 use super::backend::Compute;

@@ -338,24 +338,24 @@ pub fn save_model(model: &Branch, path: &Path) -> Result<()> {
     let mut store = BurnpackStore::from_file(path)
         .overwrite(true)
         .auto_extension(false);
-    let device = model.device();
-    if device.clone().without_autodiff() == super::backend::inference() {
-        return model
-            .save_into(&mut store)
-            .map_err(|e| Error::format(path, None, format!("cannot save the model: {e:?}")));
-    }
     // A GPU's weights are brought to the CPU first, after its queue has drained, rather than read
     // back one by one by the store while it writes: that hung wgpu on Mesa's software driver.
-    device.sync().map_err(|e| {
-        Error::format(
-            path,
-            None,
-            format!("cannot read the weights off the {device:?}: {e:?}"),
-        )
-    })?;
+    let device = model.device();
+    let on_cpu;
+    let model = if device.clone().without_autodiff() == super::backend::inference() {
+        model
+    } else {
+        device.sync().map_err(|e| {
+            Error::format(
+                path,
+                None,
+                format!("cannot read the weights off the {device:?}: {e:?}"),
+            )
+        })?;
+        on_cpu = model.valid().to_device(&super::backend::inference());
+        &on_cpu
+    };
     model
-        .valid()
-        .to_device(&super::backend::inference())
         .save_into(&mut store)
         .map_err(|e| Error::format(path, None, format!("cannot save the model: {e:?}")))
 }
