@@ -1,4 +1,5 @@
-//! The `coldforge` binary: parse, dispatch, map errors to exit codes (0 ok, 1 error; a closed pipe is ok).
+//! The `coldforge` binary: parse, dispatch, map errors to exit codes (0 ok, 1 error, 2 usage error, 3
+//! damage found by `verify`; a closed pipe is ok).
 //! `cli` is its contact with the library (argument shapes, progress bars, JSON output), `cmd` one file per
 //! subcommand.
 
@@ -40,8 +41,8 @@ fn main() -> ExitCode {
     let cli = match cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
-            // --help and --version print to stdout and succeed; usage errors are user errors (exit 1).
-            let code = if e.use_stderr() { 1 } else { 0 };
+            // --help and --version print to stdout and succeed; usage errors exit 2 (clap's convention).
+            let code = if e.use_stderr() { cli::EXIT_USAGE } else { 0 };
             let _ = e.print();
             return ExitCode::from(code);
         }
@@ -49,7 +50,7 @@ fn main() -> ExitCode {
     if let Some(n) = cli.global.threads {
         if n == 0 {
             eprintln!("coldforge: --threads must be at least 1");
-            return ExitCode::from(1);
+            return ExitCode::from(cli::EXIT_USAGE);
         }
         if let Err(e) = rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -64,7 +65,8 @@ fn main() -> ExitCode {
         Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("coldforge: {}", error_message(&err));
-            ExitCode::from(1)
+            let code = err.downcast_ref::<cli::Exit>().map_or(1, |e| e.code);
+            ExitCode::from(code)
         }
     }
 }

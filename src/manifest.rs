@@ -371,9 +371,9 @@ where
     R::Item: AsRef<[u8]>,
     I: IntoIterator<Item = R>,
 {
-    let tmp = path.with_extension("csv.tmp-coldforge");
-    let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    let mut w = csv::Writer::from_writer(std::io::BufWriter::new(file));
+    let out = crate::files::AtomicFile::create(path)?;
+    let tmp = out.temp_path().to_path_buf();
+    let mut w = csv::Writer::from_writer(std::io::BufWriter::new(out.file()));
     let io = |e: csv::Error| Error::format(&tmp, None, format!("cannot write: {e}"));
     w.write_record(header).map_err(io)?;
     for row in rows {
@@ -381,7 +381,7 @@ where
     }
     w.flush().map_err(|e| Error::io(&tmp, e))?;
     drop(w);
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    out.commit()
 }
 
 /// Writes frames (with an optional trailing `set` column) to `path`.

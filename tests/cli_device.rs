@@ -31,7 +31,7 @@ fn a_device_this_build_lacks_is_refused_naming_the_feature() {
         ]);
         assert!(err.contains(&feature), "{err}");
     }
-    let err = wd.fails(&["bench", "train", "--device", "gpu"]);
+    let err = wd.usage_error(&["bench", "train", "--device", "gpu"]);
     assert!(err.contains("cpu") && err.contains("wgpu"), "{err}");
 }
 

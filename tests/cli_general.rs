@@ -25,18 +25,56 @@ fn help_lists_subcommands_and_exits_zero() {
     assert_contains!(wd.ok(&["bench", "effects", "--help"]), "Example");
 }
 
+/// README, "Exit codes": 0 success, 1 error, 2 usage error, 3 damage found by `verify` (its test is
+/// in cli_materialize and reliability).
 #[test]
-fn unknown_flag_is_a_user_error() {
+fn exit_codes_tell_usage_errors_from_errors() {
     let wd = Workdir::new();
-    let err = wd.fails(&["synth", "--bogus"]);
+    let err = wd.usage_error(&["synth", "--bogus"]);
     assert_contains!(err, "--bogus");
+    assert_contains!(wd.usage_error(&["frobnicate"]), "frobnicate");
+    assert_contains!(wd.usage_error(&["synth", "--frames", "many"]), "many");
+    assert_contains!(
+        wd.usage_error(&["--progress-every", "0", "synth", "--out", "x"]),
+        "above 0"
+    );
+    let err = wd.usage_error(&["--threads", "0", "synth", "--out", "x", "--frames", "1"]);
+    assert_contains!(err, "--threads");
+    // Well-formed, but the work fails: an error.
+    assert_contains!(wd.fails(&["verify", "no-such-folder"]), "no-such-folder");
+    wd.ok(&["--version"]);
 }
 
+/// A job's log (stderr not a terminal) gets a plain progress line every --progress-every seconds and a
+/// last one when the task ends; --quiet silences them.
 #[test]
-fn zero_threads_is_refused() {
+fn progress_is_plain_lines_in_a_log_and_quiet_silences_it() {
     let wd = Workdir::new();
-    let err = wd.fails(&["--threads", "0", "synth", "--out", "x", "--frames", "1"]);
-    assert_contains!(err, "--threads");
+    let run = |extra: &[&str], out: &str| {
+        let mut args = extra.to_vec();
+        args.extend(["synth", "--out", out, "--frames", "40"]);
+        let o = wd.run(&args);
+        assert!(o.status.success());
+        String::from_utf8(o.stderr).unwrap()
+    };
+    let log = run(&["--progress-every", "0.001"], "a");
+    let lines: Vec<&str> = log.lines().filter(|l| l.starts_with("synth")).collect();
+    assert!(lines.len() >= 2, "{log}");
+    // 40 frames of each of the six sequences: `synth: 36/240 (15.0 %), 70.2/s, ETA 2.9s`, …, and the
+    // last `synth: 240/240 (100.0 %), 71.3/s, done in 3.4s`.
+    let first = lines[0];
+    assert!(
+        first.contains("/240 (") && first.contains("/s, ETA "),
+        "{first}"
+    );
+    let last = lines[lines.len() - 1];
+    assert!(
+        last.contains(": 240/240 (100.0 %)") && last.contains("done in"),
+        "{last}"
+    );
+    // The default interval (30 s) outlasts this run: nothing.
+    assert!(!run(&[], "b").contains("synth:"));
+    assert!(!run(&["--quiet", "--progress-every", "0.001"], "c").contains("synth:"));
 }
 
 #[test]

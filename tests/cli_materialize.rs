@@ -335,7 +335,7 @@ fn plain_tar_shards_hold_the_same_samples_and_are_read_by_tar_webdataset_and_wid
     let mut raw = good.clone();
     raw[700] ^= 0x10;
     std::fs::write(&path, raw).unwrap();
-    assert_contains!(wd.fails(&["verify", "t"]), "train-000002.tar");
+    assert_contains!(wd.fails_with(3, &["verify", "t"]), "train-000002.tar");
     std::fs::write(&path, good).unwrap();
     // Python: webdataset straight from the files and wids through shardindex.json.
     let Some(python) = python() else { return };
@@ -465,4 +465,52 @@ fn a_folder_of_another_format_version_is_refused_by_name() {
         );
         assert_contains!(e, "s/index.json");
     }
+}
+
+/// `--worker slurm` and `--worker k8s/N` take the worker from a Slurm array's or a Kubernetes Indexed
+/// Job's environment: three workers so started (an array numbered from 1 included) give the single
+/// run's folder; outside such a job the variable is named.
+#[test]
+fn workers_from_slurm_and_kubernetes_environments_give_the_single_runs_bytes() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "single", &[]);
+    let with_env = |worker: &str, vars: &[(&str, &str)]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_coldforge"))
+            .args(materialize_args("env", &["--worker", worker]))
+            .envs(vars.iter().copied())
+            .current_dir(wd.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let array = [
+        ("SLURM_ARRAY_TASK_MIN", "1"),
+        ("SLURM_ARRAY_TASK_COUNT", "3"),
+    ];
+    with_env(
+        "slurm",
+        &[&array[..], &[("SLURM_ARRAY_TASK_ID", "1")]].concat(),
+    );
+    with_env("k8s/3", &[("JOB_COMPLETION_INDEX", "1")]);
+    with_env(
+        "slurm",
+        &[&array[..], &[("SLURM_ARRAY_TASK_ID", "3")]].concat(),
+    );
+    assert!(tree(&wd.join("env")) == tree(&wd.join("single")));
+    let outside = Command::new(env!("CARGO_BIN_EXE_coldforge"))
+        .args(materialize_args("x", &["--worker", "k8s/3"]))
+        .env_remove("JOB_COMPLETION_INDEX")
+        .current_dir(wd.path())
+        .output()
+        .unwrap();
+    assert_eq!(outside.status.code(), Some(1));
+    assert_contains!(
+        String::from_utf8_lossy(&outside.stderr),
+        "JOB_COMPLETION_INDEX"
+    );
 }

@@ -97,7 +97,7 @@ fn a_short_run_lowers_the_loss_and_separates_rooms_better_than_untrained() {
 }
 
 #[test]
-fn runs_are_reproducible_resume_and_survive_ctrl_c() {
+fn runs_are_reproducible_resume_and_survive_ctrl_c_and_sigterm() {
     let wd = Workdir::new();
     panoramas(&wd);
     train(&wd, "straight", &["--epochs", "3"]);
@@ -137,45 +137,48 @@ fn runs_are_reproducible_resume_and_survive_ctrl_c() {
         "epoch 3: loss"
     );
     assert_eq!(losses("straight"), losses("resumed"));
-    // Ctrl-C part-way: a checkpoint, a clean exit, and a resume that ends where the straight run does.
-    let mut args: Vec<String> = ["train", "--out", "stopped", "--epochs", "3"]
-        .map(String::from)
-        .to_vec();
-    args.extend(QUICK.map(String::from));
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_coldforge"))
-        .args(&args)
-        .current_dir(wd.path())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    // Wait for the first epoch's checkpoint, then interrupt.
-    let t = std::time::Instant::now();
-    while !wd.join("stopped/checkpoints/epoch-001.bpk").exists() && t.elapsed().as_secs() < 60 {
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
-    // SAFETY: kill(2) with the child's pid and SIGINT; no memory is touched.
-    unsafe { libc_kill(child.id() as i32, 2) };
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "a clean exit after Ctrl-C: {:?}",
-        out.status
-    );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let state: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(wd.join("stopped/state.json")).unwrap()).unwrap();
-    if stdout.contains("interrupted") {
+    // Ctrl-C (SIGINT) or a scheduler's SIGTERM (a Slurm time limit, a Kubernetes eviction) part-way, at
+    // a seeded moment after the first epoch's checkpoint: a checkpoint, exit 0, and a resume that ends
+    // where the straight run does.
+    let mut rng = coldforge::seed::rng(20);
+    for (signal, run) in [(2, "stopped-int"), (15, "stopped-term")] {
+        let mut args: Vec<String> = ["train", "--out", run, "--epochs", "3"]
+            .map(String::from)
+            .to_vec();
+        args.extend(QUICK.map(String::from));
+        let child = std::process::Command::new(env!("CARGO_BIN_EXE_coldforge"))
+            .args(&args)
+            .current_dir(wd.path())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let t = std::time::Instant::now();
+        while !wd.join(run).join("checkpoints/epoch-001.bpk").exists() && t.elapsed().as_secs() < 60
+        {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let delay = rand::Rng::random_range(&mut rng, 0..200);
+        std::thread::sleep(std::time::Duration::from_millis(delay));
+        crate::util::send_signal(&child, signal);
+        let out = child.wait_with_output().unwrap();
         assert!(
-            state["epochs_done"].as_u64().unwrap() < 3 || state["steps_done"].as_u64().unwrap() > 0
+            out.status.success(),
+            "signal {signal} after {delay} ms: a clean exit, not {:?}",
+            out.status
         );
-        wd.ok(&["train", "--out", "stopped", "--resume"]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let state: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(wd.join(run).join("state.json")).unwrap())
+                .unwrap();
+        if stdout.contains("interrupted") {
+            assert!(
+                state["epochs_done"].as_u64().unwrap() < 3
+                    || state["steps_done"].as_u64().unwrap() > 0
+            );
+            wd.ok(&["train", "--out", run, "--resume"]);
+        }
+        assert_eq!(auc(&wd, run), auc(&wd, "straight"), "signal {signal}");
     }
-    assert_eq!(auc(&wd, "stopped"), auc(&wd, "straight"));
-}
-
-unsafe extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Hardening (docs/reliability.md): materialize killed at random moments and resumed, a disk that fills
 //! up (a real tmpfs, and an injected write error at every file materialize writes), damaged shards met by
-//! `verify`, `get` and the trainer, and the same bytes whatever the threads and workers.
+//! `verify`, `get` and the trainer, the same bytes whatever the threads and workers, and eight workers
+//! started together on one folder.
 
 use crate::cli_materialize::{materialize, materialize_args, sources};
 use crate::util::{Workdir, tool_or_skip, tree};
@@ -117,6 +118,60 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
     );
 }
 
+/// SIGTERM (a scheduler's stop) or SIGINT at seeded moments: materialize finishes the shard in hand,
+/// exits 1 saying that a rerun resumes, leaves no temporary and nothing damaged, and the rerun gives the
+/// uninterrupted run's bytes.
+#[test]
+fn materialize_stopped_by_a_signal_says_so_and_the_rerun_resumes() {
+    let wd = Workdir::new();
+    sources(&wd);
+    wd.ok(&[&SOAK[..], &["whole"]].concat());
+    let reference = tree(&wd.join("whole"));
+    let mut rng = coldforge::seed::rng(15);
+    for (round, signal) in [15, 2, 15].into_iter().enumerate() {
+        let out = format!("s{round}");
+        let child = Command::new(env!("CARGO_BIN_EXE_coldforge"))
+            .args(SOAK)
+            .arg(&out)
+            .current_dir(wd.path())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        // After the first shard is complete, a further seeded 0–150 ms.
+        let t = Instant::now();
+        while !wd.join(&out).join("train-000000.idx.json").exists() && t.elapsed().as_secs() < 60 {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(rng.random_range(0..150)));
+        crate::util::send_signal(&child, signal);
+        let done = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&done.stderr);
+        if done.status.success() {
+            // The run was done before the signal came: nothing to check but the bytes.
+            assert!(tree(&wd.join(&out)) == reference);
+            continue;
+        }
+        assert_eq!(done.status.code(), Some(1), "signal {signal}: {err}");
+        assert!(
+            err.contains("interrupted") && err.contains("rerun the same command"),
+            "{err}"
+        );
+        assert!(!wd.join(&out).join("index.json").exists());
+        let left: Vec<_> = tree(&wd.join(&out))
+            .into_iter()
+            .filter(|(p, _)| p.to_string_lossy().contains("tmp-coldforge"))
+            .collect();
+        assert!(left.is_empty(), "signal {signal}: a temporary left");
+        nothing_damaged(&wd.join(&out), &reference, &format!("signal {signal}"));
+        wd.ok(&[&SOAK[..], &[out.as_str()]].concat());
+        assert!(
+            tree(&wd.join(&out)) == reference,
+            "signal {signal}: the rerun's bytes"
+        );
+    }
+}
+
 /// A tmpfs mounted on a folder (root only), unmounted when dropped.
 struct Tmpfs(PathBuf);
 
@@ -191,29 +246,40 @@ fn every_file_materialize_writes_fails_cleanly_on_a_full_disk() {
     sources(&wd);
     materialize(&wd, "clean", &[]);
     let reference = tree(&wd.join("clean"));
-    // The temporary each write goes through, pointed at /dev/full: every write to it fails with ENOSPC.
+    // Each file materialize writes in turn, its temporary pointed at /dev/full (the fault hook of
+    // docs/reliability.md): every write to it fails with ENOSPC.
     let faults = [
-        "materialize.tmp-coldforge",
-        "sources.tmp-coldforge",
-        "train-000002.tar.zst.tmp-coldforge",
-        "train-000002.idx.tmp-coldforge",
-        "index.tmp-coldforge",
+        "materialize.json",
+        "sources.csv",
+        "train-000002.tar.zst",
+        "train-000002.idx.json",
+        "index.json",
     ];
     for (i, fault) in faults.iter().enumerate() {
         let out = format!("f{i}");
-        std::fs::create_dir_all(wd.join(&out)).unwrap();
-        std::os::unix::fs::symlink("/dev/full", wd.join(&out).join(fault)).unwrap();
         let args = materialize_args(&out, &[]);
-        let err = wd.fails(&args);
+        let failed = Command::new(env!("CARGO_BIN_EXE_coldforge"))
+            .args(&args)
+            .env("COLDFORGE_FAULT_FULL_DISK", fault)
+            .current_dir(wd.path())
+            .output()
+            .unwrap();
+        assert_eq!(failed.status.code(), Some(1), "{fault}");
+        let err = String::from_utf8_lossy(&failed.stderr);
         assert_contains!(err, fault);
         assert_contains!(err.to_lowercase(), "no space left on device");
         assert!(
             !wd.join(&out).join("index.json").exists(),
             "{fault}: no index"
         );
+        let left: Vec<_> = std::fs::read_dir(wd.join(&out))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|n| n.to_string_lossy().contains("tmp-coldforge"))
+            .collect();
         assert!(
-            !wd.join(&out).join(fault).exists(),
-            "{fault}: the temporary is removed"
+            left.is_empty(),
+            "{fault}: the temporary is removed: {left:?}"
         );
         nothing_damaged(&wd.join(&out), &reference, fault);
         wd.ok(&args);
@@ -221,6 +287,45 @@ fn every_file_materialize_writes_fails_cleanly_on_a_full_disk() {
             tree(&wd.join(&out)) == reference,
             "{fault}: then the clean run's bytes"
         );
+    }
+}
+
+/// Eight workers of one dataset started together on one folder (as a Slurm array's tasks are), 50 times:
+/// every worker succeeds and the folder holds the single run's bytes (`sources.csv`, `materialize.json`
+/// and `index.json` are written by several of them at once).
+#[test]
+fn eight_workers_started_together_on_one_folder_all_succeed_50_times() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "single", &[]);
+    let reference = tree(&wd.join("single"));
+    for round in 0..50 {
+        let out = format!("r{round}");
+        let workers: Vec<_> = (0..8)
+            .map(|k| {
+                let worker = format!("{k}/8");
+                Command::new(env!("CARGO_BIN_EXE_coldforge"))
+                    .args(materialize_args(&out, &["--worker", &worker, "--quiet"]))
+                    .current_dir(wd.path())
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        for (k, w) in workers.into_iter().enumerate() {
+            let done = w.wait_with_output().unwrap();
+            assert!(
+                done.status.success(),
+                "round {round}, worker {k}/8: {}",
+                String::from_utf8_lossy(&done.stderr)
+            );
+        }
+        assert!(
+            tree(&wd.join(&out)) == reference,
+            "round {round}: not the single run's bytes"
+        );
+        std::fs::remove_dir_all(wd.join(&out)).unwrap();
     }
 }
 
@@ -311,7 +416,7 @@ fn damaged_shards_are_reported_precisely_and_readers_fail_clearly_or_skip() {
     sources(&wd);
     materialize(&wd, "s", &[]);
     let (bad, missing) = damage(&wd);
-    let err = wd.fails(&["verify", "s"]);
+    let err = wd.fails_with(3, &["verify", "s"]);
     assert_contains!(
         err,
         format!(

@@ -52,13 +52,23 @@ impl Workdir {
         String::from_utf8(out.stdout).unwrap()
     }
 
-    /// Runs and asserts a user error (exit 1); returns stderr.
+    /// Runs and asserts an error (exit 1); returns stderr.
     pub fn fails(&self, args: &[&str]) -> String {
+        self.fails_with(1, args)
+    }
+
+    /// Runs and asserts a usage error (exit 2: a wrong option or value); returns stderr.
+    pub fn usage_error(&self, args: &[&str]) -> String {
+        self.fails_with(2, args)
+    }
+
+    /// Runs and asserts exit `code` (README, "Exit codes"); returns stderr.
+    pub fn fails_with(&self, code: i32, args: &[&str]) -> String {
         let out = self.run(args);
         assert_eq!(
             out.status.code(),
-            Some(1),
-            "coldforge {args:?} should exit 1; stdout:\n{}\nstderr:\n{}",
+            Some(code),
+            "coldforge {args:?} should exit {code}; stdout:\n{}\nstderr:\n{}",
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
@@ -235,4 +245,15 @@ pub fn python() -> Option<PathBuf> {
         "run the tests with scripts/test, which makes .venv and sets COLDFORGE_PYTHON",
     )
     .then(|| python.unwrap())
+}
+
+/// Sends signal `signal` (2 SIGINT, 15 SIGTERM) to a child process.
+pub fn send_signal(child: &std::process::Child, signal: i32) {
+    unsafe extern "C" {
+        #[link_name = "kill"]
+        fn libc_kill(pid: i32, sig: i32) -> i32;
+    }
+    // SAFETY: kill(2) with the child's pid and a signal number; no memory is touched.
+    let sent = unsafe { libc_kill(child.id() as i32, signal) };
+    assert_eq!(sent, 0, "kill({}, {signal})", child.id());
 }

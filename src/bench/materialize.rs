@@ -127,7 +127,14 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         .clone()
         .unwrap_or_else(|| temp.as_ref().expect("made above").path().to_path_buf());
     let started = std::time::Instant::now();
-    let report = dataset::materialize(&out, &config, &sources, (0, 1), progress)?;
+    let report = dataset::materialize(
+        &out,
+        &config,
+        &sources,
+        (0, 1),
+        progress,
+        &std::sync::atomic::AtomicBool::new(false),
+    )?;
     let seconds = started.elapsed().as_secs_f64();
     let index = dataset::read_index(&out)?;
     let bytes: u64 = index.shards.iter().map(|s| s.bytes).sum();

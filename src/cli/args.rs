@@ -167,6 +167,59 @@ pub fn parse_pool(text: &str) -> anyhow::Result<Option<[usize; 2]>> {
     Ok(Some([h as usize, w as usize]))
 }
 
+/// Parses `--worker`: `K/N` (0 ≤ K < N); `slurm` (a Slurm job array's task: K is
+/// `SLURM_ARRAY_TASK_ID` − `SLURM_ARRAY_TASK_MIN`, N is `SLURM_ARRAY_TASK_COUNT`); or `k8s/N` (a Kubernetes
+/// Indexed Job's pod: K is `JOB_COMPLETION_INDEX`). `env` reads the environment.
+pub fn parse_worker_from(
+    text: &str,
+    env: impl Fn(&str) -> Option<String>,
+) -> anyhow::Result<(usize, usize)> {
+    let var = |name: &str, what: &str| -> anyhow::Result<usize> {
+        let value = env(name).ok_or_else(|| {
+            anyhow::anyhow!(
+                "--worker {text}: {name} is not set ({what}); outside such a job give --worker K/N"
+            )
+        })?;
+        value.trim().parse::<usize>().map_err(|_| {
+            anyhow::anyhow!("--worker {text}: {name}={value:?} is not a whole number ({what})")
+        })
+    };
+    let (k, n) = if text == "slurm" {
+        let what = "sbatch --array sets it";
+        if let Some(step) = env("SLURM_ARRAY_TASK_STEP")
+            && step.trim() != "1"
+        {
+            anyhow::bail!(
+                "--worker slurm: the array's step is {step} (SLURM_ARRAY_TASK_STEP); use a contiguous array such as --array=0-15, or --worker K/N"
+            );
+        }
+        let id = var("SLURM_ARRAY_TASK_ID", what)?;
+        let min =
+            env("SLURM_ARRAY_TASK_MIN").map_or(Ok(0), |_| var("SLURM_ARRAY_TASK_MIN", what))?;
+        let count = var("SLURM_ARRAY_TASK_COUNT", what)?;
+        (id.checked_sub(min).unwrap_or(usize::MAX), count)
+    } else if let Some(n) = text.strip_prefix("k8s/") {
+        let n = n.trim().parse::<usize>().map_err(|_| {
+            anyhow::anyhow!(
+                "--worker {text}: expected k8s/N with N the Job's completions, e.g. k8s/16"
+            )
+        })?;
+        let k = var(
+            "JOB_COMPLETION_INDEX",
+            "a Kubernetes Indexed Job sets it in every pod",
+        )?;
+        (k, n)
+    } else {
+        return parse_worker(text);
+    };
+    if n == 0 || k >= n {
+        anyhow::bail!(
+            "--worker {text}: worker {k} of {n} from the environment is out of range (0 ≤ K < N)"
+        );
+    }
+    Ok((k, n))
+}
+
 /// Parses `--worker K/N` (0 ≤ K < N).
 pub fn parse_worker(text: &str) -> anyhow::Result<(usize, usize)> {
     let parsed = text.split_once('/').and_then(|(k, n)| {
@@ -177,7 +230,9 @@ pub fn parse_worker(text: &str) -> anyhow::Result<(usize, usize)> {
     });
     match parsed {
         Some((k, n)) if n >= 1 && k < n => Ok((k, n)),
-        _ => anyhow::bail!("--worker `{text}`: expected K/N with 0 ≤ K < N, e.g. 0/4"),
+        _ => anyhow::bail!(
+            "--worker `{text}`: expected K/N with 0 ≤ K < N (e.g. 0/4), `slurm` or `k8s/N`"
+        ),
     }
 }
 
@@ -261,5 +316,67 @@ impl RecipeArgs {
         };
         recipe.check()?;
         Ok(recipe)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn from(text: &str, vars: &[(&str, &str)]) -> anyhow::Result<(usize, usize)> {
+        parse_worker_from(text, |name| {
+            vars.iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, v)| v.to_string())
+        })
+    }
+
+    #[test]
+    fn workers_come_from_slurm_and_kubernetes_environments() {
+        assert_eq!(from("2/5", &[]).unwrap(), (2, 5));
+        let slurm = [
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "8"),
+        ];
+        assert_eq!(from("slurm", &slurm).unwrap(), (3, 8));
+        // An array numbered from 1 (--array=1-8): its first task is worker 0.
+        let from_one = [
+            ("SLURM_ARRAY_TASK_ID", "8"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "8"),
+            ("SLURM_ARRAY_TASK_STEP", "1"),
+        ];
+        assert_eq!(from("slurm", &from_one).unwrap(), (7, 8));
+        assert_eq!(
+            from("k8s/16", &[("JOB_COMPLETION_INDEX", "15")]).unwrap(),
+            (15, 16)
+        );
+    }
+
+    #[test]
+    fn a_missing_or_wrong_environment_is_refused_naming_the_variable() {
+        let err = from("slurm", &[]).unwrap_err().to_string();
+        assert!(err.contains("SLURM_ARRAY_TASK_ID"), "{err}");
+        let err = from("k8s/4", &[]).unwrap_err().to_string();
+        assert!(err.contains("JOB_COMPLETION_INDEX"), "{err}");
+        let err = from("k8s/4", &[("JOB_COMPLETION_INDEX", "4")])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("out of range"), "{err}");
+        let err = from("k8s/4", &[("JOB_COMPLETION_INDEX", "two")])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("JOB_COMPLETION_INDEX=\"two\""), "{err}");
+        let stepped = [
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ];
+        let err = from("slurm", &stepped).unwrap_err().to_string();
+        assert!(err.contains("SLURM_ARRAY_TASK_STEP"), "{err}");
+        let err = from("k8s/x", &[]).unwrap_err().to_string();
+        assert!(err.contains("k8s/N"), "{err}");
+        let err = from("4/4", &[]).unwrap_err().to_string();
+        assert!(err.contains("K/N"), "{err}");
     }
 }

@@ -36,12 +36,16 @@ pub struct GlobalArgs {
     /// Print the summary as JSON on stdout, for programs.
     #[arg(long, global = true)]
     pub json: bool,
+    /// When stderr is not a terminal (a job's log), one progress line every SECS seconds instead of a bar.
+    #[arg(long, global = true, value_name = "SECS", default_value_t = 30.0, value_parser = progress::parse_every)]
+    pub progress_every: f64,
 }
 
 impl GlobalArgs {
-    /// Progress bars for the library to report to (drawn unless `--quiet` or stderr is not a terminal).
+    /// Progress for the library to report to: a bar on a terminal, plain lines every `--progress-every`
+    /// seconds otherwise, nothing with `--quiet`.
     pub fn bars(&self) -> progress::Bars {
-        progress::Bars::new(self.quiet)
+        progress::Bars::new(self.quiet, self.progress_every)
     }
 
     /// Prints `message` unless `--quiet`: on stdout, or on stderr with `--json` (stdout is the JSON's).
@@ -52,6 +56,45 @@ impl GlobalArgs {
             (false, true) => eprintln!("{message}"),
         }
     }
+}
+
+/// The exit code of a usage error (clap's convention): a wrong option or value, before any work.
+pub const EXIT_USAGE: u8 = 2;
+
+/// The exit code of `verify` when it found damage (the run itself worked).
+pub const EXIT_DAMAGE: u8 = 3;
+
+/// An error that ends the process with `code` instead of 1 (README, "Exit codes").
+#[derive(Debug)]
+pub struct Exit {
+    /// The process's exit code.
+    pub code: u8,
+    /// What is printed after `coldforge: `.
+    pub message: String,
+}
+
+impl std::fmt::Display for Exit {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for Exit {}
+
+/// A flag set by the first SIGINT (Ctrl-C), SIGTERM (a scheduler's stop: a Slurm time limit, a
+/// Kubernetes eviction) or SIGHUP, for long work to stop cleanly at its next safe point; a second signal
+/// ends the process at once (exit 130).
+pub fn stop_on_signal() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = std::sync::Arc::clone(&stop);
+    // Only one handler per process; a second call (none today) keeps the first.
+    let _ = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    });
+    stop
 }
 
 /// Prints `value` as pretty JSON on stdout.

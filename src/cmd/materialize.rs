@@ -1,6 +1,6 @@
 //! `coldforge materialize`: a plan × a set of panoramas → sharded archives.
 
-use crate::cli::args::{CodecArg, ContainerArg, parse_worker};
+use crate::cli::args::{CodecArg, ContainerArg, parse_worker_from};
 use crate::cli::{GlobalArgs, print_json};
 use anyhow::{Context, bail};
 use clap::Args;
@@ -55,8 +55,9 @@ pub struct MaterializeArgs {
     /// zstd level of the sample frames.
     #[arg(long, default_value_t = 3, value_name = "L")]
     pub zstd_level: i32,
-    /// Write only the shards of worker K of N (0-based), e.g. 0/4.
-    #[arg(long, value_name = "K/N")]
+    /// Write only the shards of worker K of N (0-based), e.g. 0/4; `slurm` takes K and N from a Slurm job
+    /// array's environment, `k8s/N` K from a Kubernetes Indexed Job's JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "K/N|slurm|k8s/N")]
     pub worker: Option<String>,
     /// Assemble index.json from the shards in --out (after distributed workers).
     #[arg(long)]
@@ -111,13 +112,23 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let worker = args
         .worker
         .as_deref()
-        .map(parse_worker)
+        .map(|w| parse_worker_from(w, |name| std::env::var(name).ok()))
         .transpose()?
         .unwrap_or((0, 1));
     let bars = global.bars();
     let sources = dataset::load_sources(set, args.calib.as_deref(), &bars)?;
     let config = Config::new(plan, &sources, &settings)?;
-    let report = dataset::materialize(&args.out, &config, &sources, worker, &bars)?;
+    // Ctrl-C or SIGTERM: the shard in hand is finished, then the run stops (exit 1) and says to rerun.
+    let stop = crate::cli::stop_on_signal();
+    let report = dataset::materialize(&args.out, &config, &sources, worker, &bars, &stop)?;
+    if report.interrupted {
+        anyhow::bail!(
+            "interrupted: {} shard(s) written now, {} kept; the other shards of {} are not written yet: rerun the same command to resume (complete shards are kept)",
+            report.written,
+            report.kept,
+            args.out.display()
+        );
+    }
     let elapsed = started.elapsed().as_secs_f64();
     let rate = report.samples_written as f64 / elapsed.max(1e-9);
     if global.json {

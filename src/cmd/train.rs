@@ -13,13 +13,11 @@ use coldforge::train::evaluate::{self, ClassifyEval, Count};
 use coldforge::train::run::{self, Ended, Objective, RunDir};
 use coldforge::train::setup::{self, TrainOptions};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Train the Siamese network: two branches sharing weights (a feature extractor of the paper's table, an
 /// adaptive pool to 4×16, a fully connected head), contrastive loss, SGD with momentum, on pairs drawn from a
 /// shard folder or a panorama manifest (with --plan, augmented on the fly). Writes RUNDIR/config.json,
-/// metrics.csv, model.bpk, checkpoints/, loss.png; Ctrl-C saves and stops, --resume continues.
+/// metrics.csv, model.bpk, checkpoints/, loss.png; Ctrl-C or SIGTERM saves and stops (exit 0), --resume continues.
 #[derive(Debug, Args)]
 #[command(
     after_help = "Examples:\n  coldforge train --data shards --arch simple2 --input 32x128 --epochs 3 --out run\n  coldforge train --data panoramas/panoramas.csv --plan paper --pairs-per-epoch 977856 --arch vgg16 --out run\n  coldforge train --out run --resume --epochs 6\n  coldforge train --data shards --arch simple1 --out run --eval-pairs test-pairs.csv --eval-data test-panoramas.csv\n\n\
@@ -187,16 +185,8 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         global.say(&format!("{from}: {report}"));
     }
     let (config, state) = (session.config, session.state);
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = Arc::clone(&stop);
-        // A second Ctrl-C while saving kills as usual.
-        let _ = ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                std::process::exit(130);
-            }
-        });
-    }
+    // Ctrl-C or SIGTERM: save a checkpoint and exit 0; a second signal while saving kills as usual.
+    let stop = crate::cli::stop_on_signal();
     let steps = config.pairs_per_epoch.div_ceil(config.batch);
     let (what, per) = match config.objective {
         Objective::Classify => match config.place_cell {

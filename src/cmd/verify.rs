@@ -1,7 +1,6 @@
 //! `coldforge verify`: check a shard folder against its index.
 
 use crate::cli::GlobalArgs;
-use anyhow::bail;
 use clap::Args;
 use coldforge::dataset;
 use std::path::PathBuf;
@@ -9,7 +8,7 @@ use std::path::PathBuf;
 /// Check every shard of a folder against its index.json: present, size and SHA-256, sample counts; every
 /// sample's zstd frame decompresses (its checksum catches a flipped byte), its members are KEY.<ext> and
 /// KEY.json, its image decodes and its metadata matches the schema. Reports every problem with the shard
-/// and key; exit 1 if there is any.
+/// and key; exit 3 if there is any (1 when the folder or its index cannot be read).
 #[derive(Debug, Args)]
 #[command(after_help = "Example:\n  coldforge verify shards")]
 pub struct VerifyArgs {
@@ -45,11 +44,15 @@ pub fn run(args: &VerifyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         }
     }
     if !problems.is_empty() {
-        bail!(
-            "{}: {} problem(s) found (listed above)",
-            args.dir.display(),
-            problems.len()
-        );
+        return Err(crate::cli::Exit {
+            code: crate::cli::EXIT_DAMAGE,
+            message: format!(
+                "{}: {} problem(s) found (listed above)",
+                args.dir.display(),
+                problems.len()
+            ),
+        }
+        .into());
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What a run did.
 #[derive(Debug, Clone, Serialize)]
@@ -21,6 +22,9 @@ pub struct Report {
     pub samples_written: usize,
     /// Whether index.json was written.
     pub indexed: bool,
+    /// Whether the run stopped early on request (`stop`): the shards written are complete, and the
+    /// same command resumes.
+    pub interrupted: bool,
 }
 
 /// Writes [`SOURCES_FILE`] (atomically; the same bytes on every run, and every worker, over the same
@@ -128,7 +132,8 @@ fn make_sample(config: &Config, sources: &[Source], i: u32) -> Result<(String, V
 }
 
 /// Writes the shards of `worker` (k, n) — all of them for (0, 1) — skipping complete ones, and, when every
-/// shard is there, `index.json`.
+/// shard is there, `index.json`. Once `stop` is set (a signal), the shard in hand is finished and the run
+/// returns early ([`Report::interrupted`]).
 ///
 /// # Errors
 /// Another dataset in `out`, a source or encoder failure, a write failure (naming the file).
@@ -138,6 +143,7 @@ pub fn materialize(
     sources: &[Source],
     worker: (usize, usize),
     progress: &dyn Progress,
+    stop: &AtomicBool,
 ) -> Result<Report> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     claim(out, config)?;
@@ -154,12 +160,17 @@ pub fn materialize(
         kept: 0,
         samples_written: 0,
         indexed: false,
+        interrupted: false,
     };
     // Writing a shard (hashing, writing, syncing) runs on its own thread while the next shard's samples
     // are made, so both cores stay busy; at most one shard waits to be written.
     std::thread::scope(|scope| -> Result<()> {
         let mut pending: Option<std::thread::ScopedJoinHandle<'_, Result<()>>> = None;
         for s in mine {
+            if stop.load(Ordering::SeqCst) {
+                report.interrupted = true;
+                break;
+            }
             let range = s * config.shard_size..((s + 1) * config.shard_size).min(config.total());
             let (shard_path, side) = (out.join(config.shard_name(s)), sidecar_path(out, config, s));
             if shard_path.exists() && side.exists() {
@@ -193,6 +204,9 @@ pub fn materialize(
         Ok(())
     })?;
     progress.finish();
+    if report.interrupted {
+        return Ok(report);
+    }
     if (0..config.shards())
         .all(|s| out.join(config.shard_name(s)).exists() && sidecar_path(out, config, s).exists())
     {

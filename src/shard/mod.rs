@@ -289,8 +289,8 @@ pub fn end_frame(container: Container) -> Result<Vec<u8>> {
 /// A written shard: its size, its SHA-256 (hex) and each sample frame's (offset, length).
 pub type Written = (u64, String, Vec<(u64, u64)>);
 
-/// Writes `frames` (in order) and `container`'s end frame to `path` under a temporary name, then
-/// renames it into place. Returns the shard's size, SHA-256 and each frame's (offset, length).
+/// Writes `frames` (in order) and `container`'s end frame to `path` atomically
+/// ([`crate::files::AtomicFile`]). Returns the shard's size, SHA-256 and each frame's (offset, length).
 ///
 /// # Errors
 /// Any write failure, naming the file (a full disk included); the temporary file is removed.
@@ -299,44 +299,29 @@ pub fn write_shard<'a>(
     container: Container,
     frames: impl IntoIterator<Item = &'a [u8]>,
 ) -> Result<Written> {
-    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
-    tmp_name.push(".tmp-coldforge");
-    let tmp = path.with_file_name(tmp_name);
-    let result = (|| -> Result<Written> {
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        let mut hasher = sha2::Sha256::new();
-        let mut offset = 0u64;
-        let mut spans = Vec::new();
-        let end = end_frame(container)?;
-        let mut put = |f: &[u8]| -> Result<()> {
-            w.write_all(f).map_err(|e| Error::io(&tmp, e))?;
-            hasher.update(f);
-            spans.push((offset, f.len() as u64));
-            offset += f.len() as u64;
-            Ok(())
-        };
-        for f in frames {
-            put(f)?;
-        }
-        put(&end)?;
-        spans.pop();
-        let file = w
-            .into_inner()
-            .map_err(|e| Error::io(&tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
-        Ok((offset, format!("{:x}", hasher.finalize()), spans))
-    })();
-    match result {
-        Ok(r) => {
-            std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
-            Ok(r)
-        }
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            Err(e)
-        }
+    let out = crate::files::AtomicFile::create(path)?;
+    let tmp = out.temp_path().to_path_buf();
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, out.file());
+    let mut hasher = sha2::Sha256::new();
+    let mut offset = 0u64;
+    let mut spans = Vec::new();
+    let end = end_frame(container)?;
+    let mut put = |f: &[u8]| -> Result<()> {
+        w.write_all(f).map_err(|e| Error::io(&tmp, e))?;
+        hasher.update(f);
+        spans.push((offset, f.len() as u64));
+        offset += f.len() as u64;
+        Ok(())
+    };
+    for f in frames {
+        put(f)?;
     }
+    put(&end)?;
+    spans.pop();
+    w.flush().map_err(|e| Error::io(&tmp, e))?;
+    drop(w);
+    out.commit()?;
+    Ok((offset, format!("{:x}", hasher.finalize()), spans))
 }
 
 /// The most a sample frame may decompress to (256 MiB: a 128×512 PNG is well under 1 MiB); a damaged

@@ -106,20 +106,20 @@ pub fn export(run: &Path, epoch: Option<usize>, out: &Path) -> Result<Exported> 
         }
     };
     let arch: Arch = config.model.arch;
-    let tmp = out.with_extension("safetensors.tmp-coldforge");
+    let file = crate::files::AtomicFile::create(out)?;
+    let tmp = file.temp_path().to_path_buf();
     let mut store = SafetensorsStore::from_file(&tmp)
         .with_to_adapter(BurnToPyTorchAdapter)
         .skip_enum_variants(true)
         .overwrite(true)
         .metadata("format", crate::formats::EXPORT)
         .metadata("arch", arch.name());
-    let saved = branch.save_into(&mut store).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::invalid(format!("cannot write {}: {e}", out.display()))
-    });
-    saved?;
+    // On an error the temporary goes with `file`.
+    branch
+        .save_into(&mut store)
+        .map_err(|e| Error::invalid(format!("cannot write {}: {e}", out.display())))?;
     let tensors = read_header(&tmp)?;
-    std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))?;
+    file.commit()?;
     let values = tensors
         .iter()
         .map(|t| t.shape.iter().product::<usize>())
