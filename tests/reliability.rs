@@ -360,6 +360,34 @@ fn determinism_sweep_threads_and_workers_give_identical_bytes() {
     }
 }
 
+/// docs/distributed.md, "Without a shared volume": three workers each in a folder of its own, the
+/// folders copied into one, `--merge`: the single run's bytes.
+#[test]
+fn workers_in_folders_of_their_own_copied_together_merge_to_the_single_runs_bytes() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "single", &[]);
+    std::fs::create_dir_all(wd.join("joined")).unwrap();
+    for k in 0..3 {
+        let (own, worker) = (format!("own-{k}"), format!("{k}/3"));
+        materialize(&wd, &own, &["--worker", &worker]);
+        for entry in std::fs::read_dir(wd.join(&own)).unwrap() {
+            let entry = entry.unwrap();
+            let to = wd.join("joined").join(entry.file_name());
+            // The shared files are the same bytes in every folder.
+            if to.exists() {
+                assert_eq!(
+                    std::fs::read(&to).unwrap(),
+                    std::fs::read(entry.path()).unwrap()
+                );
+            }
+            std::fs::copy(entry.path(), to).unwrap();
+        }
+    }
+    wd.ok(&["materialize", "--merge", "--out", "joined"]);
+    assert!(tree(&wd.join("joined")) == tree(&wd.join("single")));
+}
+
 /// A damaged copy of the shard folder `s`: one sample of shard 1 with a flipped byte, shard 2 truncated,
 /// shard 3 missing, shard 4's end-of-archive frame flipped, and one key of shard 5 renamed in the index
 /// (the index names a key that shard lacks). Returns the keys whose samples cannot be read: those
