@@ -56,25 +56,6 @@ mod wgpu {
         )
     }
 
-    /// Runs `coldforge ARGS` in `wd` and asserts success; returns stdout. The kernels' run-time tuning is
-    /// kept to its minimum: on a software driver each candidate kernel is compiled and timed on the CPU,
-    /// which at burn's default level takes many minutes on a first run.
-    fn ok(wd: &Workdir, args: &[&str]) -> String {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_coldforge"))
-            .args(args)
-            .env("CUBECL_AUTOTUNE_LEVEL", "minimal")
-            .current_dir(wd.path())
-            .output()
-            .expect("the binary runs");
-        assert!(
-            out.status.success(),
-            "coldforge {args:?} failed ({:?}):\n{}",
-            out.status.code(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8(out.stdout).unwrap()
-    }
-
     /// The per-epoch losses of a run's metrics.csv.
     fn losses(wd: &Workdir, run: &str) -> Vec<f64> {
         std::fs::read_to_string(wd.join(run).join("metrics.csv"))
@@ -115,28 +96,11 @@ mod wgpu {
         let mut args = vec!["train", "--out", out, "--device", device];
         args.extend_from_slice(&SIMPLE1);
         args.extend_from_slice(extra);
-        ok(wd, &args)
+        wd.ok(&args)
     }
 
     fn auc(wd: &Workdir, run: &str, device: &str) -> f64 {
-        let out = ok(
-            wd,
-            &[
-                "evaluate",
-                "--model",
-                run,
-                "--pairs",
-                "pairs.csv",
-                "--data",
-                "p/panoramas.csv",
-                "--device",
-                device,
-                "--json",
-            ],
-        );
-        let v: Value = serde_json::from_str(&out).unwrap();
-        assert_schema_valid("eval.schema.json", &v);
-        v["result"]["roc_auc"].as_f64().unwrap()
+        crate::util::roc_auc(wd, run, &["--device", device])
     }
 
     /// One test, so that the kernels compiled and tuned by its first run serve the rest (burn caches them
@@ -146,23 +110,23 @@ mod wgpu {
         if !vulkan() {
             return;
         }
-        let wd = Workdir::new();
+        let mut wd = Workdir::new();
+        // The kernels' run-time tuning kept to its minimum: on a software driver each candidate kernel
+        // is compiled and timed on the CPU, which at burn's default level takes many minutes at first.
+        wd.set_env("CUBECL_AUTOTUNE_LEVEL", "minimal");
         building_with_sets(&wd, "20");
         crate::util::training_panoramas(&wd, "32x128");
-        ok(
-            &wd,
-            &[
-                "pairs",
-                "--from",
-                "p/panoramas.csv",
-                "--count",
-                "200",
-                "--seed",
-                "9",
-                "--out",
-                "pairs.csv",
-            ],
-        );
+        wd.ok(&[
+            "pairs",
+            "--from",
+            "p/panoramas.csv",
+            "--count",
+            "200",
+            "--seed",
+            "9",
+            "--out",
+            "pairs.csv",
+        ]);
         // One step per epoch: epoch 1's loss is the first step's, from the same weights and batch.
         train(&wd, "cpu", "cpu", &["--epochs", "4"]);
         let out = train(&wd, "gpu", "wgpu", &["--epochs", "4"]);
@@ -188,12 +152,9 @@ mod wgpu {
         assert!(worst(&cpu, &gpu) < 1e-2, "four steps {cpu:?} {gpu:?}");
         // Two epochs on the GPU, resumed on the CPU to four: the CPU run within the same tolerance.
         train(&wd, "moved", "wgpu", &["--epochs", "2"]);
-        ok(
-            &wd,
-            &[
-                "train", "--out", "moved", "--resume", "--epochs", "4", "--device", "cpu",
-            ],
-        );
+        wd.ok(&[
+            "train", "--out", "moved", "--resume", "--epochs", "4", "--device", "cpu",
+        ]);
         assert!(worst(&cpu, &losses(&wd, "moved")) < 1e-2);
         let config: Value =
             serde_json::from_slice(&std::fs::read(wd.join("moved/config.json")).unwrap()).unwrap();
@@ -203,23 +164,20 @@ mod wgpu {
         assert!((on_cpu - on_gpu).abs() < 0.01, "{on_cpu} {on_gpu}");
         // Localization: the GPU's descriptors are cached apart from the CPU's, and find the same places.
         let localize = |out: &str, device: &str| -> Value {
-            serde_json::from_str(&ok(
-                &wd,
-                &[
-                    "localize",
-                    "--model",
-                    "gpu",
-                    "--map",
-                    "p/panoramas.csv",
-                    "--test",
-                    "p/panoramas.csv",
-                    "--out",
-                    out,
-                    "--device",
-                    device,
-                    "--json",
-                ],
-            ))
+            serde_json::from_str(&wd.ok(&[
+                "localize",
+                "--model",
+                "gpu",
+                "--map",
+                "p/panoramas.csv",
+                "--test",
+                "p/panoramas.csv",
+                "--out",
+                out,
+                "--device",
+                device,
+                "--json",
+            ]))
             .unwrap()
         };
         let (a, b) = (localize("loc-cpu", "cpu"), localize("loc-gpu", "wgpu"));
@@ -229,13 +187,10 @@ mod wgpu {
         let share = |r: &Value| r["methods"][0]["overall"]["room_share"].as_f64().unwrap();
         assert!((share(&a) - share(&b)).abs() < 0.02, "{a} {b}");
         // bench train on the device.
-        let out = ok(
-            &wd,
-            &[
-                "--json", "bench", "train", "--arch", "simple1", "--input", "32x128", "--batch",
-                "8", "--steps", "1", "--device", "wgpu",
-            ],
-        );
+        let out = wd.ok(&[
+            "--json", "bench", "train", "--arch", "simple1", "--input", "32x128", "--batch", "8",
+            "--steps", "1", "--device", "wgpu",
+        ]);
         let v: Value = serde_json::from_str(&out).unwrap();
         assert_schema_valid("bench-train.schema.json", &v);
         assert_eq!(v["settings"]["backend"], "wgpu");

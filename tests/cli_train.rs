@@ -42,19 +42,7 @@ fn train(wd: &Workdir, out: &str, extra: &[&str]) -> String {
 }
 
 fn auc(wd: &Workdir, run: &str) -> f64 {
-    let out = wd.ok(&[
-        "evaluate",
-        "--model",
-        run,
-        "--pairs",
-        "pairs.csv",
-        "--data",
-        "p/panoramas.csv",
-        "--json",
-    ]);
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    assert_schema_valid("eval.schema.json", &v);
-    v["result"]["roc_auc"].as_f64().unwrap()
+    crate::util::roc_auc(wd, run, &[])
 }
 
 #[test]

@@ -6,6 +6,7 @@ use std::process::{Command, Output};
 /// A scratch folder under the target directory, removed when dropped.
 pub struct Workdir {
     dir: tempfile::TempDir,
+    env: Vec<(String, String)>,
 }
 
 impl Workdir {
@@ -18,7 +19,14 @@ impl Workdir {
                 .prefix("coldforge-")
                 .tempdir_in(base)
                 .unwrap(),
+            env: Vec::new(),
         }
+    }
+
+    /// Sets `name=value` in the environment of every command run in this folder from now on.
+    #[cfg_attr(not(feature = "wgpu"), allow(dead_code))] // the wgpu device test's
+    pub fn set_env(&mut self, name: &str, value: &str) {
+        self.env.push((name.to_string(), value.to_string()));
     }
 
     /// The folder.
@@ -35,6 +43,7 @@ impl Workdir {
     pub fn run(&self, args: &[&str]) -> Output {
         Command::new(env!("CARGO_BIN_EXE_coldforge"))
             .args(args)
+            .envs(self.env.iter().map(|(k, v)| (k, v)))
             .current_dir(self.path())
             .output()
             .expect("the binary runs")
@@ -256,4 +265,23 @@ pub fn send_signal(child: &std::process::Child, signal: i32) {
     // SAFETY: kill(2) with the child's pid and a signal number; no memory is touched.
     let sent = unsafe { libc_kill(child.id() as i32, signal) };
     assert_eq!(sent, 0, "kill({}, {signal})", child.id());
+}
+
+/// The ROC AUC `coldforge evaluate` gives run `run` on `pairs.csv` over `p/panoramas.csv` (with `extra`
+/// arguments, e.g. a device), its JSON checked against the schema.
+pub fn roc_auc(wd: &Workdir, run: &str, extra: &[&str]) -> f64 {
+    let mut args = vec![
+        "evaluate",
+        "--model",
+        run,
+        "--pairs",
+        "pairs.csv",
+        "--data",
+        "p/panoramas.csv",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let v: serde_json::Value = serde_json::from_str(&wd.ok(&args)).unwrap();
+    assert_schema_valid("eval.schema.json", &v);
+    v["result"]["roc_auc"].as_f64().unwrap()
 }
