@@ -81,20 +81,34 @@ impl std::fmt::Display for Exit {
 
 impl std::error::Error for Exit {}
 
+/// The process's stop flag, once [`stop_on_signal`] has installed it.
+static STOP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+    std::sync::OnceLock::new();
+
+/// Whether a signal has asked this process to stop (never, before [`stop_on_signal`] was called).
+pub fn stop_requested() -> bool {
+    STOP.get()
+        .is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst))
+}
+
 /// A flag set by the first SIGINT (Ctrl-C), SIGTERM (a scheduler's stop: a Slurm time limit, a
 /// Kubernetes eviction) or SIGHUP, for long work to stop cleanly at its next safe point; a second signal
-/// ends the process at once (exit 130).
+/// ends the process at once (exit 130). One handler and one flag per process: the demo runs materialize
+/// and train in one process, and both stop on it.
 pub fn stop_on_signal() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    use std::sync::Arc;
     use std::sync::atomic::{AtomicBool, Ordering};
-    let stop = std::sync::Arc::new(AtomicBool::new(false));
-    let flag = std::sync::Arc::clone(&stop);
-    // Only one handler per process; a second call (none today) keeps the first.
-    let _ = ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-    });
-    stop
+    Arc::clone(STOP.get_or_init(|| {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        // Fails only if a handler is already set, which nothing else in the binary does.
+        let _ = ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+        });
+        stop
+    }))
 }
 
 /// Prints `value` as pretty JSON on stdout.

@@ -50,7 +50,16 @@ pub(crate) fn run_command(args: &[String], global: &GlobalArgs) -> coldforge::Re
             shell_line(args)
         ))
     })?;
-    super::run(&cli).map_err(|e| coldforge::Error::invalid(crate::error_message(&e)))
+    super::run(&cli).map_err(|e| coldforge::Error::invalid(crate::error_message(&e)))?;
+    // A signal stopped the command early (train saved a checkpoint and returned): the stage is not
+    // done, so the pipeline stops here instead of going on with a half-trained network.
+    if crate::cli::stop_requested() {
+        return Err(coldforge::Error::invalid(format!(
+            "interrupted during `{}`; rerun the same command to go on (finished stages are kept)",
+            shell_line(args)
+        )));
+    }
+    Ok(())
 }
 
 /// Runs `demo`.
