@@ -631,8 +631,9 @@ pub struct Sizing {
     pub line: String,
 }
 
-/// Sizes `recipe` to `minutes`: the epochs (unless given) and the input (unless given: the largest of
-/// 64×256 and 32×128 that allows 8 epochs), from one measured training step per distinct network.
+/// Sizes `recipe` to `minutes`: the epochs (unless given) and the input (unless given: the larger of
+/// 64×256 and 32×128 that allows 8 epochs, or the given epochs), from one measured training step per
+/// distinct network.
 ///
 /// # Errors
 /// A budget too small for one epoch of every cell at the smallest input, or for the epochs given.
@@ -666,7 +667,14 @@ pub fn fit_budget(
         };
         let est = (fixed_s + per_epoch_s * epochs as f64) / 60.0;
         last = Some((input, epochs, est, steps, fit, per_epoch_s / 60.0));
-        if fit >= 8 || epochs_given && fit >= recipe.epochs {
+        // Given epochs must fit; chosen ones need 8. (Stopping at the larger input because 8 fit
+        // there refused given epochs that the smaller input holds: a test met it on a faster run.)
+        let enough = if epochs_given {
+            fit >= recipe.epochs
+        } else {
+            fit >= 8
+        };
+        if enough {
             break;
         }
     }
