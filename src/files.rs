@@ -22,11 +22,12 @@ use std::sync::atomic::{AtomicU64, Ordering};
 pub const TEMP_SUFFIX: &str = ".tmp-coldforge";
 
 /// A file being written under a temporary name of its own, put in place by [`AtomicFile::commit`];
-/// dropped uncommitted (an error on the way), its temporary is removed.
+/// dropped uncommitted (an error on the way, a failed commit included), its temporary is removed.
 #[derive(Debug)]
 pub struct AtomicFile {
     target: PathBuf,
     temp: PathBuf,
+    /// The open, locked temporary; `None` once it has been renamed into place.
     file: Option<File>,
 }
 
@@ -46,7 +47,8 @@ impl AtomicFile {
             let mut temp_name = name.to_os_string();
             temp_name.push(format!(".{}{TEMP_SUFFIX}", unique_tag()));
             let temp = target.with_file_name(temp_name);
-            let opened = if fault_injection(target, &temp) {
+            let injected = fault_injection(target, &temp);
+            let opened = if injected {
                 File::options().write(true).open(&temp)
             } else {
                 File::options().write(true).create_new(true).open(&temp)
@@ -60,8 +62,9 @@ impl AtomicFile {
             // cannot lock, so nothing is lost (a killed run's temporaries then stay).
             let _ = file.lock();
             // Another process cleaning the folder may have taken the new file for a dead run's in the
-            // moment before the lock (it unlinks only what it could lock): then start over.
-            if same_file(&file, &temp) {
+            // moment before the lock (it unlinks only what it could lock): then start over. (An injected
+            // fault's link opens /dev/full, not itself.)
+            if injected || same_file(&file, &temp) {
                 return Ok(Self {
                     target: target.to_path_buf(),
                     temp,
@@ -86,12 +89,12 @@ impl AtomicFile {
     /// # Errors
     /// A sync or rename failure, naming the file; the temporary is removed.
     pub fn commit(mut self) -> Result<()> {
-        let file = self.file.take().expect("open until committed");
-        file.sync_all().map_err(|e| Error::io(&self.temp, e))?;
+        self.file()
+            .sync_all()
+            .map_err(|e| Error::io(&self.temp, e))?;
         std::fs::rename(&self.temp, &self.target).map_err(|e| Error::io(&self.target, e))?;
-        // The rename is done: nothing to remove on drop; the lock goes with the file.
-        self.temp = PathBuf::new();
-        drop(file);
+        // In place: nothing to remove on drop; closing releases the lock.
+        self.file = None;
         let folder = folder_of(&self.target);
         sync_folder(&folder).map_err(|e| Error::io(&folder, e))
     }
@@ -99,7 +102,7 @@ impl AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if !self.temp.as_os_str().is_empty() {
+        if self.file.is_some() {
             let _ = std::fs::remove_file(&self.temp);
         }
     }
@@ -130,8 +133,7 @@ fn folder_of(path: &Path) -> PathBuf {
 fn same_file(file: &File, path: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
     match (file.metadata(), std::fs::symlink_metadata(path)) {
-        // A fault-injection link opens /dev/full, not itself.
-        (Ok(a), Ok(b)) => (a.dev(), a.ino()) == (b.dev(), b.ino()) || b.file_type().is_symlink(),
+        (Ok(a), Ok(b)) => (a.dev(), a.ino()) == (b.dev(), b.ino()),
         _ => false,
     }
 }

@@ -197,7 +197,12 @@ pub fn parse_worker_from(
         let min =
             env("SLURM_ARRAY_TASK_MIN").map_or(Ok(0), |_| var("SLURM_ARRAY_TASK_MIN", what))?;
         let count = var("SLURM_ARRAY_TASK_COUNT", what)?;
-        (id.checked_sub(min).unwrap_or(usize::MAX), count)
+        let Some(k) = id.checked_sub(min) else {
+            anyhow::bail!(
+                "--worker slurm: SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}; is this the array's environment?"
+            );
+        };
+        (k, count)
     } else if let Some(n) = text.strip_prefix("k8s/") {
         let n = n.trim().parse::<usize>().map_err(|_| {
             anyhow::anyhow!(
@@ -374,6 +379,13 @@ mod tests {
         ];
         let err = from("slurm", &stepped).unwrap_err().to_string();
         assert!(err.contains("SLURM_ARRAY_TASK_STEP"), "{err}");
+        let below = [
+            ("SLURM_ARRAY_TASK_ID", "0"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        let err = from("slurm", &below).unwrap_err().to_string();
+        assert!(err.contains("below SLURM_ARRAY_TASK_MIN=1"), "{err}");
         let err = from("k8s/x", &[]).unwrap_err().to_string();
         assert!(err.contains("k8s/N"), "{err}");
         let err = from("4/4", &[]).unwrap_err().to_string();
