@@ -94,8 +94,8 @@ def main():
     p.add_argument("--json", action="store_true")
     a = p.parse_args()
     torch.set_num_threads(1)
-    index = json.loads((a.shards / "index.json").read_text())
-    first = coldforge.Shards(a.shards)[next(iter(index["samples"]))][0]
+    shards = coldforge.Shards(a.shards)
+    first = shards[shards.keys()[0]][0]
     h, w = first.shape[:2]
     wdir = a.wds_shards or a.shards
     windex = json.loads((wdir / "index.json").read_text())

@@ -260,11 +260,9 @@ fn plain_tar_shards_hold_the_same_samples_and_are_read_by_tar_webdataset_and_wid
     );
     assert_eq!(t["shards"][0]["name"], "train-000000.tar");
     // The same keys, and the same image bytes and metadata, in either container.
-    let keys: Vec<&String> = t["samples"].as_object().unwrap().keys().collect();
-    assert_eq!(
-        keys,
-        z["samples"].as_object().unwrap().keys().collect::<Vec<_>>()
-    );
+    let keys = crate::util::sidecar_keys(&wd.join("t"));
+    assert_eq!(keys.len(), 90);
+    assert_eq!(keys, crate::util::sidecar_keys(&wd.join("z")));
     for key in keys.iter().step_by(17) {
         wd.ok(&["get", "t", key, "--out", "t.jpg"]);
         wd.ok(&["get", "z", key, "--out", "z.jpg"]);
@@ -366,15 +364,7 @@ fn omni_frames_are_unwrapped_on_the_fly_with_calib() {
     assert_contains!(out, "12 sources × 5 variants = 60 samples");
     wd.ok(&["verify", "s"]);
     // The samples are of the calibration's panorama size.
-    let index: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(wd.join("s/index.json")).unwrap()).unwrap();
-    let key = index["samples"]
-        .as_object()
-        .unwrap()
-        .keys()
-        .next()
-        .unwrap()
-        .clone();
+    let key = crate::util::sidecar_keys(&wd.join("s"))[0].clone();
     wd.ok(&["get", "s", &key, "--out", "one.jpg"]);
     let img = image::open(wd.join("one.jpg")).unwrap();
     assert_eq!((img.width(), img.height()), (512, 128));
@@ -454,17 +444,95 @@ fn a_folder_of_another_format_version_is_refused_by_name() {
         text.replace("coldforge-shards/1", "coldforge-shards/9"),
     )
     .unwrap();
-    for args in [
-        vec!["verify", "s"],
-        vec!["get", "s", "any", "--out", "x.jpg"],
+    // The key table records the folder's format too (the same tag, in its header).
+    let keys = wd.join("s/index.keys");
+    let mut table = std::fs::read(&keys).unwrap();
+    let at = table
+        .windows(18)
+        .position(|w| w == b"coldforge-shards/1")
+        .expect("the table's header holds the format tag");
+    table[at + 17] = b'9';
+    std::fs::write(&keys, table).unwrap();
+    for (args, file) in [
+        (vec!["verify", "s"], "s/index.json"),
+        (vec!["get", "s", "any", "--out", "x.jpg"], "s/index.keys"),
     ] {
         let e = wd.fails(&args);
         assert_contains!(
             e,
             "format `coldforge-shards/9`, but this coldforge reads `coldforge-shards/1`"
         );
-        assert_contains!(e, "s/index.json");
+        assert_contains!(e, file);
     }
+}
+
+/// A folder indexed before the key table existed (its index.json listing every key, no index.keys): the
+/// readers say how to index it again, and `materialize --merge` does so from the sidecars; a damaged or
+/// missing table is found by verify, and a sidecar that lists another dataset's keys is refused by merge.
+#[test]
+fn a_folder_indexed_by_an_older_coldforge_is_reindexed_by_merge() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "s", &[]);
+    let reference = tree(&wd.join("s"));
+    let index = wd.join("s/index.json");
+    let mut old: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&index).unwrap()).unwrap();
+    old["samples"] = serde_json::json!({"x-v000": [0, 0, 100]});
+    std::fs::write(&index, serde_json::to_vec(&old).unwrap()).unwrap();
+    std::fs::remove_file(wd.join("s/index.keys")).unwrap();
+    let e = wd.fails(&["verify", "s"]);
+    assert_contains!(e, "written by an older coldforge");
+    assert_contains!(e, "coldforge materialize --merge --out s");
+    let key = crate::util::sidecar_keys(&wd.join("s"))[0].clone();
+    let e = wd.fails(&["get", "s", &key, "--out", "x.jpg"]);
+    assert_contains!(e, "index.keys is missing");
+    assert_contains!(e, "coldforge materialize --merge --out s");
+    wd.ok(&["materialize", "--merge", "--out", "s"]);
+    assert!(
+        tree(&wd.join("s")) == reference,
+        "merge rewrites both files as they were"
+    );
+    wd.ok(&["get", "s", &key, "--out", "x.jpg"]);
+    // A table cut short is refused as it is opened; verify says so and how to rebuild it.
+    let keys = wd.join("s/index.keys");
+    let table = std::fs::read(&keys).unwrap();
+    std::fs::write(&keys, &table[..table.len() - 24]).unwrap();
+    let e = wd.fails_with(3, &["verify", "s"]);
+    assert_contains!(e, "index.keys: ");
+    assert_contains!(e, "but its header promises 90 records");
+    assert_contains!(
+        wd.fails(&["get", "s", &key, "--out", "x.jpg"]),
+        "index.keys"
+    );
+    // Two records swapped: the order check (lookups would miss).
+    let mut swapped = table.clone();
+    let (a, b) = (56, 56 + 24);
+    let first: Vec<u8> = swapped[a..a + 24].to_vec();
+    swapped.copy_within(b..b + 24, a);
+    swapped[b..b + 24].copy_from_slice(&first);
+    std::fs::write(&keys, &swapped).unwrap();
+    assert_contains!(
+        wd.fails_with(3, &["verify", "s"]),
+        "index.keys: its records are out of order"
+    );
+    std::fs::write(&keys, &table).unwrap();
+    wd.ok(&["verify", "s"]);
+    // A sidecar listing another dataset's key: merge refuses it, naming it, and verify blames the key.
+    let sidecar = wd.join("s/train-000002.idx.json");
+    let text = std::fs::read_to_string(&sidecar).unwrap();
+    let listed = crate::util::sidecar_keys(&wd.join("s"));
+    let in_two: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let first = in_two["samples"][0][0].as_str().unwrap().to_string();
+    assert!(listed.contains(&first));
+    std::fs::write(&sidecar, text.replace(&first, "elsewhere-v000")).unwrap();
+    let e = wd.fails(&["materialize", "--merge", "--out", "s"]);
+    assert_contains!(e, "train-000002.idx.json");
+    assert_contains!(e, "lists elsewhere-v000 where the dataset puts");
+    assert_contains!(
+        wd.fails_with(3, &["verify", "s"]),
+        "train-000002.tar.zst elsewhere-v000: its sidecar lists elsewhere-v000 where the dataset puts"
+    );
 }
 
 /// `--worker slurm` and `--worker k8s/N` take the worker from a Slurm array's or a Kubernetes Indexed
@@ -513,4 +581,36 @@ fn workers_from_slurm_and_kubernetes_environments_give_the_single_runs_bytes() {
         String::from_utf8_lossy(&outside.stderr),
         "JOB_COMPLETION_INDEX"
     );
+}
+
+/// `bench index` (docs/performance.md, "index"): a small simulated table, looked up in process and by
+/// `coldforge get` children; the report follows its schema and says what it measured.
+#[test]
+fn bench_index_reports_lookups_in_a_simulated_table() {
+    let wd = Workdir::new();
+    let out = wd.ok(&[
+        "bench",
+        "index",
+        "--records",
+        "20000",
+        "--real",
+        "4",
+        "--absent",
+        "20",
+        "--get-runs",
+        "1",
+        "--out",
+        "bi",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_schema_valid("bench-index.schema.json", &v);
+    assert_eq!(v["records"], 20000);
+    // --out keeps the folder it measured: its table is the size reported, the records' worth at least.
+    let table = std::fs::metadata(wd.path().join("bi/index.keys"))
+        .unwrap()
+        .len();
+    assert_eq!(table, v["table_bytes"].as_u64().unwrap());
+    assert!(table >= 20000 * 24, "{table} bytes for 20000 records");
+    assert!(v["get_warm_ms"].as_f64().is_some() && v["get_evicted_ms"].as_f64().is_some());
 }

@@ -147,9 +147,9 @@ fn shard_samples_inherit_their_source_and_pair_with_the_map_only_when_asked() {
     for row in csv_rows_as_json(&wd.join("sh/sources.csv"), "sources.schema.json") {
         assert_schema_valid("sources.schema.json", &row);
     }
-    let index: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(wd.join("sh/index.json")).unwrap()).unwrap();
-    let samples = index["samples"].as_object().unwrap();
+    let samples: std::collections::BTreeSet<String> = crate::util::sidecar_keys(&wd.join("sh"))
+        .into_iter()
+        .collect();
     let sources = poses(&wd.join("p/panoramas.csv"));
     let map = poses(&wd.join("s/map.csv"));
     // Within the shard folder: both keys are samples, each with its source's room and position.
@@ -165,7 +165,7 @@ fn shard_samples_inherit_their_source_and_pair_with_the_map_only_when_asked() {
     for row in rows(&wd, "within.csv") {
         for side in ["a", "b"] {
             let key = row[format!("{side}_key")].as_str().unwrap();
-            assert!(samples.contains_key(key), "{key} is a sample");
+            assert!(samples.contains(key), "{key} is a sample");
             let source = key.rsplit_once("-v").unwrap().0;
             assert_eq!(
                 row[format!("{side}_room")].as_str().unwrap(),
@@ -190,7 +190,7 @@ fn shard_samples_inherit_their_source_and_pair_with_the_map_only_when_asked() {
         "vs-map.csv",
     ]);
     for row in rows(&wd, "vs-map.csv") {
-        assert!(samples.contains_key(row["a_key"].as_str().unwrap()));
+        assert!(samples.contains(row["a_key"].as_str().unwrap()));
         let (room, x, y) = &map[row["b_key"].as_str().unwrap()];
         assert_eq!(row["b_room"].as_str().unwrap(), room);
         let source = &sources[row["a_key"].as_str().unwrap().rsplit_once("-v").unwrap().0];

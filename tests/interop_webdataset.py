@@ -22,6 +22,9 @@ config = index["config"]
 ext = config["codec"]
 classes = config.get("classes", [])
 plain = config.get("container", "tar.zst") == "tar"
+# Every key, as the shards' sidecars (NAME-XXXXXX.idx.json: [key, offset, length] rows) list them.
+keys = {row[0] for sc in d.glob("*.idx.json") for row in json.loads(sc.read_text())["samples"]}
+assert len(keys) == index["total"], (len(keys), index["total"])
 
 
 def check(key, meta_bytes, image_bytes, cls):
@@ -30,7 +33,7 @@ def check(key, meta_bytes, image_bytes, cls):
     data = image_bytes
     arr = np.load(io.BytesIO(data)) if ext == "npy" else np.asarray(Image.open(io.BytesIO(data)))
     assert arr.ndim == 3 and arr.shape[2] == 3 and arr.dtype == np.uint8, arr.shape
-    assert key in index["samples"]
+    assert key in keys
     if classes:
         assert int(cls) == classes.index(meta["room"]), (key, cls, meta["room"])
 
@@ -58,5 +61,5 @@ if plain:
         streams = {k: (v.read() if hasattr(v, "read") else v) for k, v in sample.items()}
         check(key, streams[".json"], streams["." + ext], streams.get(".cls"))
         seen.add(key)
-    assert seen == set(index["samples"]), "wids gives every key once"
+    assert seen == keys, "wids gives every key once"
     print(f"wids read {len(seen)} samples by index")

@@ -253,6 +253,7 @@ fn every_file_materialize_writes_fails_cleanly_on_a_full_disk() {
         "sources.csv",
         "train-000002.tar.zst",
         "train-000002.idx.json",
+        "index.keys",
         "index.json",
     ];
     for (i, fault) in faults.iter().enumerate() {
@@ -388,24 +389,32 @@ fn workers_in_folders_of_their_own_copied_together_merge_to_the_single_runs_byte
     assert!(tree(&wd.join("joined")) == tree(&wd.join("single")));
 }
 
+/// The samples of shard `s` of folder `dir` as its sidecar lists them: (key, offset, length), in order.
+fn sidecar_of(dir: &Path, s: u64) -> Vec<(String, u64, u64)> {
+    let path = dir.join(format!("train-{s:06}.idx.json"));
+    let sidecar: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    sidecar["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r[0].as_str().unwrap().to_string(),
+                r[1].as_u64().unwrap(),
+                r[2].as_u64().unwrap(),
+            )
+        })
+        .collect()
+}
+
 /// A damaged copy of the shard folder `s`: one sample of shard 1 with a flipped byte, shard 2 truncated,
-/// shard 3 missing, shard 4's end-of-archive frame flipped, and one key of shard 5 renamed in the index
-/// (the index names a key that shard lacks). Returns the keys whose samples cannot be read: those
-/// `verify` names one by one, and those of the missing shard (which it reports once, as missing).
+/// shard 3 missing, shard 4's end-of-archive frame flipped, and the key table's record of shard 5's first
+/// sample pointed at its second sample (the index sends a key to a member its shard holds for another).
+/// Returns the keys whose samples cannot be read: those `verify` names one by one, and those of the
+/// missing shard (which it reports once, as missing).
 fn damage(wd: &Workdir) -> (Vec<String>, Vec<String>) {
-    let index_path = wd.join("s/index.json");
-    let mut index: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&index_path).unwrap()).unwrap();
-    let samples = index["samples"].as_object().unwrap().clone();
-    let in_shard = |s: u64| -> Vec<(String, u64, u64)> {
-        let mut v: Vec<_> = samples
-            .iter()
-            .filter(|(_, l)| l[0] == s)
-            .map(|(k, l)| (k.clone(), l[1].as_u64().unwrap(), l[2].as_u64().unwrap()))
-            .collect();
-        v.sort_by_key(|e| e.1);
-        v
-    };
+    let dir = wd.join("s");
+    let in_shard = |s: u64| sidecar_of(&dir, s);
     let shard = |s: u64| wd.join(format!("s/train-{s:06}.tar.zst"));
     let mut bad = Vec::new();
     let (key, off, len) = in_shard(1)[3].clone();
@@ -428,13 +437,25 @@ fn damage(wd: &Workdir) -> (Vec<String>, Vec<String>) {
     let last = bytes.len() - 6;
     bytes[last] ^= 0x01;
     std::fs::write(shard(4), bytes).unwrap();
-    let (key, ..) = in_shard(5)[0].clone();
-    let renamed = key.replace("-v00", "-v09");
-    let map = index["samples"].as_object_mut().unwrap();
-    let loc = map.remove(&key).unwrap();
-    map.insert(renamed.clone(), loc);
-    std::fs::write(&index_path, serde_json::to_vec(&index).unwrap()).unwrap();
-    bad.push(renamed);
+    // index.keys (docs/shards.md): a 56-byte header for the format `coldforge-shards/1` and the name
+    // `train`, then 24-byte records of hash (u64), shard (u32), length (u32), offset (u64), little-endian.
+    let table_path = dir.join("index.keys");
+    let mut table = std::fs::read(&table_path).unwrap();
+    assert_eq!(&table[..8], b"CFKEYS01");
+    let five = in_shard(5);
+    let ((first, o0, _), (_, o1, l1)) = (five[0].clone(), five[1].clone());
+    let record = table[56..]
+        .chunks_exact(24)
+        .position(|r| {
+            u32::from_le_bytes(r[8..12].try_into().unwrap()) == 5
+                && u64::from_le_bytes(r[16..24].try_into().unwrap()) == o0
+        })
+        .expect("shard 5's first sample has a record");
+    let at = 56 + record * 24;
+    table[at + 12..at + 16].copy_from_slice(&(l1 as u32).to_le_bytes());
+    table[at + 16..at + 24].copy_from_slice(&o1.to_le_bytes());
+    std::fs::write(&table_path, table).unwrap();
+    bad.push(first);
     (bad, missing)
 }
 
@@ -458,11 +479,12 @@ fn damaged_shards_are_reported_precisely_and_readers_fail_clearly_or_skip() {
     assert_contains!(err, "past the end");
     assert_contains!(err, "train-000003.tar.zst: missing or unreadable");
     assert_contains!(err, "train-000004.tar.zst: the end-of-archive frame");
-    let renamed = bad.last().unwrap();
+    let misled = bad.last().unwrap();
     assert_contains!(
         err,
-        format!("train-000005.tar.zst {renamed}: the index points at member")
+        format!("train-000005.tar.zst {misled}: index.keys points at shard #5 bytes")
     );
+    assert_contains!(err, "index.keys: its records are not the sidecars'");
     // Every damaged key is named, and nothing else is.
     let out = wd.run(&["verify", "s", "--json"]);
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

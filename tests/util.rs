@@ -104,6 +104,24 @@ pub fn tree(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     files
 }
 
+/// Every sample key of the shard folder `dir`, as its shards' sidecars (`NAME-XXXXXX.idx.json`) list
+/// them, sorted.
+pub fn sidecar_keys(dir: &Path) -> Vec<String> {
+    let mut keys = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.to_string_lossy().ends_with(".idx.json") {
+            let sidecar: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+            for row in sidecar["samples"].as_array().unwrap() {
+                keys.push(row[0].as_str().unwrap().to_string());
+            }
+        }
+    }
+    keys.sort();
+    keys
+}
+
 /// Asserts that `haystack` contains `needle`, printing both otherwise.
 macro_rules! assert_contains {
     ($haystack:expr, $needle:expr) => {{

@@ -73,7 +73,8 @@ class _Reopened:
 
 
 class Shards(_Reopened):
-    """A shard folder (`coldforge materialize`), read by key with one seek per sample.
+    """A shard folder (`coldforge materialize`), read by key through its key table (`index.keys`):
+    a few positioned reads and one seek per sample, however large the folder.
 
     `len(shards)`, `shards.keys()`, `key in shards`, `shards[key] -> (image, meta)` (H x W x 3 uint8
     array, the sample's metadata as a dict), `shards.raw(key)` (the stored image bytes, as

@@ -9,7 +9,7 @@ import numpy.typing as npt
 __version__: str
 
 class Shards:
-    """A shard folder read by key (index.json is read and checked on construction)."""
+    """A shard folder read by key (its key table, index.keys, is opened and checked on construction)."""
     def __init__(self, path: str | PathLike[str]) -> None: ...
     @property
     def path(self) -> str: ...

@@ -5,7 +5,7 @@
 //! map-style `PairDataset`, metadata as dicts).
 
 use coldforge::augment;
-use coldforge::dataset::{self, Index};
+use coldforge::dataset::{self, KeyTable};
 use coldforge::pairs::{self, PairConfig, Pool, Task};
 use coldforge::plan;
 use coldforge::train::data::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
@@ -109,35 +109,37 @@ fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
     Ok(image::RgbImage::from_raw(w32, h32, data).expect("the shape was checked"))
 }
 
-/// A shard folder (`coldforge materialize`), read by key: one seek per sample. Pickles as its path (the
-/// index is read again where it is unpickled, so each DataLoader worker process opens its own).
+/// A shard folder (`coldforge materialize`), read by key through its key table (`index.keys`): a few
+/// positioned reads and one seek per sample, whatever the folder's size. Pickles as its path (the table
+/// is opened again where it is unpickled, so each DataLoader worker process opens its own).
 #[pyclass(module = "coldforge._native", frozen)]
 struct Shards {
     dir: PathBuf,
-    index: Index,
+    table: KeyTable,
 }
 
 impl Shards {
     fn read(&self, py: Python<'_>, key: &str) -> PyResult<(Vec<u8>, Vec<u8>)> {
-        let index = &self.index;
-        if !index.samples.contains_key(key) {
+        let table = &self.table;
+        let candidates = py.detach(|| table.candidates(key)).map_err(py_err)?;
+        if candidates.is_empty() {
             return Err(PyKeyError::new_err(format!(
-                "{}: no sample with key `{key}` in index.json ({} samples)",
+                "{}: no sample with key `{key}` ({} samples)",
                 self.dir.display(),
-                index.total
+                table.len()
             )));
         }
-        py.detach(|| index.read(&self.dir, key)).map_err(py_err)
+        py.detach(|| table.read(key)).map_err(py_err)
     }
 }
 
 #[pymethods]
 impl Shards {
-    /// Opens the shard folder `path` (its `index.json` is read and checked now).
+    /// Opens the shard folder `path` (its key table's header is read and checked now).
     #[new]
     fn new(path: PathBuf) -> PyResult<Self> {
-        let index = dataset::read_index(&path).map_err(py_err)?;
-        Ok(Shards { dir: path, index })
+        let table = KeyTable::open(&path).map_err(py_err)?;
+        Ok(Shards { dir: path, table })
     }
 
     /// The folder.
@@ -147,21 +149,25 @@ impl Shards {
     }
 
     fn __len__(&self) -> usize {
-        self.index.total
+        self.table.len() as usize
     }
 
-    fn __contains__(&self, key: &str) -> bool {
-        self.index.samples.contains_key(key)
+    fn __contains__(&self, py: Python<'_>, key: &str) -> bool {
+        py.detach(|| self.table.contains(key))
     }
 
-    /// Every key, sorted.
-    fn keys(&self) -> Vec<String> {
-        self.index.samples.keys().cloned().collect()
+    /// Every key, sorted (made from `materialize.json`: the dataset's sources × variants).
+    fn keys(&self, py: Python<'_>) -> PyResult<Vec<String>> {
+        let config = py
+            .detach(|| dataset::read_config(&self.dir))
+            .map_err(py_err)?;
+        Ok(py.detach(|| config.keys()))
     }
 
     /// The folder's dataset: `materialize.json` as JSON text.
-    fn config_json(&self) -> String {
-        serde_json::to_string(&self.index.config).expect("a config serializes")
+    fn config_json(&self) -> PyResult<String> {
+        let config = dataset::read_config(&self.dir).map_err(py_err)?;
+        Ok(serde_json::to_string(&config).expect("a config serializes"))
     }
 
     /// Sample `key`: its decoded image (H × W × 3 uint8) and its metadata (`KEY.json`, as bytes).
@@ -171,7 +177,7 @@ impl Shards {
         key: &str,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyBytes>)> {
         let (bytes, json) = self.read(py, key)?;
-        let codec = self.index.config.codec;
+        let codec = self.table.header().codec;
         let img = py.detach(|| codec.decode(&bytes)).map_err(|e| {
             PyValueError::new_err(format!("{}: sample {key}: {e}", self.dir.display()))
         })?;
@@ -187,9 +193,16 @@ impl Shards {
     /// Checks every shard and sample as `coldforge verify` does; returns the problems as (shard, key or
     /// None, problem) — empty when the folder is sound.
     fn verify(&self, py: Python<'_>) -> PyResult<Vec<(String, Option<String>, String)>> {
-        let problems =
-            py.detach(|| dataset::verify(&self.dir, &self.index, &coldforge::progress::Silent));
+        let problems = py.detach(|| {
+            let index = dataset::read_index(&self.dir)?;
+            Ok::<_, coldforge::Error>(dataset::verify(
+                &self.dir,
+                &index,
+                &coldforge::progress::Silent,
+            ))
+        });
         Ok(problems
+            .map_err(py_err)?
             .into_iter()
             .map(|p| (p.shard, p.key, p.problem))
             .collect())

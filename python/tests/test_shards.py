@@ -17,7 +17,13 @@ def test_bytes_and_metadata_equal_coldforge_get(building, folder):
     shards = coldforge.Shards(building / folder)
     keys = shards.keys()
     index = json.loads((building / folder / "index.json").read_text())
-    assert keys == sorted(index["samples"])
+    # Every key the shards' sidecars list (NAME-XXXXXX.idx.json: [key, offset, length] per sample).
+    listed = [
+        row[0]
+        for sidecar in sorted((building / folder).glob("*.idx.json"))
+        for row in json.loads(sidecar.read_text())["samples"]
+    ]
+    assert keys == sorted(listed)
     assert len(shards) == index["total"] == len(index["config"]["sources"]) * 5
     ext = index["config"]["codec"]
     for key in keys[::7]:
@@ -80,3 +86,15 @@ def test_bad_input_raises_with_the_library_message(building, tmp_path):
     (tmp_path / "broken" / "index.json").write_text("{not json")
     with pytest.raises(ValueError, match="not a shard index"):
         coldforge.Shards(tmp_path / "broken")
+
+
+def test_a_folder_without_its_key_table_says_how_to_write_it(building, tmp_path):
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(building / "t", old)
+    (old / "index.keys").unlink()
+    with pytest.raises(Exception, match=r"index\.keys is missing.*materialize --merge"):
+        coldforge.Shards(old).keys()
+    with pytest.raises(KeyError, match="no sample with key `nope`"):
+        coldforge.Shards(building / "t")["nope"]

@@ -2,7 +2,7 @@
 //! images/s, bytes per image and peak memory.
 
 use crate::cold::Condition;
-use crate::dataset::{self, Config, Settings, Source};
+use crate::dataset::{self, Config, Settings, Source, SourceImage};
 use crate::manifest::FrameRecord;
 use crate::plan::Plan;
 use crate::progress::Progress;
@@ -28,6 +28,11 @@ pub struct Options {
     pub container: crate::shard::Container,
     /// Where to write the shards (None: a temporary folder in `scratch`, removed afterwards).
     pub out: Option<PathBuf>,
+    /// Read the sources from PNG files as `materialize --set` does (64 distinct shifted copies written
+    /// first, the sources pointing at them in turn), rather than holding them all in memory.
+    pub read_sources: bool,
+    /// Write only shard 0 (as worker 0 of as many workers as shards would).
+    pub first_shard_only: bool,
 }
 
 /// `bench materialize`'s report.
@@ -41,7 +46,7 @@ pub struct Report {
     pub sources: usize,
     /// Variants per source.
     pub variants: usize,
-    /// Images written.
+    /// Images in the dataset.
     pub images: usize,
     /// The codec.
     pub codec: Codec,
@@ -57,7 +62,9 @@ pub struct Report {
     pub seconds: f64,
     /// Images per second.
     pub images_per_second: f64,
-    /// Shard bytes per image.
+    /// Images written (all of them, or shard 0's with `first_shard_only`).
+    pub images_written: usize,
+    /// Shard bytes per image written.
     pub bytes_per_image: f64,
     /// Peak resident memory of the process, MiB.
     pub peak_rss_mib: Option<f64>,
@@ -73,6 +80,39 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         return Err(Error::invalid("--sources must be at least 1"));
     }
     let w = img.width();
+    let temp = match &o.out {
+        Some(_) => None,
+        None => Some(
+            tempfile::Builder::new()
+                .prefix("coldforge-bench-")
+                .tempdir_in(scratch)
+                .map_err(|e| Error::io(scratch, e).context("cannot create a temporary folder"))?,
+        ),
+    };
+    let out = o
+        .out
+        .clone()
+        .unwrap_or_else(|| temp.as_ref().expect("made above").path().to_path_buf());
+    let shifted = |k: usize| {
+        crate::augment::geometric::rotate(&img, 360.0 * (k % w as usize) as f64 / f64::from(w))
+    };
+    // With --read-sources: DISTINCT files beside the shards, read back as a set's panoramas are.
+    const DISTINCT: usize = 64;
+    let files: Vec<PathBuf> = if o.read_sources {
+        let dir = out.join("bench-sources");
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        (0..DISTINCT.min(o.sources))
+            .map(|k| {
+                let path = dir.join(format!("source-{k:02}.png"));
+                shifted(k)
+                    .save(&path)
+                    .map_err(|e| Error::image(&path, format!("cannot write: {e}")))?;
+                Ok(path)
+            })
+            .collect::<Result<_>>()?
+    } else {
+        Vec::new()
+    };
     // Shifted copies: each source a different rotation of the panorama.
     let sources: Vec<Source> = (0..o.sources)
         .map(|k| {
@@ -95,10 +135,11 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
             Source {
                 frame,
                 set: "bench".into(),
-                image: crate::augment::geometric::rotate(
-                    &img,
-                    360.0 * (k % w as usize) as f64 / f64::from(w),
-                ),
+                image: if o.read_sources {
+                    SourceImage::Panorama(files[k % files.len()].clone())
+                } else {
+                    SourceImage::Decoded(std::sync::Arc::new(shifted(k)))
+                },
             }
         })
         .collect();
@@ -113,31 +154,30 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         k_b: None,
     };
     let config = Config::new(Plan::paper(), &sources, &settings)?;
-    let temp = match &o.out {
-        Some(_) => None,
-        None => Some(
-            tempfile::Builder::new()
-                .prefix("coldforge-bench-")
-                .tempdir_in(scratch)
-                .map_err(|e| Error::io(scratch, e).context("cannot create a temporary folder"))?,
-        ),
+    let worker = if o.first_shard_only {
+        (0, config.shards())
+    } else {
+        (0, 1)
     };
-    let out = o
-        .out
-        .clone()
-        .unwrap_or_else(|| temp.as_ref().expect("made above").path().to_path_buf());
     let started = std::time::Instant::now();
     let report = dataset::materialize(
         &out,
         &config,
         &sources,
-        (0, 1),
+        worker,
         progress,
         &std::sync::atomic::AtomicBool::new(false),
     )?;
     let seconds = started.elapsed().as_secs_f64();
-    let index = dataset::read_index(&out)?;
-    let bytes: u64 = index.shards.iter().map(|s| s.bytes).sum();
+    // The shards written (all, or shard 0 alone: then no index yet).
+    let bytes: u64 = (0..report.written.max(report.kept))
+        .map(|s| {
+            let path = out.join(config.shard_name(s * worker.1));
+            std::fs::metadata(&path)
+                .map(|m| m.len())
+                .map_err(|e| Error::io(&path, e))
+        })
+        .sum::<Result<u64>>()?;
     Ok(Report {
         bench: "materialize",
         source,
@@ -151,7 +191,8 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         threads: rayon::current_num_threads(),
         seconds,
         images_per_second: report.samples_written as f64 / seconds,
-        bytes_per_image: bytes as f64 / config.total() as f64,
+        images_written: report.samples_written,
+        bytes_per_image: bytes as f64 / report.samples_written.max(1) as f64,
         peak_rss_mib: super::peak_rss_mib(),
     })
 }

@@ -4,6 +4,7 @@
 //! the built-in inputs (a synthetic frame, a panorama, a pool of the paper's size).
 
 pub mod effects;
+pub mod index;
 pub mod inputs;
 pub mod knn;
 pub mod materialize;

@@ -34,7 +34,7 @@ pub enum BenchWhat {
     /// Materialize the paper plan end to end: N sources × 352 variants (977,856 images for the default
     /// 2778), reporting images/s, bytes per image and peak memory.
     #[command(
-        after_help = "Examples:\n  coldforge bench materialize                       # the paper's full 2778 × 352\n  coldforge bench materialize --sources 200 --codec png --json"
+        after_help = "Examples:\n  coldforge bench materialize                       # the paper's full 2778 × 352\n  coldforge bench materialize --sources 200 --codec png --json\n  coldforge bench materialize --sources 300000 --read-sources --first-shard-only   # one worker of a huge plan"
     )]
     Materialize(MaterializeBench),
     /// Pair sampling: a million pairs (room and pose task) over a pool of the paper's training size, alone
@@ -55,6 +55,33 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench knn\n  coldforge bench knn --dim 10 --json"
     )]
     Knn(KnnBench),
+    /// Finding one sample among 100 M: a key table of that many records beside one real shard, looked up
+    /// in this process and by `coldforge get` in a process of its own (wall time and peak memory, files
+    /// in the page cache and evicted from it).
+    #[command(
+        after_help = "Examples:\n  coldforge bench index                     # 100,000,000 records (a 2.4 GB table, removed afterwards)\n  coldforge bench index --records 1000000 --json"
+    )]
+    Index(IndexBench),
+}
+
+/// Options of `bench index`.
+#[derive(Debug, Args)]
+pub struct IndexBench {
+    /// Records in the key table: the folder's samples.
+    #[arg(long, default_value_t = 100_000_000, value_name = "N")]
+    pub records: u64,
+    /// Real samples (in one shard), each looked up.
+    #[arg(long, default_value_t = 64, value_name = "N")]
+    pub real: usize,
+    /// Absent keys looked up.
+    #[arg(long, default_value_t = 10_000, value_name = "N")]
+    pub absent: usize,
+    /// Runs of `coldforge get` in each cache state (0: none).
+    #[arg(long, default_value_t = 9, value_name = "N")]
+    pub get_runs: usize,
+    /// Where to write the folder (default: a temporary folder in the current one, removed afterwards).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// Options of `bench knn`.
@@ -139,6 +166,14 @@ pub struct MaterializeBench {
     /// Where to write the shards (default: a temporary folder under --out's parent, removed afterwards).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Read the sources from PNG files when a shard needs them, as `materialize --set` does (64 distinct
+    /// shifted copies, the sources pointing at them in turn), instead of holding them all in memory.
+    #[arg(long)]
+    pub read_sources: bool,
+    /// Write only shard 0, as worker 0 of as many workers as shards would (with --read-sources and a
+    /// large --sources: the memory of one worker of a huge plan).
+    #[arg(long)]
+    pub first_shard_only: bool,
 }
 
 /// Options of `bench effects`.
@@ -181,6 +216,7 @@ pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         BenchWhat::Pairs(b) => pairs_bench(b, global),
         BenchWhat::Train(b) => train_bench(b, global),
         BenchWhat::Knn(b) => knn_bench(b, global),
+        BenchWhat::Index(b) => index_bench(b, global),
     }
 }
 
@@ -256,6 +292,8 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
             zstd_level: b.zstd_level,
             container: b.container.into(),
             out: b.out.clone(),
+            read_sources: b.read_sources,
+            first_shard_only: b.first_shard_only,
         },
         Path::new("."),
         &global.bars(),
@@ -264,10 +302,15 @@ fn materialize_bench(b: &MaterializeBench, global: &GlobalArgs) -> anyhow::Resul
         return print_json(&r);
     }
     println!(
-        "bench materialize: {} sources × {} = {} images ({:?}, q{}, .{}), {} threads: {:.1} s, {:.0} images/s, {:.0} bytes/image, peak RSS {:.0} MiB",
+        "bench materialize: {} sources × {} = {} images{} ({:?}, q{}, .{}), {} threads: {:.1} s, {:.0} images/s, {:.0} bytes/image, peak RSS {:.0} MiB",
         r.sources,
         r.variants,
         r.images,
+        if r.images_written < r.images {
+            format!(" ({} written: shard 0)", r.images_written)
+        } else {
+            String::new()
+        },
         r.codec,
         r.quality,
         r.container.ext(),
@@ -413,5 +456,51 @@ fn knn_bench(b: &KnnBench, global: &GlobalArgs) -> anyhow::Result<()> {
             i.map, i.k, i.kiddo_queries_per_s, i.brute_force_queries_per_s, i.speedup, i.build_s
         );
     }
+    Ok(())
+}
+
+fn index_bench(b: &IndexBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    let exe = if b.get_runs > 0 {
+        Some(
+            std::env::current_exe()
+                .context("cannot find the coldforge binary to run `get` with")?,
+        )
+    } else {
+        None
+    };
+    let r = bench::index::run(
+        &bench::index::Options {
+            records: b.records,
+            real: b.real,
+            absent: b.absent,
+            get_runs: b.get_runs,
+            exe,
+            out: b.out.clone(),
+        },
+        Path::new("."),
+        &global.bars(),
+    )?;
+    if global.json {
+        return print_json(&r);
+    }
+    let ms = |v: Option<f64>| v.map_or("not run".to_string(), |v| format!("{v:.1} ms"));
+    println!(
+        "bench index: a key table of {} records ({:.2} GB, written in {:.1} s; this process's peak RSS {:.0} MiB)",
+        r.records,
+        r.table_bytes as f64 / 1e9,
+        r.write_s,
+        r.bench_peak_rss_mib.unwrap_or(f64::NAN)
+    );
+    println!(
+        "  open {:.1} µs   read a sample {:.1} µs (slowest {:.1})   absent key {:.1} µs   (medians, in this process)",
+        r.open_us, r.read_us, r.read_max_us, r.absent_us
+    );
+    println!(
+        "  coldforge get, a process of its own: {} in the page cache, {} evicted from it; peak RSS {}",
+        ms(r.get_warm_ms),
+        ms(r.get_evicted_ms),
+        r.get_peak_rss_mib
+            .map_or("not run".to_string(), |v| format!("{v:.1} MiB"))
+    );
     Ok(())
 }

@@ -8,7 +8,8 @@ use coldforge::{dataset, shard};
 use std::path::PathBuf;
 
 /// Write one sample of a shard folder by key: its image as FILE and its metadata beside it
-/// (FILE with the extension .json). Reads only that sample's zstd frame.
+/// (FILE with the extension .json). Finds it in the key table (index.keys) and reads only that sample's
+/// frame.
 #[derive(Debug, Args)]
 #[command(
     after_help = "Example:\n  coldforge get shards fr-a-seq2-cloudy3-00012-v117 --out sample.jpg"
@@ -31,8 +32,7 @@ pub struct GetArgs {
 
 /// Runs `get`.
 pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let index = dataset::read_index(&args.dir)?;
-    let (image, json) = index.read(&args.dir, &args.key)?;
+    let (image, json) = dataset::KeyTable::open(&args.dir)?.read(&args.key)?;
     coldforge::files::write_atomic(&args.out, &image)?;
     let meta = args.out.with_extension("json");
     coldforge::files::write_atomic(&meta, &json)?;
@@ -52,7 +52,8 @@ pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             .iter()
             .find(|s| s.frame.key == meta.source)
             .with_context(|| format!("{}: no source `{}`", set.display(), meta.source))?;
-        let again = dataset::regenerate(&index.config, source, meta.variant)?;
+        let config = dataset::read_config(&args.dir)?;
+        let again = dataset::regenerate(&config, source, meta.variant)?;
         if again != image {
             bail!(
                 "regenerating {} from {} gives other bytes than the stored sample",

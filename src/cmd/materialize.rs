@@ -15,7 +15,7 @@ use std::time::Instant;
 /// each sample one zstd frame; or plain `NAME-000000.tar` with `--container tar`, plus a wids index
 /// `shardindex.json`) and `index.json`. Samples are spread over shards by a seeded permutation. Deterministic for
 /// a plan, seed and set; a killed run resumes (complete shards are kept); `--worker K/N` writes the shards
-/// of worker K of N and `--merge` assembles index.json once all are there.
+/// of worker K of N and `--merge` assembles the key table index.keys and index.json once all are there.
 #[derive(Debug, Args)]
 #[command(
     after_help = "Examples:\n  coldforge materialize --plan paper --set panoramas/panoramas.csv --out shards\n  coldforge materialize --plan paper --set panoramas.csv --out shards --worker 0/4   # on 4 machines\n  coldforge materialize --merge --out shards\n\nSources: a panorama manifest from `coldforge unwrap` (column `panorama`), or a frames/set manifest of omni\nframes with --calib (unwrapped on the fly)."

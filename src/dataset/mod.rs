@@ -10,36 +10,87 @@
 //! samples' locations (a shard is done only with both); `index.json` is assembled from the sidecars last,
 //! atomically.
 
+pub mod keys;
 pub mod read;
 pub mod sources;
 pub mod verify;
 pub mod write;
 
+pub use keys::{KEYS_FILE, KeyTable};
 pub use read::{parse_index, read_config, read_index};
 pub use sources::load_sources;
 pub use verify::{Problem, verify};
-pub use write::{Report, materialize, regenerate, write_index};
+pub use write::{KEEP_SOURCES_BYTES, Report, materialize, regenerate, write_index};
 
 use crate::manifest::FrameRecord;
 use crate::plan::Plan;
 use crate::seed;
-use crate::shard::{Codec, Container, Location, ShardInfo};
+use crate::shard::{Codec, Container, ShardInfo};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 
 /// The format tag of `materialize.json` and `index.json`.
 pub use crate::formats::SHARDS as FORMAT;
 
-/// A source image with what its samples inherit.
+/// A source image with what its samples inherit. Its pixels are read when a shard needs them
+/// ([`SourceImage`]), so a set of any size costs memory only for the sources in hand.
 #[derive(Debug, Clone)]
 pub struct Source {
     /// Its frame.
     pub frame: FrameRecord,
     /// Its set name.
     pub set: String,
-    /// The panorama.
-    pub image: image::RgbImage,
+    /// Where its panorama comes from.
+    pub image: SourceImage,
+}
+
+/// Where a source's panorama comes from.
+#[derive(Clone)]
+pub enum SourceImage {
+    /// Already in memory (benchmarks, tests).
+    Decoded(std::sync::Arc<image::RgbImage>),
+    /// A panorama file, decoded when read.
+    Panorama(std::path::PathBuf),
+    /// An omni frame, unwrapped when read.
+    Omni {
+        /// The frame file.
+        path: std::path::PathBuf,
+        /// The calibration's unwrapper, shared by every frame.
+        unwrapper: std::sync::Arc<crate::omni::FrameUnwrapper>,
+    },
+}
+
+impl std::fmt::Debug for SourceImage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SourceImage::Decoded(img) => write!(f, "Decoded({}x{})", img.width(), img.height()),
+            SourceImage::Panorama(p) => write!(f, "Panorama({})", p.display()),
+            SourceImage::Omni { path, .. } => write!(f, "Omni({})", path.display()),
+        }
+    }
+}
+
+impl Source {
+    /// Its panorama: decoded (or unwrapped) now, or shared when already in memory.
+    ///
+    /// # Errors
+    /// An image that cannot be read, naming the file and the source's key.
+    pub fn load(&self) -> crate::Result<std::sync::Arc<image::RgbImage>> {
+        Ok(match &self.image {
+            SourceImage::Decoded(img) => img.clone(),
+            SourceImage::Panorama(path) => std::sync::Arc::new(
+                image::open(path)
+                    .map_err(|e| {
+                        crate::Error::image(
+                            path,
+                            format!("cannot read source (key {}): {e}", self.frame.key),
+                        )
+                    })?
+                    .to_rgb8(),
+            ),
+            SourceImage::Omni { path, unwrapper } => std::sync::Arc::new(unwrapper.open(path)?),
+        })
+    }
 }
 
 /// What a dataset is: everything its bytes depend on (`materialize.json`, checked on every run).
@@ -175,6 +226,24 @@ impl Config {
         format!("{}-{s:06}.{}", self.name, self.container.ext())
     }
 
+    /// The file name of shard `s`'s sidecar (`NAME-XXXXXX.idx.json`).
+    pub fn sidecar_name(&self, s: usize) -> String {
+        format!("{}-{s:06}.idx.json", self.name)
+    }
+
+    /// The key of sample number `i` (source × variants + variant).
+    pub fn key_of(&self, i: u32) -> String {
+        let variants = self.plan.variants();
+        sample_key(&self.sources[i as usize / variants], i as usize % variants)
+    }
+
+    /// Every sample key, sorted.
+    pub fn keys(&self) -> Vec<String> {
+        let mut keys: Vec<String> = (0..self.total() as u32).map(|i| self.key_of(i)).collect();
+        keys.sort_unstable();
+        keys
+    }
+
     /// The `.cls` number of `room`: its position in [`Config::classes`] (None in older folders, and for
     /// a room the sources did not have).
     pub fn class_of(&self, room: &str) -> Option<u32> {
@@ -207,7 +276,9 @@ pub struct Sidecar {
     pub samples: Vec<(String, u64, u64)>,
 }
 
-/// `index.json` (`schemas/index.schema.json`).
+/// `index.json` (`schemas/index.schema.json`): the dataset and its shards. Where each sample lies is in
+/// the key table beside it ([`keys`], `index.keys`), so that finding one sample reads neither this file
+/// nor the other samples' entries.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Index {
@@ -217,8 +288,6 @@ pub struct Index {
     pub total: usize,
     /// The shards, in order.
     pub shards: Vec<ShardInfo>,
-    /// Every key: shard index, byte offset and length of its frame.
-    pub samples: BTreeMap<String, Location>,
 }
 
 /// The sample key of variant `v` of `source`.

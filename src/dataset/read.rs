@@ -1,8 +1,7 @@
 //! Reading a shard folder: `index.json` (checked on read: its format tag, and that it agrees with
-//! itself), one sample by key, `materialize.json`.
+//! itself) and `materialize.json`. One sample is read by key through the key table ([`super::keys`]).
 
 use super::{Config, FORMAT, Index};
-use crate::shard;
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -23,10 +22,19 @@ pub fn read_index(dir: &Path) -> Result<Index> {
 /// Bad JSON or fields (with line), or an index that contradicts itself.
 pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
     let index: Index = serde_json::from_str(text).map_err(|e| {
+        // Before the key table, index.json listed every sample itself.
+        let older = if e.to_string().contains("unknown field `samples`") {
+            format!(
+                "; it was written by an older coldforge (every key in index.json): rebuild the index with `coldforge materialize --merge --out {}`",
+                path.parent().unwrap_or(Path::new(".")).display()
+            )
+        } else {
+            String::new()
+        };
         Error::format(
             path,
             Some(e.line() as u64),
-            format!("not a shard index: {e}"),
+            format!("not a shard index: {e}{older}"),
         )
     })?;
     crate::formats::check(path, &index.config.format, FORMAT)?;
@@ -41,45 +49,8 @@ pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
 }
 
 impl Index {
-    /// Reads sample `key` of the shard folder `dir` (one seek, one frame): its image bytes and metadata,
-    /// checked to be the member the index promises.
-    ///
-    /// # Errors
-    /// A key the index lacks; a missing, truncated or damaged shard, or an index that does not match it
-    /// (naming the shard and key).
-    pub fn read(&self, dir: &Path, key: &str) -> Result<(Vec<u8>, Vec<u8>)> {
-        let &(s, offset, length) = self.samples.get(key).ok_or_else(|| {
-            Error::invalid(format!(
-                "{}: no sample with key `{key}` in index.json ({} samples)",
-                dir.display(),
-                self.total
-            ))
-        })?;
-        // `check` (run on every index read) made sure the shard number is in range.
-        let path = dir.join(&self.shards[s].name);
-        let fail = |m: String| {
-            Error::image(
-                &path,
-                format!(
-                    "sample {key}: {m} (`coldforge verify {}` lists every damaged sample)",
-                    dir.display()
-                ),
-            )
-        };
-        let sample =
-            shard::read_sample(&path, self.config.container, offset, length).map_err(fail)?;
-        let want = format!("{key}.{}", self.config.codec.ext());
-        if sample.image_name != want {
-            return Err(fail(format!(
-                "the index points at member {}, not {want}: index and shard do not match",
-                sample.image_name
-            )));
-        }
-        Ok((sample.image, sample.json))
-    }
-
-    /// Checks that the index agrees with itself: its totals, its shard list against its config (count
-    /// and names), and every sample's shard number and span within its shard's recorded size.
+    /// Checks that the index agrees with itself: its totals against its config and its shard list, its
+    /// shard list against its config (count and names).
     ///
     /// # Errors
     /// The first contradiction, naming the shard or key.
@@ -87,11 +58,11 @@ impl Index {
         if self.config.shard_size == 0 {
             return Err("config.shard_size is 0".into());
         }
-        if self.total != self.samples.len() {
+        if self.total != self.config.total() {
             return Err(format!(
-                "`total` is {}, but `samples` lists {}",
+                "`total` is {}, but its config makes {} samples",
                 self.total,
-                self.samples.len()
+                self.config.total()
             ));
         }
         if self.shards.len() != self.config.shards() {
@@ -116,24 +87,6 @@ impl Index {
                 "its shards hold {listed} samples in all, but `total` is {}",
                 self.total
             ));
-        }
-        for (key, &(s, offset, length)) in &self.samples {
-            let Some(info) = self.shards.get(s) else {
-                return Err(format!(
-                    "sample {key} is in shard #{s}, but there are {} shards",
-                    self.shards.len()
-                ));
-            };
-            if length == 0
-                || offset
-                    .checked_add(length)
-                    .is_none_or(|end| end > info.bytes)
-            {
-                return Err(format!(
-                    "sample {key} spans bytes {offset}+{length}, outside {} ({} bytes)",
-                    info.name, info.bytes
-                ));
-            }
         }
         Ok(())
     }

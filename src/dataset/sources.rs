@@ -1,20 +1,22 @@
-//! The source images of a dataset: decoded panoramas of a panorama manifest, or omni frames of a frames or
-//! set manifest unwrapped on the fly with a calibration.
+//! The source images of a dataset: panoramas of a panorama manifest, or omni frames of a frames or set
+//! manifest unwrapped on the fly with a calibration — listed here, read when a shard needs them.
 
-use super::Source;
+use super::{Source, SourceImage};
 use crate::manifest;
 use crate::omni::{Calibration, Filter, FrameUnwrapper};
 use crate::progress::Progress;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use std::path::Path;
+use std::sync::Arc;
 
-/// Loads the sources of `set`: its `panorama` column's images, or (without one) its omni frames unwrapped
-/// with the calibration file `calib` (area filter).
+/// The sources of `set`: its `panorama` column's images, or (without one) its omni frames unwrapped
+/// with the calibration file `calib` (area filter). Reads the manifest and checks that every image file
+/// is there; the pixels are read when a shard needs them ([`Source::load`]).
 ///
 /// # Errors
-/// An empty or bad manifest, omni frames without a calibration, an image that cannot be read, frames of
-/// different sizes.
+/// An empty or bad manifest, omni frames without a calibration (or a first frame it cannot unwrap), an
+/// image file that is missing.
 pub fn load_sources(
     set: &Path,
     calib: Option<&Path>,
@@ -35,7 +37,7 @@ pub fn load_sources(
             let u = FrameUnwrapper::new(Calibration::load(c)?, Filter::Area);
             // The map is built for the first frame's size, whichever thread reads a frame first.
             u.prepare(&manifest::resolve(&frames[0].file, dir))?;
-            Some(u)
+            Some(Arc::new(u))
         }
         (false, None) => {
             return Err(Error::invalid(format!(
@@ -49,20 +51,26 @@ pub fn load_sources(
         .par_iter()
         .zip(extra.par_iter())
         .map(|(f, e)| {
-            let image = match &unwrapper {
-                Some(u) => u.open(&manifest::resolve(&f.file, dir))?,
+            let (path, image) = match &unwrapper {
+                Some(u) => {
+                    let path = manifest::resolve(&f.file, dir);
+                    let image = SourceImage::Omni {
+                        path: path.clone(),
+                        unwrapper: u.clone(),
+                    };
+                    (path, image)
+                }
                 None => {
                     let path = dir.join(&e[1]);
-                    image::open(&path)
-                        .map_err(|err| {
-                            Error::image(
-                                &path,
-                                format!("cannot read source (key {}): {err}", f.key),
-                            )
-                        })?
-                        .to_rgb8()
+                    (path.clone(), SourceImage::Panorama(path))
                 }
             };
+            if !path.is_file() {
+                return Err(Error::image(
+                    &path,
+                    format!("source {} (row of {}): no such file", f.key, set.display()),
+                ));
+            }
             progress.advance(1);
             Ok(Source {
                 frame: f.clone(),

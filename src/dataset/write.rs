@@ -1,14 +1,15 @@
 //! Writing a shard folder: `materialize` (workers, resume by sidecars, `sources.csv`), `write_index` (the
 //! merge), `regenerate` (one sample alone, as stored).
 
-use super::{Config, Index, SOURCE_COLUMNS, SOURCES_FILE, Sidecar, Source, sample_key};
+use super::{Config, Index, SOURCE_COLUMNS, SOURCES_FILE, Sidecar, Source, keys, sample_key};
 use crate::progress::Progress;
 use crate::shard::{self, SampleMeta, ShardInfo};
 use crate::{Error, Result};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What a run did.
@@ -55,7 +56,7 @@ fn write_sources(out: &Path, sources: &[Source]) -> Result<()> {
 }
 
 fn sidecar_path(out: &Path, config: &Config, s: usize) -> PathBuf {
-    out.join(format!("{}-{s:06}.idx.json", config.name))
+    out.join(config.sidecar_name(s))
 }
 
 /// Checks or writes `materialize.json`: a folder holds one dataset.
@@ -82,26 +83,41 @@ fn claim(out: &Path, config: &Config) -> Result<()> {
 /// # Errors
 /// A plan or encoder failure.
 pub fn regenerate(config: &Config, source: &Source, v: usize) -> Result<Vec<u8>> {
-    let (w, h) = source.image.dimensions();
+    let image = source.load()?;
+    let (w, h) = image.dimensions();
     let recipe = config
         .plan
         .recipe(config.seed, &source.frame.key, v, w, h)
         .map_err(Error::invalid)?;
-    config
-        .codec
-        .encode(&recipe.apply(&source.image), config.quality)
+    config.codec.encode(&recipe.apply(&image), config.quality)
 }
 
-/// One sample's frame.
-fn make_sample(config: &Config, sources: &[Source], i: u32) -> Result<(String, Vec<u8>)> {
+/// Decoded sources are kept from shard to shard when all of them fit in this many bytes (the paper's
+/// 2778 panoramas of 128 × 512 take 546 MB); a larger set is read block by block instead (see
+/// [`SOURCE_BLOCK`]), so memory does not grow with the set.
+pub const KEEP_SOURCES_BYTES: u64 = 1 << 30;
+
+/// When the sources are not kept, a shard's samples are made this many at a time, each block reading
+/// only the sources its samples come from and dropping them after: a shard of 4096 samples over
+/// 300,000 sources would otherwise hold ≈ 4,000 decoded panoramas (800 MB at 128 × 512) at once. A
+/// sample's bytes depend only on its index and its source, so the block size changes no output.
+pub const SOURCE_BLOCK: usize = 256;
+
+/// One sample's frame; `image` is its source's panorama.
+fn make_sample(
+    config: &Config,
+    sources: &[Source],
+    image: &image::RgbImage,
+    i: u32,
+) -> Result<(String, Vec<u8>)> {
     let variants = config.plan.variants();
     let (src, v) = (&sources[i as usize / variants], i as usize % variants);
-    let (w, h) = src.image.dimensions();
+    let (w, h) = image.dimensions();
     let recipe = config
         .plan
         .recipe(config.seed, &src.frame.key, v, w, h)
         .map_err(Error::invalid)?;
-    let img = recipe.apply(&src.image);
+    let img = recipe.apply(image);
     let key = sample_key(&src.frame.key, v);
     let meta = SampleMeta {
         key: key.clone(),
@@ -145,12 +161,37 @@ pub fn materialize(
     progress: &dyn Progress,
     stop: &AtomicBool,
 ) -> Result<Report> {
+    materialize_keeping(
+        out,
+        config,
+        sources,
+        worker,
+        progress,
+        stop,
+        KEEP_SOURCES_BYTES,
+    )
+}
+
+/// [`materialize`], keeping the decoded sources across shards when they fit in `keep_bytes`.
+fn materialize_keeping(
+    out: &Path,
+    config: &Config,
+    sources: &[Source],
+    worker: (usize, usize),
+    progress: &dyn Progress,
+    stop: &AtomicBool,
+    keep_bytes: u64,
+) -> Result<Report> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     claim(out, config)?;
     write_sources(out, sources)?;
     let order = config.order();
     let (k, n) = worker;
     let mine: Vec<usize> = (0..config.shards()).filter(|s| s % n == k).collect();
+    let variants = config.plan.variants();
+    // Sources read so far, kept only when the whole set fits (sized by the first one).
+    let mut kept: HashMap<usize, Arc<image::RgbImage>> = HashMap::new();
+    let mut keep_all = None;
     progress.start(
         "materialize",
         (mine.len() * config.shard_size).min(config.total()) as u64,
@@ -178,14 +219,42 @@ pub fn materialize(
                 progress.advance(range.len() as u64);
                 continue;
             }
-            let samples: Vec<(String, Vec<u8>)> = order[range.clone()]
-                .par_iter()
-                .map(|&i| {
-                    let r = make_sample(config, sources, i);
-                    progress.advance(1);
-                    r
-                })
-                .collect::<Result<_>>()?;
+            let keep = match keep_all {
+                Some(keep) => keep,
+                None => {
+                    // Sized by the shard's first source.
+                    let first = order[range.start] as usize / variants;
+                    let bytes = sources[first].load()?.as_raw().len() as u64;
+                    *keep_all.insert(sources.len() as u64 * bytes <= keep_bytes)
+                }
+            };
+            let block = if keep { range.len() } else { SOURCE_BLOCK };
+            let mut samples: Vec<(String, Vec<u8>)> = Vec::with_capacity(range.len());
+            for part in order[range.clone()].chunks(block) {
+                let mut needed: Vec<usize> = part.iter().map(|&i| i as usize / variants).collect();
+                needed.sort_unstable();
+                needed.dedup();
+                let images: HashMap<usize, Arc<image::RgbImage>> = needed
+                    .par_iter()
+                    .map(|&src| match kept.get(&src) {
+                        Some(img) => Ok((src, img.clone())),
+                        None => Ok((src, sources[src].load()?)),
+                    })
+                    .collect::<Result<_>>()?;
+                if keep {
+                    kept.extend(images.iter().map(|(&s, img)| (s, img.clone())));
+                }
+                let made: Vec<(String, Vec<u8>)> = part
+                    .par_iter()
+                    .map(|&i| {
+                        let image = &images[&(i as usize / variants)];
+                        let r = make_sample(config, sources, image, i);
+                        progress.advance(1);
+                        r
+                    })
+                    .collect::<Result<_>>()?;
+                samples.extend(made);
+            }
             if let Some(previous) = pending.take() {
                 previous.join().expect("the shard writer does not panic")?;
             }
@@ -249,13 +318,18 @@ fn write_with_sidecar(
     )
 }
 
-/// Assembles `index.json` from the sidecars (the `--merge` of a distributed run).
+/// Assembles the index from the sidecars (also the `--merge` of a distributed run): the key table
+/// (`index.keys`), then, last, `index.json` (and `shardindex.json` for plain-tar shards). Each sidecar
+/// must list exactly the keys the dataset puts in its shard, in order. Holds 24 bytes per sample (the
+/// table, sorted in memory: 2.4 GB at 100 M samples) and the shard order (4 bytes per sample).
 ///
 /// # Errors
-/// A missing or unreadable sidecar (naming the shard), duplicate keys, a write failure.
+/// A missing or unreadable sidecar (naming the shard), one that lists other keys than its shard's, a
+/// write failure.
 pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
+    let order = config.order();
     let mut shards = Vec::with_capacity(config.shards());
-    let mut samples = BTreeMap::new();
+    let mut records = Vec::with_capacity(config.total());
     for s in 0..config.shards() {
         let side = sidecar_path(out, config, s);
         let text = std::fs::read_to_string(&side).map_err(|e| {
@@ -267,23 +341,60 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         })?;
         let sc: Sidecar = serde_json::from_str(&text)
             .map_err(|e| Error::format(&side, Some(e.line() as u64), e.to_string()))?;
-        for (key, offset, length) in sc.samples {
-            if samples.insert(key.clone(), (s, offset, length)).is_some() {
-                return Err(Error::format(
-                    &side,
-                    None,
-                    format!("key {key} appears twice"),
-                ));
+        let expected =
+            &order[s * config.shard_size..((s + 1) * config.shard_size).min(order.len())];
+        let foreign = |m: String| {
+            Error::format(
+                &side,
+                None,
+                format!(
+                    "{m}: the sidecar belongs to another dataset or is damaged; remove {} and it, and rerun `coldforge materialize`",
+                    config.shard_name(s)
+                ),
+            )
+        };
+        if sc.samples.len() != expected.len() || sc.shard.samples != expected.len() {
+            return Err(foreign(format!(
+                "it lists {} samples, but shard {s} holds {}",
+                sc.samples.len(),
+                expected.len()
+            )));
+        }
+        for ((key, offset, length), &i) in sc.samples.iter().zip(expected) {
+            let want = config.key_of(i);
+            if *key != want {
+                return Err(foreign(format!(
+                    "it lists {key} where the dataset puts {want}"
+                )));
             }
+            let length = u32::try_from(*length)
+                .ok()
+                .filter(|&l| l > 0 && u64::from(l) <= shard::MAX_SAMPLE_BYTES)
+                .ok_or_else(|| foreign(format!("sample {key} has length {length}")))?;
+            records.push(keys::Record {
+                hash: keys::key_hash(key),
+                shard: u32::try_from(s).expect("fewer shards than samples, which fit u32"),
+                offset: *offset,
+                length,
+            });
         }
         shards.push(sc.shard);
     }
+    drop(order);
     let index = Index {
         config: config.clone(),
-        total: samples.len(),
+        total: records.len(),
         shards,
-        samples,
     };
+    let header = keys::Header {
+        records: records.len() as u64,
+        shards: index.shards.len() as u32,
+        container: config.container,
+        codec: config.codec,
+        format: config.format.clone(),
+        name: config.name.clone(),
+    };
+    keys::write(out, &header, records)?;
     if index.config.container == shard::Container::Tar {
         crate::files::write_atomic(
             &out.join(WIDS_INDEX),
@@ -314,4 +425,90 @@ fn wids_index(index: &Index) -> serde_json::Value {
             "filesize": s.bytes,
         })).collect::<Vec<_>>(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cold::Condition;
+    use crate::dataset::{Settings, SourceImage};
+    use crate::manifest::FrameRecord;
+    use crate::plan::Plan;
+
+    /// Sources read block by block (none kept) give the same folder as sources kept across shards.
+    #[test]
+    fn reading_sources_in_blocks_changes_no_byte() {
+        let sources: Vec<Source> = (0..3)
+            .map(|k| Source {
+                frame: FrameRecord {
+                    key: format!("s{k}"),
+                    lab: String::new(),
+                    part: String::new(),
+                    seq: "seq2_cloudy3".into(),
+                    condition: Condition::Cloudy,
+                    repeat: 3,
+                    file: String::new(),
+                    time_us: k,
+                    x: k as f64,
+                    y: 0.0,
+                    yaw: 0.0,
+                    room: "CR-A".into(),
+                    width: 64,
+                    height: 16,
+                },
+                set: "t".into(),
+                image: SourceImage::Decoded(Arc::new(image::RgbImage::from_fn(64, 16, |x, y| {
+                    image::Rgb([(x * 4) as u8, (y * 16) as u8, (k * 80) as u8])
+                }))),
+            })
+            .collect();
+        let settings = Settings {
+            name: "t".into(),
+            seed: 1,
+            codec: shard::Codec::Png,
+            quality: 95,
+            shard_size: 600,
+            zstd_level: 1,
+            container: shard::Container::Tar,
+            k_b: None,
+        };
+        let config = Config::new(Plan::paper(), &sources, &settings).unwrap();
+        assert!(
+            config.shard_size > 2 * SOURCE_BLOCK,
+            "the test must split shards into blocks"
+        );
+        let dirs = tempfile::tempdir().unwrap();
+        let run = |name: &str, keep_bytes: u64| {
+            let out = dirs.path().join(name);
+            let stop = AtomicBool::new(false);
+            let r = materialize_keeping(
+                &out,
+                &config,
+                &sources,
+                (0, 1),
+                &crate::progress::Silent,
+                &stop,
+                keep_bytes,
+            )
+            .unwrap();
+            assert!(r.indexed);
+            let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(&out)
+                .unwrap()
+                .map(|e| {
+                    let e = e.unwrap();
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    (name, std::fs::read(e.path()).unwrap())
+                })
+                .collect();
+            files.sort();
+            files
+        };
+        let kept = run("kept", KEEP_SOURCES_BYTES);
+        let blocks = run("blocks", 0);
+        assert_eq!(kept.len(), blocks.len());
+        for ((a, x), (b, y)) in kept.iter().zip(&blocks) {
+            assert_eq!(a, b);
+            assert!(x == y, "{a} differs between the two runs");
+        }
+    }
 }

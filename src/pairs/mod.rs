@@ -146,9 +146,9 @@ impl Pool {
             .into_iter()
             .map(|(key, room, x, y)| (key, (room, x, y)))
             .collect();
-        let mut rows = Vec::with_capacity(index.samples.len());
-        for key in index.samples.keys() {
-            let source = crate::dataset::source_of(key).ok_or_else(|| {
+        let mut rows = Vec::with_capacity(index.total);
+        for key in index.config.keys() {
+            let source = crate::dataset::source_of(&key).ok_or_else(|| {
                 Error::invalid(format!(
                     "{}: sample key {key} is not SOURCE-vNNN, so its source (room, pose) is unknown",
                     dir.join("index.json").display()
@@ -161,7 +161,7 @@ impl Pool {
                     sources_path.display()
                 ))
             })?;
-            rows.push((key.clone(), room.clone(), *x, *y));
+            rows.push((key, room.clone(), *x, *y));
         }
         Pool::new(&dir.display().to_string(), rows)
     }

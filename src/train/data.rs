@@ -5,7 +5,7 @@
 //! panorama manifest with a plan, where sample `SOURCE-vNNN` is made on the fly exactly as `materialize`
 //! would make it (so an epoch of 977,856 pairs needs no materialized set).
 
-use crate::dataset::{Index, read_index, sample_key, source_of};
+use crate::dataset::{KeyTable, sample_key, source_of};
 use crate::pairs::{Pair, PairSampler, Pool};
 use crate::plan::Plan;
 use crate::{Error, Result};
@@ -22,8 +22,8 @@ pub enum Images {
     Shards {
         /// The folder.
         dir: PathBuf,
-        /// Its index.
-        index: Box<Index>,
+        /// Its key table.
+        table: Box<KeyTable>,
     },
     /// Panorama files by key.
     Files(HashMap<String, PathBuf>),
@@ -61,11 +61,11 @@ impl Images {
     /// A missing or malformed index or `sources.csv`.
     pub fn shards(dir: &Path) -> Result<(Images, Pool)> {
         let pool = Pool::from_shards(dir)?;
-        let index = Box::new(read_index(dir)?);
+        let table = Box::new(KeyTable::open(dir)?);
         Ok((
             Images::Shards {
                 dir: dir.to_path_buf(),
-                index,
+                table,
             },
             pool,
         ))
@@ -123,18 +123,13 @@ impl Images {
                     .get(key)
                     .ok_or_else(|| unknown(key, "the panorama manifest"))?,
             ),
-            Images::Shards { dir, index } => {
-                let &(s, ..) = index
-                    .samples
-                    .get(key)
-                    .ok_or_else(|| unknown(key, "index.json"))?;
-                let (bytes, _) = index.read(dir, key)?;
-                index.config.codec.decode(&bytes).map_err(|e| {
-                    Error::image(
-                        dir.join(&index.shards[s].name),
-                        format!("sample {key}: {e}"),
-                    )
-                })
+            Images::Shards { dir, table } => {
+                let (bytes, _) = table.read(key)?;
+                table
+                    .header()
+                    .codec
+                    .decode(&bytes)
+                    .map_err(|e| Error::image(dir, format!("sample {key}: {e}")))
             }
             Images::Plan { files, plan, seed } => {
                 let (source, v) = source_of(key)

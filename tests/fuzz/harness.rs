@@ -20,7 +20,7 @@ const ORIGIN: &str = "fuzz-input";
 pub type Target = fn(&[u8]);
 
 /// The targets, by name, as `cargo fuzz` knows them.
-pub const TARGETS: [(&str, Target); 10] = [
+pub const TARGETS: [(&str, Target); 11] = [
     ("cold_name", cold_name),
     ("places_lst", places_lst),
     ("recipe", recipe),
@@ -29,6 +29,7 @@ pub const TARGETS: [(&str, Target); 10] = [
     ("manifest", manifest_csv),
     ("set_definition", set_definition),
     ("index_json", index_json),
+    ("key_table", key_table),
     ("shard", shard_bytes),
     ("image", image_input),
 ];
@@ -228,12 +229,37 @@ pub fn index_json(data: &[u8]) {
     };
     match coldforge::dataset::parse_index(text, Path::new(ORIGIN)) {
         Ok(index) => {
-            // What `get` and the trainer rely on once the index is read.
-            for (key, &(s, offset, length)) in &index.samples {
-                let info = &index.shards[s];
-                assert!(offset + length <= info.bytes, "{key}");
+            // What `verify`, `pairs` and the trainer rely on once the index is read.
+            assert_eq!(index.total, index.config.total());
+            assert_eq!(index.shards.len(), index.config.shards());
+            let sum: usize = index.shards.iter().map(|s| s.samples).sum();
+            assert_eq!(sum, index.total);
+        }
+        Err(e) => drop(e.to_string()),
+    }
+}
+
+/// A shard folder's key table (`index.keys`), opened from a folder of its own with no shards: every
+/// lookup, a full scan and reading a sample must answer or fail cleanly.
+pub fn key_table(data: &[u8]) {
+    use coldforge::dataset::KeyTable;
+    let dir = std::env::temp_dir().join(format!("coldforge-fuzz-key-table-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a temporary folder");
+    std::fs::write(dir.join(coldforge::dataset::KEYS_FILE), data).expect("the table is written");
+    match KeyTable::open(&dir) {
+        Ok(table) => {
+            let mut n = 0u64;
+            let scan = table.for_each(|_| n += 1);
+            if scan.is_ok() {
+                assert_eq!(n, table.len());
             }
-            assert_eq!(index.total, index.samples.len());
+            for key in ["a-v000", "seq-v011", ""] {
+                if let Ok(found) = table.candidates(key) {
+                    assert!(found.len() as u64 <= table.len());
+                }
+                // No shard is there: reading must fail with an error, not panic.
+                assert!(table.read(key).is_err());
+            }
         }
         Err(e) => drop(e.to_string()),
     }

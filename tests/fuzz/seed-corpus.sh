@@ -17,7 +17,7 @@ cd "$work"
 for codec in png jpg npy; do
   "$cf" -q materialize --plan small --set p/panoramas.csv --out "sh-$codec" --codec "$codec" --shard-size 8 --seed 1
 done
-mkdir -p "$out"/{cold_name,places_lst,recipe,plan,calibration,manifest,set_definition,index_json,shard,image}
+mkdir -p "$out"/{cold_name,places_lst,recipe,plan,calibration,manifest,set_definition,index_json,key_table,shard,image}
 n=0
 for f in $(ls b/cold-freiburg/part_a/seq2_cloudy3/omni_cam | head -3); do
   n=$((n + 1)); printf '%s' "$f" > "$out/cold_name/seed-$n"
@@ -55,12 +55,17 @@ head -3 s/map.csv > "$out/manifest/seed-set"
 head -3 p/panoramas.csv > "$out/manifest/seed-panoramas"
 for codec in png jpg npy; do
   cp "sh-$codec/index.json" "$out/index_json/seed-$codec"
+  cp "sh-$codec/index.keys" "$out/key_table/seed-$codec"
+  head -c 100 "sh-$codec/index.keys" > "$out/key_table/seed-$codec-cut"
   python3 - "sh-$codec" "$out/shard/seed-$codec" <<'PY'
 import json, struct, sys
 folder, target = sys.argv[1], sys.argv[2]
 index = json.load(open(f"{folder}/index.json"))
-key, (s, offset, length) = next(iter(index["samples"].items()))
-data = open(f"{folder}/{index['shards'][s]['name']}", "rb").read()
+# The first sample of shard 0, as its sidecar lists it: [key, offset, length].
+name = index["shards"][0]["name"]
+sidecar = json.load(open(f"{folder}/{name.split('.')[0]}.idx.json"))
+key, offset, length = sidecar["samples"][0]
+data = open(f"{folder}/{name}", "rb").read()
 # The harness reads the span in the first 4 bytes (offset, length: u16 little-endian) from the rest.
 head = struct.pack("<HH", min(offset, 65535), min(length, 65535))
 open(target, "wb").write(head + data[: max(offset + length, 4096)])
