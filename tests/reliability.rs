@@ -66,14 +66,21 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
     let t = Instant::now();
     wd.ok(&[&SOAK[..], &["whole"]].concat());
     let startup_s = t.elapsed().as_secs_f64().min(whole_s / 2.0);
-    // Kill moments uniform in [S/2, S + 4(T − S)/3K] for K kills, T the uninterrupted run's time and S
-    // the start-up: on average the K runs get through two thirds of the work, so kills land all through it
-    // (and some during start-up).
-    let window = startup_s / 2.0..startup_s + 4.0 * (whole_s - startup_s) / (3.0 * kills as f64);
+    // Kill moments uniform in [S/2, S + 4(T − S)R/3(L + 2)] for L kills still to land, R the share of the
+    // work still to do, T the uninterrupted run's time and S the start-up: each run gets through about
+    // 2R/3(L + 2) of the work (the K runs through about three quarters of it), so kills land all through it
+    // (and some during start-up). Recomputed before each run from the shards done, and no run can finish
+    // what is left unless the machine runs over twice as fast as when T was measured (other tests that
+    // ran beside it finishing): the K kills land before the work is done.
     let done = |dir: &Path| {
         (0..99)
             .filter(|s| dir.join(format!("train-{s:06}.idx.json")).exists())
             .count()
+    };
+    let window = |landed: usize, done: usize| {
+        let left = (99 - done.min(98)) as f64 / 99.0;
+        startup_s / 2.0
+            ..startup_s + 4.0 * (whole_s - startup_s) * left / (3.0 * (kills - landed + 2) as f64)
     };
     let mut progress = Vec::new();
     let mut rng = coldforge::seed::rng(2026);
@@ -81,6 +88,7 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
     while landed < kills {
         runs += 1;
         assert!(runs < kills * 4, "{landed} kills landed in {runs} runs");
+        let moment = rng.random_range(window(landed, done(&wd.join("k"))));
         let mut child = Command::new(env!("CARGO_BIN_EXE_coldforge"))
             .args(SOAK)
             .arg("k")
@@ -89,7 +97,7 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap();
-        std::thread::sleep(Duration::from_secs_f64(rng.random_range(window.clone())));
+        std::thread::sleep(Duration::from_secs_f64(moment));
         if child.try_wait().unwrap().is_none() {
             child.kill().unwrap(); // SIGKILL
             child.wait().unwrap();

@@ -135,9 +135,12 @@ impl Shards {
 
 #[pymethods]
 impl Shards {
-    /// Opens the shard folder `path` (its key table's header is read and checked now).
+    /// Opens the shard folder `path`: its `index.json` (format version and totals) and its key table's
+    /// header are read and checked now.
     #[new]
     fn new(path: PathBuf) -> PyResult<Self> {
+        // The index first: a folder that is not a shard folder at all is named by its index.json.
+        dataset::read_index(&path).map_err(py_err)?;
         let table = KeyTable::open(&path).map_err(py_err)?;
         Ok(Shards { dir: path, table })
     }
