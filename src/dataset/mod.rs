@@ -221,6 +221,12 @@ impl Config {
         self.total().div_ceil(self.shard_size.max(1))
     }
 
+    /// The positions in [`Config::order`] of shard `s`'s samples (empty past the last shard).
+    pub fn shard_range(&self, s: usize) -> std::ops::Range<usize> {
+        let total = self.total();
+        (s * self.shard_size).min(total)..((s + 1) * self.shard_size).min(total)
+    }
+
     /// The file name of shard `s` (`NAME-XXXXXX.tar.zst` or `.tar`).
     pub fn shard_name(&self, s: usize) -> String {
         format!("{}-{s:06}.{}", self.name, self.container.ext())

@@ -31,7 +31,6 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
     progress.start("verify", index.total as u64);
     // Which samples each shard holds (4 bytes a sample): a sidecar must list exactly those.
     let order = index.config.order();
-    let size = index.config.shard_size;
     // Each sample is also looked up in the key table, so a record that does not point at it is named
     // with its key (a lookup costs a few µs; decoding the sample costs far more).
     let table = KeyTable::open(dir).ok();
@@ -106,7 +105,7 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
                     ),
                 ));
             }
-            let expected = &order[(s * size).min(order.len())..((s + 1) * size).min(order.len())];
+            let expected = &order[index.config.shard_range(s)];
             if let Some((key, want)) = keys
                 .iter()
                 .zip(expected)

@@ -212,7 +212,7 @@ fn materialize_keeping(
                 report.interrupted = true;
                 break;
             }
-            let range = s * config.shard_size..((s + 1) * config.shard_size).min(config.total());
+            let range = config.shard_range(s);
             let (shard_path, side) = (out.join(config.shard_name(s)), sidecar_path(out, config, s));
             if shard_path.exists() && side.exists() {
                 report.kept += 1;
@@ -222,10 +222,14 @@ fn materialize_keeping(
             let keep = match keep_all {
                 Some(keep) => keep,
                 None => {
-                    // Sized by the shard's first source.
+                    // Sized by the shard's first source (kept, when all are, so it is read once).
                     let first = order[range.start] as usize / variants;
-                    let bytes = sources[first].load()?.as_raw().len() as u64;
-                    *keep_all.insert(sources.len() as u64 * bytes <= keep_bytes)
+                    let image = sources[first].load()?;
+                    let keep = sources.len() as u64 * image.as_raw().len() as u64 <= keep_bytes;
+                    if keep {
+                        kept.insert(first, image);
+                    }
+                    *keep_all.insert(keep)
                 }
             };
             let block = if keep { range.len() } else { SOURCE_BLOCK };
@@ -341,8 +345,7 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         })?;
         let sc: Sidecar = serde_json::from_str(&text)
             .map_err(|e| Error::format(&side, Some(e.line() as u64), e.to_string()))?;
-        let expected =
-            &order[s * config.shard_size..((s + 1) * config.shard_size).min(order.len())];
+        let expected = &order[config.shard_range(s)];
         let foreign = |m: String| {
             Error::format(
                 &side,
