@@ -599,6 +599,8 @@ fn bench_index_reports_lookups_in_a_simulated_table() {
         "20",
         "--get-runs",
         "1",
+        "--pairs",
+        "500",
         "--out",
         "bi",
         "--json",
@@ -613,4 +615,19 @@ fn bench_index_reports_lookups_in_a_simulated_table() {
     assert_eq!(table, v["table_bytes"].as_u64().unwrap());
     assert!(table >= 20000 * 24, "{table} bytes for 20000 records");
     assert!(v["get_warm_ms"].as_f64().is_some() && v["get_evicted_ms"].as_f64().is_some());
+    // The pair run: 57 sources of 352 variants are the fewest that make 20,000 samples, and its pair
+    // list holds the pairs asked for, each of two of those samples.
+    assert_eq!(v["pairs"]["sources"], 57);
+    assert_eq!(v["pairs"]["samples"], 57 * 352);
+    let list = std::fs::read_to_string(wd.path().join("bi/pairs.csv")).unwrap();
+    let rows: Vec<&str> = list.lines().skip(1).collect();
+    assert_eq!(rows.len(), 500);
+    for row in rows {
+        let f: Vec<&str> = row.split(',').collect();
+        for key in &f[1..3] {
+            let (source, v) = key.rsplit_once("-v").unwrap();
+            let n: usize = source.strip_prefix("src-").unwrap().parse().unwrap();
+            assert!(n < 57 && v.parse::<usize>().unwrap() < 352, "{row}");
+        }
+    }
 }

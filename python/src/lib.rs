@@ -489,7 +489,7 @@ impl PairSampler {
         py.detach(|| {
             self.sampler
                 .epoch(epoch)
-                .map(|p| (a.items[p.a].key.clone(), b.items[p.b].key.clone(), p.label))
+                .map(|p| (a.key(p.a).into_owned(), b.key(p.b).into_owned(), p.label))
                 .collect()
         })
     }
@@ -525,7 +525,7 @@ impl PairSampler {
                 ));
             }
         };
-        Ok(pool.items.iter().map(|i| i.key.clone()).collect())
+        Ok((0..pool.len()).map(|j| pool.key(j).into_owned()).collect())
     }
 }
 

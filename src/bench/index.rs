@@ -4,6 +4,10 @@
 //! own, with its wall time and peak memory, once with the files in the page cache and once with them
 //! evicted from it first.
 //!
+//! With `pairs` > 0 it also writes the folder's `materialize.json`, `index.json` and `sources.csv` for as many sources of the
+//! paper's plan (352 variants each) as make at least `records` samples, and times `coldforge pairs
+//! --from` over it in a process of its own: the pair sampler's pool is built from those two files alone.
+//!
 //! The other records are synthetic — evenly spread hashes, all pointing at the shard's first sample — so
 //! the table costs seconds to write rather than the hours 100 M real samples would take; a lookup walks
 //! the same binary search over the same number of records either way.
@@ -31,6 +35,8 @@ pub struct Options {
     pub exe: Option<PathBuf>,
     /// Where to write the folder (None: a temporary folder in `scratch`, removed afterwards).
     pub out: Option<PathBuf>,
+    /// Pairs drawn by `coldforge pairs --from` over the simulated folder (0: not run; needs `exe`).
+    pub pairs: usize,
 }
 
 /// `bench index`'s report.
@@ -60,6 +66,111 @@ pub struct Report {
     pub get_peak_rss_mib: Option<f64>,
     /// This process's peak resident memory (MiB): the writer streams, so it stays small too.
     pub bench_peak_rss_mib: Option<f64>,
+    /// `coldforge pairs --from` over the simulated folder's index.json and sources.csv (None: not run).
+    pub pairs: Option<PairsRun>,
+}
+
+/// `coldforge pairs --from` over the simulated folder, in a process of its own.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairsRun {
+    /// Sources in index.json and sources.csv.
+    pub sources: usize,
+    /// Their samples (sources × the plan's variants).
+    pub samples: usize,
+    /// Pairs drawn and written.
+    pub pairs: usize,
+    /// Wall time of the process (ms).
+    pub wall_ms: f64,
+    /// Its peak resident memory (MiB).
+    pub peak_rss_mib: f64,
+}
+
+/// Writes `materialize.json`, `index.json` and `sources.csv` for `sources` sources of the paper's plan (rooms and positions
+/// on a grid), shards listed but not written: what `Pool::from_shards` reads.
+fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
+    use crate::dataset::{Config, Index, SOURCE_COLUMNS, SOURCES_FILE};
+    const ROOMS: usize = 9;
+    let keys: Vec<String> = (0..sources).map(|i| format!("src-{i:07}")).collect();
+    let config = Config {
+        format: crate::dataset::FORMAT.into(),
+        name: "bench".into(),
+        plan: crate::plan::Plan::paper(),
+        seed: 1,
+        codec: Codec::Jpg,
+        quality: 95,
+        encoder: crate::image_io::jpeg_encoder_name().into(),
+        shard_size: 4096,
+        zstd_level: 3,
+        container: Container::TarZst,
+        classes: (0..ROOMS).map(|r| format!("room-{r}")).collect(),
+        sources: keys.clone(),
+        k_b: None,
+    };
+    let total = config.total();
+    crate::files::write_json(&dir.join("materialize.json"), &config)?;
+    let shards = (0..config.shards())
+        .map(|s| shard::ShardInfo {
+            name: config.shard_name(s),
+            samples: config.shard_range(s).len(),
+            bytes: 0,
+            sha256: String::new(),
+        })
+        .collect();
+    crate::files::write_json(
+        &dir.join("index.json"),
+        &Index {
+            config,
+            total,
+            shards,
+        },
+    )?;
+    let rows = keys.iter().enumerate().map(|(i, key)| {
+        let room = i % ROOMS;
+        let (x, y) = (
+            room as f64 * 20.0 + (i / ROOMS % 100) as f64 * 0.1,
+            (i / ROOMS / 100) as f64 * 0.01,
+        );
+        [
+            key.clone(),
+            "training".into(),
+            "bench".into(),
+            "cloudy".into(),
+            format!("room-{room}"),
+            x.to_string(),
+            y.to_string(),
+            "0".into(),
+        ]
+    });
+    crate::manifest::write_csv(&dir.join(SOURCES_FILE), &SOURCE_COLUMNS, rows)?;
+    Ok(total)
+}
+
+/// Runs `command` to its end, returning its wall time (ms) and peak resident memory (MiB) — its own,
+/// from `wait4`, not the largest of all children so far.
+fn measured(mut command: std::process::Command) -> Result<(f64, f64)> {
+    use std::io::Read as _;
+    let t = Instant::now();
+    let mut child = command
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| Error::invalid(format!("bench index: cannot start {command:?}: {e}")))?;
+    let mut stderr = String::new();
+    if let Some(mut pipe) = child.stderr.take() {
+        // A read error only loses the message, not the result.
+        let _ = pipe.read_to_string(&mut stderr);
+    }
+    let (mut status, pid) = (0, child.id() as libc::pid_t);
+    // SAFETY: waits for our own child and fills the status and the struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    if rc != pid || !libc::WIFEXITED(status) || libc::WEXITSTATUS(status) != 0 {
+        return Err(Error::invalid(format!(
+            "bench index: {command:?} failed: {stderr}"
+        )));
+    }
+    Ok((ms, usage.ru_maxrss as f64 / 1024.0))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -250,7 +361,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
     let read_max_us = reads.iter().copied().fold(0.0, f64::max);
 
     let (mut get_warm_ms, mut get_evicted_ms, mut get_peak_rss_mib) = (None, None, None);
-    if let Some(exe) = &o.exe {
+    if let Some(exe) = o.exe.as_ref().filter(|_| o.get_runs > 0) {
         let out = dir.join("got.jpg");
         let shard = dir.join(header.shard_name(0));
         let get = |key: &str, cold: bool| -> Result<f64> {
@@ -276,7 +387,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
             }
             Ok(ms)
         };
-        let runs = o.get_runs.max(1);
+        let runs = o.get_runs;
         let keys: Vec<&str> = (0..runs).map(|i| real[i % real.len()].0.as_str()).collect();
         get_warm_ms = Some(median(
             keys.iter().map(|k| get(k, false)).collect::<Result<_>>()?,
@@ -286,6 +397,30 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         ));
         get_peak_rss_mib = children_peak_rss_mib();
     }
+    let pairs = match &o.exe {
+        Some(exe) if o.pairs > 0 => {
+            let variants = crate::plan::Plan::paper().variants();
+            let sources = (o.records as usize).div_ceil(variants);
+            progress.start("writing index.json and sources.csv", 1);
+            let samples = write_pair_inputs(&dir, sources)?;
+            progress.finish();
+            let mut command = std::process::Command::new(exe);
+            command
+                .args(["-q", "pairs", "--from"])
+                .arg(&dir)
+                .args(["--count", &o.pairs.to_string(), "--out"])
+                .arg(dir.join("pairs.csv"));
+            let (wall_ms, peak_rss_mib) = measured(command)?;
+            Some(PairsRun {
+                sources,
+                samples,
+                pairs: o.pairs,
+                wall_ms,
+                peak_rss_mib,
+            })
+        }
+        _ => None,
+    };
     Ok(Report {
         bench: "index",
         records: o.records,
@@ -299,6 +434,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         get_evicted_ms,
         get_peak_rss_mib,
         bench_peak_rss_mib: super::peak_rss_mib(),
+        pairs,
     })
 }
 
@@ -317,6 +453,7 @@ mod tests {
                 get_runs: 0,
                 exe: None,
                 out: None,
+                pairs: 0,
             },
             scratch.path(),
             &crate::progress::Silent,

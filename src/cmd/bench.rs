@@ -82,6 +82,10 @@ pub struct IndexBench {
     /// Where to write the folder (default: a temporary folder in the current one, removed afterwards).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Pairs drawn by `coldforge pairs --from` over the folder's simulated index.json and sources.csv
+    /// (0: not run).
+    #[arg(long, default_value_t = 1_000_000, value_name = "N")]
+    pub pairs: usize,
 }
 
 /// Options of `bench knn`.
@@ -460,7 +464,7 @@ fn knn_bench(b: &KnnBench, global: &GlobalArgs) -> anyhow::Result<()> {
 }
 
 fn index_bench(b: &IndexBench, global: &GlobalArgs) -> anyhow::Result<()> {
-    let exe = if b.get_runs > 0 {
+    let exe = if b.get_runs > 0 || b.pairs > 0 {
         Some(
             std::env::current_exe()
                 .context("cannot find the coldforge binary to run `get` with")?,
@@ -476,6 +480,7 @@ fn index_bench(b: &IndexBench, global: &GlobalArgs) -> anyhow::Result<()> {
             get_runs: b.get_runs,
             exe,
             out: b.out.clone(),
+            pairs: b.pairs,
         },
         Path::new("."),
         &global.bars(),
@@ -502,5 +507,16 @@ fn index_bench(b: &IndexBench, global: &GlobalArgs) -> anyhow::Result<()> {
         r.get_peak_rss_mib
             .map_or("not run".to_string(), |v| format!("{v:.1} MiB"))
     );
+    match &r.pairs {
+        Some(p) => println!(
+            "  coldforge pairs --from, a process of its own: {} pairs over {} samples of {} sources in {:.2} s; peak RSS {:.1} MiB",
+            p.pairs,
+            p.samples,
+            p.sources,
+            p.wall_ms / 1e3,
+            p.peak_rss_mib
+        ),
+        None => println!("  coldforge pairs --from: not run"),
+    }
     Ok(())
 }

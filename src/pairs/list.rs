@@ -72,9 +72,9 @@ pub fn resolve_k_b(
     second: Option<&Pool>,
 ) -> Result<(f64, String)> {
     let kb = crate::sets::kb::resolve(given, from, || {
-        let mut all = first.items.iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
+        let mut all = first.items().iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
         if let Some(b) = second {
-            all.extend(b.items.iter().map(|i| [i.x, i.y]));
+            all.extend(b.items().iter().map(|i| [i.x, i.y]));
         }
         crate::geom::max_distance(&all)
     })?;

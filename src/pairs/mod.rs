@@ -12,6 +12,7 @@ pub mod list;
 use crate::manifest::Table;
 use crate::{Error, Result};
 use rand::Rng as _;
+use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::ops::Range;
 use std::path::Path;
@@ -36,10 +37,11 @@ impl Task {
     }
 }
 
-/// One image a pair can use: its key, room (an index into [`Pool::rooms`]) and position.
+/// One place images of a pool were taken: an image of a manifest, or the source of a shard folder's
+/// variants (every variant inherits its source's room and position).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Item {
-    /// The image's key (a frame key, or a shard sample key).
+    /// The image's key, or its source's key when the pool holds variants.
     pub key: String,
     /// Index of its room in the pool's room list.
     pub room: usize,
@@ -50,39 +52,74 @@ pub struct Item {
 }
 
 /// The images one side of a pair is drawn from, grouped by room.
+///
+/// A pool of a shard folder holds its sources, not its samples: image `j` is variant `j % variants` of
+/// source `j / variants` (key `SOURCE-vNNN`, made when asked for). Every source has every variant, so a
+/// draw uniform over images is one uniform over sources, then over variants, and the pool's memory is
+/// that of the sources, whatever the number of variants (100 M samples of 284,000 sources: tens of MB).
 #[derive(Debug, Clone)]
 pub struct Pool {
     /// Where it came from (a path), for messages.
     pub origin: String,
     /// Room labels, sorted; [`Item::room`] indexes this.
     pub rooms: Vec<String>,
-    /// The images, grouped by room (in room order), each room in its input order.
-    pub items: Vec<Item>,
+    /// The images (or sources), grouped by room (in room order), each room in its input order.
+    items: Vec<Item>,
     /// The range of `items` holding each room.
-    pub room_ranges: Vec<Range<usize>>,
+    item_ranges: Vec<Range<usize>>,
+    /// Images per item: None when each item is one image keyed by its own key.
+    variants: Option<usize>,
 }
 
 impl Pool {
-    /// A pool from (key, room, x, y) rows, in input order; keys must be unique.
+    /// A pool from (key, room, x, y) rows, one image each, in input order; keys must be unique.
     ///
     /// # Errors
     /// An empty input, or a key given twice.
     pub fn new(origin: &str, rows: Vec<(String, String, f64, f64)>) -> Result<Pool> {
+        Pool::build(origin, rows, None)
+    }
+
+    /// A pool of `variants` images of each source row (key, room, x, y), keyed `SOURCE-vNNN`
+    /// ([`crate::dataset::sample_key`]), in input order, each source's variants in number order.
+    ///
+    /// # Errors
+    /// An empty input, a source given twice, no variants.
+    pub fn with_variants(
+        origin: &str,
+        rows: Vec<(String, String, f64, f64)>,
+        variants: usize,
+    ) -> Result<Pool> {
+        if variants == 0 {
+            return Err(Error::invalid(format!(
+                "{origin}: a plan of 0 variants gives no images to pair"
+            )));
+        }
+        Pool::build(origin, rows, Some(variants))
+    }
+
+    fn build(
+        origin: &str,
+        rows: Vec<(String, String, f64, f64)>,
+        variants: Option<usize>,
+    ) -> Result<Pool> {
         if rows.is_empty() {
             return Err(Error::invalid(format!(
                 "{origin} holds no images: nothing to pair (check that the set or shard folder is the one you meant)"
             )));
         }
+        let what = if variants.is_some() { "source" } else { "key" };
         let mut seen = HashMap::with_capacity(rows.len());
         for (i, (key, ..)) in rows.iter().enumerate() {
             if let Some(first) = seen.insert(key.as_str(), i) {
                 return Err(Error::invalid(format!(
-                    "{origin}: key {key} appears twice (rows {} and {}); keys must be unique",
+                    "{origin}: {what} {key} appears twice (rows {} and {}); keys must be unique",
                     first + 1,
                     i + 1
                 )));
             }
         }
+        drop(seen);
         let mut by_room: BTreeMap<String, Vec<(String, f64, f64)>> = BTreeMap::new();
         for (key, room, x, y) in rows {
             by_room.entry(room).or_default().push((key, x, y));
@@ -91,7 +128,8 @@ impl Pool {
             origin: origin.to_string(),
             rooms: Vec::with_capacity(by_room.len()),
             items: Vec::new(),
-            room_ranges: Vec::with_capacity(by_room.len()),
+            item_ranges: Vec::with_capacity(by_room.len()),
+            variants,
         };
         for (r, (room, members)) in by_room.into_iter().enumerate() {
             let start = pool.items.len();
@@ -101,7 +139,7 @@ impl Pool {
                     .map(|(key, x, y)| Item { key, room: r, x, y }),
             );
             pool.rooms.push(room);
-            pool.room_ranges.push(start..pool.items.len());
+            pool.item_ranges.push(start..pool.items.len());
         }
         Ok(pool)
     }
@@ -126,11 +164,12 @@ impl Pool {
         )
     }
 
-    /// A pool of every sample of a shard folder (from `index.json`), each with its source's room and
-    /// position (from the folder's `sources.csv`).
+    /// A pool of every sample of a shard folder: its sources (from `index.json`, sorted by key), each
+    /// with its room and position (from the folder's `sources.csv`), times the plan's variants. For the
+    /// usual keys, image order is the sorted order of the sample keys.
     ///
     /// # Errors
-    /// A missing or malformed index or `sources.csv`, a sample whose source is not listed.
+    /// A missing or malformed index or `sources.csv`, a source that `sources.csv` does not list.
     pub fn from_shards(dir: &Path) -> Result<Pool> {
         let index = crate::dataset::read_index(dir)?;
         let sources_path = dir.join(crate::dataset::SOURCES_FILE);
@@ -141,29 +180,31 @@ impl Pool {
                 dir.display()
             )));
         }
-        let table = Table::read(&sources_path, &["key", "room", "x", "y"])?;
-        let sources: HashMap<String, (String, f64, f64)> = crate::manifest::labelled_rows(&table)?
-            .into_iter()
-            .map(|(key, room, x, y)| (key, (room, x, y)))
-            .collect();
-        let mut rows = Vec::with_capacity(index.total);
-        for key in index.config.keys() {
-            let source = crate::dataset::source_of(&key).ok_or_else(|| {
+        // The table is dropped once read: at 284,000 sources it is most of this function's peak memory.
+        let mut labels: HashMap<String, (String, f64, f64)> = {
+            let table = Table::read(&sources_path, &["key", "room", "x", "y"])?;
+            crate::manifest::labelled_rows(&table)?
+                .into_iter()
+                .map(|(key, room, x, y)| (key, (room, x, y)))
+                .collect()
+        };
+        let variants = index.config.plan.variants();
+        let mut sources = index.config.sources;
+        sources.sort_unstable();
+        let mut rows = Vec::with_capacity(sources.len());
+        for source in sources {
+            let (room, x, y) = labels.remove(source.as_str()).ok_or_else(|| {
                 Error::invalid(format!(
-                    "{}: sample key {key} is not SOURCE-vNNN, so its source (room, pose) is unknown",
-                    dir.join("index.json").display()
-                ))
-            })?;
-            let (room, x, y) = sources.get(source).ok_or_else(|| {
-                Error::invalid(format!(
-                    "{}: sample {key} comes from source {source}, which {} does not list",
+                    "{}: the samples of source {source} have no room or pose: {} does not list it (rerun `coldforge materialize` into {} to rewrite it)",
                     dir.join("index.json").display(),
-                    sources_path.display()
+                    sources_path.display(),
+                    dir.display()
                 ))
             })?;
-            rows.push((key, room.clone(), *x, *y));
+            rows.push((source, room, x, y));
         }
-        Pool::new(&dir.display().to_string(), rows)
+        drop(labels);
+        Pool::with_variants(&dir.display().to_string(), rows, variants)
     }
 
     /// [`Pool::from_shards`] for a folder, [`Pool::from_csv`] for a file.
@@ -178,9 +219,14 @@ impl Pool {
         }
     }
 
+    /// Images per item.
+    fn per_item(&self) -> usize {
+        self.variants.unwrap_or(1)
+    }
+
     /// Number of images.
     pub fn len(&self) -> usize {
-        self.items.len()
+        self.items.len() * self.per_item()
     }
 
     /// Whether the pool is empty (never, for a constructed pool).
@@ -188,12 +234,82 @@ impl Pool {
         self.items.is_empty()
     }
 
+    /// Variants per source (None: a pool of images, each its own item).
+    pub fn variants(&self) -> Option<usize> {
+        self.variants
+    }
+
+    /// The distinct places of the pool: its images, or its sources when it holds variants.
+    pub fn items(&self) -> &[Item] {
+        &self.items
+    }
+
+    /// The item image `j` comes from.
+    fn item(&self, j: usize) -> &Item {
+        &self.items[j / self.per_item()]
+    }
+
+    /// The key of image `j`.
+    pub fn key(&self, j: usize) -> Cow<'_, str> {
+        match self.variants {
+            None => Cow::Borrowed(&self.items[j].key),
+            Some(n) => Cow::Owned(crate::dataset::sample_key(&self.items[j / n].key, j % n)),
+        }
+    }
+
+    /// The room (index into [`Pool::rooms`]) of image `j`.
+    pub fn room(&self, j: usize) -> usize {
+        self.item(j).room
+    }
+
+    /// The position (x, y in metres) of image `j`.
+    pub fn position(&self, j: usize) -> (f64, f64) {
+        let it = self.item(j);
+        (it.x, it.y)
+    }
+
+    /// The images of room `r` (an index into [`Pool::rooms`]).
+    pub fn room_range(&self, r: usize) -> Range<usize> {
+        let (items, n) = (&self.item_ranges[r], self.per_item());
+        items.start * n..items.end * n
+    }
+
+    /// The items (images or sources) of room `r`.
+    fn room_items(&self, r: usize) -> &[Item] {
+        &self.items[self.item_ranges[r].clone()]
+    }
+
+    /// Each item's key, with its position in [`Pool::items`]: what [`Pool::find`] looks keys up in.
+    pub fn item_index(&self) -> HashMap<String, usize> {
+        self.items
+            .iter()
+            .enumerate()
+            .map(|(i, it)| (it.key.clone(), i))
+            .collect()
+    }
+
+    /// The image with key `key`, given the pool's [`Pool::item_index`].
+    pub fn find(&self, key: &str, index: &HashMap<String, usize>) -> Option<usize> {
+        match self.variants {
+            None => index.get(key).copied(),
+            Some(n) => {
+                let source = crate::dataset::source_of(key)?;
+                let v: usize = key[source.len() + 2..].parse().ok()?;
+                // `-v7` and `-v0007` are not keys of variant 7: only the written form is.
+                let written = v < n && crate::dataset::sample_key(source, v) == key;
+                written
+                    .then(|| index.get(source).map(|&i| i * n + v))
+                    .flatten()
+            }
+        }
+    }
+
     /// The images of each room, by room label.
     pub fn room_counts(&self) -> BTreeMap<&str, usize> {
         self.rooms
             .iter()
-            .zip(&self.room_ranges)
-            .map(|(r, range)| (r.as_str(), range.len()))
+            .enumerate()
+            .map(|(r, label)| (label.as_str(), self.room_range(r).len()))
             .collect()
     }
 
@@ -242,12 +358,12 @@ pub struct PairSampler {
     a: Pool,
     b: Option<Pool>,
     config: PairConfig,
-    /// For each image of the first pool, its room's index in the second pool (None: the second pool has
-    /// no image of that room).
+    /// For each room of the first pool, its index in the second pool (None: the second pool has no
+    /// image of that room).
     room_in_b: Vec<Option<usize>>,
-    /// For each image of the first pool, the index of the same key in the second pool, when self pairs are
-    /// excluded.
-    self_in_b: Vec<Option<usize>>,
+    /// The second pool's item index, to find a first image in it when self pairs are excluded (None:
+    /// self pairs allowed, or one pool).
+    b_index: Option<HashMap<String, usize>>,
     /// First-pool images whose room has no other image in the second pool (a same-room draw for them
     /// becomes a different-room pair).
     lonely: usize,
@@ -285,9 +401,9 @@ impl PairSampler {
             .map(|(i, r)| (r.as_str(), i))
             .collect();
         let room_in_b: Vec<Option<usize>> = a
-            .items
+            .rooms
             .iter()
-            .map(|it| b_room.get(a.rooms[it.room].as_str()).copied())
+            .map(|r| b_room.get(r.as_str()).copied())
             .collect();
         // Every room of the first pool needs images of other rooms in the second, unless all pairs are
         // same-room; the room task needs two rooms in any case.
@@ -301,58 +417,42 @@ impl PairSampler {
         }
         if config.same < 1.0 {
             for (r, room) in a.rooms.iter().enumerate() {
-                let own = b_room
-                    .get(room.as_str())
-                    .map_or(0, |&i| second.room_ranges[i].len());
+                let own = room_in_b[r].map_or(0, |i| second.room_range(i).len());
                 if own == second.len() {
                     return Err(Error::invalid(format!(
                         "{} has no image outside room {room}, so a different-room pair for the {} images of {room} in {} cannot be drawn; use --same 1 or a set with more rooms",
                         second.origin,
-                        a.room_ranges[r].len(),
+                        a.room_range(r).len(),
                         a.origin
                     )));
                 }
             }
         }
-        let self_in_b: Vec<Option<usize>> = if config.allow_self {
-            vec![None; a.len()]
-        } else if b.is_none() {
-            (0..a.len()).map(Some).collect()
-        } else {
-            let keys: HashMap<&str, usize> = second
-                .items
-                .iter()
-                .enumerate()
-                .map(|(i, it)| (it.key.as_str(), i))
-                .collect();
-            a.items
-                .iter()
-                .map(|it| keys.get(it.key.as_str()).copied())
-                .collect()
-        };
-        let lonely = (0..a.len())
-            .filter(|&i| {
-                room_in_b[i].is_none_or(|r| {
-                    let n = second.room_ranges[r].len();
-                    n == 0 || (n == 1 && self_in_b[i].is_some())
-                })
-            })
-            .count();
+        let b_index = (!config.allow_self && b.is_some()).then(|| second.item_index());
+        // A room is lonely for all its first images when the second pool has none of it; for one first
+        // image when the second pool's only image of it is that image, with self pairs excluded.
+        let a_index = (!config.allow_self && b.is_some()).then(|| a.item_index());
+        let mut lonely = 0;
+        for (r, rb) in room_in_b.iter().enumerate() {
+            let range = rb.map_or(0..0, |rb| second.room_range(rb));
+            if range.is_empty() {
+                lonely += a.room_range(r).len();
+            } else if range.len() == 1 && !config.allow_self {
+                let me = match &a_index {
+                    None => Some(range.start),
+                    Some(index) => a.find(&second.key(range.start), index),
+                };
+                lonely += usize::from(me.is_some_and(|i| a.room_range(r).contains(&i)));
+            }
+        }
         if config.task == Task::Pose {
             // The largest within-room distance bounds every same-room pair's distance.
             for (r, room) in a.rooms.iter().enumerate() {
-                let mut pts: Vec<[f64; 2]> = a.items[a.room_ranges[r].clone()]
-                    .iter()
-                    .map(|i| [i.x, i.y])
-                    .collect();
+                let mut pts: Vec<[f64; 2]> = a.room_items(r).iter().map(|i| [i.x, i.y]).collect();
                 if b.is_some()
-                    && let Some(&rb) = b_room.get(room.as_str())
+                    && let Some(rb) = room_in_b[r]
                 {
-                    pts.extend(
-                        second.items[second.room_ranges[rb].clone()]
-                            .iter()
-                            .map(|i| [i.x, i.y]),
-                    );
+                    pts.extend(second.room_items(rb).iter().map(|i| [i.x, i.y]));
                 }
                 let d = crate::geom::max_distance(&pts);
                 if d > config.k_b * (1.0 + 1e-12) {
@@ -368,7 +468,7 @@ impl PairSampler {
             b,
             config,
             room_in_b,
-            self_in_b,
+            b_index,
             lonely,
         })
     }
@@ -405,15 +505,27 @@ impl PairSampler {
         (0..self.config.count).map(move |_| self.draw(&mut rng))
     }
 
+    /// The second pool's image with the key of first image `a`, when self pairs are excluded.
+    fn self_in_b(&self, a: usize) -> Option<usize> {
+        if self.config.allow_self {
+            return None;
+        }
+        match &self.b_index {
+            None => Some(a),
+            Some(index) => self.second().find(&self.a.key(a), index),
+        }
+    }
+
     fn draw(&self, rng: &mut crate::seed::Rng) -> Pair {
         let second = self.second();
         let a = rng.random_range(0..self.a.len() as u64) as usize;
+        let room_a = self.a.room(a);
         let want_same = rng.random::<f64>() < self.config.same;
         let mut b = None;
-        if want_same && let Some(r) = self.room_in_b[a] {
-            let range = second.room_ranges[r].clone();
+        if want_same && let Some(r) = self.room_in_b[room_a] {
+            let range = second.room_range(r);
             // Uniform over the room, skipping the image itself when self pairs are excluded.
-            let me = self.self_in_b[a].filter(|i| range.contains(i));
+            let me = self.self_in_b(a).filter(|i| range.contains(i));
             let n = range.len() - usize::from(me.is_some());
             if n > 0 {
                 let mut j = range.start + rng.random_range(0..n as u64) as usize;
@@ -426,13 +538,13 @@ impl PairSampler {
         let b = b.unwrap_or_else(|| {
             // Uniform over the images of every other room: an index into the pool with the room's range
             // cut out.
-            let own = self.room_in_b[a].map_or(0..0, |r| second.room_ranges[r].clone());
+            let own = self.room_in_b[room_a].map_or(0..0, |r| second.room_range(r));
             let j = rng.random_range(0..(second.len() - own.len()) as u64) as usize;
             if j >= own.start { j + own.len() } else { j }
         });
-        let (ia, ib) = (&self.a.items[a], &second.items[b]);
-        let same_room = self.a.rooms[ia.room] == second.rooms[ib.room];
-        let distance_m = (ia.x - ib.x).hypot(ia.y - ib.y);
+        let same_room = self.a.rooms[room_a] == second.rooms[second.room(b)];
+        let ((xa, ya), (xb, yb)) = (self.a.position(a), second.position(b));
+        let distance_m = (xa - xb).hypot(ya - yb);
         let label = match (self.config.task, same_room) {
             (Task::Room, true) => 0.0,
             (_, false) => 1.0,
@@ -452,14 +564,13 @@ impl PairSampler {
     /// The CSV row of a pair: epoch, a_key, b_key, label, a_room, b_room, distance_m.
     pub fn row(&self, epoch: u64, pair: &Pair) -> [String; 7] {
         let second = self.second();
-        let (ia, ib) = (&self.a.items[pair.a], &second.items[pair.b]);
         [
             epoch.to_string(),
-            ia.key.clone(),
-            ib.key.clone(),
+            self.a.key(pair.a).into_owned(),
+            second.key(pair.b).into_owned(),
             pair.label.to_string(),
-            self.a.rooms[ia.room].clone(),
-            second.rooms[ib.room].clone(),
+            self.a.rooms[self.a.room(pair.a)].clone(),
+            second.rooms[second.room(pair.b)].clone(),
             pair.distance_m.to_string(),
         ]
     }
@@ -514,20 +625,22 @@ mod tests {
     fn pools_group_by_room_in_input_order() {
         let p = pool();
         assert_eq!(p.rooms, ["A", "B", "C"]);
-        let keys: Vec<&str> = p.items.iter().map(|i| i.key.as_str()).collect();
+        let keys: Vec<Cow<str>> = (0..p.len()).map(|j| p.key(j)).collect();
         assert_eq!(keys, ["a0", "a1", "a2", "b0", "b1", "c0"]);
-        assert_eq!(p.room_ranges, [0..3, 3..5, 5..6]);
+        let ranges: Vec<Range<usize>> = (0..3).map(|r| p.room_range(r)).collect();
+        assert_eq!(ranges, [0..3, 3..5, 5..6]);
     }
 
     #[test]
     fn labels_follow_the_task() {
         let s = PairSampler::new(pool(), None, config(Task::Pose, 0.5)).unwrap();
         for pair in s.epoch(0).take(2000) {
-            let (a, b) = (&s.first().items[pair.a], &s.second().items[pair.b]);
-            assert_ne!(a.key, b.key, "no self pairs");
-            let d = ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt();
+            let (a, b) = (s.first().key(pair.a), s.second().key(pair.b));
+            assert_ne!(a, b, "no self pairs");
+            let ((xa, ya), (xb, yb)) = (s.first().position(pair.a), s.second().position(pair.b));
+            let d = ((xa - xb).powi(2) + (ya - yb).powi(2)).sqrt();
             assert!((pair.distance_m - d).abs() < 1e-12);
-            if a.key[..1] == b.key[..1] {
+            if a[..1] == b[..1] {
                 assert!(pair.same_room);
                 assert!((pair.label - d / 20.4).abs() < 1e-15);
             } else {
@@ -616,8 +729,124 @@ mod tests {
         // C has no image in the map: c0's same-room draws fall back.
         assert_eq!(s.lonely(), 1);
         for p in s.epoch(0).take(500) {
-            assert!(s.second().items[p.b].key.starts_with("m-"));
+            assert!(s.second().key(p.b).starts_with("m-"));
         }
+    }
+
+    /// `pool()`'s rows as sources of `n` variants each, and the same images written out one by one.
+    fn variant_pools(n: usize) -> (Pool, Pool) {
+        let rows: Vec<(String, String, f64, f64)> = [
+            ("a0", "A", 0.0, 0.0),
+            ("b0", "B", 10.0, 0.0),
+            ("a1", "A", 1.0, 0.0),
+            ("c0", "C", 20.0, 0.0),
+        ]
+        .iter()
+        .map(|&(k, r, x, y)| (k.to_string(), r.to_string(), x, y))
+        .collect();
+        let expanded = rows
+            .iter()
+            .flat_map(|(k, r, x, y)| {
+                (0..n).map(move |v| (format!("{k}-v{v:03}"), r.clone(), *x, *y))
+            })
+            .collect();
+        (
+            Pool::with_variants("sources", rows, n).unwrap(),
+            Pool::new("images", expanded).unwrap(),
+        )
+    }
+
+    #[test]
+    fn a_pool_of_variants_is_its_images_written_out() {
+        let (sources, images) = variant_pools(3);
+        assert_eq!(sources.len(), 12);
+        assert_eq!(sources.items().len(), 4);
+        assert_eq!(sources.room_counts(), images.room_counts());
+        let index = sources.item_index();
+        for j in 0..images.len() {
+            assert_eq!(sources.key(j), images.key(j));
+            assert_eq!(sources.room(j), images.room(j));
+            assert_eq!(sources.position(j), images.position(j));
+            assert_eq!(sources.find(&images.key(j), &index), Some(j));
+        }
+        for absent in [
+            "a0-v003", "a0-v1", "a0-v0001", "zz-v000", "a0", "a0-v", "-v000",
+        ] {
+            assert_eq!(sources.find(absent, &index), None, "{absent}");
+        }
+        let e = Pool::with_variants("p", vec![("x".into(), "A".into(), 0.0, 0.0)], 0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("0 variants"), "{e}");
+    }
+
+    #[test]
+    fn a_pool_of_variants_draws_the_pairs_of_its_images() {
+        let (sources, images) = variant_pools(3);
+        let (map_sources, map_images) = variant_pools(2);
+        for (task, same, allow_self) in [
+            (Task::Pose, 0.5, false),
+            (Task::Room, 0.9, true),
+            (Task::Room, 1.0, false),
+        ] {
+            let mut c = config(task, same);
+            c.allow_self = allow_self;
+            c.count = 3000;
+            let cases = [
+                (sources.clone(), None, images.clone(), None),
+                (
+                    sources.clone(),
+                    Some(map_sources.clone()),
+                    images.clone(),
+                    Some(map_images.clone()),
+                ),
+                // A pool of variants against a manifest of the same keys, both ways.
+                (
+                    sources.clone(),
+                    Some(map_images.clone()),
+                    images.clone(),
+                    Some(map_images.clone()),
+                ),
+                (
+                    images.clone(),
+                    Some(map_sources.clone()),
+                    images.clone(),
+                    Some(map_images.clone()),
+                ),
+            ];
+            for (a, b, a_images, b_images) in cases {
+                let s = PairSampler::new(a, b, c.clone()).unwrap();
+                let t = PairSampler::new(a_images, b_images, c.clone()).unwrap();
+                assert_eq!(s.lonely(), t.lonely());
+                let rows = |s: &PairSampler| s.epoch(2).map(|p| s.row(2, &p)).collect::<Vec<_>>();
+                assert_eq!(rows(&s), rows(&t), "{task:?} {same} {allow_self}");
+            }
+        }
+    }
+
+    #[test]
+    fn an_image_whose_only_room_partner_is_itself_is_lonely() {
+        // The map's only image of C is c0 itself; its only image of B is b0, which the first pool lacks.
+        let map = Pool::new(
+            "map",
+            vec![
+                ("a9".into(), "A".into(), 0.0, 0.0),
+                ("b9".into(), "B".into(), 10.0, 0.0),
+                ("c0-v001".into(), "C".into(), 20.0, 0.0),
+            ],
+        )
+        .unwrap();
+        let (sources, _) = variant_pools(2);
+        let s =
+            PairSampler::new(sources.clone(), Some(map.clone()), config(Task::Room, 1.0)).unwrap();
+        assert_eq!(s.lonely(), 1);
+        let c0 = sources.find("c0-v001", &sources.item_index()).unwrap();
+        for p in s.epoch(0).filter(|p| p.a == c0) {
+            assert!(!p.same_room, "c0-v001 has no other image of C in the map");
+        }
+        let mut c = config(Task::Room, 1.0);
+        c.allow_self = true;
+        assert_eq!(PairSampler::new(sources, Some(map), c).unwrap().lonely(), 0);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! panorama manifest with a plan, where sample `SOURCE-vNNN` is made on the fly exactly as `materialize`
 //! would make it (so an epoch of 977,856 pairs needs no materialized set).
 
-use crate::dataset::{KeyTable, sample_key, source_of};
+use crate::dataset::{KeyTable, source_of};
 use crate::pairs::{Pair, PairSampler, Pool};
 use crate::plan::Plan;
 use crate::{Error, Result};
@@ -87,16 +87,16 @@ impl Images {
     /// A bad manifest.
     pub fn planned(set: &Path, plan: Plan, seed: u64) -> Result<(Images, Pool)> {
         let (files, sources) = panorama_files(set)?;
-        let variants = plan.variants();
         let rows = sources
-            .items
+            .items()
             .iter()
-            .flat_map(|it| {
-                let room = sources.rooms[it.room].clone();
-                (0..variants).map(move |v| (sample_key(&it.key, v), room.clone(), it.x, it.y))
-            })
+            .map(|it| (it.key.clone(), sources.rooms[it.room].clone(), it.x, it.y))
             .collect();
-        let pool = Pool::new(&format!("{} × plan {}", set.display(), plan.name), rows)?;
+        let pool = Pool::with_variants(
+            &format!("{} × plan {}", set.display(), plan.name),
+            rows,
+            plan.variants(),
+        )?;
         Ok((
             Images::Plan {
                 files,
@@ -400,8 +400,8 @@ pub fn make_batch(
         .par_iter()
         .map(|p| {
             Ok((
-                prepare(first, &sampler.first().items[p.a].key, input)?,
-                prepare(second, &sampler.second().items[p.b].key, input)?,
+                prepare(first, &sampler.first().key(p.a), input)?,
+                prepare(second, &sampler.second().key(p.b), input)?,
             ))
         })
         .collect();
@@ -450,9 +450,9 @@ pub fn make_image_batch(
 ) -> Result<Batch> {
     let prepared: Vec<_> = indices
         .par_iter()
-        .map(|&i| prepare(images, &pool.items[i].key, input))
+        .map(|&i| prepare(images, &pool.key(i), input))
         .collect();
-    let labels = indices.iter().map(|&i| pool.items[i].room as f32);
+    let labels = indices.iter().map(|&i| pool.room(i) as f32);
     let kept = keep_good(prepared, labels, input)?;
     Ok(Batch {
         len: kept.good.len(),

@@ -273,7 +273,7 @@ fn places(pool: &Pool, cell: f64) -> Result<Pool> {
         )));
     }
     let rows = pool
-        .items
+        .items()
         .iter()
         .map(|it| {
             // As integers: a float floor of -0.0 would print as "-0", a second name for place 0.
@@ -282,7 +282,10 @@ fn places(pool: &Pool, cell: f64) -> Result<Pool> {
             (it.key.clone(), place, it.x, it.y)
         })
         .collect();
-    Pool::new(&pool.origin, rows)
+    match pool.variants() {
+        None => Pool::new(&pool.origin, rows),
+        Some(n) => Pool::with_variants(&pool.origin, rows, n),
+    }
 }
 
 /// Continues the run in `rundir`, extended to `epochs` in all when given; `skip_bad_samples` may be
