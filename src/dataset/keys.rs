@@ -176,6 +176,151 @@ pub fn write(dir: &Path, header: &Header, mut records: Vec<Record>) -> Result<()
     write_sorted(dir, header, records)
 }
 
+/// Records [`write_unsorted`] sorts in memory at once (8 Mi records, 192 MiB): a larger table is sorted
+/// in runs of this many, each spilled to a temporary beside the table, then merged.
+pub const SORT_CHUNK: usize = 8 << 20;
+
+/// Writes the table of `records` in any order under `header` into `dir`, atomically, holding at most
+/// `chunk` records in memory: up to `chunk` are sorted in memory (as [`write`]); more are sorted in runs
+/// of `chunk`, each written to a temporary in `dir` ([`crate::files::AtomicFile`], never committed: removed
+/// when done, and by the next run after a kill), and merged into the table. The bytes are the same either
+/// way.
+///
+/// # Errors
+/// A write or read failure, naming the file; other than `header.records` records.
+pub fn write_unsorted(
+    dir: &Path,
+    header: &Header,
+    records: impl IntoIterator<Item = Record>,
+    chunk: usize,
+) -> Result<()> {
+    let mut sorter = Sorter::new(dir, chunk);
+    for r in records {
+        sorter.push(r)?;
+    }
+    sorter.finish(header)
+}
+
+/// The table's records as they come, sorted in memory up to `chunk` of them and in spilled runs beyond
+/// ([`write_unsorted`]).
+#[derive(Debug)]
+pub struct Sorter {
+    dir: PathBuf,
+    chunk: usize,
+    held: Vec<Record>,
+    runs: Vec<crate::files::AtomicFile>,
+    count: u64,
+}
+
+impl Sorter {
+    /// A sorter for a table in `dir` holding at most `chunk` records in memory.
+    pub fn new(dir: &Path, chunk: usize) -> Sorter {
+        Sorter {
+            dir: dir.to_path_buf(),
+            chunk: chunk.max(1),
+            held: Vec::new(),
+            runs: Vec::new(),
+            count: 0,
+        }
+    }
+
+    /// Records pushed so far.
+    pub fn len(&self) -> u64 {
+        self.count
+    }
+
+    /// Whether none has been pushed.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Adds a record, spilling a sorted run when `chunk` are held.
+    ///
+    /// # Errors
+    /// A run that cannot be written, naming its file.
+    pub fn push(&mut self, r: Record) -> Result<()> {
+        self.held.push(r);
+        self.count += 1;
+        if self.held.len() == self.chunk {
+            let run = spill(&self.dir, &mut self.held, self.runs.len())?;
+            self.runs.push(run);
+        }
+        Ok(())
+    }
+
+    /// Writes the table under `header`, merging the runs; they are removed.
+    ///
+    /// # Errors
+    /// A write or read failure, naming the file; other than `header.records` records.
+    pub fn finish(mut self, header: &Header) -> Result<()> {
+        if self.runs.is_empty() {
+            return write(&self.dir, header, self.held);
+        }
+        if !self.held.is_empty() {
+            let run = spill(&self.dir, &mut self.held, self.runs.len())?;
+            self.runs.push(run);
+        }
+        self.held = Vec::new();
+        let mut readers = self
+            .runs
+            .iter()
+            .map(|run| {
+                let path = run.temp_path();
+                std::fs::File::open(path)
+                    .map(|f| (std::io::BufReader::with_capacity(1 << 16, f), path))
+                    .map_err(|e| Error::io(path, e))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let failed = std::cell::RefCell::new(None);
+        let mut next = |i: usize| -> Option<Record> {
+            use std::io::Read as _;
+            let (reader, path) = &mut readers[i];
+            let mut b = [0u8; RECORD_BYTES];
+            match reader.read_exact(&mut b) {
+                Ok(()) => Some(Record::from_bytes(&b)),
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => None,
+                Err(e) => {
+                    failed.borrow_mut().get_or_insert(Error::io(path, e));
+                    None
+                }
+            }
+        };
+        // The smallest head of every run, run number breaking ties (equal records are equal bytes).
+        let mut heads = std::collections::BinaryHeap::new();
+        for i in 0..self.runs.len() {
+            if let Some(r) = next(i) {
+                heads.push(std::cmp::Reverse((r, i)));
+            }
+        }
+        let merged = std::iter::from_fn(|| {
+            let std::cmp::Reverse((r, i)) = heads.pop()?;
+            if let Some(n) = next(i) {
+                heads.push(std::cmp::Reverse((n, i)));
+            }
+            Some(r)
+        });
+        let written = write_sorted(&self.dir, header, merged);
+        match failed.into_inner() {
+            Some(e) => Err(e),
+            None => written,
+        }
+    }
+}
+
+/// Sorts `held` and writes it to a new temporary run in `dir`, emptying it.
+fn spill(dir: &Path, held: &mut Vec<Record>, n: usize) -> Result<crate::files::AtomicFile> {
+    held.sort_unstable();
+    let run = crate::files::AtomicFile::create(&dir.join(format!("{KEYS_FILE}.run{n}")))?;
+    let mut w = std::io::BufWriter::with_capacity(1 << 20, run.file());
+    let fail = |e: std::io::Error| Error::io(run.temp_path(), e);
+    for r in held.drain(..) {
+        w.write_all(&r.to_bytes()).map_err(fail)?;
+    }
+    w.flush().map_err(fail)?;
+    drop(w);
+    Ok(run)
+}
+
 /// Writes the table of `records`, already in table order, under `header` into `dir`, atomically,
 /// streaming them (a table larger than memory can be written).
 ///
@@ -504,5 +649,43 @@ mod tests {
         std::fs::write(&path, &bytes[..bytes.len() - 1]).unwrap();
         let e = KeyTable::open(dir.path()).unwrap_err().to_string();
         assert!(e.contains("--merge"), "{e}");
+    }
+
+    #[test]
+    fn sorting_in_spilled_runs_writes_the_bytes_of_sorting_in_memory() {
+        // Duplicates included (equal hashes, even equal records), in no order.
+        let records: Vec<Record> = (0..1000u64)
+            .map(|i| Record {
+                hash: key_hash(&format!("k{}", i % 700)),
+                shard: (i % 5) as u32,
+                offset: (i * 7919) % 1000,
+                length: 1 + (i % 3) as u32,
+            })
+            .collect();
+        let h = header(records.len() as u64);
+        let memory = tempfile::tempdir().unwrap();
+        write(memory.path(), &h, records.clone()).unwrap();
+        let want = std::fs::read(memory.path().join(KEYS_FILE)).unwrap();
+        for chunk in [1, 7, 999, 1000, 5000] {
+            let dir = tempfile::tempdir().unwrap();
+            write_unsorted(dir.path(), &h, records.iter().copied(), chunk).unwrap();
+            assert_eq!(
+                std::fs::read(dir.path().join(KEYS_FILE)).unwrap(),
+                want,
+                "chunk {chunk}"
+            );
+            let left: Vec<_> = std::fs::read_dir(dir.path())
+                .unwrap()
+                .map(|e| e.unwrap().file_name())
+                .collect();
+            assert_eq!(left, [KEYS_FILE], "chunk {chunk}: the runs are removed");
+        }
+        // A count other than the header's is refused, and leaves neither table nor run.
+        let dir = tempfile::tempdir().unwrap();
+        let e = write_unsorted(dir.path(), &header(999), records.iter().copied(), 100)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1000 records, but the header says 999"), "{e}");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 }

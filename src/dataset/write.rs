@@ -324,8 +324,9 @@ fn write_with_sidecar(
 
 /// Assembles the index from the sidecars (also the `--merge` of a distributed run): the key table
 /// (`index.keys`), then, last, `index.json` (and `shardindex.json` for plain-tar shards). Each sidecar
-/// must list exactly the keys the dataset puts in its shard, in order. Holds 24 bytes per sample (the
-/// table, sorted in memory: 2.4 GB at 100 M samples) and the shard order (4 bytes per sample).
+/// must list exactly the keys the dataset puts in its shard, in order. Holds the shard order (4 bytes per
+/// sample) and at most [`keys::SORT_CHUNK`] of the table's records (192 MiB; a larger table is sorted in
+/// runs spilled beside it and merged).
 ///
 /// # Errors
 /// A missing or unreadable sidecar (naming the shard), one that lists other keys than its shard's, a
@@ -333,7 +334,8 @@ fn write_with_sidecar(
 pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
     let order = config.order();
     let mut shards = Vec::with_capacity(config.shards());
-    let mut records = Vec::with_capacity(config.total());
+    // The table's records, sorted in memory up to keys::SORT_CHUNK and in spilled runs beyond.
+    let mut records = keys::Sorter::new(out, keys::SORT_CHUNK);
     for s in 0..config.shards() {
         let side = sidecar_path(out, config, s);
         let text = std::fs::read_to_string(&side).map_err(|e| {
@@ -379,25 +381,25 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
                 shard: u32::try_from(s).expect("fewer shards than samples, which fit u32"),
                 offset: *offset,
                 length,
-            });
+            })?;
         }
         shards.push(sc.shard);
     }
     drop(order);
     let index = Index {
         config: config.clone(),
-        total: records.len(),
+        total: records.len() as usize,
         shards,
     };
     let header = keys::Header {
-        records: records.len() as u64,
+        records: records.len(),
         shards: index.shards.len() as u32,
         container: config.container,
         codec: config.codec,
         format: config.format.clone(),
         name: config.name.clone(),
     };
-    keys::write(out, &header, records)?;
+    records.finish(&header)?;
     if index.config.container == shard::Container::Tar {
         crate::files::write_atomic(
             &out.join(WIDS_INDEX),
