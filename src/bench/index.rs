@@ -105,6 +105,7 @@ fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
         classes: (0..ROOMS).map(|r| format!("room-{r}")).collect(),
         sources: keys.clone(),
         k_b: None,
+        order: crate::dataset::OrderKind::Feistel,
     };
     let total = config.total();
     crate::files::write_json(&dir.join("materialize.json"), &config)?;

@@ -11,6 +11,7 @@
 //! atomically.
 
 pub mod keys;
+pub mod order;
 pub mod read;
 pub mod sources;
 pub mod verify;
@@ -24,9 +25,8 @@ pub use write::{KEEP_SOURCES_BYTES, Report, materialize, regenerate, write_index
 
 use crate::manifest::FrameRecord;
 use crate::plan::Plan;
-use crate::seed;
 use crate::shard::{Codec, Container, ShardInfo};
-use rand::Rng as _;
+pub use order::{Order, OrderKind};
 use serde::{Deserialize, Serialize};
 
 /// The format tag of `materialize.json` and `index.json`.
@@ -129,6 +129,10 @@ pub struct Config {
     /// depend on it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k_b: Option<f64>,
+    /// How samples are ordered across the shards ([`order`]); absent in folders written before the
+    /// keyed permutation, whose whole-list shuffle it then means.
+    #[serde(default, skip_serializing_if = "OrderKind::is_legacy")]
+    pub order: OrderKind,
 }
 
 /// The settings of a new dataset (what `Config` records besides the plan and the sources).
@@ -197,6 +201,7 @@ impl Config {
                 .collect(),
             sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
             k_b: settings.k_b,
+            order: OrderKind::Feistel,
         };
         // Sample numbers are u32 (the shard order of 977,856 samples is 4 MB, not 8).
         if u32::try_from(config.total()).is_err() {
@@ -260,15 +265,10 @@ impl Config {
         u32::try_from(i).ok()
     }
 
-    /// The seeded order of all samples: `order[j]` = source × variants + variant.
-    pub fn order(&self) -> Vec<u32> {
-        let total = self.total();
-        let mut order: Vec<u32> = (0..total as u32).collect();
-        let mut rng = seed::rng(seed::derive(self.seed, "shard-order", total as u64));
-        for i in (1..total).rev() {
-            order.swap(i, rng.random_range(0..=i));
-        }
-        order
+    /// The seeded order of all samples: position `j` holds sample source × variants + variant
+    /// ([`order`]; computed by position, or for older folders the whole shuffled list).
+    pub fn order(&self) -> Order {
+        Order::new(self.order, self.total(), self.seed)
     }
 }
 
@@ -335,23 +335,36 @@ mod tests {
             classes: Vec::new(),
             sources: (0..7).map(|k| format!("s{k}")).collect(),
             k_b: None,
+            order: OrderKind::FisherYates,
         };
-        let o = config.order();
-        let mut sorted = o.clone();
-        sorted.sort();
-        assert_eq!(sorted, (0..7 * 352).collect::<Vec<u32>>());
-        assert_eq!(o, config.order());
-        assert_ne!(
-            o,
-            Config {
-                seed: 6,
+        for kind in [OrderKind::FisherYates, OrderKind::Feistel] {
+            let config = Config {
+                order: kind,
                 ..config.clone()
-            }
-            .order()
-        );
-        assert_eq!(config.shards(), 25);
-        // The first shard mixes sources.
-        let first: std::collections::BTreeSet<u32> = o[..100].iter().map(|i| i / 352).collect();
-        assert!(first.len() >= 5);
+            };
+            let all = |c: &Config| c.order().slice(0..c.total()).into_owned();
+            let o = all(&config);
+            let mut sorted = o.clone();
+            sorted.sort();
+            assert_eq!(sorted, (0..7 * 352).collect::<Vec<u32>>());
+            assert_eq!(o, all(&config));
+            assert_ne!(
+                o,
+                all(&Config {
+                    seed: 6,
+                    ..config.clone()
+                })
+            );
+            assert_eq!(config.shards(), 25);
+            // The first shard mixes sources.
+            let first: std::collections::BTreeSet<u32> = o[..100].iter().map(|i| i / 352).collect();
+            assert!(first.len() >= 5, "{kind:?}");
+        }
+        // A config without `order` (an older folder) means the whole-list shuffle; a new one says so.
+        let mut json = serde_json::to_value(&config).unwrap();
+        assert!(json.get("order").is_none());
+        json["order"] = "feistel".into();
+        let read: Config = serde_json::from_value(json).unwrap();
+        assert_eq!(read.order, OrderKind::Feistel);
     }
 }

@@ -105,10 +105,10 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
                     ),
                 ));
             }
-            let expected = &order[index.config.shard_range(s)];
+            let expected = order.slice(index.config.shard_range(s));
             if let Some((key, want)) = keys
                 .iter()
-                .zip(expected)
+                .zip(expected.iter())
                 .map(|((key, ..), &i)| (key, index.config.key_of(i)))
                 .find(|(key, want)| *key != want)
             {

@@ -223,7 +223,7 @@ fn materialize_keeping(
                 Some(keep) => keep,
                 None => {
                     // Sized by the shard's first source (kept, when all are, so it is read once).
-                    let first = order[range.start] as usize / variants;
+                    let first = order.at(range.start) as usize / variants;
                     let image = sources[first].load()?;
                     let keep = sources.len() as u64 * image.as_raw().len() as u64 <= keep_bytes;
                     if keep {
@@ -234,7 +234,7 @@ fn materialize_keeping(
             };
             let block = if keep { range.len() } else { SOURCE_BLOCK };
             let mut samples: Vec<(String, Vec<u8>)> = Vec::with_capacity(range.len());
-            for part in order[range.clone()].chunks(block) {
+            for part in order.slice(range.clone()).chunks(block) {
                 let mut needed: Vec<usize> = part.iter().map(|&i| i as usize / variants).collect();
                 needed.sort_unstable();
                 needed.dedup();
@@ -347,7 +347,7 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         })?;
         let sc: Sidecar = serde_json::from_str(&text)
             .map_err(|e| Error::format(&side, Some(e.line() as u64), e.to_string()))?;
-        let expected = &order[config.shard_range(s)];
+        let expected = order.slice(config.shard_range(s));
         let foreign = |m: String| {
             Error::format(
                 &side,
@@ -365,7 +365,7 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
                 expected.len()
             )));
         }
-        for ((key, offset, length), &i) in sc.samples.iter().zip(expected) {
+        for ((key, offset, length), &i) in sc.samples.iter().zip(expected.iter()) {
             let want = config.key_of(i);
             if *key != want {
                 return Err(foreign(format!(
