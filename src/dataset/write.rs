@@ -60,22 +60,32 @@ fn sidecar_path(out: &Path, config: &Config, s: usize) -> PathBuf {
 }
 
 /// Checks or writes `materialize.json`: a folder holds one dataset.
-fn claim(out: &Path, config: &Config) -> Result<()> {
+fn claim(out: &Path, config: &Config) -> Result<Config> {
     let path = out.join("materialize.json");
     if path.exists() {
         let old: Config = crate::files::read_json(&path)?;
+        // A folder begun by an older coldforge keeps the whole-list shuffle it was begun with, so its
+        // finished shards stay valid.
+        let same_but_order = Config {
+            order: old.order,
+            ..config.clone()
+        };
+        if old.order.is_legacy() && old == same_but_order {
+            return Ok(old);
+        }
         if &old != config {
             return Err(Error::invalid(format!(
                 "{} holds another dataset (its materialize.json differs: plan, seed, codec, encoder, shard size or sources); use another --out or remove it",
                 out.display()
             )));
         }
-        return Ok(());
+        return Ok(old);
     }
     crate::files::write_atomic(
         &path,
         &serde_json::to_vec_pretty(config).expect("a config serializes"),
-    )
+    )?;
+    Ok(config.clone())
 }
 
 /// The encoded image of variant `v` of `source`, computed alone, as it is stored.
@@ -183,7 +193,8 @@ fn materialize_keeping(
     keep_bytes: u64,
 ) -> Result<Report> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    claim(out, config)?;
+    // The folder's own config: this one, or an older folder's with its order.
+    let config = &claim(out, config)?;
     write_sources(out, sources)?;
     let order = config.order();
     let (k, n) = worker;
@@ -440,10 +451,9 @@ mod tests {
     use crate::manifest::FrameRecord;
     use crate::plan::Plan;
 
-    /// Sources read block by block (none kept) give the same folder as sources kept across shards.
-    #[test]
-    fn reading_sources_in_blocks_changes_no_byte() {
-        let sources: Vec<Source> = (0..3)
+    /// Three tiny panoramas of one room.
+    fn tiny_sources() -> Vec<Source> {
+        (0..3)
             .map(|k| Source {
                 frame: FrameRecord {
                     key: format!("s{k}"),
@@ -466,7 +476,86 @@ mod tests {
                     image::Rgb([(x * 4) as u8, (y * 16) as u8, (k * 80) as u8])
                 }))),
             })
+            .collect()
+    }
+
+    /// A folder begun by an older coldforge (its materialize.json has no `order`: the whole-list
+    /// shuffle) is finished with that order, so its shards stay valid; a new folder takes the
+    /// permutation; any other difference is still refused.
+    #[test]
+    fn a_folder_begun_with_the_whole_list_shuffle_is_finished_with_it() {
+        let sources = tiny_sources();
+        let settings = Settings {
+            name: "t".into(),
+            seed: 1,
+            codec: shard::Codec::Png,
+            quality: 95,
+            shard_size: 300,
+            zstd_level: 1,
+            container: shard::Container::Tar,
+            k_b: None,
+        };
+        let config = Config::new(Plan::paper(), &sources, &settings).unwrap();
+        assert_eq!(config.order, crate::dataset::OrderKind::Feistel);
+        let legacy = Config {
+            order: crate::dataset::OrderKind::FisherYates,
+            ..config.clone()
+        };
+        let dirs = tempfile::tempdir().unwrap();
+        let run = |out: &Path, config: &Config| {
+            let stop = AtomicBool::new(false);
+            materialize_keeping(
+                out,
+                config,
+                &sources,
+                (0, 1),
+                &crate::progress::Silent,
+                &stop,
+                KEEP_SOURCES_BYTES,
+            )
+        };
+        let first_keys = |out: &Path| -> Vec<String> {
+            let sc: Sidecar = crate::files::read_json(&out.join(config.sidecar_name(0))).unwrap();
+            sc.samples.into_iter().map(|(k, ..)| k).collect()
+        };
+        let (old, new) = (dirs.path().join("old"), dirs.path().join("new"));
+        std::fs::create_dir_all(&old).unwrap();
+        let written = serde_json::to_string(&legacy).unwrap();
+        assert!(
+            !written.contains("\"order\""),
+            "an older config has no order field"
+        );
+        std::fs::write(old.join("materialize.json"), written).unwrap();
+        assert!(run(&old, &config).unwrap().indexed);
+        let index = super::super::read_index(&old).unwrap();
+        assert!(index.config.order.is_legacy());
+        let shuffled = legacy.order();
+        let want: Vec<String> = shuffled
+            .slice(0..300)
+            .iter()
+            .map(|&i| legacy.key_of(i))
             .collect();
+        assert_eq!(first_keys(&old), want);
+        let problems = super::super::verify::verify(&old, &index, &crate::progress::Silent);
+        assert!(problems.is_empty(), "{problems:?}");
+        assert!(run(&new, &config).unwrap().indexed);
+        let index = super::super::read_index(&new).unwrap();
+        assert_eq!(index.config.order, crate::dataset::OrderKind::Feistel);
+        assert_ne!(first_keys(&new), want);
+        let problems = super::super::verify::verify(&new, &index, &crate::progress::Silent);
+        assert!(problems.is_empty(), "{problems:?}");
+        let other = Config {
+            seed: 2,
+            ..config.clone()
+        };
+        let e = run(&old, &other).unwrap_err().to_string();
+        assert!(e.contains("holds another dataset"), "{e}");
+    }
+
+    /// Sources read block by block (none kept) give the same folder as sources kept across shards.
+    #[test]
+    fn reading_sources_in_blocks_changes_no_byte() {
+        let sources = tiny_sources();
         let settings = Settings {
             name: "t".into(),
             seed: 1,
