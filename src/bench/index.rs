@@ -146,8 +146,8 @@ fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
     Ok(total)
 }
 
-/// Runs `command` to its end, returning its wall time (ms) and peak resident memory (MiB) — its own,
-/// from `wait4`, not the largest of all children so far.
+/// Runs `command` to its end, returning its wall time (ms) and its own peak resident memory (MiB, from
+/// `wait4`).
 fn measured(mut command: std::process::Command) -> Result<(f64, f64)> {
     use std::io::Read as _;
     let t = Instant::now();
@@ -189,14 +189,6 @@ fn evict(path: &Path) -> Result<()> {
         return Err(Error::io(path, std::io::Error::from_raw_os_error(rc)));
     }
     Ok(())
-}
-
-/// The largest peak resident memory of the children waited for so far (MiB).
-fn children_peak_rss_mib() -> Option<f64> {
-    // SAFETY: getrusage fills the struct it is given.
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
-    (rc == 0).then(|| usage.ru_maxrss as f64 / 1024.0)
 }
 
 /// The real shard: `real` samples of the built-in panorama, keys `bench-NNNNNNNNN-v000`.
@@ -365,38 +357,31 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
     if let Some(exe) = o.exe.as_ref().filter(|_| o.get_runs > 0) {
         let out = dir.join("got.jpg");
         let shard = dir.join(header.shard_name(0));
-        let get = |key: &str, cold: bool| -> Result<f64> {
+        let get = |key: &str, cold: bool| -> Result<(f64, f64)> {
             if cold {
                 evict(&table_path)?;
                 evict(&shard)?;
             }
-            let t = Instant::now();
-            let run = std::process::Command::new(exe)
+            let mut command = std::process::Command::new(exe);
+            command
                 .args(["-q", "get"])
                 .arg(&dir)
                 .arg(key)
                 .arg("--out")
-                .arg(&out)
-                .output()
-                .map_err(|e| Error::io(exe, e))?;
-            let ms = t.elapsed().as_secs_f64() * 1e3;
-            if !run.status.success() {
-                return Err(Error::invalid(format!(
-                    "bench index: `coldforge get` failed: {}",
-                    String::from_utf8_lossy(&run.stderr)
-                )));
-            }
-            Ok(ms)
+                .arg(&out);
+            measured(command)
         };
         let runs = o.get_runs;
         let keys: Vec<&str> = (0..runs).map(|i| real[i % real.len()].0.as_str()).collect();
-        get_warm_ms = Some(median(
-            keys.iter().map(|k| get(k, false)).collect::<Result<_>>()?,
-        ));
-        get_evicted_ms = Some(median(
-            keys.iter().map(|k| get(k, true)).collect::<Result<_>>()?,
-        ));
-        get_peak_rss_mib = children_peak_rss_mib();
+        let warm: Vec<(f64, f64)> = keys.iter().map(|k| get(k, false)).collect::<Result<_>>()?;
+        let evicted: Vec<(f64, f64)> = keys.iter().map(|k| get(k, true)).collect::<Result<_>>()?;
+        get_peak_rss_mib = warm
+            .iter()
+            .chain(&evicted)
+            .map(|&(_, rss)| rss)
+            .reduce(f64::max);
+        get_warm_ms = Some(median(warm.iter().map(|&(ms, _)| ms).collect()));
+        get_evicted_ms = Some(median(evicted.iter().map(|&(ms, _)| ms).collect()));
     }
     let pairs = match &o.exe {
         Some(exe) if o.pairs > 0 => {

@@ -176,33 +176,15 @@ pub fn write(dir: &Path, header: &Header, mut records: Vec<Record>) -> Result<()
     write_sorted(dir, header, records)
 }
 
-/// Records [`write_unsorted`] sorts in memory at once (8 Mi records, 192 MiB): a larger table is sorted
+/// Records the merge's [`Sorter`] sorts in memory at once (8 Mi records, 192 MiB): a larger table is sorted
 /// in runs of this many, each spilled to a temporary beside the table, then merged.
 pub const SORT_CHUNK: usize = 8 << 20;
 
-/// Writes the table of `records` in any order under `header` into `dir`, atomically, holding at most
-/// `chunk` records in memory: up to `chunk` are sorted in memory (as [`write`]); more are sorted in runs
-/// of `chunk`, each written to a temporary in `dir` ([`crate::files::AtomicFile`], never committed: removed
-/// when done, and by the next run after a kill), and merged into the table. The bytes are the same either
-/// way.
-///
-/// # Errors
-/// A write or read failure, naming the file; other than `header.records` records.
-pub fn write_unsorted(
-    dir: &Path,
-    header: &Header,
-    records: impl IntoIterator<Item = Record>,
-    chunk: usize,
-) -> Result<()> {
-    let mut sorter = Sorter::new(dir, chunk);
-    for r in records {
-        sorter.push(r)?;
-    }
-    sorter.finish(header)
-}
-
-/// The table's records as they come, sorted in memory up to `chunk` of them and in spilled runs beyond
-/// ([`write_unsorted`]).
+/// The table's records in any order, written atomically by [`Sorter::finish`] while holding at most
+/// `chunk` in memory: up to `chunk` are sorted in memory (as [`write`]); more are sorted in runs of
+/// `chunk`, each written to a temporary in the folder ([`crate::files::AtomicFile`], never committed:
+/// removed when done, and by the next run after a kill), and merged into the table. The bytes are the
+/// same either way.
 #[derive(Debug)]
 pub struct Sorter {
     dir: PathBuf,
@@ -651,6 +633,15 @@ mod tests {
         assert!(e.contains("--merge"), "{e}");
     }
 
+    /// `records` through a [`Sorter`] of `chunk`.
+    fn sorted_in_runs(dir: &Path, h: &Header, records: &[Record], chunk: usize) -> Result<()> {
+        let mut sorter = Sorter::new(dir, chunk);
+        for &r in records {
+            sorter.push(r)?;
+        }
+        sorter.finish(h)
+    }
+
     #[test]
     fn sorting_in_spilled_runs_writes_the_bytes_of_sorting_in_memory() {
         // Duplicates included (equal hashes, even equal records), in no order.
@@ -668,7 +659,7 @@ mod tests {
         let want = std::fs::read(memory.path().join(KEYS_FILE)).unwrap();
         for chunk in [1, 7, 999, 1000, 5000] {
             let dir = tempfile::tempdir().unwrap();
-            write_unsorted(dir.path(), &h, records.iter().copied(), chunk).unwrap();
+            sorted_in_runs(dir.path(), &h, &records, chunk).unwrap();
             assert_eq!(
                 std::fs::read(dir.path().join(KEYS_FILE)).unwrap(),
                 want,
@@ -682,7 +673,7 @@ mod tests {
         }
         // A count other than the header's is refused, and leaves neither table nor run.
         let dir = tempfile::tempdir().unwrap();
-        let e = write_unsorted(dir.path(), &header(999), records.iter().copied(), 100)
+        let e = sorted_in_runs(dir.path(), &header(999), &records, 100)
             .unwrap_err()
             .to_string();
         assert!(e.contains("1000 records, but the header says 999"), "{e}");

@@ -479,23 +479,27 @@ mod tests {
             .collect()
     }
 
+    /// PNG in plain tar, `shard_size` samples a shard.
+    fn tiny_settings(shard_size: usize) -> Settings {
+        Settings {
+            name: "t".into(),
+            seed: 1,
+            codec: shard::Codec::Png,
+            quality: 95,
+            shard_size,
+            zstd_level: 1,
+            container: shard::Container::Tar,
+            k_b: None,
+        }
+    }
+
     /// A folder begun by an older coldforge (its materialize.json has no `order`: the whole-list
     /// shuffle) is finished with that order, so its shards stay valid; a new folder takes the
     /// permutation; any other difference is still refused.
     #[test]
     fn a_folder_begun_with_the_whole_list_shuffle_is_finished_with_it() {
         let sources = tiny_sources();
-        let settings = Settings {
-            name: "t".into(),
-            seed: 1,
-            codec: shard::Codec::Png,
-            quality: 95,
-            shard_size: 300,
-            zstd_level: 1,
-            container: shard::Container::Tar,
-            k_b: None,
-        };
-        let config = Config::new(Plan::paper(), &sources, &settings).unwrap();
+        let config = Config::new(Plan::paper(), &sources, &tiny_settings(300)).unwrap();
         assert_eq!(config.order, crate::dataset::OrderKind::Feistel);
         let legacy = Config {
             order: crate::dataset::OrderKind::FisherYates,
@@ -556,17 +560,7 @@ mod tests {
     #[test]
     fn reading_sources_in_blocks_changes_no_byte() {
         let sources = tiny_sources();
-        let settings = Settings {
-            name: "t".into(),
-            seed: 1,
-            codec: shard::Codec::Png,
-            quality: 95,
-            shard_size: 600,
-            zstd_level: 1,
-            container: shard::Container::Tar,
-            k_b: None,
-        };
-        let config = Config::new(Plan::paper(), &sources, &settings).unwrap();
+        let config = Config::new(Plan::paper(), &sources, &tiny_settings(600)).unwrap();
         assert!(
             config.shard_size > 2 * SOURCE_BLOCK,
             "the test must split shards into blocks"

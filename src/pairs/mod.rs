@@ -430,17 +430,20 @@ impl PairSampler {
         }
         let b_index = (!config.allow_self && b.is_some()).then(|| second.item_index());
         // A room is lonely for all its first images when the second pool has none of it; for one first
-        // image when the second pool's only image of it is that image, with self pairs excluded.
-        let a_index = (!config.allow_self && b.is_some()).then(|| a.item_index());
+        // image when the second pool's only image of it is that image, with self pairs excluded. The
+        // first pool's index is built only if a second pool has a room of one image.
+        let mut a_index = None;
         let mut lonely = 0;
         for (r, rb) in room_in_b.iter().enumerate() {
             let range = rb.map_or(0..0, |rb| second.room_range(rb));
             if range.is_empty() {
                 lonely += a.room_range(r).len();
             } else if range.len() == 1 && !config.allow_self {
-                let me = match &a_index {
-                    None => Some(range.start),
-                    Some(index) => a.find(&second.key(range.start), index),
+                let me = if b.is_none() {
+                    Some(range.start)
+                } else {
+                    let index = a_index.get_or_insert_with(|| a.item_index());
+                    a.find(&second.key(range.start), index)
                 };
                 lonely += usize::from(me.is_some_and(|i| a.room_range(r).contains(&i)));
             }
