@@ -127,6 +127,11 @@ fn shards_verify_read_by_key_and_regenerate() {
         wd.fails(&["get", "s", "nope", "--out", "x.jpg"]),
         "no sample with key `nope`"
     );
+    // A name its own metadata would overwrite, or JPEG bytes named .png: refused, nothing written.
+    for bad in ["x.json", "x.png"] {
+        assert_contains!(wd.fails(&["get", "s", &key, "--out", bad]), "name it .jpg");
+        assert!(!wd.join(bad).exists(), "{bad}");
+    }
 }
 
 #[test]

@@ -32,7 +32,9 @@ pub struct GetArgs {
 
 /// Runs `get`.
 pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let (image, json) = dataset::KeyTable::open(&args.dir)?.read(&args.key)?;
+    let table = dataset::KeyTable::open(&args.dir)?;
+    table.check_out_path(&args.out)?;
+    let (image, json) = table.read(&args.key)?;
     coldforge::files::write_atomic(&args.out, &image)?;
     let meta = args.out.with_extension("json");
     coldforge::files::write_atomic(&meta, &json)?;

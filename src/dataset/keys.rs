@@ -526,6 +526,37 @@ impl KeyTable {
         ))
     }
 
+    /// Checks a file name that `get` would write one of this folder's images to, with its metadata
+    /// beside it as the same name with `.json`: a `.json` name would be overwritten by that metadata, and
+    /// an image extension other than the folder's codec would name, say, JPEG bytes `.png`. Other
+    /// extensions, or none, are the caller's choice.
+    ///
+    /// # Errors
+    /// Either of those, saying which extension to use.
+    pub fn check_out_path(&self, out: &Path) -> Result<()> {
+        let codec = self.header.codec.ext();
+        let ext = out
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        let wrong = match ext.as_deref() {
+            Some("json") => {
+                Some("its metadata goes to the same name with .json, which would overwrite it")
+            }
+            Some("jpeg") if codec == "jpg" => None,
+            Some(e @ ("jpg" | "jpeg" | "png" | "npy")) if e != codec => {
+                Some("that extension names another format than the folder's samples")
+            }
+            _ => None,
+        };
+        match wrong {
+            Some(why) => Err(Error::invalid(format!(
+                "--out {}: {why}; this folder's samples are .{codec} files: name it .{codec}",
+                out.display()
+            ))),
+            None => Ok(()),
+        }
+    }
+
     /// Whether the folder holds `key` (its record found and its member named for it).
     pub fn contains(&self, key: &str) -> bool {
         self.read(key).is_ok()
@@ -583,6 +614,33 @@ mod tests {
         assert_eq!(bytes.len() % 8, 0);
         assert_eq!(Header::parse(&bytes).unwrap(), (h, bytes.len() as u64));
         assert!(Header::parse(b"CFKEYS02xxxxxxxxxxxxxxxxxxxxxxxx").is_err());
+    }
+
+    #[test]
+    fn get_refuses_a_file_name_its_metadata_would_overwrite_or_another_formats_extension() {
+        let dir = tempfile::tempdir().unwrap();
+        // header() is a PNG folder.
+        write(dir.path(), &header(0), Vec::new()).unwrap();
+        let table = KeyTable::open(dir.path()).unwrap();
+        for ok in ["a.png", "a.PNG", "a", "a.bin", "sub.dir/a"] {
+            table.check_out_path(Path::new(ok)).unwrap();
+        }
+        for bad in ["a.json", "a.jpg", "a.JPEG", "a.npy"] {
+            let e = table
+                .check_out_path(Path::new(bad))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(bad) && e.contains("name it .png"), "{e}");
+        }
+        let jpg = tempfile::tempdir().unwrap();
+        let h = Header {
+            codec: Codec::Jpg,
+            ..header(0)
+        };
+        write(jpg.path(), &h, Vec::new()).unwrap();
+        let table = KeyTable::open(jpg.path()).unwrap();
+        table.check_out_path(Path::new("a.jpeg")).unwrap();
+        assert!(table.check_out_path(Path::new("a.png")).is_err());
     }
 
     #[test]
