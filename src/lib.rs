@@ -31,6 +31,7 @@ pub mod report;
 pub mod seed;
 pub mod sets;
 pub mod shard;
+pub mod simd;
 pub mod stages;
 pub mod synth;
 pub mod train;

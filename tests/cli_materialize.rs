@@ -636,3 +636,55 @@ fn bench_index_reports_lookups_in_a_simulated_table() {
         }
     }
 }
+
+/// Shards do not depend on the CPU's vector extensions: with COLDFORGE_PORTABLE=1 every effect and the
+/// unwrapper take their portable paths, and the shards of every codec are the bytes of a run that uses
+/// what this CPU has (docs/shards.md, "Same bytes on every CPU").
+#[test]
+fn the_portable_paths_write_the_same_shards_as_the_vector_ones_for_every_codec() {
+    let wd = Workdir::new();
+    wd.ok(&["synth", "--out", "b", "--frames", "3"]);
+    wd.ok(&["ingest", "b", "--out", "m"]);
+    let coldforge = |portable: Option<&str>, args: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_coldforge"));
+        c.current_dir(wd.path()).args(args);
+        if let Some(v) = portable {
+            c.env("COLDFORGE_PORTABLE", v);
+        }
+        c.output().unwrap()
+    };
+    for codec in ["jpg", "png", "npy"] {
+        let (fast, slow) = (format!("fast-{codec}"), format!("portable-{codec}"));
+        for (out, portable) in [(&fast, None), (&slow, Some("1"))] {
+            // The small plan has every effect with a vector path (sharpen, blur, saturation), and the
+            // frames are unwrapped (bilinear) on the way in.
+            let o = coldforge(
+                portable,
+                &[
+                    "materialize",
+                    "--plan",
+                    "small",
+                    "--set",
+                    "m/frames.csv",
+                    "--calib",
+                    "b/synth.json",
+                    "--codec",
+                    codec,
+                    "--shard-size",
+                    "32",
+                    "--quiet",
+                    "--out",
+                    out,
+                ],
+            );
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        }
+        let (a, b) = (tree(&wd.join(&fast)), tree(&wd.join(&slow)));
+        assert!(a.len() > 4, "{codec}: {} files", a.len());
+        assert!(a == b, "{codec}: the portable run's shards differ");
+    }
+    // A value the switch does not know is refused before any work.
+    let o = coldforge(Some("yes"), &["verify", "fast-jpg"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("COLDFORGE_PORTABLE=yes: use 1"));
+}

@@ -29,11 +29,11 @@ macro_rules! dispatch_wide {
             unsafe fn wide512(image: &RgbImage) -> RgbImage { $impl(image) }
             #[target_feature(enable = "avx2")]
             unsafe fn wide256(image: &RgbImage) -> RgbImage { $impl(image) }
-            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw") {
+            if crate::simd::avx512bw() {
                 // SAFETY: the CPU supports AVX-512 F and BW (checked just above).
                 return unsafe { wide512($($arg),*) };
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if crate::simd::avx2() {
                 // SAFETY: the CPU supports AVX2 (checked just above).
                 return unsafe { wide256($($arg),*) };
             }
@@ -101,13 +101,11 @@ pub fn blur_mut(image: &mut RgbImage) {
         unsafe fn wide256(image: &mut RgbImage) {
             blur_in_place(image)
         }
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-        {
+        if crate::simd::avx512bw() {
             // SAFETY: the CPU supports AVX-512 F and BW (checked just above).
             return unsafe { wide512(image) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if crate::simd::avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above).
             return unsafe { wide256(image) };
         }

@@ -113,14 +113,12 @@ pub fn saturation_mut(image: &mut RgbImage, c: f64) {
     let data: &mut [u8] = image;
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-        {
+        if crate::simd::avx512bw() {
             // SAFETY: the CPU supports AVX-512 F and BW (checked just above).
             unsafe { saturation_all_avx512(data, c) };
             return;
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if crate::simd::avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above).
             unsafe { saturation_all_avx2(data, c) };
             return;

@@ -23,6 +23,7 @@ use crate::cli::{Cli, Command};
 
 /// Runs the chosen subcommand.
 pub fn run(cli: &Cli) -> anyhow::Result<()> {
+    coldforge::simd::check_env()?;
     match &cli.command {
         Command::Synth(args) => synth::run(args, &cli.global),
         Command::Ingest(args) => ingest::run(args, &cli.global),

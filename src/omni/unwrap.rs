@@ -341,7 +341,7 @@ pub fn unwrap_into(src: &RgbImage, map: &UnwrapMap, out: &mut RgbImage) {
     let round = ONE / 2;
     if map.filter == Filter::Bilinear {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("sse4.1") {
+        if crate::simd::sse41() {
             // SAFETY: the CPU supports SSE4.1 (checked just above).
             unsafe { sse41::bilinear(s, map.src_width as usize * 3, &map.quads, dst) };
             return;
