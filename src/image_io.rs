@@ -25,14 +25,25 @@ pub fn encode_jpeg_portable(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
     Ok(buf)
 }
 
-/// The JPEG encoder of [`encode_jpeg`] in this build; recorded in every dataset, since the two write
-/// different bytes.
+/// The JPEG encoder of [`encode_jpeg`] in this build, with the exact versions that decide its bytes;
+/// recorded in every dataset (another encoder, or another version of one, writes other bytes). The
+/// crate versions are Cargo.lock's (a test checks that they agree).
+#[cfg(not(feature = "turbojpeg"))]
 pub fn jpeg_encoder_name() -> &'static str {
-    if cfg!(feature = "turbojpeg") {
-        "libjpeg-turbo (turbojpeg 0.5), 4:2:0"
-    } else {
-        "jpeg-encoder 0.6 (scalar), 4:2:0"
-    }
+    "jpeg-encoder 0.6.1 (scalar), 4:2:0"
+}
+
+/// The JPEG encoder of [`encode_jpeg`] in this build, with the exact versions that decide its bytes;
+/// recorded in every dataset (another encoder, or another version of one, writes other bytes). The
+/// system library's version is the one the build found (build.rs, `pkg-config --modversion
+/// libturbojpeg`); the crate version is Cargo.lock's (a test checks that they agree).
+#[cfg(feature = "turbojpeg")]
+pub fn jpeg_encoder_name() -> &'static str {
+    concat!(
+        "libjpeg-turbo ",
+        env!("COLDFORGE_LIBJPEG_TURBO_VERSION"),
+        " (turbojpeg 0.5.4), 4:2:0"
+    )
 }
 
 /// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
@@ -103,4 +114,41 @@ pub fn save_by_extension(img: &RgbImage, path: &Path) -> Result<()> {
     };
     encoded.map_err(|e| Error::image(path, format!("cannot encode: {e}")))?;
     crate::files::write_atomic(path, bytes.get_ref())
+}
+
+#[cfg(test)]
+mod tests {
+    /// The version of crate `name` in the workspace's Cargo.lock.
+    fn locked(name: &str) -> String {
+        let lock = include_str!("../Cargo.lock");
+        let at = lock
+            .find(&format!("name = \"{name}\"\nversion = \""))
+            .unwrap_or_else(|| panic!("{name} is not in Cargo.lock"));
+        let rest = &lock[at..];
+        let v = &rest[rest.find("version = \"").unwrap() + 11..];
+        v[..v.find('"').unwrap()].to_string()
+    }
+
+    #[test]
+    fn the_recorded_encoder_versions_are_the_locked_ones() {
+        let name = super::jpeg_encoder_name();
+        if cfg!(feature = "turbojpeg") {
+            assert!(
+                name.contains(&format!("(turbojpeg {})", locked("turbojpeg"))),
+                "{name}"
+            );
+        } else {
+            assert!(
+                name.starts_with(&format!("jpeg-encoder {} ", locked("jpeg-encoder"))),
+                "{name}"
+            );
+        }
+        let zstd = crate::shard::zstd_library();
+        let sys = locked("zstd-sys");
+        // zstd-sys's version carries the libzstd it bundles: 2.0.x+zstd.1.5.y.
+        assert!(
+            sys.ends_with(&format!("+zstd.{}", &zstd["libzstd ".len()..])),
+            "{zstd} {sys}"
+        );
+    }
 }

@@ -395,6 +395,53 @@ fn workers_in_folders_of_their_own_copied_together_merge_to_the_single_runs_byte
     }
     wd.ok(&["materialize", "--merge", "--out", "joined"]);
     assert!(tree(&wd.join("joined")) == tree(&wd.join("single")));
+
+    // A worker's shards written by another build (its library versions differ) are refused by the
+    // merge, naming the shard: each sidecar records the fingerprint of the config it was written with.
+    let side = wd.join("joined/train-000001.idx.json");
+    let mut sc: serde_json::Value = serde_json::from_slice(&std::fs::read(&side).unwrap()).unwrap();
+    assert_eq!(sc["config"].as_str().unwrap().len(), 64, "{sc}");
+    sc["config"] = "0".repeat(64).into();
+    std::fs::write(&side, serde_json::to_vec(&sc).unwrap()).unwrap();
+    let e = wd.fails(&["materialize", "--merge", "--out", "joined"]);
+    assert!(
+        e.contains("train-000001.idx.json") && e.contains("another materialize.json"),
+        "{e}"
+    );
+}
+
+/// A folder begun by another build (other library versions in its materialize.json, or none recorded,
+/// as older builds wrote) is not continued by this one: the error names each field that differs.
+#[test]
+fn a_folder_of_another_build_is_refused_naming_what_differs() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "s", &["--worker", "0/2"]);
+    let path = wd.join("s/materialize.json");
+    let mut config: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    assert!(
+        config["encoder"].as_str().unwrap().contains("0.6.1")
+            || config["encoder"]
+                .as_str()
+                .unwrap()
+                .starts_with("libjpeg-turbo 2"),
+        "{config}"
+    );
+    assert!(
+        config["zstd"].as_str().unwrap().starts_with("libzstd 1."),
+        "{config}"
+    );
+    config["encoder"] = "jpeg-encoder 0.6 (scalar), 4:2:0".into();
+    config.as_object_mut().unwrap().remove("zstd");
+    std::fs::write(&path, serde_json::to_vec_pretty(&config).unwrap()).unwrap();
+    let e = wd.fails(&materialize_args("s", &["--worker", "1/2"]));
+    assert!(
+        e.contains("JPEG encoder: \"jpeg-encoder 0.6 (scalar), 4:2:0\" there")
+            && e.contains("zstd: not recorded (an older coldforge) there"),
+        "{e}"
+    );
+    assert!(!e.contains("seed:"), "only what differs: {e}");
 }
 
 /// The samples of shard `s` of folder `dir` as its sidecar lists them: (key, offset, length), in order.

@@ -99,6 +99,7 @@ fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
         codec: Codec::Jpg,
         quality: 95,
         encoder: crate::image_io::jpeg_encoder_name().into(),
+        zstd: crate::shard::zstd_library(),
         shard_size: 4096,
         zstd_level: 3,
         container: Container::TarZst,

@@ -109,8 +109,13 @@ pub struct Config {
     pub codec: Codec,
     /// JPEG quality.
     pub quality: u8,
-    /// The JPEG encoder of the build that wrote the shards (another one writes other bytes).
+    /// The JPEG encoder of the build that wrote the shards, with its exact version (another one
+    /// writes other bytes).
     pub encoder: String,
+    /// The zstd library that compressed the sample frames, with its version; absent in folders
+    /// written before it was recorded.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub zstd: String,
     /// Samples per shard.
     pub shard_size: usize,
     /// zstd level of the sample frames.
@@ -190,6 +195,7 @@ impl Config {
             codec: settings.codec,
             quality: settings.quality,
             encoder: crate::image_io::jpeg_encoder_name().into(),
+            zstd: crate::shard::zstd_library(),
             shard_size: settings.shard_size,
             zstd_level: settings.zstd_level,
             container: settings.container,
@@ -265,6 +271,85 @@ impl Config {
         u32::try_from(i).ok()
     }
 
+    /// SHA-256 (hex) of the config as `materialize.json` holds it: each shard's sidecar records the
+    /// fingerprint of the config it was written with, so that a merge of folders written apart refuses
+    /// shards of another build, library version or setting.
+    pub fn fingerprint(&self) -> String {
+        use sha2::Digest as _;
+        let bytes = serde_json::to_vec_pretty(self).expect("a config serializes");
+        sha2::Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    /// What differs between this config (a folder's) and `other` (this run's), a phrase per field, for
+    /// the error that refuses to mix them.
+    pub fn differences(&self, other: &Config) -> Vec<String> {
+        fn text<T: Serialize>(v: &T) -> String {
+            serde_json::to_string(v).expect("a config field serializes")
+        }
+        let recorded = |v: &str| {
+            if v.is_empty() {
+                "not recorded (an older coldforge)".to_string()
+            } else {
+                format!("\"{v}\"")
+            }
+        };
+        let mut out = Vec::new();
+        let mut field = |name: &str, there: String, here: String| {
+            if there != here {
+                out.push(format!("{name}: {there} there, {here} in this run"));
+            }
+        };
+        field("format", text(&self.format), text(&other.format));
+        field("name", text(&self.name), text(&other.name));
+        if self.plan != other.plan {
+            field(
+                "plan",
+                format!("`{}`", self.plan.name),
+                format!("`{}` (or its groups differ)", other.plan.name),
+            );
+        }
+        field("seed", text(&self.seed), text(&other.seed));
+        field("codec", text(&self.codec), text(&other.codec));
+        field("quality", text(&self.quality), text(&other.quality));
+        field(
+            "JPEG encoder",
+            recorded(&self.encoder),
+            recorded(&other.encoder),
+        );
+        field("zstd", recorded(&self.zstd), recorded(&other.zstd));
+        field(
+            "shard size",
+            text(&self.shard_size),
+            text(&other.shard_size),
+        );
+        field(
+            "zstd level",
+            text(&self.zstd_level),
+            text(&other.zstd_level),
+        );
+        field("container", text(&self.container), text(&other.container));
+        if self.sources != other.sources {
+            field(
+                "sources",
+                format!("{} sources", self.sources.len()),
+                format!("{} (other keys or order)", other.sources.len()),
+            );
+        }
+        if self.classes != other.classes {
+            field(
+                "rooms",
+                format!("{} classes", self.classes.len()),
+                format!("{} (other names)", other.classes.len()),
+            );
+        }
+        field("K_b", text(&self.k_b), text(&other.k_b));
+        field("order", text(&self.order), text(&other.order));
+        out
+    }
+
     /// The seeded order of all samples: position `j` holds sample source × variants + variant
     /// ([`order`]; computed by position, or for older folders the whole shuffled list).
     pub fn order(&self) -> Order {
@@ -280,6 +365,10 @@ pub struct Sidecar {
     pub shard: ShardInfo,
     /// Its samples, in file order.
     pub samples: Vec<(String, u64, u64)>,
+    /// [`Config::fingerprint`] of the config the shard was written with; absent in sidecars written
+    /// before it was recorded.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub config: String,
 }
 
 /// `index.json` (`schemas/index.schema.json`): the dataset and its shards. Where each sample lies is in
@@ -329,6 +418,7 @@ mod tests {
             codec: Codec::Png,
             quality: 95,
             encoder: crate::image_io::jpeg_encoder_name().into(),
+            zstd: crate::shard::zstd_library(),
             shard_size: 100,
             zstd_level: 3,
             container: Container::TarZst,

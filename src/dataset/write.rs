@@ -75,8 +75,9 @@ fn claim(out: &Path, config: &Config) -> Result<Config> {
         }
         if &old != config {
             return Err(Error::invalid(format!(
-                "{} holds another dataset (its materialize.json differs: plan, seed, codec, encoder, shard size or sources); use another --out or remove it",
-                out.display()
+                "{} holds another dataset: its materialize.json differs from this run's in {}; use another --out, finish it with the build and arguments that began it, or remove it",
+                out.display(),
+                old.differences(config).join("; ")
             )));
         }
         return Ok(old);
@@ -197,6 +198,9 @@ fn materialize_keeping(
     let config = &claim(out, config)?;
     write_sources(out, sources)?;
     let order = config.order();
+    // What each sidecar records of the config its shard was written with (checked by the merge).
+    let fingerprint = config.fingerprint();
+    let fingerprint = fingerprint.as_str();
     let (k, n) = worker;
     let mine: Vec<usize> = (0..config.shards()).filter(|s| s % n == k).collect();
     let variants = config.plan.variants();
@@ -277,10 +281,9 @@ fn materialize_keeping(
             report.samples_written += samples.len();
             let name = config.shard_name(s);
             let container = config.container;
-            pending =
-                Some(scope.spawn(move || {
-                    write_with_sidecar(&shard_path, container, &side, name, &samples)
-                }));
+            pending = Some(scope.spawn(move || {
+                write_with_sidecar(&shard_path, container, &side, name, &samples, fingerprint)
+            }));
         }
         if let Some(last) = pending.take() {
             last.join().expect("the shard writer does not panic")?;
@@ -308,6 +311,7 @@ fn write_with_sidecar(
     side: &Path,
     name: String,
     samples: &[(String, Vec<u8>)],
+    fingerprint: &str,
 ) -> Result<()> {
     let (bytes, sha256, spans) = shard::write_shard(
         shard_path,
@@ -326,6 +330,7 @@ fn write_with_sidecar(
             .zip(&spans)
             .map(|((key, _), &(o, l))| (key.clone(), o, l))
             .collect(),
+        config: fingerprint.to_string(),
     };
     crate::files::write_atomic(
         side,
@@ -344,6 +349,7 @@ fn write_with_sidecar(
 /// write failure.
 pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
     let order = config.order();
+    let fingerprint = config.fingerprint();
     let mut shards = Vec::with_capacity(config.shards());
     // The table's records, sorted in memory up to keys::SORT_CHUNK and in spilled runs beyond.
     let mut records = keys::Sorter::new(out, keys::SORT_CHUNK);
@@ -358,6 +364,17 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         })?;
         let sc: Sidecar = serde_json::from_str(&text)
             .map_err(|e| Error::format(&side, Some(e.line() as u64), e.to_string()))?;
+        if !sc.config.is_empty() && sc.config != fingerprint {
+            return Err(Error::format(
+                &side,
+                None,
+                format!(
+                    "shard {} was written with another materialize.json than this folder's (another build, library version or argument): folders joined for --merge must come from one build and one command; remove {} and its sidecar, and rerun its worker here",
+                    config.shard_name(s),
+                    config.shard_name(s)
+                ),
+            ));
+        }
         let expected = order.slice(config.shard_range(s));
         let foreign = |m: String| {
             Error::format(

@@ -266,6 +266,12 @@ pub fn sample_frame(
     container.seal(tar, level)
 }
 
+/// The zstd library that compresses the sample frames, with its version (its output at a level
+/// depends on the version, not on the CPU); recorded in every dataset's config.
+pub fn zstd_library() -> String {
+    format!("libzstd {}", zstd::zstd_safe::version_string())
+}
+
 fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
     let err = |e: std::io::Error| Error::invalid(format!("zstd: {e}"));
     let mut enc =
