@@ -277,10 +277,7 @@ impl Config {
     pub fn fingerprint(&self) -> String {
         use sha2::Digest as _;
         let bytes = serde_json::to_vec_pretty(self).expect("a config serializes");
-        sha2::Sha256::digest(&bytes)
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect()
+        format!("{:x}", sha2::Sha256::digest(&bytes))
     }
 
     /// What differs between this config (a folder's) and `other` (this run's), a phrase per field, for

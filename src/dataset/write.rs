@@ -365,13 +365,12 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         let sc: Sidecar = serde_json::from_str(&text)
             .map_err(|e| Error::format(&side, Some(e.line() as u64), e.to_string()))?;
         if !sc.config.is_empty() && sc.config != fingerprint {
+            let shard = config.shard_name(s);
             return Err(Error::format(
                 &side,
                 None,
                 format!(
-                    "shard {} was written with another materialize.json than this folder's (another build, library version or argument): folders joined for --merge must come from one build and one command; remove {} and its sidecar, and rerun its worker here",
-                    config.shard_name(s),
-                    config.shard_name(s)
+                    "shard {shard} was written with another materialize.json than this folder's (another build, library version or argument): folders joined for --merge must come from one build and one command; remove {shard} and its sidecar, and rerun its worker here"
                 ),
             ));
         }
