@@ -30,6 +30,7 @@ def main():
     cv2.setNumThreads(1)
     img = cv2.cvtColor(cv2.imread(str(a.dir / "pano.png"), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     lut = np.clip(np.floor(64.0 + 1.35 * (np.arange(256) - 64.0) + 0.5), 0, 255).astype(np.uint8)
+    bgr = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
     sharpen = np.array([[0, -1, 0], [-1, 5, -1], [0, -1, 0]], dtype=np.float32)
 
     def equalize():
@@ -49,6 +50,9 @@ def main():
         ("blur: cv2.blur 5x5", lambda: cv2.blur(img, (5, 5))),
         ("saturation(1.7): HSV round trip", saturation),
         ("rotate(115): np.roll", lambda: np.roll(img, 164, axis=1)),
+        # The encode alone (the BGR copy cv2.imencode wants is made once, outside the timing), as
+        # bench/materialize_opencv.py --encode-only times it.
+        ("jpeg(q95): cv2.imencode, 4:2:0", lambda: cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 95])),
     ]
     items = []
     for name, fn in cases:

@@ -4,8 +4,10 @@ use crate::{Error, Result};
 use image::RgbImage;
 use std::path::Path;
 
-/// Encodes an RGB image as a baseline JPEG (4:2:0, like COLD's camera) with the portable encoder
-/// (jpeg-encoder), whatever the build's features: the synthetic building is the same bytes on every build.
+/// Encodes an RGB image as a baseline JPEG (4:2:0, like COLD's camera) with the jpeg-encoder crate,
+/// whatever the build's features: the synthetic building's frames are the same bytes on every build, and
+/// the same bytes as before shards got their own encoder ([`crate::jpeg`]), so every figure recorded on
+/// the synthetic building still reproduces.
 ///
 /// # Errors
 /// If the encoder fails (it does not on valid dimensions).
@@ -25,12 +27,11 @@ pub fn encode_jpeg_portable(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
     Ok(buf)
 }
 
-/// The JPEG encoder of [`encode_jpeg`] in this build, with the exact versions that decide its bytes;
-/// recorded in every dataset (another encoder, or another version of one, writes other bytes). The
-/// crate versions are Cargo.lock's (a test checks that they agree).
+/// The JPEG encoder of [`encode_jpeg`] in this build, with the version that decides its bytes;
+/// recorded in every dataset (another encoder, or another version of one, writes other bytes).
 #[cfg(not(feature = "turbojpeg"))]
 pub fn jpeg_encoder_name() -> &'static str {
-    "jpeg-encoder 0.6.1 (scalar), 4:2:0"
+    crate::jpeg::NAME
 }
 
 /// The JPEG encoder of [`encode_jpeg`] in this build, with the exact versions that decide its bytes;
@@ -47,13 +48,14 @@ pub fn jpeg_encoder_name() -> &'static str {
 }
 
 /// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
-/// feature, else the portable one.
+/// feature, else coldforge's own ([`crate::jpeg`]).
 ///
 /// # Errors
-/// An encoder failure.
+/// An image over 65,535 pixels a side.
 #[cfg(not(feature = "turbojpeg"))]
 pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
-    encode_jpeg_portable(img, quality)
+    let (w, h) = img.dimensions();
+    crate::jpeg::encode_rgb(img.as_raw(), w as usize, h as usize, quality)
 }
 
 /// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
@@ -138,10 +140,7 @@ mod tests {
                 "{name}"
             );
         } else {
-            assert!(
-                name.starts_with(&format!("jpeg-encoder {} ", locked("jpeg-encoder"))),
-                "{name}"
-            );
+            assert_eq!(name, crate::jpeg::NAME);
         }
         let zstd = crate::shard::zstd_library();
         let sys = locked("zstd-sys");

@@ -19,6 +19,7 @@ pub mod files;
 pub mod formats;
 pub mod geom;
 pub mod image_io;
+pub mod jpeg;
 pub mod ingest;
 pub mod localize;
 pub mod manifest;

@@ -52,3 +52,13 @@ pub fn avx2() -> bool {
 pub fn sse41() -> bool {
     !portable() && std::arch::is_x86_feature_detected!("sse4.1")
 }
+
+/// Whether AVX2 with BMI1, BMI2 and LZCNT may be used (every AVX2 CPU from Intel and AMD has them):
+/// the CPU has them and the portable paths are not forced.
+#[cfg(target_arch = "x86_64")]
+pub fn avx2_bmi2() -> bool {
+    avx2()
+        && std::arch::is_x86_feature_detected!("bmi1")
+        && std::arch::is_x86_feature_detected!("bmi2")
+        && std::arch::is_x86_feature_detected!("lzcnt")
+}

@@ -19,5 +19,6 @@ mod cli_train;
 mod cli_unwrap;
 mod fuzz_corpus;
 mod golden;
+mod jpeg_pillow;
 mod pretrained;
 mod reliability;

@@ -22,6 +22,9 @@ pub const EFFECT_RECIPES: [&str; 11] = [
     "light(shape=trapezoid, cx=300, cy=90, size=40, peak=160, sign=+1)",
 ];
 
+/// The last item: the JPEG encode at the shards' default quality (followed by the build's encoder).
+pub const JPEG_ITEM: &str = "jpeg(q95), the shards' encoder";
+
 /// What to time.
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -76,6 +79,18 @@ pub fn run(o: &Options) -> Result<Report> {
         t.min_us = (t.min_us - copy.min_us).max(0.0);
     }
     items.push(copy);
+    // The shards' JPEG encode of the same panorama (no copy: it only reads the image).
+    let mut encode_error = None;
+    let mut jpeg = time(JPEG_ITEM, o.runs, || {
+        if let Err(e) = crate::image_io::encode_jpeg(&img, 95) {
+            encode_error = Some(e);
+        }
+    });
+    if let Some(e) = encode_error {
+        return Err(e);
+    }
+    jpeg.item = format!("{JPEG_ITEM}: {}", crate::image_io::jpeg_encoder_name());
+    items.push(jpeg);
     if let Some(dir) = &o.export {
         crate::files::create_dir(dir)?;
         crate::image_io::save_by_extension(&img, &dir.join("pano.png"))?;

@@ -1,0 +1,287 @@
+//! coldforge's own baseline JPEG encoder, the default build's (crates only, nothing to install): 4:2:0,
+//! libjpeg's accurate integer DCT, the standard's example tables scaled by the IJG quality, so that for
+//! the same RGB image and quality it writes the bytes libjpeg-turbo writes through Pillow (a test
+//! compares them). Its vector paths compute the portable path's integers, so the bytes do not depend on
+//! the CPU (`COLDFORGE_PORTABLE=1` forces the portable path; a test compares them too).
+
+mod entropy;
+mod fdct;
+mod planes;
+mod tables;
+
+use crate::{Error, Result};
+use entropy::{BitWriter, HuffmanCodes};
+use fdct::Quantizer;
+use std::sync::OnceLock;
+use tables::{HuffmanSpec, ZIGZAG};
+
+/// What [`crate::image_io::jpeg_encoder_name`] records for this encoder: its name, the version of the
+/// format it writes (bump it whenever any byte it writes changes), its chroma layout.
+pub const NAME: &str = "coldforge-jpeg 1 (libjpeg islow, standard tables), 4:2:0";
+
+/// The standard Huffman tables as codes: DC luma, AC luma, DC chroma, AC chroma.
+fn huffman() -> &'static [HuffmanCodes; 4] {
+    static CODES: OnceLock<[HuffmanCodes; 4]> = OnceLock::new();
+    CODES.get_or_init(|| {
+        [&tables::DC_LUMA, &tables::AC_LUMA, &tables::DC_CHROMA, &tables::AC_CHROMA]
+            .map(HuffmanCodes::new)
+    })
+}
+
+/// Encodes `rgb` (`width`×`height` pixels, 3 bytes each, rows packed) as a baseline JFIF JPEG at
+/// `quality` (1–100; values outside are clamped, as libjpeg does).
+///
+/// # Errors
+/// A side of zero or over 65,535 pixels, or a buffer of another length.
+pub fn encode_rgb(rgb: &[u8], width: usize, height: usize, quality: u8) -> Result<Vec<u8>> {
+    if width == 0 || height == 0 || width > 65_535 || height > 65_535 {
+        return Err(Error::invalid(format!(
+            "cannot encode a {width}×{height} image as JPEG: each side must be 1 to 65535 pixels"
+        )));
+    }
+    if rgb.len() != width * height * 3 {
+        return Err(Error::invalid(format!(
+            "JPEG encoding: {} bytes given for a {width}×{height} RGB image ({} expected)",
+            rgb.len(),
+            width * height * 3
+        )));
+    }
+    let steps = tables::quant_tables(quality);
+    let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
+    let mut out = Vec::with_capacity(width * height / 2 + 1024);
+    write_headers(&mut out, width as u16, height as u16, &steps);
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::avx2_bmi2() {
+        // SAFETY: the CPU has AVX2, BMI1, BMI2 and LZCNT (checked just above).
+        unsafe { planes_and_scan_avx2(&mut out, rgb, width, height, &quant) };
+        out.extend_from_slice(&[0xFF, 0xD9]);
+        return Ok(out);
+    }
+    planes_and_scan(&mut out, rgb, width, height, &quant, false);
+    out.extend_from_slice(&[0xFF, 0xD9]);
+    Ok(out)
+}
+
+/// [`planes_and_scan`] compiled for AVX2 and the bit-manipulation extensions beside it (the same
+/// integer operations, chosen by the compiler from more instructions), with the DCT's AVX2 path.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt")]
+fn planes_and_scan_avx2(out: &mut Vec<u8>, rgb: &[u8], width: usize, height: usize, quant: &[Quantizer; 2]) {
+    planes_and_scan(out, rgb, width, height, quant, true);
+}
+
+/// The planes of `rgb`, then the entropy-coded segment into `out`.
+#[inline(always)]
+fn planes_and_scan(
+    out: &mut Vec<u8>,
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    quant: &[Quantizer; 2],
+    avx2: bool,
+) {
+    thread_local! {
+        // The planes' buffers, reused image after image.
+        static PLANES: std::cell::RefCell<planes::Planes> = const { std::cell::RefCell::new(planes::Planes::new()) };
+    }
+    // Taken out and put back rather than used in a closure: a closure would not be compiled with
+    // the caller's target features.
+    let mut planes = PLANES.take();
+    planes.fill(rgb, width, height, avx2);
+    scan(out, &planes, width, height, quant, avx2);
+    PLANES.set(planes);
+}
+
+/// SOI, JFIF APP0, the two DQTs, SOF0, the four DHTs and SOS, in libjpeg's order.
+fn write_headers(out: &mut Vec<u8>, width: u16, height: u16, steps: &[[u16; 64]; 2]) {
+    out.extend_from_slice(&[0xFF, 0xD8]);
+    // JFIF 1.01, no density unit, 1:1, no thumbnail.
+    out.extend_from_slice(&[0xFF, 0xE0, 0, 16, b'J', b'F', b'I', b'F', 0, 1, 1, 0, 0, 1, 0, 1, 0, 0]);
+    for (id, table) in steps.iter().enumerate() {
+        out.extend_from_slice(&[0xFF, 0xDB, 0, 67, id as u8]);
+        out.extend(ZIGZAG.iter().map(|&n| table[n] as u8));
+    }
+    let [wh, wl] = width.to_be_bytes();
+    let [hh, hl] = height.to_be_bytes();
+    out.extend_from_slice(&[0xFF, 0xC0, 0, 17, 8, hh, hl, wh, wl, 3]);
+    out.extend_from_slice(&[1, 0x22, 0, 2, 0x11, 1, 3, 0x11, 1]);
+    let dht = |out: &mut Vec<u8>, class_id: u8, spec: &HuffmanSpec| {
+        let len = 2 + 1 + 16 + spec.values.len();
+        out.extend_from_slice(&[0xFF, 0xC4, (len >> 8) as u8, len as u8, class_id]);
+        out.extend_from_slice(&spec.bits);
+        out.extend_from_slice(spec.values);
+    };
+    dht(out, 0x00, &tables::DC_LUMA);
+    dht(out, 0x10, &tables::AC_LUMA);
+    dht(out, 0x01, &tables::DC_CHROMA);
+    dht(out, 0x11, &tables::AC_CHROMA);
+    out.extend_from_slice(&[0xFF, 0xDA, 0, 12, 3, 1, 0x00, 2, 0x11, 3, 0x11, 0, 63, 0]);
+}
+
+/// The entropy-coded segment: MCUs of four Y blocks then one Cb and one Cr, left to right, top to
+/// bottom. A Y block wholly outside the image (the width or height in blocks is odd) is libjpeg's
+/// dummy block: all zero but for the DC, which repeats the block before it in the MCU.
+#[inline(always)]
+fn scan(
+    out: &mut Vec<u8>,
+    p: &planes::Planes,
+    width: usize,
+    height: usize,
+    quant: &[Quantizer; 2],
+    avx2: bool,
+) {
+    let [dc_y, ac_y, dc_c, ac_c] = huffman();
+    let (y_blocks_x, y_blocks_y) = (width.div_ceil(8), height.div_ceil(8));
+    let (mcus_x, mcus_y) = (width.div_ceil(16), height.div_ceil(16));
+    let c_stride = p.y_stride / 2;
+    let mut w = BitWriter::new(out);
+    let mut last = [0i32; 3];
+    let mut y = [[0i32; 64]; 4];
+    let mut c = [0i32; 64];
+    for my in 0..mcus_y {
+        for mx in 0..mcus_x {
+            for (i, block) in y.iter_mut().enumerate() {
+                let (bx, by) = (mx * 2 + i % 2, my * 2 + i / 2);
+                if bx < y_blocks_x && by < y_blocks_y {
+                    let at = by * 8 * p.y_stride + bx * 8;
+                    let r: [&[u8]; 8] = std::array::from_fn(|k| &p.y[at + k * p.y_stride..][..8]);
+                    fdct::transform_block(r, &quant[0], avx2, block);
+                }
+            }
+            // Dummy blocks (libjpeg's order): a right one takes its left neighbour's DC; a bottom row
+            // takes the DC of the row above's last block.
+            let (right, bottom) = (mx * 2 + 1 >= y_blocks_x, my * 2 + 1 >= y_blocks_y);
+            if right {
+                dummy(&mut y, 1, 0);
+            }
+            if bottom {
+                dummy(&mut y, 2, 1);
+                dummy(&mut y, 3, 1);
+            } else if right {
+                dummy(&mut y, 3, 2);
+            }
+            for block in &y {
+                w.block(block, &mut last[0], dc_y, ac_y);
+            }
+            for (plane, prev) in [(&p.cb, 1), (&p.cr, 2)] {
+                let at = my * 8 * c_stride + mx * 8;
+                let r: [&[u8]; 8] = std::array::from_fn(|k| &plane[at + k * c_stride..][..8]);
+                fdct::transform_block(r, &quant[1], avx2, &mut c);
+                w.block(&c, &mut last[prev], dc_c, ac_c);
+            }
+        }
+    }
+    w.finish();
+}
+
+/// Makes `y[i]` a dummy block whose DC is `y[from]`'s.
+#[inline(always)]
+fn dummy(y: &mut [[i32; 64]; 4], i: usize, from: usize) {
+    let dc = y[from][0];
+    y[i] = [0; 64];
+    y[i][0] = dc;
+}
+
+#[cfg(test)]
+mod timing_probe {
+    #[test]
+    #[ignore]
+    fn probe() {
+        let img = crate::bench::inputs::panorama(None).unwrap().0;
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let rgb = img.as_raw();
+        for avx2 in [false, true] {
+            let mut p = super::planes::Planes::new();
+            let t = std::time::Instant::now();
+            for _ in 0..500 {
+                p.fill(rgb, w, h, avx2);
+            }
+            eprintln!("planes avx2={avx2} {:?}", t.elapsed() / 500);
+        }
+        let t = std::time::Instant::now();
+        for _ in 0..500 {
+            std::hint::black_box(super::encode_rgb(rgb, w, h, 95).unwrap());
+        }
+        eprintln!("encode {:?}", t.elapsed() / 500);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noise_image(w: usize, h: usize, seed: u64) -> Vec<u8> {
+        let mut state = seed | 1;
+        (0..w * h * 3)
+            .map(|i| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                // Smooth areas and noisy ones, so long zero runs and large values both occur.
+                if (i / 3 / w) % 16 < 8 { (i % 251) as u8 } else { (state >> 32) as u8 }
+            })
+            .collect()
+    }
+
+    /// The whole file through one path or the other.
+    fn encode_with(rgb: &[u8], w: usize, h: usize, q: u8, avx2: bool) -> Vec<u8> {
+        let steps = tables::quant_tables(q);
+        let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
+        let mut out = Vec::new();
+        write_headers(&mut out, w as u16, h as u16, &steps);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            unsafe { planes_and_scan_avx2(&mut out, rgb, w, h, &quant) };
+            return out;
+        }
+        planes_and_scan(&mut out, rgb, w, h, &quant, false);
+        out
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vector_path_writes_the_portable_paths_bytes() {
+        if !std::arch::is_x86_feature_detected!("avx2") || !std::arch::is_x86_feature_detected!("bmi2") {
+            return;
+        }
+        for (i, &(w, h)) in [(512, 128), (1, 1), (7, 3), (8, 8), (15, 17), (33, 2), (100, 37), (31, 64)]
+            .iter()
+            .enumerate()
+        {
+            let rgb = noise_image(w, h, i as u64 + 3);
+            for q in [1, 50, 95, 100] {
+                assert_eq!(encode_with(&rgb, w, h, q, true), encode_with(&rgb, w, h, q, false), "{w}×{h} q{q}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_decoder_reads_back_the_image_within_the_qualitys_error() {
+        let (w, h) = (64, 40);
+        // A smooth image: q95 keeps it within a few levels everywhere.
+        let rgb: Vec<u8> = (0..w * h)
+            .flat_map(|i| {
+                let (x, y) = (i % w, i / w);
+                [(x * 4) as u8, (y * 6) as u8, ((x + y) * 2) as u8]
+            })
+            .collect();
+        let jpeg = encode_rgb(&rgb, w, h, 95).unwrap();
+        let back = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).unwrap().to_rgb8();
+        assert_eq!(back.dimensions(), (w as u32, h as u32));
+        let worst = back.as_raw().iter().zip(&rgb).map(|(a, b)| a.abs_diff(*b)).max().unwrap();
+        assert!(worst <= 12, "largest error {worst}");
+        let mse: f64 = back.as_raw().iter().zip(&rgb).map(|(a, b)| f64::from(a.abs_diff(*b)).powi(2)).sum::<f64>()
+            / rgb.len() as f64;
+        assert!(10.0 * (255.0f64.powi(2) / mse).log10() > 40.0, "PSNR too low (MSE {mse})");
+    }
+
+    #[test]
+    fn bad_sizes_are_refused_naming_them() {
+        let e = encode_rgb(&[], 0, 5, 95).unwrap_err().to_string();
+        assert!(e.contains("0×5") && e.contains("1 to 65535"), "{e}");
+        let e = encode_rgb(&[0; 10], 2, 2, 95).unwrap_err().to_string();
+        assert!(e.contains("10 bytes") && e.contains("12 expected"), "{e}");
+        let e = encode_rgb(&[], 70_000, 1, 95).unwrap_err().to_string();
+        assert!(e.contains("70000×1"), "{e}");
+    }
+}

@@ -1,0 +1,75 @@
+//! coldforge's JPEG encoder against libjpeg-turbo (through Pillow, tests/jpeg_pillow.py): the same RGB
+//! image and quality must give the same file, byte for byte, at every size (odd widths and heights make
+//! libjpeg's edge padding and dummy blocks) and quality.
+
+use crate::util::*;
+use std::path::Path;
+
+/// A deterministic test picture: gradients, hard edges and noise, so every coefficient range occurs.
+fn picture(w: usize, h: usize, seed: u64) -> Vec<u8> {
+    let mut state = seed | 1;
+    let mut noise = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 40) as u8
+    };
+    let mut rgb = Vec::with_capacity(w * h * 3);
+    for y in 0..h {
+        for x in 0..w {
+            let edge = if (x / 5 + y / 3) % 2 == 0 { 200 } else { 30 };
+            let n = noise();
+            rgb.push(((x * 255) / w.max(1)) as u8 ^ (n & 0x0F));
+            rgb.push(if x < w / 3 { edge } else { n });
+            rgb.push(((y * 255) / h.max(1)) as u8);
+        }
+    }
+    rgb
+}
+
+#[test]
+fn the_encoder_writes_libjpeg_turbos_bytes_at_every_size_and_quality() {
+    let Some(python) = python() else { return };
+    let wd = Workdir::new();
+    let cases: Vec<(usize, usize, u8)> = vec![
+        (512, 128, 95),
+        (1, 1, 95),
+        (3, 5, 95),
+        (17, 9, 95),
+        (33, 31, 90),
+        (24, 40, 75),
+        (250, 13, 50),
+        (64, 48, 100),
+        (31, 17, 10),
+        (9, 23, 1),
+    ];
+    let mut ours = Vec::new();
+    for (i, &(w, h, q)) in cases.iter().enumerate() {
+        let rgb = picture(w, h, 7 + i as u64);
+        std::fs::write(wd.path().join(format!("{w}_{h}_{q}.rgb")), &rgb).unwrap();
+        ours.push(coldforge::jpeg::encode_rgb(&rgb, w, h, q).unwrap());
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/jpeg_pillow.py");
+    let out = std::process::Command::new(&python)
+        .arg(&script)
+        .arg(wd.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "tests/jpeg_pillow.py failed (scripts/test installs requirements-test.txt into .venv):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (&(w, h, q), mine) in cases.iter().zip(&ours) {
+        let theirs = std::fs::read(wd.path().join(format!("{w}_{h}_{q}.jpg"))).unwrap();
+        let first = mine.iter().zip(&theirs).position(|(a, b)| a != b);
+        assert!(
+            first.is_none() && mine.len() == theirs.len(),
+            "{w}×{h} q{q}: coldforge {} bytes, Pillow {} bytes ({}), first difference at byte {:?}",
+            mine.len(),
+            theirs.len(),
+            String::from_utf8_lossy(&out.stdout).trim(),
+            first
+        );
+    }
+}
