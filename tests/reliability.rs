@@ -420,12 +420,11 @@ fn a_folder_of_another_build_is_refused_naming_what_differs() {
     let path = wd.join("s/materialize.json");
     let mut config: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    // The build's encoder with its version: coldforge's own, or the system's libjpeg-turbo.
+    let encoder = config["encoder"].as_str().unwrap();
     assert!(
-        config["encoder"].as_str().unwrap().contains("0.6.1")
-            || config["encoder"]
-                .as_str()
-                .unwrap()
-                .starts_with("libjpeg-turbo 2"),
+        encoder == coldforge::image_io::jpeg_encoder_name()
+            && (encoder.starts_with("coldforge-jpeg 1 ") || encoder.starts_with("libjpeg-turbo 2")),
         "{config}"
     );
     assert!(

@@ -43,7 +43,11 @@ pub(super) struct BitWriter<'a> {
 
 impl<'a> BitWriter<'a> {
     pub(super) fn new(out: &'a mut Vec<u8>) -> BitWriter<'a> {
-        BitWriter { out, acc: 0, free: 64 }
+        BitWriter {
+            out,
+            acc: 0,
+            free: 64,
+        }
     }
 
     /// Appends the low `n` bits of `bits` (`n` ≤ 32; higher bits of `bits` must be zero).
@@ -101,12 +105,21 @@ impl<'a> BitWriter<'a> {
 
     /// Codes one quantized block (natural order) whose component's previous DC was `*last_dc`.
     #[inline(always)]
-    pub(super) fn block(&mut self, coef: &[i32; 64], last_dc: &mut i32, dc: &HuffmanCodes, ac: &HuffmanCodes) {
+    pub(super) fn block(
+        &mut self,
+        coef: &[i32; 64],
+        last_dc: &mut i32,
+        dc: &HuffmanCodes,
+        ac: &HuffmanCodes,
+    ) {
         let zz: [i32; 64] = std::array::from_fn(|i| coef[ZIGZAG[i]]);
         let diff = zz[0] - *last_dc;
         *last_dc = zz[0];
         let (size, value) = magnitude(diff);
-        self.put((dc.code[size as usize] << size) | value, dc.len[size as usize] + size);
+        self.put(
+            (dc.code[size as usize] << size) | value,
+            dc.len[size as usize] + size,
+        );
 
         let mut nonzero = 0u64;
         for (i, &v) in zz.iter().enumerate().skip(1) {
@@ -185,7 +198,7 @@ mod tests {
         for _ in 0..20 {
             push(0x1234567, 28);
         }
-        while bits.len() % 8 != 0 {
+        while !bits.len().is_multiple_of(8) {
             bits.push(true);
         }
         let mut want = Vec::new();

@@ -146,18 +146,15 @@ fn dct_1d(d: [i32; 8], first: bool) -> [i32; 8] {
 
 #[inline(always)]
 fn portable_transform_block(rows: [&[u8]; 8], q: &Quantizer, out: &mut [i32; 64]) {
-    let mut work = [[0i32; 8]; 8];
-    for (r, row) in rows.iter().enumerate() {
-        let d: [i32; 8] = std::array::from_fn(|c| i32::from(row[c]) - 128);
-        work[r] = dct_1d(d, true);
-    }
-    for c in 0..8 {
-        let col = dct_1d(std::array::from_fn(|r| work[r][c]), false);
-        for (r, &v) in col.iter().enumerate() {
-            let i = r * 8 + c;
-            let m = q.div[i].divide(v.unsigned_abs());
-            out[i] = if v < 0 { -(m as i32) } else { m as i32 };
-        }
+    let work: [[i32; 8]; 8] =
+        std::array::from_fn(|r| dct_1d(std::array::from_fn(|c| i32::from(rows[r][c]) - 128), true));
+    let columns: [[i32; 8]; 8] =
+        std::array::from_fn(|c| dct_1d(std::array::from_fn(|r| work[r][c]), false));
+    for (i, o) in out.iter_mut().enumerate() {
+        // Row r of the result is column r's output: vertical frequency r, horizontal c.
+        let v = columns[i % 8][i / 8];
+        let m = q.div[i].divide(v.unsigned_abs());
+        *o = if v < 0 { -(m as i32) } else { m as i32 };
     }
 }
 
@@ -339,7 +336,9 @@ mod tests {
             .collect();
         v.push([[0; 8]; 8]);
         v.push([[255; 8]; 8]);
-        v.push(std::array::from_fn(|r| std::array::from_fn(|c| if (r + c) % 2 == 0 { 0 } else { 255 })));
+        v.push(std::array::from_fn(|r| {
+            std::array::from_fn(|c| if (r + c) % 2 == 0 { 0 } else { 255 })
+        }));
         v
     }
 
@@ -353,7 +352,12 @@ mod tests {
             let want = reference(&b);
             for i in 0..64 {
                 // Step 1 divides by 8: the true coefficient, within the 13-bit constants' error.
-                assert!((f64::from(out[i]) - want[i] / 8.0).abs() <= 1.0, "{i}: {} vs {}", out[i], want[i] / 8.0);
+                assert!(
+                    (f64::from(out[i]) - want[i] / 8.0).abs() <= 1.0,
+                    "{i}: {} vs {}",
+                    out[i],
+                    want[i] / 8.0
+                );
             }
         }
     }

@@ -23,8 +23,13 @@ pub const NAME: &str = "coldforge-jpeg 1 (libjpeg islow, standard tables), 4:2:0
 fn huffman() -> &'static [HuffmanCodes; 4] {
     static CODES: OnceLock<[HuffmanCodes; 4]> = OnceLock::new();
     CODES.get_or_init(|| {
-        [&tables::DC_LUMA, &tables::AC_LUMA, &tables::DC_CHROMA, &tables::AC_CHROMA]
-            .map(HuffmanCodes::new)
+        [
+            &tables::DC_LUMA,
+            &tables::AC_LUMA,
+            &tables::DC_CHROMA,
+            &tables::AC_CHROMA,
+        ]
+        .map(HuffmanCodes::new)
     })
 }
 
@@ -66,7 +71,13 @@ pub fn encode_rgb(rgb: &[u8], width: usize, height: usize, quality: u8) -> Resul
 /// integer operations, chosen by the compiler from more instructions), with the DCT's AVX2 path.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt")]
-fn planes_and_scan_avx2(out: &mut Vec<u8>, rgb: &[u8], width: usize, height: usize, quant: &[Quantizer; 2]) {
+fn planes_and_scan_avx2(
+    out: &mut Vec<u8>,
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    quant: &[Quantizer; 2],
+) {
     planes_and_scan(out, rgb, width, height, quant, true);
 }
 
@@ -96,7 +107,9 @@ fn planes_and_scan(
 fn write_headers(out: &mut Vec<u8>, width: u16, height: u16, steps: &[[u16; 64]; 2]) {
     out.extend_from_slice(&[0xFF, 0xD8]);
     // JFIF 1.01, no density unit, 1:1, no thumbnail.
-    out.extend_from_slice(&[0xFF, 0xE0, 0, 16, b'J', b'F', b'I', b'F', 0, 1, 1, 0, 0, 1, 0, 1, 0, 0]);
+    out.extend_from_slice(&[
+        0xFF, 0xE0, 0, 16, b'J', b'F', b'I', b'F', 0, 1, 1, 0, 0, 1, 0, 1, 0, 0,
+    ]);
     for (id, table) in steps.iter().enumerate() {
         out.extend_from_slice(&[0xFF, 0xDB, 0, 67, id as u8]);
         out.extend(ZIGZAG.iter().map(|&n| table[n] as u8));
@@ -183,30 +196,6 @@ fn dummy(y: &mut [[i32; 64]; 4], i: usize, from: usize) {
 }
 
 #[cfg(test)]
-mod timing_probe {
-    #[test]
-    #[ignore]
-    fn probe() {
-        let img = crate::bench::inputs::panorama(None).unwrap().0;
-        let (w, h) = (img.width() as usize, img.height() as usize);
-        let rgb = img.as_raw();
-        for avx2 in [false, true] {
-            let mut p = super::planes::Planes::new();
-            let t = std::time::Instant::now();
-            for _ in 0..500 {
-                p.fill(rgb, w, h, avx2);
-            }
-            eprintln!("planes avx2={avx2} {:?}", t.elapsed() / 500);
-        }
-        let t = std::time::Instant::now();
-        for _ in 0..500 {
-            std::hint::black_box(super::encode_rgb(rgb, w, h, 95).unwrap());
-        }
-        eprintln!("encode {:?}", t.elapsed() / 500);
-    }
-}
-
-#[cfg(test)]
 mod tests {
     use super::*;
 
@@ -218,7 +207,11 @@ mod tests {
                 state ^= state >> 7;
                 state ^= state << 17;
                 // Smooth areas and noisy ones, so long zero runs and large values both occur.
-                if (i / 3 / w) % 16 < 8 { (i % 251) as u8 } else { (state >> 32) as u8 }
+                if (i / 3 / w) % 16 < 8 {
+                    (i % 251) as u8
+                } else {
+                    (state >> 32) as u8
+                }
             })
             .collect()
     }
@@ -241,16 +234,31 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_vector_path_writes_the_portable_paths_bytes() {
-        if !std::arch::is_x86_feature_detected!("avx2") || !std::arch::is_x86_feature_detected!("bmi2") {
+        if !std::arch::is_x86_feature_detected!("avx2")
+            || !std::arch::is_x86_feature_detected!("bmi2")
+        {
             return;
         }
-        for (i, &(w, h)) in [(512, 128), (1, 1), (7, 3), (8, 8), (15, 17), (33, 2), (100, 37), (31, 64)]
-            .iter()
-            .enumerate()
+        for (i, &(w, h)) in [
+            (512, 128),
+            (1, 1),
+            (7, 3),
+            (8, 8),
+            (15, 17),
+            (33, 2),
+            (100, 37),
+            (31, 64),
+        ]
+        .iter()
+        .enumerate()
         {
             let rgb = noise_image(w, h, i as u64 + 3);
             for q in [1, 50, 95, 100] {
-                assert_eq!(encode_with(&rgb, w, h, q, true), encode_with(&rgb, w, h, q, false), "{w}×{h} q{q}");
+                assert_eq!(
+                    encode_with(&rgb, w, h, q, true),
+                    encode_with(&rgb, w, h, q, false),
+                    "{w}×{h} q{q}"
+                );
             }
         }
     }
@@ -266,13 +274,29 @@ mod tests {
             })
             .collect();
         let jpeg = encode_rgb(&rgb, w, h, 95).unwrap();
-        let back = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).unwrap().to_rgb8();
+        let back = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg)
+            .unwrap()
+            .to_rgb8();
         assert_eq!(back.dimensions(), (w as u32, h as u32));
-        let worst = back.as_raw().iter().zip(&rgb).map(|(a, b)| a.abs_diff(*b)).max().unwrap();
+        let worst = back
+            .as_raw()
+            .iter()
+            .zip(&rgb)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
         assert!(worst <= 12, "largest error {worst}");
-        let mse: f64 = back.as_raw().iter().zip(&rgb).map(|(a, b)| f64::from(a.abs_diff(*b)).powi(2)).sum::<f64>()
+        let mse: f64 = back
+            .as_raw()
+            .iter()
+            .zip(&rgb)
+            .map(|(a, b)| f64::from(a.abs_diff(*b)).powi(2))
+            .sum::<f64>()
             / rgb.len() as f64;
-        assert!(10.0 * (255.0f64.powi(2) / mse).log10() > 40.0, "PSNR too low (MSE {mse})");
+        assert!(
+            10.0 * (255.0f64.powi(2) / mse).log10() > 40.0,
+            "PSNR too low (MSE {mse})"
+        );
     }
 
     #[test]

@@ -105,7 +105,11 @@ fn convert_row(src: &[u8], y_row: &mut [u8], cb_row: &mut [u8], cr_row: &mut [u8
         0
     };
     let n = src.len() / 3;
-    let (y_row, cb_row, cr_row) = (&mut y_row[done..n], &mut cb_row[done..n], &mut cr_row[done..n]);
+    let (y_row, cb_row, cr_row) = (
+        &mut y_row[done..n],
+        &mut cb_row[done..n],
+        &mut cr_row[done..n],
+    );
     for (i, px) in src[done * 3..].chunks_exact(3).enumerate() {
         let (y, cb, cr) = ycc(i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
         y_row[i] = y;
@@ -132,7 +136,10 @@ fn downsample(two_rows: &[u8], stride: usize, out: &mut [u8], avx2: bool) {
     };
     for (x, o) in out.iter_mut().enumerate().skip(done) {
         let bias = 1 + (x as u32 & 1);
-        let s = u32::from(r0[2 * x]) + u32::from(r0[2 * x + 1]) + u32::from(r1[2 * x]) + u32::from(r1[2 * x + 1]);
+        let s = u32::from(r0[2 * x])
+            + u32::from(r0[2 * x + 1])
+            + u32::from(r1[2 * x])
+            + u32::from(r1[2 * x + 1]);
         *o = ((s + bias) >> 2) as u8;
     }
 }
@@ -162,8 +169,38 @@ mod avx2 {
         let pick = |o: i8| {
             let z = -1;
             _mm256_setr_epi8(
-                o, z, z, z, o + 3, z, z, z, o + 6, z, z, z, o + 9, z, z, z, //
-                o, z, z, z, o + 3, z, z, z, o + 6, z, z, z, o + 9, z, z, z,
+                o,
+                z,
+                z,
+                z,
+                o + 3,
+                z,
+                z,
+                z,
+                o + 6,
+                z,
+                z,
+                z,
+                o + 9,
+                z,
+                z,
+                z, //
+                o,
+                z,
+                z,
+                z,
+                o + 3,
+                z,
+                z,
+                z,
+                o + 6,
+                z,
+                z,
+                z,
+                o + 9,
+                z,
+                z,
+                z,
             )
         };
         let (pr, pg, pb) = (pick(0), pick(1), pick(2));
@@ -184,13 +221,23 @@ mod avx2 {
                 _mm256_shuffle_epi8(v, pg),
                 _mm256_shuffle_epi8(v, pb),
             );
-            let yv = add(add(mul(r, k(Y_R)), mul(g, k(Y_G))), add(mul(b, k(Y_B)), k(ONE_HALF)));
-            let cbv = sub(add(_mm256_slli_epi32(b, 15), offset), add(mul(r, k(CB_R)), mul(g, k(CB_G))));
-            let crv = sub(add(_mm256_slli_epi32(r, 15), offset), add(mul(g, k(CR_G)), mul(b, k(CR_B))));
+            let yv = add(
+                add(mul(r, k(Y_R)), mul(g, k(Y_G))),
+                add(mul(b, k(Y_B)), k(ONE_HALF)),
+            );
+            let cbv = sub(
+                add(_mm256_slli_epi32(b, 15), offset),
+                add(mul(r, k(CB_R)), mul(g, k(CB_G))),
+            );
+            let crv = sub(
+                add(_mm256_slli_epi32(r, 15), offset),
+                add(mul(g, k(CR_G)), mul(b, k(CR_B))),
+            );
             for (v, out) in [(yv, &mut *y), (cbv, &mut *cb), (crv, &mut *cr)] {
                 let v = _mm256_srli_epi32(v, 16);
                 let bytes = _mm256_packus_epi16(_mm256_packus_epi32(v, v), _mm256_setzero_si256());
-                let eight = _mm256_permutevar8x32_epi32(bytes, _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0));
+                let eight =
+                    _mm256_permutevar8x32_epi32(bytes, _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0));
                 let eight = (_mm256_extract_epi64::<0>(eight) as u64).to_le_bytes();
                 out[x..x + 8].copy_from_slice(&eight);
             }
@@ -213,12 +260,15 @@ mod avx2 {
                     _mm256_loadu_si256(r1.as_ptr().add(2 * x).cast()),
                 )
             };
-            let sums = _mm256_add_epi16(_mm256_maddubs_epi16(a, ones), _mm256_maddubs_epi16(b, ones));
+            let sums =
+                _mm256_add_epi16(_mm256_maddubs_epi16(a, ones), _mm256_maddubs_epi16(b, ones));
             let v = _mm256_srli_epi16(_mm256_add_epi16(sums, bias), 2);
             let packed = _mm256_permute4x64_epi64(_mm256_packus_epi16(v, v), 0b1000);
             let mut sixteen = [0u8; 16];
             // SAFETY: an unaligned 16-byte store into a 16-byte array.
-            unsafe { _mm_storeu_si128(sixteen.as_mut_ptr().cast(), _mm256_castsi256_si128(packed)) };
+            unsafe {
+                _mm_storeu_si128(sixteen.as_mut_ptr().cast(), _mm256_castsi256_si128(packed))
+            };
             out[x..x + 16].copy_from_slice(&sixteen);
             x += 16;
         }

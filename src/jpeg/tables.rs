@@ -5,8 +5,8 @@
 /// `ZIGZAG[i]` is the natural (row-major) index of the `i`-th coefficient in zigzag order.
 pub(super) const ZIGZAG: [usize; 64] = [
     0, 1, 8, 16, 9, 2, 3, 10, 17, 24, 32, 25, 18, 11, 4, 5, 12, 19, 26, 33, 40, 48, 41, 34, 27, 20,
-    13, 6, 7, 14, 21, 28, 35, 42, 49, 56, 57, 50, 43, 36, 29, 22, 15, 23, 30, 37, 44, 51, 58, 59, 52,
-    45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63,
+    13, 6, 7, 14, 21, 28, 35, 42, 49, 56, 57, 50, 43, 36, 29, 22, 15, 23, 30, 37, 44, 51, 58, 59,
+    52, 45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63,
 ];
 
 /// The standard's luminance quantization table (Table K.1), natural order, for quality 50.
@@ -39,9 +39,8 @@ const CHROMA_QUANT: [u16; 64] = [
 pub(super) fn quant_tables(quality: u8) -> [[u16; 64]; 2] {
     let q = u32::from(quality.clamp(1, 100));
     let scale = if q < 50 { 5000 / q } else { 200 - 2 * q };
-    let scaled = |base: &[u16; 64]| {
-        base.map(|b| ((u32::from(b) * scale + 50) / 100).clamp(1, 255) as u16)
-    };
+    let scaled =
+        |base: &[u16; 64]| base.map(|b| ((u32::from(b) * scale + 50) / 100).clamp(1, 255) as u16);
     [scaled(&LUMA_QUANT), scaled(&CHROMA_QUANT)]
 }
 
@@ -124,7 +123,12 @@ mod tests {
 
     #[test]
     fn the_huffman_tables_hold_as_many_symbols_as_their_counts_say() {
-        for (spec, n) in [(&DC_LUMA, 12), (&DC_CHROMA, 12), (&AC_LUMA, 162), (&AC_CHROMA, 162)] {
+        for (spec, n) in [
+            (&DC_LUMA, 12),
+            (&DC_CHROMA, 12),
+            (&AC_LUMA, 162),
+            (&AC_CHROMA, 162),
+        ] {
             let total: usize = spec.bits.iter().map(|&b| usize::from(b)).sum();
             assert_eq!(total, n);
             assert_eq!(spec.values.len(), n);

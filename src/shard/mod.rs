@@ -272,16 +272,39 @@ pub fn zstd_library() -> String {
     format!("libzstd {}", zstd::zstd_safe::version_string())
 }
 
+/// One zstd frame of `data` at `level`, with its content size and checksum.
 fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
-    let err = |e: std::io::Error| Error::invalid(format!("zstd: {e}"));
-    let mut enc =
-        zstd::Encoder::new(Vec::with_capacity(data.len() / 2 + 64), level).map_err(err)?;
-    enc.include_checksum(true).map_err(err)?;
-    enc.include_contentsize(true).map_err(err)?;
-    enc.set_pledged_src_size(Some(data.len() as u64))
-        .map_err(err)?;
-    enc.write_all(data).map_err(err)?;
-    enc.finish().map_err(err)
+    use zstd::zstd_safe::{CCtx, CParameter, ResetDirective};
+    thread_local! {
+        // One context per thread: making one per sample (and clearing its tables) cost more than
+        // compressing some samples.
+        static CONTEXT: std::cell::RefCell<Option<CCtx<'static>>> = const { std::cell::RefCell::new(None) };
+    }
+    let err =
+        |code: usize| Error::invalid(format!("zstd: {}", zstd::zstd_safe::get_error_name(code)));
+    CONTEXT.with_borrow_mut(|slot| {
+        let cctx = slot.get_or_insert_with(CCtx::create);
+        cctx.reset(ResetDirective::SessionAndParameters)
+            .map_err(err)?;
+        cctx.set_parameter(CParameter::CompressionLevel(level))
+            .map_err(err)?;
+        cctx.set_parameter(CParameter::ChecksumFlag(true))
+            .map_err(err)?;
+        cctx.set_parameter(CParameter::ContentSizeFlag(true))
+            .map_err(err)?;
+        cctx.set_pledged_src_size(Some(data.len() as u64))
+            .map_err(err)?;
+        // Streamed, as shards were always written: a one-shot compression of an input over one
+        // block (128 KiB) matches differently, so it would write other bytes.
+        let mut out = Vec::with_capacity(zstd::zstd_safe::compress_bound(data.len()) + 64);
+        let mut input = zstd::zstd_safe::InBuffer::around(data);
+        let mut output = zstd::zstd_safe::OutBuffer::around(&mut out);
+        while input.pos < data.len() {
+            cctx.compress_stream(&mut output, &mut input).map_err(err)?;
+        }
+        while cctx.end_stream(&mut output).map_err(err)? != 0 {}
+        Ok(out)
+    })
 }
 
 /// The last frame of every shard: the tar's two zero blocks, as `container` stores them.
@@ -469,6 +492,46 @@ pub fn split_frame(frame: &[u8], container: Container) -> std::result::Result<Sa
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reused_context_writes_the_frames_a_new_stream_wrote() {
+        // The frames shards were written with before the context was kept per thread: a stream
+        // with the size pledged, its checksum and content size.
+        fn streamed(data: &[u8], level: i32) -> Vec<u8> {
+            let mut enc = zstd::Encoder::new(Vec::new(), level).unwrap();
+            enc.include_checksum(true).unwrap();
+            enc.include_contentsize(true).unwrap();
+            enc.set_pledged_src_size(Some(data.len() as u64)).unwrap();
+            enc.write_all(data).unwrap();
+            enc.finish().unwrap()
+        }
+        let mut state = 7u64;
+        for (i, len) in [0usize, 1, 600, 22_000, 140_000, 300_000]
+            .into_iter()
+            .enumerate()
+        {
+            // Half compressible text, half noise, like a tar of a JPEG and its JSON.
+            let data: Vec<u8> = (0..len)
+                .map(|j| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    if j % 1024 < 512 {
+                        b"key-0001.json {\"room\": 3}"[j % 25]
+                    } else {
+                        (state >> 56) as u8
+                    }
+                })
+                .collect();
+            for level in [1, 3, 9, 19] {
+                assert_eq!(
+                    compress(&data, level).unwrap(),
+                    streamed(&data, level),
+                    "case {i}, level {level}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn jpg_encodes_close_to_the_image_and_deterministically() {
