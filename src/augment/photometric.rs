@@ -49,7 +49,51 @@ pub fn contrast(image: &RgbImage, c: f64) -> RgbImage {
 pub fn contrast_mut(image: &mut RgbImage, c: f64) {
     let lut = contrast_lut(c);
     let data: &mut [u8] = image;
+    apply_lut(data, &lut);
+}
+
+/// `v = lut[v]` for every byte of `data`.
+fn apply_lut(data: &mut [u8], lut: &[u8; 256]) {
+    #[cfg(target_arch = "x86_64")]
+    let data = if crate::simd::avx2() {
+        let whole = data.len() / 32 * 32;
+        let (head, tail) = data.split_at_mut(whole);
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { apply_lut_avx2(head, lut) };
+        tail
+    } else {
+        data
+    };
     data.iter_mut().for_each(|v| *v = lut[usize::from(*v)]);
+}
+
+/// [`apply_lut`] 32 bytes at a time, for a length that is a multiple of 32: the table as sixteen
+/// 16-entry tables, each looked up by the low nibble and kept where the high nibble selects it.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn apply_lut_avx2(data: &mut [u8], lut: &[u8; 256]) {
+    use std::arch::x86_64::*;
+    let tables: [__m256i; 16] = std::array::from_fn(|t| {
+        let sixteen: [u8; 16] = lut[t * 16..t * 16 + 16].try_into().expect("16 entries");
+        // SAFETY: an unaligned 16-byte load from a 16-byte array.
+        _mm256_broadcastsi128_si256(unsafe { _mm_loadu_si128(sixteen.as_ptr().cast()) })
+    });
+    let nibble = _mm256_set1_epi8(0x0F);
+    for chunk in data.chunks_exact_mut(32) {
+        // SAFETY: 32-byte unaligned load and store within the chunk.
+        let v = unsafe { _mm256_loadu_si256(chunk.as_ptr().cast()) };
+        let lo = _mm256_and_si256(v, nibble);
+        let hi = _mm256_and_si256(_mm256_srli_epi16(v, 4), nibble);
+        let mut out = _mm256_setzero_si256();
+        for (t, table) in tables.iter().enumerate() {
+            let here = _mm256_cmpeq_epi8(hi, _mm256_set1_epi8(t as i8));
+            out = _mm256_or_si256(out, _mm256_and_si256(here, _mm256_shuffle_epi8(*table, lo)));
+        }
+        unsafe { _mm256_storeu_si256(chunk.as_mut_ptr().cast(), out) };
+    }
 }
 
 /// The equalization table of one channel's histogram (as `cv2.equalizeHist`), or `None` for a constant
@@ -255,6 +299,19 @@ mod tests {
         assert_eq!(brightness(&i, 10).as_raw(), &[10, 110, 255, 15, 255, 40]);
         assert_eq!(brightness(&i, -40).as_raw(), &[0, 60, 210, 0, 215, 0]);
         assert_eq!(brightness(&i, 1000).as_raw(), &[255; 6]);
+    }
+
+    #[test]
+    fn the_vector_table_lookup_gives_the_tables_values() {
+        // Every byte value, in several lengths (a tail shorter than a vector included), through the
+        // dispatching path; the expectation is the table itself.
+        let lut: [u8; 256] = std::array::from_fn(|v| (v as u8).wrapping_mul(167).wrapping_add(13));
+        for len in [0, 5, 32, 256, 1000, 3 * 512] {
+            let mut data: Vec<u8> = (0..len).map(|i| (i * 7 % 256) as u8).collect();
+            let want: Vec<u8> = data.iter().map(|&v| lut[usize::from(v)]).collect();
+            apply_lut(&mut data, &lut);
+            assert_eq!(data, want, "length {len}");
+        }
     }
 
     #[test]
