@@ -32,6 +32,38 @@ impl HuffmanCodes {
     }
 }
 
+/// `ZIGZAG_BITS[r][b]`: the zigzag-order bits of the coefficients of row `r` (natural indices
+/// `8r..8r+8`) whose bits are set in `b`.
+static ZIGZAG_BITS: [[u64; 256]; 8] = zigzag_bits();
+
+const fn zigzag_bits() -> [[u64; 256]; 8] {
+    let mut position = [0u32; 64]; // zigzag position of each natural index
+    let mut i = 0;
+    while i < 64 {
+        position[ZIGZAG[i]] = i as u32;
+        i += 1;
+    }
+    let mut t = [[0u64; 256]; 8];
+    let mut row = 0;
+    while row < 8 {
+        let mut b = 0;
+        while b < 256 {
+            let mut bits = 0u64;
+            let mut col = 0;
+            while col < 8 {
+                if b >> col & 1 == 1 {
+                    bits |= 1 << position[row * 8 + col];
+                }
+                col += 1;
+            }
+            t[row][b] = bits;
+            b += 1;
+        }
+        row += 1;
+    }
+    t
+}
+
 /// Appends bits to the entropy-coded segment, most significant first.
 pub(super) struct BitWriter<'a> {
     out: &'a mut Vec<u8>,
@@ -112,19 +144,25 @@ impl<'a> BitWriter<'a> {
         dc: &HuffmanCodes,
         ac: &HuffmanCodes,
     ) {
-        let zz: [i32; 64] = std::array::from_fn(|i| coef[ZIGZAG[i]]);
-        let diff = zz[0] - *last_dc;
-        *last_dc = zz[0];
+        let diff = coef[0] - *last_dc;
+        *last_dc = coef[0];
         let (size, value) = magnitude(diff);
         self.put(
             (dc.code[size as usize] << size) | value,
             dc.len[size as usize] + size,
         );
 
-        let mut nonzero = 0u64;
-        for (i, &v) in zz.iter().enumerate().skip(1) {
-            nonzero |= u64::from(v != 0) << i;
+        // Which coefficients are nonzero, in natural order (a compare per lane), then moved to
+        // zigzag order a byte (a row) at a time through tables.
+        let mut natural = 0u64;
+        for (i, &v) in coef.iter().enumerate() {
+            natural |= u64::from(v != 0) << i;
         }
+        let mut nonzero = 0u64;
+        for (row, table) in ZIGZAG_BITS.iter().enumerate() {
+            nonzero |= table[(natural >> (8 * row)) as usize & 0xFF];
+        }
+        nonzero &= !1; // the DC is coded above
         let mut prev = 0u32;
         while nonzero != 0 {
             let k = nonzero.trailing_zeros();
@@ -134,7 +172,7 @@ impl<'a> BitWriter<'a> {
                 self.put(ac.code[0xF0], ac.len[0xF0]);
                 run -= 16;
             }
-            let (size, value) = magnitude(zz[k as usize]);
+            let (size, value) = magnitude(coef[ZIGZAG[k as usize & 63]]);
             let sym = ((run << 4) | size) as usize;
             self.put((ac.code[sym] << size) | value, ac.len[sym] + size);
             prev = k;

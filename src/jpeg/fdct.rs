@@ -2,8 +2,11 @@
 //! constants, two extra bits between the passes), whose outputs are eight times the true coefficients,
 //! then division by eight times the quantization step, rounded half away from zero.
 //!
-//! The AVX2 path computes exactly the same integers as the portable one (the same 32-bit products,
-//! sums and shifts, eight rows or columns at a time); `COLDFORGE_PORTABLE=1` forces the portable one.
+//! The AVX2 path transforms two blocks at once, one in each 128-bit half, in 16-bit lanes: every sum
+//! of the algorithm fits 16 bits for 8-bit samples, and every product is a 16 × 16 → 32-bit
+//! multiply-add of the same constants (each rotation's two products summed exactly, in the order-free
+//! arithmetic of integers), so it computes exactly the portable path's integers (a test compares them
+//! on random and extreme blocks); `COLDFORGE_PORTABLE=1` forces the portable one.
 
 const CONST_BITS: i32 = 13;
 const PASS1_BITS: i32 = 2;
@@ -60,36 +63,53 @@ impl Divisor {
 /// The divisors of a quantization table (natural order), laid out for both paths.
 pub(super) struct Quantizer {
     div: [Divisor; 64],
-    recip: [u32; 64],
-    add: [u32; 64],
-    shift: [u32; 64],
+    /// Per row of the block, its eight reciprocals twice (one for each block of a pair), 16-bit.
+    recip: [[u16; 16]; 8],
+    /// The same for the added rounding term.
+    add: [[u16; 16]; 8],
+    /// The same for the shift beyond 16 bits, as a multiplier 2^(16 − shift) whose high half shifts.
+    scale: [[u16; 16]; 8],
 }
 
 impl Quantizer {
     /// The quantizer for `steps` (natural order).
     pub(super) fn new(steps: &[u16; 64]) -> Quantizer {
         let div = steps.map(Divisor::new);
+        // Every reciprocal is below 2^16 (divisors are at least 8, and a power of two halves its
+        // reciprocal), every rounding term below 2^11, every shift from 18 to 26.
+        let pair = |f: &dyn Fn(Divisor) -> u32| -> [[u16; 16]; 8] {
+            std::array::from_fn(|row| std::array::from_fn(|lane| f(div[row * 8 + lane % 8]) as u16))
+        };
         Quantizer {
             div,
-            recip: div.map(|d| d.recip),
-            add: div.map(|d| d.add),
-            shift: div.map(|d| d.shift),
+            recip: pair(&|d| d.recip),
+            add: pair(&|d| d.add),
+            scale: pair(&|d| 1 << (32 - d.shift)),
         }
     }
 }
 
-/// The 8×8 samples at `rows[0..8]` (each at least 8 bytes, already padded), transformed and quantized
-/// into `out` (natural order). `avx2` picks the vector path (the caller checked the CPU).
+/// The 8×8 samples of two blocks at `a[0..8]` and `b[0..8]` (rows of at least 8 bytes, already
+/// padded), transformed and quantized into `out_a` and `out_b` (natural order). `avx2` picks the
+/// vector path (the caller checked the CPU).
 #[inline(always)]
-pub(super) fn transform_block(rows: [&[u8]; 8], q: &Quantizer, avx2: bool, out: &mut [i32; 64]) {
+pub(super) fn transform_pair(
+    a: [&[u8]; 8],
+    b: [&[u8]; 8],
+    q: &Quantizer,
+    avx2: bool,
+    out_a: &mut [i32; 64],
+    out_b: &mut [i32; 64],
+) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
         // SAFETY: the caller checked that the CPU has AVX2 (`simd::avx2`).
-        unsafe { avx2::transform_block(rows, q, out) };
+        unsafe { avx2::transform_pair(a, b, q, out_a, out_b) };
         return;
     }
     let _ = avx2;
-    portable_transform_block(rows, q, out);
+    portable_transform_block(a, q, out_a);
+    portable_transform_block(b, q, out_b);
 }
 
 /// The eight outputs of the 1-D DCT of `d`, in the order 0..8, for pass 1 (`first`) or pass 2.
@@ -163,52 +183,75 @@ mod avx2 {
     use super::*;
     use std::arch::x86_64::*;
 
-    /// Transposes the 8×8 matrix of 32-bit lanes held one row per register.
+    /// Transposes the 8×8 matrix of 16-bit lanes held one row per register, in each 128-bit half
+    /// independently (one block per half).
     #[target_feature(enable = "avx2")]
     fn transpose(r: [__m256i; 8]) -> [__m256i; 8] {
-        let t0 = _mm256_unpacklo_epi32(r[0], r[1]);
-        let t1 = _mm256_unpackhi_epi32(r[0], r[1]);
-        let t2 = _mm256_unpacklo_epi32(r[2], r[3]);
-        let t3 = _mm256_unpackhi_epi32(r[2], r[3]);
-        let t4 = _mm256_unpacklo_epi32(r[4], r[5]);
-        let t5 = _mm256_unpackhi_epi32(r[4], r[5]);
-        let t6 = _mm256_unpacklo_epi32(r[6], r[7]);
-        let t7 = _mm256_unpackhi_epi32(r[6], r[7]);
-        let u0 = _mm256_unpacklo_epi64(t0, t2);
-        let u1 = _mm256_unpackhi_epi64(t0, t2);
-        let u2 = _mm256_unpacklo_epi64(t1, t3);
-        let u3 = _mm256_unpackhi_epi64(t1, t3);
-        let u4 = _mm256_unpacklo_epi64(t4, t6);
-        let u5 = _mm256_unpackhi_epi64(t4, t6);
-        let u6 = _mm256_unpacklo_epi64(t5, t7);
-        let u7 = _mm256_unpackhi_epi64(t5, t7);
+        let t0 = _mm256_unpacklo_epi16(r[0], r[1]);
+        let t1 = _mm256_unpackhi_epi16(r[0], r[1]);
+        let t2 = _mm256_unpacklo_epi16(r[2], r[3]);
+        let t3 = _mm256_unpackhi_epi16(r[2], r[3]);
+        let t4 = _mm256_unpacklo_epi16(r[4], r[5]);
+        let t5 = _mm256_unpackhi_epi16(r[4], r[5]);
+        let t6 = _mm256_unpacklo_epi16(r[6], r[7]);
+        let t7 = _mm256_unpackhi_epi16(r[6], r[7]);
+        let u0 = _mm256_unpacklo_epi32(t0, t2);
+        let u1 = _mm256_unpackhi_epi32(t0, t2);
+        let u2 = _mm256_unpacklo_epi32(t1, t3);
+        let u3 = _mm256_unpackhi_epi32(t1, t3);
+        let u4 = _mm256_unpacklo_epi32(t4, t6);
+        let u5 = _mm256_unpackhi_epi32(t4, t6);
+        let u6 = _mm256_unpacklo_epi32(t5, t7);
+        let u7 = _mm256_unpackhi_epi32(t5, t7);
         [
-            _mm256_permute2x128_si256(u0, u4, 0x20),
-            _mm256_permute2x128_si256(u1, u5, 0x20),
-            _mm256_permute2x128_si256(u2, u6, 0x20),
-            _mm256_permute2x128_si256(u3, u7, 0x20),
-            _mm256_permute2x128_si256(u0, u4, 0x31),
-            _mm256_permute2x128_si256(u1, u5, 0x31),
-            _mm256_permute2x128_si256(u2, u6, 0x31),
-            _mm256_permute2x128_si256(u3, u7, 0x31),
+            _mm256_unpacklo_epi64(u0, u4),
+            _mm256_unpackhi_epi64(u0, u4),
+            _mm256_unpacklo_epi64(u1, u5),
+            _mm256_unpackhi_epi64(u1, u5),
+            _mm256_unpacklo_epi64(u2, u6),
+            _mm256_unpackhi_epi64(u2, u6),
+            _mm256_unpacklo_epi64(u3, u7),
+            _mm256_unpackhi_epi64(u3, u7),
         ]
     }
 
-    /// [`dct_1d`] on eight independent vectors at once (lane `j` of `d[k]` is element `k` of the
-    /// `j`-th row or column).
+    /// `x·cx + y·cy` per lane as 32-bit sums: (the lanes of the lower four of each half, the upper).
     #[target_feature(enable = "avx2")]
-    fn dct_1d_x8(d: [__m256i; 8], first: bool) -> [__m256i; 8] {
-        let add = _mm256_add_epi32;
-        let sub = _mm256_sub_epi32;
-        let mul = |a: __m256i, k: i32| _mm256_mullo_epi32(a, _mm256_set1_epi32(k));
-        let (odd_shift, even_shift) = if first {
-            (CONST_BITS - PASS1_BITS, 0)
+    fn rotate(x: __m256i, y: __m256i, cx: i32, cy: i32) -> (__m256i, __m256i) {
+        let k = _mm256_set1_epi32((cy << 16) | (cx & 0xFFFF));
+        (
+            _mm256_madd_epi16(_mm256_unpacklo_epi16(x, y), k),
+            _mm256_madd_epi16(_mm256_unpackhi_epi16(x, y), k),
+        )
+    }
+
+    /// `(x + 2^(n−1)) >> n` of 32-bit sums, packed back to 16-bit lanes in their original order.
+    #[target_feature(enable = "avx2")]
+    fn descale((lo, hi): (__m256i, __m256i), n: i32) -> __m256i {
+        let round = _mm256_set1_epi32(1 << (n - 1));
+        let count = _mm_cvtsi32_si128(n);
+        _mm256_packs_epi32(
+            _mm256_sra_epi32(_mm256_add_epi32(lo, round), count),
+            _mm256_sra_epi32(_mm256_add_epi32(hi, round), count),
+        )
+    }
+
+    /// Lane-wise sum of two 32-bit pairs.
+    #[target_feature(enable = "avx2")]
+    fn add2(a: (__m256i, __m256i), b: (__m256i, __m256i)) -> (__m256i, __m256i) {
+        (_mm256_add_epi32(a.0, b.0), _mm256_add_epi32(a.1, b.1))
+    }
+
+    /// [`dct_1d`] on sixteen independent 16-bit lanes at once, the rotations regrouped as products
+    /// of the inputs (e.g. `z1 + tmp13·F0_765` = `tmp12·F0_541 + tmp13·(F0_541 + F0_765)`).
+    #[target_feature(enable = "avx2")]
+    fn dct_1d_x16(d: [__m256i; 8], first: bool) -> [__m256i; 8] {
+        let add = _mm256_add_epi16;
+        let sub = _mm256_sub_epi16;
+        let odd_shift = if first {
+            CONST_BITS - PASS1_BITS
         } else {
-            (CONST_BITS + PASS1_BITS, PASS1_BITS)
-        };
-        let descale = |x: __m256i, n: i32| {
-            let r = add(x, _mm256_set1_epi32(1 << (n - 1)));
-            _mm256_sra_epi32(r, _mm_cvtsi32_si128(n))
+            CONST_BITS + PASS1_BITS
         };
         let tmp0 = add(d[0], d[7]);
         let tmp7 = sub(d[0], d[7]);
@@ -224,65 +267,85 @@ mod avx2 {
         let tmp12 = sub(tmp1, tmp2);
         let (o0, o4) = if first {
             (
-                _mm256_slli_epi32(add(tmp10, tmp11), PASS1_BITS),
-                _mm256_slli_epi32(sub(tmp10, tmp11), PASS1_BITS),
+                _mm256_slli_epi16(add(tmp10, tmp11), PASS1_BITS),
+                _mm256_slli_epi16(sub(tmp10, tmp11), PASS1_BITS),
             )
         } else {
+            let round = _mm256_set1_epi16(1 << (PASS1_BITS - 1));
             (
-                descale(add(tmp10, tmp11), even_shift),
-                descale(sub(tmp10, tmp11), even_shift),
+                _mm256_srai_epi16(add(add(tmp10, tmp11), round), PASS1_BITS),
+                _mm256_srai_epi16(add(sub(tmp10, tmp11), round), PASS1_BITS),
             )
         };
-        let z1 = mul(add(tmp12, tmp13), F0_541);
-        let o2 = descale(add(z1, mul(tmp13, F0_765)), odd_shift);
-        let o6 = descale(sub(z1, mul(tmp12, F1_847)), odd_shift);
-        let z1 = add(tmp4, tmp7);
-        let z2 = add(tmp5, tmp6);
+        let o2 = descale(rotate(tmp12, tmp13, F0_541, F0_541 + F0_765), odd_shift);
+        let o6 = descale(rotate(tmp12, tmp13, F0_541 - F1_847, F0_541), odd_shift);
         let z3 = add(tmp4, tmp6);
         let z4 = add(tmp5, tmp7);
-        let z5 = mul(add(z3, z4), F1_175);
-        let tmp4 = mul(tmp4, F0_298);
-        let tmp5 = mul(tmp5, F2_053);
-        let tmp6 = mul(tmp6, F3_072);
-        let tmp7 = mul(tmp7, F1_501);
-        let z1 = mul(z1, -F0_899);
-        let z2 = mul(z2, -F2_562);
-        let z3 = add(mul(z3, -F1_961), z5);
-        let z4 = add(mul(z4, -F0_390), z5);
-        let o7 = descale(add(add(tmp4, z1), z3), odd_shift);
-        let o5 = descale(add(add(tmp5, z2), z4), odd_shift);
-        let o3 = descale(add(add(tmp6, z2), z3), odd_shift);
-        let o1 = descale(add(add(tmp7, z1), z4), odd_shift);
+        // z3 and z4 with z5 = (z3 + z4)·F1_175 folded in.
+        let z3r = rotate(z3, z4, F1_175 - F1_961, F1_175);
+        let z4r = rotate(z3, z4, F1_175, F1_175 - F0_390);
+        let o7 = descale(
+            add2(rotate(tmp4, tmp7, F0_298 - F0_899, -F0_899), z3r),
+            odd_shift,
+        );
+        let o1 = descale(
+            add2(rotate(tmp4, tmp7, -F0_899, F1_501 - F0_899), z4r),
+            odd_shift,
+        );
+        let o5 = descale(
+            add2(rotate(tmp5, tmp6, F2_053 - F2_562, -F2_562), z4r),
+            odd_shift,
+        );
+        let o3 = descale(
+            add2(rotate(tmp5, tmp6, -F2_562, F3_072 - F2_562), z3r),
+            odd_shift,
+        );
         [o0, o1, o2, o3, o4, o5, o6, o7]
     }
 
-    /// The AVX2 twin of `portable_transform_block`.
+    /// The AVX2 twin of two `portable_transform_block`s.
     #[target_feature(enable = "avx2")]
-    pub(super) fn transform_block(rows: [&[u8]; 8], q: &Quantizer, out: &mut [i32; 64]) {
-        let center = _mm256_set1_epi32(128);
+    pub(super) fn transform_pair(
+        a: [&[u8]; 8],
+        b: [&[u8]; 8],
+        q: &Quantizer,
+        out_a: &mut [i32; 64],
+        out_b: &mut [i32; 64],
+    ) {
+        let center = _mm256_set1_epi16(128);
         let r: [__m256i; 8] = std::array::from_fn(|i| {
-            let eight: [u8; 8] = rows[i][..8].try_into().expect("a padded row");
-            let v = _mm_cvtsi64_si128(i64::from_le_bytes(eight));
-            _mm256_sub_epi32(_mm256_cvtepu8_epi32(v), center)
+            let lo: [u8; 8] = a[i][..8].try_into().expect("a padded row");
+            let hi: [u8; 8] = b[i][..8].try_into().expect("a padded row");
+            let v = _mm_set_epi64x(i64::from_le_bytes(hi), i64::from_le_bytes(lo));
+            _mm256_sub_epi16(_mm256_cvtepu8_epi16(v), center)
         });
-        // Rows → columns (lane = row), pass 1 over rows, back, pass 2 over columns: row u of the
-        // result holds vertical frequency u, lane = horizontal frequency (natural order).
-        let pass1 = dct_1d_x8(transpose(r), true);
-        let pass2 = dct_1d_x8(transpose(pass1), false);
+        // Rows → columns (lane = row), pass 1 over rows, back, pass 2 over columns: register u
+        // holds vertical frequency u, lane = horizontal frequency (natural order), in each half.
+        let pass1 = dct_1d_x16(transpose(r), true);
+        let pass2 = dct_1d_x16(transpose(pass1), false);
         for (u, v) in pass2.into_iter().enumerate() {
-            let at = u * 8;
-            // SAFETY (all four): 8 lanes at `at` lie inside the 64-entry tables and `out`.
-            let (recip, add, shift) = unsafe {
+            // SAFETY (loads and stores): 16 lanes of the 16-entry tables; 8 lanes at u·8 of `out_*`.
+            let (recip, add, scale) = unsafe {
                 (
-                    _mm256_loadu_si256(q.recip.as_ptr().add(at).cast()),
-                    _mm256_loadu_si256(q.add.as_ptr().add(at).cast()),
-                    _mm256_loadu_si256(q.shift.as_ptr().add(at).cast()),
+                    _mm256_loadu_si256(q.recip[u].as_ptr().cast()),
+                    _mm256_loadu_si256(q.add[u].as_ptr().cast()),
+                    _mm256_loadu_si256(q.scale[u].as_ptr().cast()),
                 )
             };
-            let mag = _mm256_abs_epi32(v);
-            let m = _mm256_srlv_epi32(_mm256_mullo_epi32(_mm256_add_epi32(mag, add), recip), shift);
-            let signed = _mm256_sign_epi32(m, v);
-            unsafe { _mm256_storeu_si256(out.as_mut_ptr().add(at).cast(), signed) };
+            let mag = _mm256_add_epi16(_mm256_abs_epi16(v), add);
+            let m = _mm256_mulhi_epu16(_mm256_mulhi_epu16(mag, recip), scale);
+            let signed = _mm256_sign_epi16(m, v);
+            let at = u * 8;
+            unsafe {
+                _mm256_storeu_si256(
+                    out_a.as_mut_ptr().add(at).cast(),
+                    _mm256_cvtepi16_epi32(_mm256_castsi256_si128(signed)),
+                );
+                _mm256_storeu_si256(
+                    out_b.as_mut_ptr().add(at).cast(),
+                    _mm256_cvtepi16_epi32(_mm256_extracti128_si256::<1>(signed)),
+                );
+            }
         }
     }
 }
@@ -369,14 +432,33 @@ mod tests {
             return;
         }
         let tables = super::super::tables::quant_tables(95);
-        for steps in [&tables[0], &tables[1], &[1; 64], &[255; 64]] {
+        let mut all = blocks();
+        // The extremes of every 1-D basis pattern: rows alternating 0 and 255 with the sign pattern of
+        // each frequency, in every row and in alternate rows.
+        for k in 1..8 {
+            let row: [u8; 8] = std::array::from_fn(|x| {
+                let c = (((2 * x + 1) * k) as f64 * std::f64::consts::PI / 16.0).cos();
+                if c >= 0.0 { 255 } else { 0 }
+            });
+            all.push([row; 8]);
+            all.push(std::array::from_fn(|y| {
+                if y % 2 == 0 {
+                    row
+                } else {
+                    row.map(|v| 255 - v)
+                }
+            }));
+        }
+        for steps in [&tables[0], &tables[1], &[1; 64], &[255; 64], &[8; 64]] {
             let q = Quantizer::new(steps);
-            for b in blocks() {
-                let rows: [&[u8]; 8] = std::array::from_fn(|i| &b[i][..]);
-                let (mut a, mut p) = ([0; 64], [0; 64]);
-                transform_block(rows, &q, true, &mut a);
-                portable_transform_block(rows, &q, &mut p);
-                assert_eq!(a, p);
+            for pair in all.windows(2) {
+                let a: [&[u8]; 8] = std::array::from_fn(|i| &pair[0][i][..]);
+                let b: [&[u8]; 8] = std::array::from_fn(|i| &pair[1][i][..]);
+                let (mut va, mut vb, mut pa, mut pb) = ([0; 64], [0; 64], [0; 64], [0; 64]);
+                transform_pair(a, b, &q, true, &mut va, &mut vb);
+                portable_transform_block(a, &q, &mut pa);
+                portable_transform_block(b, &q, &mut pb);
+                assert_eq!((va, vb), (pa, pb));
             }
         }
     }

@@ -150,17 +150,18 @@ fn scan(
     let mut w = BitWriter::new(out);
     let mut last = [0i32; 3];
     let mut y = [[0i32; 64]; 4];
-    let mut c = [0i32; 64];
+    let mut c = [[0i32; 64]; 2];
     for my in 0..mcus_y {
         for mx in 0..mcus_x {
-            for (i, block) in y.iter_mut().enumerate() {
-                let (bx, by) = (mx * 2 + i % 2, my * 2 + i / 2);
-                if bx < y_blocks_x && by < y_blocks_y {
-                    let at = by * 8 * p.y_stride + bx * 8;
-                    let r: [&[u8]; 8] = std::array::from_fn(|k| &p.y[at + k * p.y_stride..][..8]);
-                    fdct::transform_block(r, &quant[0], avx2, block);
-                }
-            }
+            // Both blocks of each row of the MCU, a pair at a time (a block outside the image is
+            // transformed from its padding, then replaced below).
+            let y_rows = |i: usize| -> [&[u8]; 8] {
+                let at = (my * 2 + i / 2) * 8 * p.y_stride + (mx * 2 + i % 2) * 8;
+                std::array::from_fn(|k| &p.y[at + k * p.y_stride..][..8])
+            };
+            let [y0, y1, y2, y3] = &mut y;
+            fdct::transform_pair(y_rows(0), y_rows(1), &quant[0], avx2, y0, y1);
+            fdct::transform_pair(y_rows(2), y_rows(3), &quant[0], avx2, y2, y3);
             // Dummy blocks (libjpeg's order): a right one takes its left neighbour's DC; a bottom row
             // takes the DC of the row above's last block.
             let (right, bottom) = (mx * 2 + 1 >= y_blocks_x, my * 2 + 1 >= y_blocks_y);
@@ -176,12 +177,13 @@ fn scan(
             for block in &y {
                 w.block(block, &mut last[0], dc_y, ac_y);
             }
-            for (plane, prev) in [(&p.cb, 1), (&p.cr, 2)] {
-                let at = my * 8 * c_stride + mx * 8;
-                let r: [&[u8]; 8] = std::array::from_fn(|k| &plane[at + k * c_stride..][..8]);
-                fdct::transform_block(r, &quant[1], avx2, &mut c);
-                w.block(&c, &mut last[prev], dc_c, ac_c);
-            }
+            let c_at = my * 8 * c_stride + mx * 8;
+            let cb_rows: [&[u8]; 8] = std::array::from_fn(|k| &p.cb[c_at + k * c_stride..][..8]);
+            let cr_rows: [&[u8]; 8] = std::array::from_fn(|k| &p.cr[c_at + k * c_stride..][..8]);
+            let [cb, cr] = &mut c;
+            fdct::transform_pair(cb_rows, cr_rows, &quant[1], avx2, cb, cr);
+            w.block(cb, &mut last[1], dc_c, ac_c);
+            w.block(cr, &mut last[2], dc_c, ac_c);
         }
     }
     w.finish();
