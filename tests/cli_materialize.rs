@@ -1,7 +1,7 @@
 //! `coldforge materialize`, `verify`, `get`: shards, workers, corruption, interop (kills, full disks
 //! and the determinism sweep: `reliability.rs`).
 
-use crate::util::{Workdir, assert_schema_valid, python, tool_or_skip, tree};
+use crate::util::{Workdir, assert_schema_valid, python, run_python, tool_or_skip, tree};
 use std::path::Path;
 use std::process::Command;
 
@@ -233,16 +233,7 @@ fn interop_tar_and_python_webdataset_read_the_shards() {
 
 /// Runs tests/interop_webdataset.py on a shard folder; its output.
 fn read_with_webdataset(python: &Path, dir: &Path) -> String {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/interop_webdataset.py");
-    let py = Command::new(python).arg(&script).arg(dir).output().unwrap();
-    assert!(
-        py.status.success(),
-        "{} tests/interop_webdataset.py failed (scripts/test installs requirements-test.txt into .venv):\n{}{}",
-        python.display(),
-        String::from_utf8_lossy(&py.stdout),
-        String::from_utf8_lossy(&py.stderr)
-    );
-    String::from_utf8_lossy(&py.stdout).into_owned()
+    run_python(python, "tests/interop_webdataset.py", &[dir])
 }
 
 #[test]

@@ -3,7 +3,6 @@
 //! libjpeg's edge padding and dummy blocks) and quality.
 
 use crate::util::*;
-use std::path::Path;
 
 /// A deterministic test picture: gradients, hard edges and noise, so every coefficient range occurs.
 fn picture(w: usize, h: usize, seed: u64) -> Vec<u8> {
@@ -49,17 +48,7 @@ fn the_encoder_writes_libjpeg_turbos_bytes_at_every_size_and_quality() {
         std::fs::write(wd.path().join(format!("{w}_{h}_{q}.rgb")), &rgb).unwrap();
         ours.push(coldforge::jpeg::encode_rgb(&rgb, w, h, q).unwrap());
     }
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/jpeg_pillow.py");
-    let out = std::process::Command::new(&python)
-        .arg(&script)
-        .arg(wd.path())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "tests/jpeg_pillow.py failed (scripts/test installs requirements-test.txt into .venv):\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let said = run_python(&python, "tests/jpeg_pillow.py", &[wd.path()]);
     for (&(w, h, q), mine) in cases.iter().zip(&ours) {
         let theirs = std::fs::read(wd.path().join(format!("{w}_{h}_{q}.jpg"))).unwrap();
         let first = mine.iter().zip(&theirs).position(|(a, b)| a != b);
@@ -68,7 +57,7 @@ fn the_encoder_writes_libjpeg_turbos_bytes_at_every_size_and_quality() {
             "{w}×{h} q{q}: coldforge {} bytes, Pillow {} bytes ({}), first difference at byte {:?}",
             mine.len(),
             theirs.len(),
-            String::from_utf8_lossy(&out.stdout).trim(),
+            said.trim(),
             first
         );
     }

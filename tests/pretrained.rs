@@ -1,7 +1,7 @@
 //! `--pretrained`: torchvision-layout AlexNet and VGG11-BN feature weights from .pth and safetensors files
 //! made by `fixtures/pretrained/make_weights.py`, checked value by value in the saved model.
 
-use crate::util::{Workdir, python};
+use crate::util::{Workdir, python, run_python};
 use burn::store::{ModuleSnapshot, bridge};
 use coldforge::train::model::{Arch, Branch, ModelSpec};
 use std::collections::HashMap;
@@ -64,15 +64,10 @@ fn train_with(wd: &Workdir, arch: &str, input: &str, weights: &str, out: &str) -
 fn weights(files: &[&str]) -> Option<Workdir> {
     let python = python()?;
     let wd = Workdir::new();
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("fixtures/pretrained/make_weights.py");
-    let status = std::process::Command::new(python)
-        .arg(&script)
-        .arg(wd.join("w"))
-        .args(files)
-        .status()
-        .unwrap();
-    assert!(status.success());
+    let out = wd.join("w");
+    let mut args = vec![out.as_path()];
+    args.extend(files.iter().map(std::path::Path::new));
+    run_python(&python, "fixtures/pretrained/make_weights.py", &args);
     std::fs::write(
         wd.join("tiny.csv"),
         "key,room,x,y,panorama\nk1,A,0,0,a.png\nk2,B,1,0,b.png\n",

@@ -274,6 +274,21 @@ pub fn python() -> Option<PathBuf> {
     .then(|| python.unwrap())
 }
 
+/// Runs the Python script `script` (a path from the repository root) with `args` on `python`,
+/// requiring it to succeed (its output in the failure message); its standard output.
+pub fn run_python(python: &Path, script: &str, args: &[&Path]) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(script);
+    let out = Command::new(python).arg(&path).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{} {script} failed (scripts/test installs requirements-test.txt into .venv):\n{}{}",
+        python.display(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// Sends signal `signal` (2 SIGINT, 15 SIGTERM) to a child process.
 pub fn send_signal(child: &std::process::Child, signal: i32) {
     unsafe extern "C" {

@@ -106,12 +106,7 @@ impl<'a> BitWriter<'a> {
         let inv = !word;
         let has_ff = inv.wrapping_sub(0x0101_0101_0101_0101) & !inv & 0x8080_8080_8080_8080 != 0;
         if has_ff {
-            for b in bytes {
-                self.out.push(b);
-                if b == 0xFF {
-                    self.out.push(0);
-                }
-            }
+            bytes.into_iter().for_each(|b| self.push_stuffed(b));
         } else {
             self.out.extend_from_slice(&bytes);
         }
@@ -127,11 +122,16 @@ impl<'a> BitWriter<'a> {
         }
         let used = 64 - self.free;
         for i in 0..used / 8 {
-            let b = (self.acc >> (used - 8 - 8 * i)) as u8;
-            self.out.push(b);
-            if b == 0xFF {
-                self.out.push(0);
-            }
+            self.push_stuffed((self.acc >> (used - 8 - 8 * i)) as u8);
+        }
+    }
+
+    /// Writes one byte of the segment, and a zero after it if it is 0xFF.
+    #[inline(always)]
+    fn push_stuffed(&mut self, b: u8) {
+        self.out.push(b);
+        if b == 0xFF {
+            self.out.push(0);
         }
     }
 

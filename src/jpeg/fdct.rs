@@ -103,7 +103,7 @@ pub(super) fn transform_pair(
 ) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
-        // SAFETY: the caller checked that the CPU has AVX2 (`simd::avx2`).
+        // SAFETY: the caller checked that the CPU has AVX2 (`simd::avx2_bmi2`).
         unsafe { avx2::transform_pair(a, b, q, out_a, out_b) };
         return;
     }
@@ -128,18 +128,18 @@ fn dct_1d(d: [i32; 8], first: bool) -> [i32; 8] {
     let tmp13 = tmp0 - tmp3;
     let tmp11 = tmp1 + tmp2;
     let tmp12 = tmp1 - tmp2;
-    let (even_shift, odd_shift) = if first {
-        (0, CONST_BITS - PASS1_BITS)
+    let odd_shift = if first {
+        CONST_BITS - PASS1_BITS
     } else {
-        (PASS1_BITS, CONST_BITS + PASS1_BITS)
+        CONST_BITS + PASS1_BITS
     };
     let mut o = [0i32; 8];
     if first {
         o[0] = (tmp10 + tmp11) << PASS1_BITS;
         o[4] = (tmp10 - tmp11) << PASS1_BITS;
     } else {
-        o[0] = descale(tmp10 + tmp11, even_shift);
-        o[4] = descale(tmp10 - tmp11, even_shift);
+        o[0] = descale(tmp10 + tmp11, PASS1_BITS);
+        o[4] = descale(tmp10 - tmp11, PASS1_BITS);
     }
     let z1 = (tmp12 + tmp13) * F0_541;
     o[2] = descale(z1 + tmp13 * F0_765, odd_shift);

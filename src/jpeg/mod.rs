@@ -51,20 +51,34 @@ pub fn encode_rgb(rgb: &[u8], width: usize, height: usize, quality: u8) -> Resul
             width * height * 3
         )));
     }
+    #[cfg(target_arch = "x86_64")]
+    let vector = crate::simd::avx2_bmi2();
+    #[cfg(not(target_arch = "x86_64"))]
+    let vector = false;
+    Ok(encode(rgb, width, height, quality, vector))
+}
+
+/// The whole file, through the vector path (`vector`: the caller checked that the CPU has AVX2, BMI1,
+/// BMI2 and LZCNT) or the portable one. The sizes are checked by [`encode_rgb`].
+fn encode(rgb: &[u8], width: usize, height: usize, quality: u8, vector: bool) -> Vec<u8> {
     let steps = tables::quant_tables(quality);
     let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
     let mut out = Vec::with_capacity(width * height / 2 + 1024);
     write_headers(&mut out, width as u16, height as u16, &steps);
     #[cfg(target_arch = "x86_64")]
-    if crate::simd::avx2_bmi2() {
-        // SAFETY: the CPU has AVX2, BMI1, BMI2 and LZCNT (checked just above).
+    if vector {
+        // SAFETY: the caller checked the CPU's extensions.
         unsafe { planes_and_scan_avx2(&mut out, rgb, width, height, &quant) };
-        out.extend_from_slice(&[0xFF, 0xD9]);
-        return Ok(out);
+    } else {
+        planes_and_scan(&mut out, rgb, width, height, &quant, false);
     }
-    planes_and_scan(&mut out, rgb, width, height, &quant, false);
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = vector;
+        planes_and_scan(&mut out, rgb, width, height, &quant, false);
+    }
     out.extend_from_slice(&[0xFF, 0xD9]);
-    Ok(out)
+    out
 }
 
 /// [`planes_and_scan`] compiled for AVX2 and the bit-manipulation extensions beside it (the same
@@ -93,7 +107,7 @@ fn planes_and_scan(
 ) {
     thread_local! {
         // The planes' buffers, reused image after image.
-        static PLANES: std::cell::RefCell<planes::Planes> = const { std::cell::RefCell::new(planes::Planes::new()) };
+        static PLANES: std::cell::RefCell<planes::Planes> = std::cell::RefCell::default();
     }
     // Taken out and put back rather than used in a closure: a closure would not be compiled with
     // the caller's target features.
@@ -218,21 +232,6 @@ mod tests {
             .collect()
     }
 
-    /// The whole file through one path or the other.
-    fn encode_with(rgb: &[u8], w: usize, h: usize, q: u8, avx2: bool) -> Vec<u8> {
-        let steps = tables::quant_tables(q);
-        let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
-        let mut out = Vec::new();
-        write_headers(&mut out, w as u16, h as u16, &steps);
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            unsafe { planes_and_scan_avx2(&mut out, rgb, w, h, &quant) };
-            return out;
-        }
-        planes_and_scan(&mut out, rgb, w, h, &quant, false);
-        out
-    }
-
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_vector_path_writes_the_portable_paths_bytes() {
@@ -257,8 +256,8 @@ mod tests {
             let rgb = noise_image(w, h, i as u64 + 3);
             for q in [1, 50, 95, 100] {
                 assert_eq!(
-                    encode_with(&rgb, w, h, q, true),
-                    encode_with(&rgb, w, h, q, false),
+                    encode(&rgb, w, h, q, true),
+                    encode(&rgb, w, h, q, false),
                     "{w}×{h} q{q}"
                 );
             }

@@ -3,7 +3,8 @@
 //! averaged over 2×2 with libjpeg's alternating 1, 2 rounding bias, and the planes extended down to
 //! whole MCU rows by repeating their last row (the full-resolution rows first to an even count).
 
-/// The planes of one image: Y at full resolution, Cb and Cr at half in each direction, each padded.
+/// The planes of one image: Y at full resolution, Cb and Cr at half in each direction, each padded;
+/// empty by default, then filled (and refilled, reusing the buffers) by [`Planes::fill`].
 #[derive(Default)]
 pub(super) struct Planes {
     pub y: Vec<u8>,
@@ -37,17 +38,6 @@ fn ycc(r: i32, g: i32, b: i32) -> (u8, u8, u8) {
 }
 
 impl Planes {
-    /// Empty planes, to be filled by [`Planes::fill`] (and refilled: the buffers are reused).
-    pub(super) const fn new() -> Planes {
-        Planes {
-            y: Vec::new(),
-            cb: Vec::new(),
-            cr: Vec::new(),
-            y_stride: 0,
-            rows: Vec::new(),
-        }
-    }
-
     /// Makes these the padded planes of `rgb` (`width`×`height`, 3 bytes a pixel, rows packed); `avx2`
     /// lets the vector paths run (the caller checked the CPU).
     #[inline(always)]
@@ -167,41 +157,15 @@ mod avx2 {
         let n = src.len() / 3;
         // Per 128-bit half: bytes 0, 3, 6, 9 (+1 for G, +2 for B) into the low byte of each 32-bit lane.
         let pick = |o: i8| {
-            let z = -1;
-            _mm256_setr_epi8(
-                o,
-                z,
-                z,
-                z,
-                o + 3,
-                z,
-                z,
-                z,
-                o + 6,
-                z,
-                z,
-                z,
-                o + 9,
-                z,
-                z,
-                z, //
-                o,
-                z,
-                z,
-                z,
-                o + 3,
-                z,
-                z,
-                z,
-                o + 6,
-                z,
-                z,
-                z,
-                o + 9,
-                z,
-                z,
-                z,
-            )
+            let bytes: [i8; 32] = std::array::from_fn(|i| {
+                if i % 4 == 0 {
+                    o + 3 * (i % 16 / 4) as i8
+                } else {
+                    -1
+                }
+            });
+            // SAFETY: an unaligned 32-byte load from a 32-byte array.
+            unsafe { _mm256_loadu_si256(bytes.as_ptr().cast()) }
         };
         let (pr, pg, pb) = (pick(0), pick(1), pick(2));
         let k = _mm256_set1_epi32;
@@ -298,7 +262,7 @@ mod tests {
     fn odd_sizes_are_padded_by_repeating_the_last_pixel_row_and_chroma_row() {
         // 3×3 image: column 2 and row 2 are repeated into the 16×16 MCU; chroma averages 2×2 cells.
         let rgb: Vec<u8> = (0..9u8).flat_map(|i| [i * 20, i * 20, i * 20]).collect();
-        let mut p = Planes::new();
+        let mut p = Planes::default();
         p.fill(&rgb, 3, 3, false);
         assert_eq!(p.y_stride, 16);
         assert_eq!(&p.y[..4], &[0, 20, 40, 40]);
