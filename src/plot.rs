@@ -1,11 +1,9 @@
-//! Line charts as PNG (the training loss curve, the localization error CDFs): imageproc draws the
+//! Line charts as PNG (the training loss curve, the localization error CDFs): `draw` draws the
 //! lines, the embedded 8 × 8 font the labels, so no font file is needed.
 
 use crate::Result;
-use crate::draw::draw_text;
+use crate::draw::{draw_text, filled_circle, hollow_rect, line};
 use image::{Rgb, RgbImage};
-use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_rect_mut, draw_line_segment_mut};
-use imageproc::rect::Rect;
 use std::path::Path;
 
 /// One series of a chart.
@@ -76,8 +74,8 @@ pub fn line_chart(series: &[Series<'_>], labels: &Labels<'_>) -> RgbImage {
     for i in 0..=4 {
         let f = f64::from(i) / 4.0;
         let (gx, gy) = (px(x0 + f * (x1 - x0)), py(y0 + f * (y1 - y0)));
-        draw_line_segment_mut(&mut img, (LEFT, gy), (LEFT + pw, gy), grey);
-        draw_line_segment_mut(&mut img, (gx, TOP), (gx, TOP + ph), grey);
+        line(&mut img, (LEFT, gy), (LEFT + pw, gy), grey);
+        line(&mut img, (gx, TOP), (gx, TOP + ph), grey);
         draw_text(
             &mut img,
             4,
@@ -96,9 +94,10 @@ pub fn line_chart(series: &[Series<'_>], labels: &Labels<'_>) -> RgbImage {
             1,
         );
     }
-    draw_hollow_rect_mut(
+    hollow_rect(
         &mut img,
-        Rect::at(LEFT as i32, TOP as i32).of_size(pw as u32, ph as u32),
+        (LEFT as i64, TOP as i64),
+        (pw as u32, ph as u32),
         black,
     );
     draw_text(&mut img, LEFT as i64, 4, labels.title, black, 2);
@@ -113,7 +112,7 @@ pub fn line_chart(series: &[Series<'_>], labels: &Labels<'_>) -> RgbImage {
     draw_text(&mut img, 4, TOP as i64 - 12, labels.y, black, 1);
     for (k, s) in series.iter().enumerate() {
         for w in s.points.windows(2) {
-            draw_line_segment_mut(
+            line(
                 &mut img,
                 (px(w[0].0), py(w[0].1)),
                 (px(w[1].0), py(w[1].1)),
@@ -122,12 +121,12 @@ pub fn line_chart(series: &[Series<'_>], labels: &Labels<'_>) -> RgbImage {
         }
         if s.points.len() <= 60 {
             for p in &s.points {
-                draw_filled_circle_mut(&mut img, (px(p.0) as i32, py(p.1) as i32), 3, s.colour);
+                filled_circle(&mut img, (px(p.0) as i64, py(p.1) as i64), 3, s.colour);
             }
         }
         let ly = TOP as i64 + 10 + 14 * k as i64;
         let lx = (LEFT + pw) as i64 - 8 * s.name.len() as i64 - 30;
-        draw_line_segment_mut(
+        line(
             &mut img,
             (lx as f32, ly as f32 + 4.0),
             (lx as f32 + 20.0, ly as f32 + 4.0),

@@ -1,6 +1,7 @@
 //! Baseline Huffman coding of quantized blocks into the entropy-coded segment: a 64-bit bit buffer,
 //! zero runs found from a bit mask of the nonzero coefficients, and 0xFF bytes stuffed with 0x00.
 
+use super::fdct::Block;
 use super::tables::{HuffmanSpec, ZIGZAG};
 
 /// A Huffman table as the encoder uses it: each symbol's code and its length.
@@ -34,7 +35,7 @@ impl HuffmanCodes {
 
 /// `ZIGZAG_BITS[r][b]`: the zigzag-order bits of the coefficients of row `r` (natural indices
 /// `8r..8r+8`) whose bits are set in `b`.
-static ZIGZAG_BITS: [[u64; 256]; 8] = zigzag_bits();
+pub(super) static ZIGZAG_BITS: [[u64; 256]; 8] = zigzag_bits();
 
 const fn zigzag_bits() -> [[u64; 256]; 8] {
     let mut position = [0u32; 64]; // zigzag position of each natural index
@@ -135,34 +136,26 @@ impl<'a> BitWriter<'a> {
         }
     }
 
-    /// Codes one quantized block (natural order) whose component's previous DC was `*last_dc`.
+    /// Codes one quantized block whose component's previous DC was `*last_dc`.
     #[inline(always)]
     pub(super) fn block(
         &mut self,
-        coef: &[i32; 64],
+        block: &Block,
         last_dc: &mut i32,
         dc: &HuffmanCodes,
         ac: &HuffmanCodes,
     ) {
-        let diff = coef[0] - *last_dc;
-        *last_dc = coef[0];
+        let coef = &block.coef;
+        let diff = i32::from(coef[0]) - *last_dc;
+        *last_dc = i32::from(coef[0]);
         let (size, value) = magnitude(diff);
         self.put(
             (dc.code[size as usize] << size) | value,
             dc.len[size as usize] + size,
         );
 
-        // Which coefficients are nonzero, in natural order (a compare per lane), then moved to
-        // zigzag order a byte (a row) at a time through tables.
-        let mut natural = 0u64;
-        for (i, &v) in coef.iter().enumerate() {
-            natural |= u64::from(v != 0) << i;
-        }
-        let mut nonzero = 0u64;
-        for (row, table) in ZIGZAG_BITS.iter().enumerate() {
-            nonzero |= table[(natural >> (8 * row)) as usize & 0xFF];
-        }
-        nonzero &= !1; // the DC is coded above
+        // The nonzero AC coefficients in zigzag order, each after its run of zeros.
+        let mut nonzero = block.nonzero & !1;
         let mut prev = 0u32;
         while nonzero != 0 {
             let k = nonzero.trailing_zeros();
@@ -172,7 +165,7 @@ impl<'a> BitWriter<'a> {
                 self.put(ac.code[0xF0], ac.len[0xF0]);
                 run -= 16;
             }
-            let (size, value) = magnitude(coef[ZIGZAG[k as usize & 63]]);
+            let (size, value) = magnitude(i32::from(coef[ZIGZAG[k as usize & 63]]));
             let sym = ((run << 4) | size) as usize;
             self.put((ac.code[sym] << size) | value, ac.len[sym] + size);
             prev = k;

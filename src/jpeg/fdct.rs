@@ -8,6 +8,8 @@
 //! arithmetic of integers), so it computes exactly the portable path's integers (a test compares them
 //! on random and extreme blocks); `COLDFORGE_PORTABLE=1` forces the portable one.
 
+use super::entropy::ZIGZAG_BITS;
+
 const CONST_BITS: i32 = 13;
 const PASS1_BITS: i32 = 2;
 const F0_298: i32 = 2446; // FIX(0.298631336)
@@ -89,17 +91,58 @@ impl Quantizer {
     }
 }
 
+/// One transformed and quantized block: its coefficients (natural order) and which of them are
+/// nonzero, as bits in zigzag order (bit k: the k-th coefficient of the zigzag scan), which the Huffman
+/// coder walks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Block {
+    pub(super) coef: [i16; 64],
+    pub(super) nonzero: u64,
+}
+
+impl Default for Block {
+    fn default() -> Block {
+        Block {
+            coef: [0; 64],
+            nonzero: 0,
+        }
+    }
+}
+
+impl Block {
+    /// A block of zeros but for its DC (libjpeg's dummy blocks).
+    pub(super) fn dc_only(dc: i16) -> Block {
+        let mut b = Block::default();
+        b.coef[0] = dc;
+        b.nonzero = u64::from(dc != 0);
+        b
+    }
+
+    /// Sets `nonzero` from `coef` (the portable path; the vector path finds it from its registers).
+    fn find_nonzero(&mut self) {
+        let mut nonzero = 0u64;
+        for (row, table) in self.coef.chunks_exact(8).zip(&ZIGZAG_BITS) {
+            let bits = row
+                .iter()
+                .enumerate()
+                .fold(0usize, |b, (col, &v)| b | usize::from(v != 0) << col);
+            nonzero |= table[bits];
+        }
+        self.nonzero = nonzero;
+    }
+}
+
 /// The 8×8 samples of two blocks at `a[0..8]` and `b[0..8]` (rows of at least 8 bytes, already
-/// padded), transformed and quantized into `out_a` and `out_b` (natural order). `avx2` picks the
-/// vector path (the caller checked the CPU).
+/// padded), transformed and quantized into `out_a` and `out_b`. `avx2` picks the vector path (the
+/// caller checked the CPU).
 #[inline(always)]
 pub(super) fn transform_pair(
     a: [&[u8]; 8],
     b: [&[u8]; 8],
     q: &Quantizer,
     avx2: bool,
-    out_a: &mut [i32; 64],
-    out_b: &mut [i32; 64],
+    out_a: &mut Block,
+    out_b: &mut Block,
 ) {
     #[cfg(target_arch = "x86_64")]
     if avx2 {
@@ -165,17 +208,19 @@ fn dct_1d(d: [i32; 8], first: bool) -> [i32; 8] {
 }
 
 #[inline(always)]
-fn portable_transform_block(rows: [&[u8]; 8], q: &Quantizer, out: &mut [i32; 64]) {
+fn portable_transform_block(rows: [&[u8]; 8], q: &Quantizer, out: &mut Block) {
     let work: [[i32; 8]; 8] =
         std::array::from_fn(|r| dct_1d(std::array::from_fn(|c| i32::from(rows[r][c]) - 128), true));
     let columns: [[i32; 8]; 8] =
         std::array::from_fn(|c| dct_1d(std::array::from_fn(|r| work[r][c]), false));
-    for (i, o) in out.iter_mut().enumerate() {
-        // Row r of the result is column r's output: vertical frequency r, horizontal c.
+    for (i, o) in out.coef.iter_mut().enumerate() {
+        // Row r of the result is column r's output: vertical frequency r, horizontal c. A quantized
+        // coefficient is at most 2^15 / 8 in magnitude (the DCT's range over the smallest divisor).
         let v = columns[i % 8][i / 8];
-        let m = q.div[i].divide(v.unsigned_abs());
-        *o = if v < 0 { -(m as i32) } else { m as i32 };
+        let m = q.div[i].divide(v.unsigned_abs()) as i16;
+        *o = if v < 0 { -m } else { m };
     }
+    out.find_nonzero();
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -309,8 +354,8 @@ mod avx2 {
         a: [&[u8]; 8],
         b: [&[u8]; 8],
         q: &Quantizer,
-        out_a: &mut [i32; 64],
-        out_b: &mut [i32; 64],
+        out_a: &mut Block,
+        out_b: &mut Block,
     ) {
         let center = _mm256_set1_epi16(128);
         let r: [__m256i; 8] = std::array::from_fn(|i| {
@@ -323,6 +368,7 @@ mod avx2 {
         // holds vertical frequency u, lane = horizontal frequency (natural order), in each half.
         let pass1 = dct_1d_x16(transpose(r), true);
         let pass2 = dct_1d_x16(transpose(pass1), false);
+        let (mut nonzero_a, mut nonzero_b) = (0u64, 0u64);
         for (u, v) in pass2.into_iter().enumerate() {
             // SAFETY (loads and stores): 16 lanes of the 16-entry tables; 8 lanes at u·8 of `out_*`.
             let (recip, add, scale) = unsafe {
@@ -337,16 +383,24 @@ mod avx2 {
             let signed = _mm256_sign_epi16(m, v);
             let at = u * 8;
             unsafe {
-                _mm256_storeu_si256(
-                    out_a.as_mut_ptr().add(at).cast(),
-                    _mm256_cvtepi16_epi32(_mm256_castsi256_si128(signed)),
+                _mm_storeu_si128(
+                    out_a.coef.as_mut_ptr().add(at).cast(),
+                    _mm256_castsi256_si128(signed),
                 );
-                _mm256_storeu_si256(
-                    out_b.as_mut_ptr().add(at).cast(),
-                    _mm256_cvtepi16_epi32(_mm256_extracti128_si256::<1>(signed)),
+                _mm_storeu_si128(
+                    out_b.coef.as_mut_ptr().add(at).cast(),
+                    _mm256_extracti128_si256::<1>(signed),
                 );
             }
+            // The row's zero lanes as bytes (bits 0–7: block a's, 16–23: block b's), then its
+            // nonzero ones moved to zigzag positions.
+            let zero = _mm256_cmpeq_epi16(signed, _mm256_setzero_si256());
+            let bits = !(_mm256_movemask_epi8(_mm256_packs_epi16(zero, zero)) as u32);
+            nonzero_a |= ZIGZAG_BITS[u][(bits & 0xFF) as usize];
+            nonzero_b |= ZIGZAG_BITS[u][(bits >> 16 & 0xFF) as usize];
         }
+        out_a.nonzero = nonzero_a;
+        out_b.nonzero = nonzero_b;
     }
 }
 
@@ -410,8 +464,13 @@ mod tests {
         let ones = Quantizer::new(&[1; 64]);
         for b in blocks() {
             let rows: [&[u8]; 8] = std::array::from_fn(|i| &b[i][..]);
-            let mut out = [0; 64];
-            portable_transform_block(rows, &ones, &mut out);
+            let mut block = Block::default();
+            portable_transform_block(rows, &ones, &mut block);
+            let out = block.coef;
+            // Its nonzero bits: coefficient ZIGZAG[k] at bit k.
+            for (k, &natural) in super::super::tables::ZIGZAG.iter().enumerate() {
+                assert_eq!(block.nonzero >> k & 1 == 1, out[natural] != 0, "bit {k}");
+            }
             let want = reference(&b);
             for i in 0..64 {
                 // Step 1 divides by 8: the true coefficient, within the 13-bit constants' error.
@@ -454,7 +513,7 @@ mod tests {
             for pair in all.windows(2) {
                 let a: [&[u8]; 8] = std::array::from_fn(|i| &pair[0][i][..]);
                 let b: [&[u8]; 8] = std::array::from_fn(|i| &pair[1][i][..]);
-                let (mut va, mut vb, mut pa, mut pb) = ([0; 64], [0; 64], [0; 64], [0; 64]);
+                let [mut va, mut vb, mut pa, mut pb] = [Block::default(); 4];
                 transform_pair(a, b, &q, true, &mut va, &mut vb);
                 portable_transform_block(a, &q, &mut pa);
                 portable_transform_block(b, &q, &mut pb);

@@ -11,7 +11,7 @@ mod tables;
 
 use crate::{Error, Result};
 use entropy::{BitWriter, HuffmanCodes};
-use fdct::Quantizer;
+use fdct::{Block, Quantizer};
 use std::sync::OnceLock;
 use tables::{HuffmanSpec, ZIGZAG};
 
@@ -163,8 +163,8 @@ fn scan(
     let c_stride = p.y_stride / 2;
     let mut w = BitWriter::new(out);
     let mut last = [0i32; 3];
-    let mut y = [[0i32; 64]; 4];
-    let mut c = [[0i32; 64]; 2];
+    let mut y = [Block::default(); 4];
+    let mut c = [Block::default(); 2];
     for my in 0..mcus_y {
         for mx in 0..mcus_x {
             // Both blocks of each row of the MCU, a pair at a time (a block outside the image is
@@ -205,10 +205,8 @@ fn scan(
 
 /// Makes `y[i]` a dummy block whose DC is `y[from]`'s.
 #[inline(always)]
-fn dummy(y: &mut [[i32; 64]; 4], i: usize, from: usize) {
-    let dc = y[from][0];
-    y[i] = [0; 64];
-    y[i][0] = dc;
+fn dummy(y: &mut [Block; 4], i: usize, from: usize) {
+    y[i] = Block::dc_only(y[from].coef[0]);
 }
 
 #[cfg(test)]

@@ -4,14 +4,10 @@
 
 use super::metrics::QueryResult;
 use super::places::Place;
-use crate::draw::draw_text;
+use crate::draw::{draw_text, filled_circle, filled_polygon, hollow_circle, line};
 use crate::plot::{Labels, Series, line_chart};
 use crate::{Error, Result};
 use image::{Rgb, RgbImage};
-use imageproc::drawing::{
-    draw_filled_circle_mut, draw_hollow_circle_mut, draw_line_segment_mut, draw_polygon_mut,
-};
-use imageproc::point::Point;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -187,12 +183,12 @@ pub fn building_map(
     let black = Rgb([0, 0, 0]);
     if let Some(b) = building {
         for (k, room) in b.rooms.iter().enumerate() {
-            let mut pts: Vec<Point<i32>> = room
+            let mut pts: Vec<(i64, i64)> = room
                 .polygon
                 .iter()
                 .map(|p| {
                     let (u, v) = px(p[0], p[1]);
-                    Point::new(u.round() as i32, v.round() as i32)
+                    (u.round() as i64, v.round() as i64)
                 })
                 .collect();
             pts.dedup();
@@ -200,13 +196,13 @@ pub fn building_map(
                 pts.pop();
             }
             if pts.len() >= 3 {
-                draw_polygon_mut(&mut img, &pts, Rgb(ROOM_FILLS[k % ROOM_FILLS.len()]));
+                filled_polygon(&mut img, &pts, Rgb(ROOM_FILLS[k % ROOM_FILLS.len()]));
             }
         }
         for wall in &b.walls {
             let (a, c) = (px(wall.a[0], wall.a[1]), px(wall.b[0], wall.b[1]));
             for d in [-0.5f32, 0.5] {
-                draw_line_segment_mut(&mut img, (a.0 + d, a.1 + d), (c.0 + d, c.1 + d), black);
+                line(&mut img, (a.0 + d, a.1 + d), (c.0 + d, c.1 + d), black);
             }
         }
         for room in &b.rooms {
@@ -234,21 +230,21 @@ pub fn building_map(
         for r in q.results {
             let (a, b) = (&q.places[r.query], &map[r.retrieved]);
             if r.error_m > 0.0 {
-                draw_line_segment_mut(&mut img, px(a.x, a.y), px(b.x, b.y), Rgb([200, 200, 200]));
+                line(&mut img, px(a.x, a.y), px(b.x, b.y), Rgb([200, 200, 200]));
             }
         }
     }
     for m in map {
         let (u, v) = px(m.x, m.y);
-        draw_hollow_circle_mut(&mut img, (u as i32, v as i32), 3, Rgb([30, 60, 160]));
+        hollow_circle(&mut img, (u as i64, v as i64), 3, Rgb([30, 60, 160]));
     }
     for q in queries {
         for r in q.results {
             let p = &q.places[r.query];
             let (u, v) = px(p.x, p.y);
-            draw_filled_circle_mut(
+            filled_circle(
                 &mut img,
-                (u as i32, v as i32),
+                (u as i64, v as i64),
                 2,
                 error_colour(r.error_m, colour_scale),
             );
@@ -257,12 +253,7 @@ pub fn building_map(
     draw_text(&mut img, margin as i64, 12, title, black, 2);
     // Legend: map poses, then the colour bar.
     let ly = (top + plot_h + 14.0) as i64;
-    draw_hollow_circle_mut(
-        &mut img,
-        (margin as i32 + 4, ly as i32 + 4),
-        3,
-        Rgb([30, 60, 160]),
-    );
+    hollow_circle(&mut img, (margin as i64 + 4, ly + 4), 3, Rgb([30, 60, 160]));
     draw_text(&mut img, margin as i64 + 14, ly, "map pose", black, 1);
     let bar_x = margin as i64 + 120;
     draw_text(&mut img, bar_x, ly, "query error: 0 m", black, 1);
