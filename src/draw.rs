@@ -69,9 +69,45 @@ fn plot(image: &mut RgbImage, x: i64, y: i64, colour: Rgb<u8>) {
     }
 }
 
-/// A one-pixel line from `a` to `b` (Bresenham's, between the rounded end points), both ends included.
+/// The part of the segment from `a` to `b` within one pixel of the image (Liang–Barsky), or None when
+/// none of it is, or an end is not finite.
+fn clip(a: (f32, f32), b: (f32, f32), w: u32, h: u32) -> Option<((f64, f64), (f64, f64))> {
+    let (x0, y0, x1, y1) = (
+        f64::from(a.0),
+        f64::from(a.1),
+        f64::from(b.0),
+        f64::from(b.1),
+    );
+    if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let (dx, dy) = (x1 - x0, y1 - y0);
+    let (mut t0, mut t1) = (0f64, 1f64);
+    let (w, h) = (f64::from(w), f64::from(h));
+    for (p, q) in [(-dx, x0 + 1.0), (dx, w - x0), (-dy, y0 + 1.0), (dy, h - y0)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    (t0 <= t1).then_some(((x0 + t0 * dx, y0 + t0 * dy), (x0 + t1 * dx, y0 + t1 * dy)))
+}
+
+/// A one-pixel line from `a` to `b` (Bresenham's, between the rounded end points, after clipping to
+/// the image), both ends included.
 pub fn line(image: &mut RgbImage, a: (f32, f32), b: (f32, f32), colour: Rgb<u8>) {
-    let round = |v: f32| v.round() as i64;
+    let Some((a, b)) = clip(a, b, image.width(), image.height()) else {
+        return;
+    };
+    let round = |v: f64| v.round() as i64;
     let (mut x, mut y, x1, y1) = (round(a.0), round(a.1), round(b.0), round(b.1));
     let (dx, dy) = ((x1 - x).abs(), -(y1 - y).abs());
     let (sx, sy) = ((x1 - x).signum(), (y1 - y).signum());
@@ -179,8 +215,12 @@ pub fn filled_polygon(image: &mut RgbImage, points: &[(i64, i64)], colour: Rgb<u
             }
         }
         crossings.sort_by(f64::total_cmp);
+        let last = i64::from(image.width()) - 1;
         for pair in crossings.chunks_exact(2) {
-            let (from, to) = (pair[0].ceil() as i64, pair[1].floor() as i64);
+            let (from, to) = (
+                pair[0].ceil().max(0.0) as i64,
+                (pair[1].floor() as i64).min(last),
+            );
             for x in from..=to {
                 plot(image, x, y, colour);
             }
@@ -238,8 +278,13 @@ mod tests {
             let ideal = 1.0 + (x as f32 - 1.0) * 3.0 / 7.0;
             assert!((ys[0] as f32 - ideal).abs() <= 0.5, "column {x}: {ys:?}");
         }
-        line(&mut img, (-20.0, 5.0), (30.0, 5.0), white); // off both sides: no panic
+        line(&mut img, (-20.0, 5.0), (30.0, 5.0), white); // off both sides: clipped
         assert!((0..10).all(|x| img.get_pixel(x, 5) == &white));
+        // Far outside, or not finite (a diverged loss on a plot): clipped or skipped, at once.
+        line(&mut img, (0.0, 7.0), (1e30, 7.0), white);
+        assert!((0..10).all(|x| img.get_pixel(x, 7) == &white));
+        line(&mut img, (0.0, 0.0), (f32::INFINITY, f32::NAN), white);
+        line(&mut img, (-5.0, -5.0), (-1e9, -3.0), white);
     }
 
     #[test]
