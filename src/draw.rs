@@ -23,14 +23,12 @@ pub fn draw_text(image: &mut RgbImage, x: i64, y: i64, text: &str, colour: Rgb<u
                 }
                 for dy in 0..scale {
                     for dx in 0..scale {
-                        let (px, py) = (gx + col * scale + dx, y + row as i64 * scale + dy);
-                        if px >= 0
-                            && py >= 0
-                            && px < i64::from(image.width())
-                            && py < i64::from(image.height())
-                        {
-                            image.put_pixel(px as u32, py as u32, colour);
-                        }
+                        plot(
+                            image,
+                            gx + col * scale + dx,
+                            y + row as i64 * scale + dy,
+                            colour,
+                        );
                     }
                 }
             }
@@ -201,6 +199,7 @@ pub fn filled_polygon(image: &mut RgbImage, points: &[(i64, i64)], colour: Rgb<u
         .zip(points.iter().cycle().skip(1))
         .map(|(&a, &b)| (a, b))
         .collect();
+    let last = i64::from(image.width()) - 1;
     let mut crossings = Vec::new();
     for y in y_min..=y_max {
         // Where the row crosses each edge (an edge holds its upper end and not its lower, so that a
@@ -215,7 +214,6 @@ pub fn filled_polygon(image: &mut RgbImage, points: &[(i64, i64)], colour: Rgb<u
             }
         }
         crossings.sort_by(f64::total_cmp);
-        let last = i64::from(image.width()) - 1;
         for pair in crossings.chunks_exact(2) {
             let (from, to) = (
                 pair[0].ceil().max(0.0) as i64,

@@ -33,38 +33,6 @@ impl HuffmanCodes {
     }
 }
 
-/// `ZIGZAG_BITS[r][b]`: the zigzag-order bits of the coefficients of row `r` (natural indices
-/// `8r..8r+8`) whose bits are set in `b`.
-pub(super) static ZIGZAG_BITS: [[u64; 256]; 8] = zigzag_bits();
-
-const fn zigzag_bits() -> [[u64; 256]; 8] {
-    let mut position = [0u32; 64]; // zigzag position of each natural index
-    let mut i = 0;
-    while i < 64 {
-        position[ZIGZAG[i]] = i as u32;
-        i += 1;
-    }
-    let mut t = [[0u64; 256]; 8];
-    let mut row = 0;
-    while row < 8 {
-        let mut b = 0;
-        while b < 256 {
-            let mut bits = 0u64;
-            let mut col = 0;
-            while col < 8 {
-                if b >> col & 1 == 1 {
-                    bits |= 1 << position[row * 8 + col];
-                }
-                col += 1;
-            }
-            t[row][b] = bits;
-            b += 1;
-        }
-        row += 1;
-    }
-    t
-}
-
 /// Appends bits to the entropy-coded segment, most significant first.
 pub(super) struct BitWriter<'a> {
     out: &'a mut Vec<u8>,

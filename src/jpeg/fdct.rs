@@ -8,7 +8,7 @@
 //! arithmetic of integers), so it computes exactly the portable path's integers (a test compares them
 //! on random and extreme blocks); `COLDFORGE_PORTABLE=1` forces the portable one.
 
-use super::entropy::ZIGZAG_BITS;
+use super::tables::ZIGZAG_BITS;
 
 const CONST_BITS: i32 = 13;
 const PASS1_BITS: i32 = 2;

@@ -1,4 +1,5 @@
-//! The constant tables of a baseline JPEG: the zigzag order, the example quantization tables and the
+//! The constant tables of a baseline JPEG: the zigzag order (and a per-row lookup of it for bit masks),
+//! the example quantization tables and the
 //! example Huffman tables of the JPEG standard (ITU-T T.81, Annex K), and the IJG quality scaling that
 //! libjpeg (and so OpenCV and Pillow) applies to them.
 
@@ -8,6 +9,38 @@ pub(super) const ZIGZAG: [usize; 64] = [
     13, 6, 7, 14, 21, 28, 35, 42, 49, 56, 57, 50, 43, 36, 29, 22, 15, 23, 30, 37, 44, 51, 58, 59,
     52, 45, 38, 31, 39, 46, 53, 60, 61, 54, 47, 55, 62, 63,
 ];
+
+/// `ZIGZAG_BITS[r][b]`: the zigzag-order bits of the coefficients of row `r` (natural indices
+/// `8r..8r+8`) whose bits are set in `b`.
+pub(super) static ZIGZAG_BITS: [[u64; 256]; 8] = zigzag_bits();
+
+const fn zigzag_bits() -> [[u64; 256]; 8] {
+    let mut position = [0u32; 64]; // zigzag position of each natural index
+    let mut i = 0;
+    while i < 64 {
+        position[ZIGZAG[i]] = i as u32;
+        i += 1;
+    }
+    let mut t = [[0u64; 256]; 8];
+    let mut row = 0;
+    while row < 8 {
+        let mut b = 0;
+        while b < 256 {
+            let mut bits = 0u64;
+            let mut col = 0;
+            while col < 8 {
+                if b >> col & 1 == 1 {
+                    bits |= 1 << position[row * 8 + col];
+                }
+                col += 1;
+            }
+            t[row][b] = bits;
+            b += 1;
+        }
+        row += 1;
+    }
+    t
+}
 
 /// The standard's luminance quantization table (Table K.1), natural order, for quality 50.
 const LUMA_QUANT: [u16; 64] = [
