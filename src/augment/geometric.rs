@@ -13,22 +13,28 @@ pub fn rotation_shift(deg: f64, width: u32) -> u32 {
 pub fn rotate(image: &RgbImage, deg: f64) -> RgbImage {
     let row = image.width() as usize * 3;
     let shift = rotation_shift(deg, image.width()) as usize * 3;
-    let mut out = vec![0u8; image.as_raw().len()];
-    // Each row: its last `shift` bytes move to the front (two copies per row).
-    for (dst, src) in out
-        .chunks_exact_mut(row)
-        .zip(image.as_raw().chunks_exact(row))
-    {
-        dst[..shift].copy_from_slice(&src[row - shift..]);
-        dst[shift..].copy_from_slice(&src[..row - shift]);
+    let mut out = Vec::with_capacity(image.as_raw().len());
+    // Each row: its last `shift` bytes move to the front (two copies per row, nothing zeroed first).
+    for src in image.as_raw().chunks_exact(row) {
+        out.extend_from_slice(&src[row - shift..]);
+        out.extend_from_slice(&src[..row - shift]);
     }
     RgbImage::from_raw(image.width(), image.height(), out).expect("same size")
 }
 
-/// [`rotate`] in place.
+/// [`rotate`] in place: each row's tail is held aside while the rest moves right, so no second image
+/// is allocated (a recipe's last effect is often a rotation).
 pub fn rotate_mut(image: &mut RgbImage, deg: f64) {
-    if rotation_shift(deg, image.width()) != 0 {
-        *image = rotate(image, deg);
+    let row = image.width() as usize * 3;
+    let shift = rotation_shift(deg, image.width()) as usize * 3;
+    if shift == 0 {
+        return;
+    }
+    let mut tail = vec![0u8; shift];
+    for r in image.chunks_exact_mut(row) {
+        tail.copy_from_slice(&r[row - shift..]);
+        r.copy_within(..row - shift, shift);
+        r[..shift].copy_from_slice(&tail);
     }
 }
 
@@ -45,5 +51,10 @@ mod tests {
         assert_eq!(rotation_shift(-45.0, 8), 7);
         assert_eq!(rotation_shift(360.0, 8), 0);
         assert_eq!(rotation_shift(22.5, 8), 1, "0.5 rounds away from zero");
+        for deg in [0.0, 45.0, 90.0, 200.0, -30.0, 359.0] {
+            let mut in_place = img.clone();
+            rotate_mut(&mut in_place, deg);
+            assert_eq!(in_place, rotate(&img, deg), "{deg}°");
+        }
     }
 }

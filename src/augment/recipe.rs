@@ -115,8 +115,14 @@ impl Recipe {
     /// Applies the effects left to right to a copy of `image`.
     #[must_use = "the function does not modify the original image"]
     pub fn apply(&self, image: &RgbImage) -> RgbImage {
-        let mut out = image.clone();
-        self.apply_mut(&mut out);
+        // A leading rotation makes the copy itself (one pass over the image instead of two).
+        let (mut out, rest) = match self.0.split_first() {
+            Some((Effect::Rotate { deg }, rest)) => (super::geometric::rotate(image, *deg), rest),
+            _ => (image.clone(), &self.0[..]),
+        };
+        for e in rest {
+            e.apply_mut(&mut out);
+        }
         out
     }
 

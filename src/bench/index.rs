@@ -102,6 +102,7 @@ fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
         zstd: crate::shard::zstd_library(),
         shard_size: 4096,
         zstd_level: 3,
+        zstd_literals: crate::shard::Literals::Raw,
         container: Container::TarZst,
         classes: (0..ROOMS).map(|r| format!("room-{r}")).collect(),
         sources: keys.clone(),
@@ -208,7 +209,10 @@ fn write_real_shard(dir: &Path, header: &Header, real: usize) -> Result<Vec<(Str
                 &image,
                 meta.as_bytes(),
                 None,
-                3,
+                shard::Zstd {
+                    level: 3,
+                    literals: shard::Literals::for_codec(header.codec),
+                },
             )
         })
         .collect::<Result<Vec<_>>>()?;

@@ -120,6 +120,10 @@ pub struct Config {
     pub shard_size: usize,
     /// zstd level of the sample frames.
     pub zstd_level: i32,
+    /// How zstd stores the frames' literals: `raw` for JPEG and PNG payloads; absent (`auto`) for
+    /// `npy` and in folders written before the setting existed.
+    #[serde(default, skip_serializing_if = "crate::shard::Literals::is_default")]
+    pub zstd_literals: crate::shard::Literals,
     /// How the shards hold their samples (absent: the zstd container, as in older folders).
     #[serde(default, skip_serializing_if = "Container::is_default")]
     pub container: Container,
@@ -198,6 +202,7 @@ impl Config {
             zstd: crate::shard::zstd_library(),
             shard_size: settings.shard_size,
             zstd_level: settings.zstd_level,
+            zstd_literals: crate::shard::Literals::for_codec(settings.codec),
             container: settings.container,
             classes: sources
                 .iter()
@@ -236,6 +241,14 @@ impl Config {
     pub fn shard_range(&self, s: usize) -> std::ops::Range<usize> {
         let total = self.total();
         (s * self.shard_size).min(total)..((s + 1) * self.shard_size).min(total)
+    }
+
+    /// The zstd settings of the sample frames.
+    pub fn zstd(&self) -> crate::shard::Zstd {
+        crate::shard::Zstd {
+            level: self.zstd_level,
+            literals: self.zstd_literals,
+        }
     }
 
     /// The file name of shard `s` (`NAME-XXXXXX.tar.zst` or `.tar`).
@@ -326,6 +339,11 @@ impl Config {
             "zstd level",
             text(&self.zstd_level),
             text(&other.zstd_level),
+        );
+        field(
+            "zstd literals",
+            text(&self.zstd_literals),
+            text(&other.zstd_literals),
         );
         field("container", text(&self.container), text(&other.container));
         if self.sources != other.sources {
@@ -418,6 +436,7 @@ mod tests {
             zstd: crate::shard::zstd_library(),
             shard_size: 100,
             zstd_level: 3,
+            zstd_literals: crate::shard::Literals::Auto,
             container: Container::TarZst,
             classes: Vec::new(),
             sources: (0..7).map(|k| format!("s{k}")).collect(),

@@ -64,13 +64,17 @@ fn claim(out: &Path, config: &Config) -> Result<Config> {
     let path = out.join("materialize.json");
     if path.exists() {
         let old: Config = crate::files::read_json(&path)?;
-        // A folder begun by an older coldforge keeps the whole-list shuffle it was begun with, so its
-        // finished shards stay valid.
-        let same_but_order = Config {
+        // A folder begun by an older coldforge keeps the whole-list shuffle and the zstd literal
+        // handling (zstd's choice) it was begun with, so its finished shards stay valid and the rest
+        // are written the same way.
+        let same_but_older_settings = Config {
             order: old.order,
+            zstd_literals: old.zstd_literals,
             ..config.clone()
         };
-        if old.order.is_legacy() && old == same_but_order {
+        let older_or_same = (old.order == config.order || old.order.is_legacy())
+            && (old.zstd_literals == config.zstd_literals || old.zstd_literals.is_default());
+        if older_or_same && old == same_but_older_settings {
             return Ok(old);
         }
         if &old != config {
@@ -153,7 +157,7 @@ fn make_sample(
         &data,
         &json,
         config.class_of(&src.frame.room),
-        config.zstd_level,
+        config.zstd(),
     )?;
     Ok((key, frame))
 }
@@ -570,6 +574,59 @@ mod tests {
         };
         let e = run(&old, &other).unwrap_err().to_string();
         assert!(e.contains("holds another dataset"), "{e}");
+    }
+
+    /// A folder begun before `zstd_literals` existed (absent: zstd's own choice) is finished with that
+    /// choice, the same bytes a run with it gives; a new folder of PNG payloads stores literals raw.
+    #[test]
+    fn a_folder_begun_with_zstds_literal_choice_is_finished_with_it() {
+        let sources = tiny_sources();
+        let settings = Settings {
+            container: shard::Container::TarZst,
+            ..tiny_settings(300)
+        };
+        let config = Config::new(Plan::paper(), &sources, &settings).unwrap();
+        assert_eq!(config.zstd_literals, shard::Literals::Raw);
+        let older = Config {
+            zstd_literals: shard::Literals::Auto,
+            ..config.clone()
+        };
+        let written = serde_json::to_string(&older).unwrap();
+        assert!(!written.contains("zstd_literals"), "{written}");
+        let dirs = tempfile::tempdir().unwrap();
+        let run = |out: &Path, config: &Config| {
+            let stop = AtomicBool::new(false);
+            materialize_keeping(
+                out,
+                config,
+                &sources,
+                (0, 1),
+                &crate::progress::Silent,
+                &stop,
+                KEEP_SOURCES_BYTES,
+            )
+            .unwrap()
+        };
+        let (old, direct, new) = (
+            dirs.path().join("old"),
+            dirs.path().join("direct"),
+            dirs.path().join("new"),
+        );
+        std::fs::create_dir_all(&old).unwrap();
+        std::fs::write(old.join("materialize.json"), written).unwrap();
+        assert!(run(&old, &config).indexed);
+        let index = super::super::read_index(&old).unwrap();
+        assert_eq!(index.config.zstd_literals, shard::Literals::Auto);
+        let problems = super::super::verify::verify(&old, &index, &crate::progress::Silent);
+        assert!(problems.is_empty(), "{problems:?}");
+        assert!(run(&direct, &older).indexed);
+        assert!(run(&new, &config).indexed);
+        let shard = |dir: &Path| std::fs::read(dir.join(config.shard_name(0))).unwrap();
+        assert_eq!(shard(&old), shard(&direct));
+        let index = super::super::read_index(&new).unwrap();
+        assert_eq!(index.config.zstd_literals, shard::Literals::Raw);
+        let problems = super::super::verify::verify(&new, &index, &crate::progress::Silent);
+        assert!(problems.is_empty(), "{problems:?}");
     }
 
     /// Sources read block by block (none kept) give the same folder as sources kept across shards.

@@ -160,9 +160,9 @@ impl Container {
     }
 
     /// One sample's tar bytes as the container stores them.
-    fn seal(self, tar: Vec<u8>, level: i32) -> Result<Vec<u8>> {
+    fn seal(self, tar: Vec<u8>, zstd: Zstd) -> Result<Vec<u8>> {
         match self {
-            Container::TarZst => compress(&tar, level),
+            Container::TarZst => compress(&tar, zstd),
             Container::Tar => Ok(tar),
         }
     }
@@ -174,6 +174,45 @@ impl Container {
             Container::Tar => Ok(std::borrow::Cow::Borrowed(frame)),
         }
     }
+}
+
+/// How zstd treats the literals of a sample frame (the bytes it finds no match for: nearly all of an
+/// image payload). A setting of the dataset, recorded in `materialize.json`, since it can change bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Literals {
+    /// zstd tries Huffman coding on each block's literals and keeps it where it saves room (raw
+    /// pixels: `npy`). What an absent field means: folders written before the setting existed.
+    #[default]
+    #[serde(rename = "auto")]
+    Auto,
+    /// Stored as they are: JPEG and PNG payloads are entropy-coded already, so the Huffman attempt
+    /// costs time (about a tenth of a sample's work) and, on the paper plan's images, never pays.
+    #[serde(rename = "raw")]
+    Raw,
+}
+
+impl Literals {
+    /// The setting for payloads of `codec`: raw for the entropy-coded image formats.
+    pub fn for_codec(codec: Codec) -> Literals {
+        match codec {
+            Codec::Jpg | Codec::Png => Literals::Raw,
+            Codec::Npy => Literals::Auto,
+        }
+    }
+
+    /// Whether this is the default (which `materialize.json` leaves unwritten, as older folders have it).
+    pub fn is_default(&self) -> bool {
+        *self == Literals::default()
+    }
+}
+
+/// The zstd settings of sample frames: level and literal handling.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Zstd {
+    /// The compression level.
+    pub level: i32,
+    /// How literals are stored.
+    pub literals: Literals,
 }
 
 /// A sample's metadata, `KEY.json` (`schemas/sample.schema.json`).
@@ -223,8 +262,8 @@ pub struct ShardInfo {
     pub sha256: String,
 }
 
-/// A 512-byte-aligned tar member (ustar header, data, padding).
-fn tar_member(name: &str, data: &[u8]) -> Vec<u8> {
+/// Appends a 512-byte-aligned tar member (ustar header, data, padding) to `out`.
+fn tar_member(out: &mut Vec<u8>, name: &str, data: &[u8]) {
     let mut header = tar::Header::new_ustar();
     header
         .set_path(name)
@@ -236,11 +275,9 @@ fn tar_member(name: &str, data: &[u8]) -> Vec<u8> {
     header.set_gid(0);
     header.set_entry_type(tar::EntryType::Regular);
     header.set_cksum();
-    let mut out = Vec::with_capacity(512 + data.len() + 512);
     out.extend_from_slice(header.as_bytes());
     out.extend_from_slice(data);
     out.resize(out.len().div_ceil(512) * 512, 0);
-    out
 }
 
 /// One sample as `container` stores it: its tar members `KEY.<ext>`, `KEY.json` and, when a class is
@@ -256,14 +293,16 @@ pub fn sample_frame(
     image: &[u8],
     meta_json: &[u8],
     class: Option<u32>,
-    level: i32,
+    zstd: Zstd,
 ) -> Result<Vec<u8>> {
-    let mut tar = tar_member(&format!("{key}.{ext}"), image);
-    tar.extend(tar_member(&format!("{key}.json"), meta_json));
+    // The members one after another in one buffer (header, data, padding to 512 bytes each).
+    let mut tar = Vec::with_capacity(3 * 1024 + image.len() + meta_json.len());
+    tar_member(&mut tar, &format!("{key}.{ext}"), image);
+    tar_member(&mut tar, &format!("{key}.json"), meta_json);
     if let Some(c) = class {
-        tar.extend(tar_member(&format!("{key}.cls"), c.to_string().as_bytes()));
+        tar_member(&mut tar, &format!("{key}.cls"), c.to_string().as_bytes());
     }
-    container.seal(tar, level)
+    container.seal(tar, zstd)
 }
 
 /// The zstd library that compresses the sample frames, with its version (its output at a level
@@ -272,9 +311,9 @@ pub fn zstd_library() -> String {
     format!("libzstd {}", zstd::zstd_safe::version_string())
 }
 
-/// One zstd frame of `data` at `level`, with its content size and checksum.
-fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
-    use zstd::zstd_safe::{CCtx, CParameter, ResetDirective};
+/// One zstd frame of `data` with `zstd`'s settings, its content size and checksum.
+fn compress(data: &[u8], zstd: Zstd) -> Result<Vec<u8>> {
+    use zstd::zstd_safe::{CCtx, CParameter, ParamSwitch, ResetDirective};
     thread_local! {
         // One context per thread: making one per sample (and clearing its tables) cost more than
         // compressing some samples.
@@ -286,8 +325,12 @@ fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
         let cctx = slot.get_or_insert_with(CCtx::create);
         cctx.reset(ResetDirective::SessionAndParameters)
             .map_err(err)?;
-        cctx.set_parameter(CParameter::CompressionLevel(level))
+        cctx.set_parameter(CParameter::CompressionLevel(zstd.level))
             .map_err(err)?;
+        if zstd.literals == Literals::Raw {
+            cctx.set_parameter(CParameter::LiteralCompressionMode(ParamSwitch::Disable))
+                .map_err(err)?;
+        }
         cctx.set_parameter(CParameter::ChecksumFlag(true))
             .map_err(err)?;
         cctx.set_parameter(CParameter::ContentSizeFlag(true))
@@ -312,7 +355,13 @@ fn compress(data: &[u8], level: i32) -> Result<Vec<u8>> {
 /// # Errors
 /// A compressor failure.
 pub fn end_frame(container: Container) -> Result<Vec<u8>> {
-    container.seal(vec![0u8; 1024], 3)
+    container.seal(
+        vec![0u8; 1024],
+        Zstd {
+            level: 3,
+            literals: Literals::Auto,
+        },
+    )
 }
 
 /// A written shard: its size, its SHA-256 (hex) and each sample frame's (offset, length).
@@ -524,8 +573,12 @@ mod tests {
                 })
                 .collect();
             for level in [1, 3, 9, 19] {
+                let auto = Zstd {
+                    level,
+                    literals: Literals::Auto,
+                };
                 assert_eq!(
-                    compress(&data, level).unwrap(),
+                    compress(&data, auto).unwrap(),
                     streamed(&data, level),
                     "case {i}, level {level}"
                 );
@@ -566,6 +619,74 @@ mod tests {
         assert!(from_npy(b"junk").is_err());
     }
 
+    /// The literals-block types (0 raw, 1 RLE, 2 Huffman, 3 Huffman with the previous table) of each
+    /// compressed block of one zstd frame, read from the format's headers (RFC 8878, 3.1.1).
+    fn literal_block_types(frame: &[u8]) -> Vec<u8> {
+        assert_eq!(frame[..4], [0x28, 0xB5, 0x2F, 0xFD], "zstd magic");
+        let fhd = frame[4];
+        let single_segment = fhd & 0x20 != 0;
+        let fcs = match fhd >> 6 {
+            0 => usize::from(single_segment),
+            1 => 2,
+            2 => 4,
+            _ => 8,
+        };
+        let dict = [0, 1, 2, 4][usize::from(fhd & 3)];
+        let mut at = 5 + usize::from(!single_segment) + dict + fcs;
+        let mut types = Vec::new();
+        loop {
+            let h = u32::from(frame[at])
+                | u32::from(frame[at + 1]) << 8
+                | u32::from(frame[at + 2]) << 16;
+            let (last, kind, size) = (h & 1 == 1, (h >> 1) & 3, (h >> 3) as usize);
+            at += 3;
+            match kind {
+                2 => {
+                    types.push(frame[at] & 3);
+                    at += size;
+                }
+                1 => at += 1,
+                _ => at += size,
+            }
+            if last {
+                return types;
+            }
+        }
+    }
+
+    #[test]
+    fn raw_literals_store_what_huffman_coding_would_have_compressed() {
+        // Text literals Huffman-code well: auto codes them, raw leaves them; both decode to the data.
+        let mut state = 11u64;
+        let data: Vec<u8> = (0..40_000)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                b"abcdefgh"[(state >> 61) as usize]
+            })
+            .collect();
+        let frame = |literals| compress(&data, Zstd { level: 3, literals }).unwrap();
+        let (auto, raw) = (frame(Literals::Auto), frame(Literals::Raw));
+        for f in [&auto, &raw] {
+            assert_eq!(zstd::decode_all(&f[..]).unwrap(), data);
+        }
+        assert!(
+            literal_block_types(&auto).iter().any(|&t| t >= 2),
+            "{:?}",
+            literal_block_types(&auto)
+        );
+        let raw_types = literal_block_types(&raw);
+        assert!(
+            !raw_types.is_empty() && raw_types.iter().all(|&t| t <= 1),
+            "{raw_types:?}"
+        );
+        assert!(raw.len() > auto.len());
+        assert_eq!(Literals::for_codec(Codec::Jpg), Literals::Raw);
+        assert_eq!(Literals::for_codec(Codec::Png), Literals::Raw);
+        assert_eq!(Literals::for_codec(Codec::Npy), Literals::Auto);
+    }
+
     #[test]
     fn a_shard_reads_back_by_offset_and_as_one_tar_in_either_container() {
         for container in [Container::TarZst, Container::Tar] {
@@ -581,7 +702,10 @@ mod tests {
                         &[k as u8; 700],
                         b"{}",
                         class,
-                        3,
+                        Zstd {
+                            level: 3,
+                            literals: Literals::Raw,
+                        },
                     )
                     .unwrap()
                 })
@@ -639,9 +763,10 @@ mod tests {
 
     #[test]
     fn members_must_be_image_json_then_an_optional_class_number() {
-        let member = |name: &str, data: &[u8]| tar_member(name, data);
         let frame = |parts: &[(&str, &[u8])]| -> Vec<u8> {
-            parts.iter().flat_map(|(n, d)| member(n, d)).collect()
+            let mut out = Vec::new();
+            parts.iter().for_each(|(n, d)| tar_member(&mut out, n, d));
+            out
         };
         let ok = frame(&[("a.png", b"x"), ("a.json", b"{}"), ("a.cls", b"7")]);
         assert_eq!(split_frame(&ok, Container::Tar).unwrap().class, Some(7));
