@@ -110,18 +110,38 @@ fn calibrate_refuses_images_without_a_mirror_and_takes_overrides() {
         "cannot read"
     );
     wd.ok(&["synth", "--out", "b", "--frames", "8"]);
+    // A value given is held exactly while the rest is estimated around it.
+    let truth = truth_camera(&wd.join("b"));
+    let cx = format!("{:.1}", truth.cx + 0.3);
     wd.ok(&[
         "calibrate",
         "b/cold-freiburg/part_a/seq2_cloudy3",
         "--out",
         "c.json",
         "--cx",
-        "300.5",
+        &cx,
         "--size",
         "64x256",
     ]);
     let c = Calibration::load(&wd.join("c.json")).unwrap();
-    assert_eq!((c.cx, c.height, c.width), (300.5, 64, 256));
+    assert_eq!((c.cx.to_string(), c.height, c.width), (cx.clone(), 64, 256));
+    assert!(
+        (c.cy - truth.cy).abs() < 1.0 && (c.r_outer - truth.r_outer).abs() < 2.0,
+        "{c:?}"
+    );
+    // A centre 20 px off is held too, and then no mirror fits: said so, naming the value given.
+    let far = format!("{:.1}", truth.cx - 20.0);
+    assert_contains!(
+        wd.fails(&[
+            "calibrate",
+            "b/cold-freiburg/part_a/seq2_cloudy3",
+            "--out",
+            "c.json",
+            "--cx",
+            &far
+        ]),
+        &format!("cx = {far} held as given")
+    );
     assert_contains!(
         wd.fails(&[
             "calibrate",

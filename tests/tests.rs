@@ -3,6 +3,7 @@
 #[macro_use]
 mod util;
 
+mod cli_calibrate_real;
 mod cli_classify;
 mod cli_demo;
 mod cli_device;

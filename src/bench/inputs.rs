@@ -40,6 +40,7 @@ pub fn builtin_frame() -> Result<(Vec<u8>, Calibration)> {
         width: 512,
         theta0_deg: 0.0,
         masks: synth::robot_masks(512, 128),
+        confidence: None,
     };
     Ok((
         crate::image_io::encode_jpeg_portable(&img, synth::JPEG_QUALITY)?,

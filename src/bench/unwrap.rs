@@ -63,7 +63,17 @@ pub fn run(o: &Options) -> Result<Report> {
                     let grey = image::load_from_memory(&bytes)
                         .map_err(|e| Error::image(path, format!("cannot decode: {e}")))?
                         .to_luma8();
-                    calibrate::estimate(&[grey])?.calibration(128, 512)
+                    let est = calibrate::estimate(&[grey], &calibrate::Hints::default())?;
+                    if est.confidence < calibrate::MIN_CONFIDENCE {
+                        return Err(Error::invalid(format!(
+                            "{}: the mirror estimated from this one frame has confidence {:.2} (below {:.2}; {}): give its calibration with --calib",
+                            path.display(),
+                            est.confidence,
+                            calibrate::MIN_CONFIDENCE,
+                            est.figures()
+                        )));
+                    }
+                    est.calibration(128, 512)
                 }
             };
             (bytes, calib, path.display().to_string())

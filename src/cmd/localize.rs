@@ -59,6 +59,9 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         Some(path) => {
             let (h, w) = parse_size(&args.size)?;
             let calib = Calibration::load(path)?.resized(h, w);
+            if let Some(warning) = calib.low_confidence_warning(path) {
+                eprintln!("warning: {warning}");
+            }
             Some(Arc::new(FrameUnwrapper::new(calib, Filter::Bilinear)))
         }
         None => None,

@@ -116,6 +116,12 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         .transpose()?
         .unwrap_or((0, 1));
     let bars = global.bars();
+    if let Some(path) = &args.calib {
+        let calib = coldforge::omni::Calibration::load(path)?;
+        if let Some(warning) = calib.low_confidence_warning(path) {
+            eprintln!("warning: {warning}");
+        }
+    }
     let sources = dataset::load_sources(set, args.calib.as_deref(), &bars)?;
     let config = Config::new(plan, &sources, &settings)?;
     // Ctrl-C or SIGTERM: the shard in hand is finished, then the run stops (exit 1) and says to rerun.

@@ -60,6 +60,9 @@ struct Summary<'a> {
 pub fn run(args: &UnwrapArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut calib = Calibration::load(&args.calib)?;
+    if let Some(warning) = calib.low_confidence_warning(&args.calib) {
+        eprintln!("warning: {warning}");
+    }
     if let Some(size) = &args.size {
         let (h, w) = parse_size(size)?;
         calib = calib.resized(h, w);

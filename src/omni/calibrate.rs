@@ -1,17 +1,57 @@
 //! Estimating the mirror: centre and radii from a sequence's images.
 //!
 //! The mirror is the bright disc that stays while the scene moves. The mean of a sample of frames keeps
-//! its rims sharp and blurs the scene; rays cast from a first centre guess find, on each ray, the
-//! strongest fall from bright to dark (the outer rim) and the strongest rise before it (the inner rim,
-//! where the camera's dark reflection ends), to sub-pixel precision. One least-squares fit of two
-//! concentric circles, with outliers dropped, gives the centre and both radii; casting again from the new
-//! centre and refitting twice settles it.
+//! its rims sharp and blurs the scene (a single frame works too, with more scene edges to reject).
+//! Rays cast from a first centre guess offer, each, the falls into darkness that could be the outer rim
+//! (`rims`); the circle that most rays agree on is the outer rim, found by a seeded random search, so a
+//! rim that runs out of the frame, scene edges and rings on the housing do not mislead it. The inner rim
+//! is where the camera's dark reflection gives way to the scene around the whole circle. One
+//! least-squares fit of two concentric circles to both rims' points gives the centre and both radii,
+//! holding fixed whatever the user gave; casting again from the new centre and refitting twice settles
+//! it. The confidence says how far to trust the result, and `calibrate` refuses a low one.
 
 use super::Calibration;
+use super::circle::{self, CX, CY, RI, RO};
+use super::rims::{self, Grey, Held};
 use crate::{Error, Result};
 use image::GrayImage;
 use serde::Serialize;
-use std::f64::consts::PI;
+
+/// Below this confidence `coldforge calibrate` refuses to write the calibration (unless told to accept
+/// it) and `unwrap` warns about a file that holds one.
+pub const MIN_CONFIDENCE: f64 = 0.5;
+
+/// Values the user gives: the estimate holds each one fixed and estimates the rest.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Hints {
+    /// Centre x (px).
+    pub cx: Option<f64>,
+    /// Centre y (px).
+    pub cy: Option<f64>,
+    /// Inner radius (px).
+    pub r_inner: Option<f64>,
+    /// Outer radius (px).
+    pub r_outer: Option<f64>,
+}
+
+impl Hints {
+    fn centre(&self) -> Option<(f64, f64)> {
+        Some((self.cx?, self.cy?))
+    }
+
+    /// The names of the values given, in the calibration's field names.
+    pub fn names(&self) -> Vec<&'static str> {
+        [
+            ("cx", self.cx),
+            ("cy", self.cy),
+            ("r_inner", self.r_inner),
+            ("r_outer", self.r_outer),
+        ]
+        .into_iter()
+        .filter_map(|(n, v)| v.map(|_| n))
+        .collect()
+    }
+}
 
 /// The estimate and how much to trust it.
 #[derive(Debug, Clone, Serialize)]
@@ -24,22 +64,34 @@ pub struct Estimate {
     pub r_inner: f64,
     /// Outer radius (px).
     pub r_outer: f64,
-    /// 0…1: share of rays whose two rim points fit, times the rim contrast and fit quality terms.
+    /// 0…1: from the rims' support and residuals ([`confidence`], docs/calibration.md); 1 when every
+    /// value was given.
     pub confidence: f64,
-    /// Share of rays (of both rims) kept by the fit.
+    /// The values held as given (field names).
+    pub held: Vec<&'static str>,
+    /// Share of the rays that can see the outer rim (those that reach it inside the frame) whose rim
+    /// point fits the circle; None when the outer rim was not estimated.
+    pub outer_support: Option<f64>,
+    /// Share of the rays whose inner rim point fits; None when the inner radius was given.
+    pub inner_support: Option<f64>,
+    /// The smaller of the two supports (of the rims estimated).
     pub inliers: f64,
-    /// RMS distance of the kept outer rim points to their circle (px).
+    /// RMS distance of the kept outer rim points to their circle (px); 0 when not estimated.
     pub rms_outer: f64,
-    /// RMS distance of the kept inner rim points to their circle (px).
+    /// RMS distance of the kept inner rim points to their circle (px); 0 when not estimated.
     pub rms_inner: f64,
-    /// Mean brightness of the annulus divided by that of the inner disc and the outside.
+    /// Mean brightness just inside the outer rim over that just outside it.
+    pub contrast_outer: Option<f64>,
+    /// Mean brightness just outside the inner rim (the scene) over that just inside it (the camera).
+    pub contrast_inner: Option<f64>,
+    /// The smaller of the two contrasts (of the rims estimated).
     pub contrast: f64,
     /// Frames averaged.
     pub frames: usize,
 }
 
 impl Estimate {
-    /// As a calibration with a `height × width` panorama.
+    /// As a calibration with a `height × width` panorama, its confidence recorded.
     pub fn calibration(&self, height: u32, width: u32) -> Calibration {
         Calibration {
             cx: self.cx,
@@ -50,7 +102,23 @@ impl Estimate {
             width,
             theta0_deg: 0.0,
             masks: Vec::new(),
+            confidence: Some((self.confidence * 1000.0).round() / 1000.0),
         }
+    }
+
+    /// The figures behind the confidence, for messages.
+    pub fn figures(&self) -> String {
+        let pct = |v: Option<f64>| v.map_or("given".to_string(), |s| format!("{:.0} %", s * 100.0));
+        let ratio = |v: Option<f64>| v.map_or("given".to_string(), |c| format!("{c:.1}"));
+        format!(
+            "rays fitting the outer rim {}, the inner rim {}; rim RMS {:.2} / {:.2} px; contrast {} / {}",
+            pct(self.outer_support),
+            pct(self.inner_support),
+            self.rms_outer,
+            self.rms_inner,
+            ratio(self.contrast_outer),
+            ratio(self.contrast_inner)
+        )
     }
 }
 
@@ -79,28 +147,6 @@ pub fn mean_image(frames: &[GrayImage]) -> Result<(u32, u32, Vec<f32>)> {
     let n = frames.len() as f32;
     sum.iter_mut().for_each(|s| *s /= n);
     Ok((w, h, sum))
-}
-
-struct Mean<'a> {
-    w: usize,
-    h: usize,
-    px: &'a [f32],
-}
-
-impl Mean<'_> {
-    fn at(&self, x: f64, y: f64) -> Option<f64> {
-        if x < 0.0 || y < 0.0 || x > (self.w - 1) as f64 || y > (self.h - 1) as f64 {
-            return None;
-        }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        let (x1, y1) = ((x0 + 1).min(self.w - 1), (y0 + 1).min(self.h - 1));
-        let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-        let p = |xx: usize, yy: usize| f64::from(self.px[yy * self.w + xx]);
-        Some(
-            (p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx) * (1.0 - fy)
-                + (p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx) * fy,
-        )
-    }
 }
 
 /// Otsu's threshold of a histogram of 0..=255 values.
@@ -133,260 +179,233 @@ fn otsu(values: &[f32]) -> f64 {
     best_t as f64 + 0.5
 }
 
-const RAYS: usize = 720;
-const STEP: f64 = 0.5;
-
-/// Points in the image plane (px).
-type Points = Vec<(f64, f64)>;
-
-/// Rim points found along rays from `c`: (outer points, inner points).
-fn rim_points(m: &Mean, c: (f64, f64)) -> (Points, Points) {
-    let mut outer = Vec::with_capacity(RAYS);
-    let mut inner = Vec::with_capacity(RAYS);
-    let mut profile: Vec<f64> = Vec::with_capacity(1024);
-    for k in 0..RAYS {
-        let a = 2.0 * PI * k as f64 / RAYS as f64;
-        let (dx, dy) = (a.cos(), a.sin());
-        profile.clear();
-        while let Some(v) = m.at(
-            c.0 + dx * STEP * profile.len() as f64,
-            c.1 + dy * STEP * profile.len() as f64,
-        ) {
-            profile.push(v);
-        }
-        if profile.len() < 16 {
-            continue;
-        }
-        // Central differences over ±1 px.
-        let d: Vec<f64> = (0..profile.len())
-            .map(|i| {
-                if i < 2 || i + 2 >= profile.len() {
-                    0.0
-                } else {
-                    profile[i + 2] - profile[i - 2]
-                }
-            })
-            .collect();
-        let Some(o) = (0..d.len()).min_by(|&a, &b| d[a].total_cmp(&d[b])) else {
-            continue;
-        };
-        if d[o] >= -10.0 {
-            continue;
-        }
-        let Some(i) = (2..o.saturating_sub(8)).max_by(|&a, &b| d[a].total_cmp(&d[b])) else {
-            continue;
-        };
-        let refine = |i: usize| -> f64 {
-            if i == 0 || i + 1 >= d.len() {
-                return i as f64;
-            }
-            let (a, b, cc) = (d[i - 1], d[i], d[i + 1]);
-            let den = a - 2.0 * b + cc;
-            if den.abs() < 1e-12 {
-                i as f64
-            } else {
-                i as f64 + 0.5 * (a - cc) / den
-            }
-        };
-        let ro = refine(o) * STEP;
-        outer.push((c.0 + dx * ro, c.1 + dy * ro));
-        if d[i] > 10.0 {
-            let ri = refine(i) * STEP;
-            inner.push((c.0 + dx * ri, c.1 + dy * ri));
-        }
-    }
-    (outer, inner)
-}
-
-/// Least squares of two concentric circles (Kåsa's algebraic fit with a shared centre):
-/// x² + y² = 2a·x + 2b·y + e_k. Returns (a, b, r_outer, r_inner).
-fn fit_concentric(outer: &[(f64, f64)], inner: &[(f64, f64)]) -> Option<(f64, f64, f64, f64)> {
-    // Normal equations of the unknowns (a, b, e_outer, e_inner).
-    let mut ata = [[0f64; 4]; 4];
-    let mut atb = [0f64; 4];
-    // Centre the coordinates for conditioning.
-    let all: Vec<&(f64, f64)> = outer.iter().chain(inner).collect();
-    let n = all.len() as f64;
-    if outer.len() < 8 || inner.len() < 8 {
-        return None;
-    }
-    let (mx, my) = (
-        all.iter().map(|p| p.0).sum::<f64>() / n,
-        all.iter().map(|p| p.1).sum::<f64>() / n,
+/// Mean brightness of the pixels (inside the image) whose distance from `c` lies in `a..b`.
+fn ring_mean(g: &Grey, c: (f64, f64), a: f64, b: f64) -> f64 {
+    let (x0, x1) = (
+        (c.0 - b).floor().max(0.0) as usize,
+        ((c.0 + b).ceil().max(0.0) as usize).min(g.w - 1),
     );
-    for (set, pts) in [(2usize, outer), (3usize, inner)] {
-        for &(x, y) in pts {
-            let (x, y) = (x - mx, y - my);
-            let row = [
-                2.0 * x,
-                2.0 * y,
-                if set == 2 { 1.0 } else { 0.0 },
-                if set == 3 { 1.0 } else { 0.0 },
-            ];
-            let rhs = x * x + y * y;
-            for r in 0..4 {
-                for c in 0..4 {
-                    ata[r][c] += row[r] * row[c];
-                }
-                atb[r] += row[r] * rhs;
+    let (y0, y1) = (
+        (c.1 - b).floor().max(0.0) as usize,
+        ((c.1 + b).ceil().max(0.0) as usize).min(g.h - 1),
+    );
+    let (mut sum, mut n) = (0.0f64, 0.0f64);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let r = (x as f64 - c.0).hypot(y as f64 - c.1);
+            if r >= a && r < b {
+                sum += f64::from(g.px[y * g.w + x]);
+                n += 1.0;
             }
         }
     }
-    let sol = solve4(ata, atb)?;
-    let (a, b) = (sol[0], sol[1]);
-    let ro2 = sol[2] + a * a + b * b;
-    let ri2 = sol[3] + a * a + b * b;
-    (ro2 > 0.0 && ri2 > 0.0).then(|| (a + mx, b + my, ro2.sqrt(), ri2.sqrt()))
+    if n == 0.0 { f64::NAN } else { sum / n }
 }
 
-fn solve4(mut m: [[f64; 4]; 4], mut v: [f64; 4]) -> Option<[f64; 4]> {
-    for col in 0..4 {
-        let pivot = (col..4).max_by(|&a, &b| m[a][col].abs().total_cmp(&m[b][col].abs()))?;
-        if m[pivot][col].abs() < 1e-12 {
-            return None;
-        }
-        m.swap(col, pivot);
-        v.swap(col, pivot);
-        for r in 0..4 {
-            if r != col {
-                let f = m[r][col] / m[col][col];
-                let pivot_row = m[col];
-                for (x, p) in m[r].iter_mut().zip(pivot_row).skip(col) {
-                    *x -= f * p;
-                }
-                v[r] -= f * v[col];
-            }
-        }
-    }
-    Some(std::array::from_fn(|i| v[i] / m[i][i]))
+/// How far to trust a fit (0…1) from the smaller share of rays that agree on a rim (`support`) and the
+/// larger RMS residual of the rim points (px). Half the rays that could see a rim agreeing is full
+/// support: a robot's mast, a frame's border or padding hides parts of a real rim, while a circle that
+/// scene edges agree on by chance gathers far fewer. The residual counts at the scale of COLD's mirror
+/// (r_outer ≈ 212 px), so a pixel on a large frame weighs less than on a small one; 2 px there is no
+/// fit at all.
+pub fn confidence(support: f64, rms: f64, r_outer: f64) -> f64 {
+    let rms_scaled = rms * 212.0 / r_outer;
+    (support / 0.5).clamp(0.0, 1.0) * (1.0 - rms_scaled / 2.0).clamp(0.0, 1.0)
 }
 
-fn residuals(pts: &[(f64, f64)], c: (f64, f64), r: f64) -> Vec<f64> {
-    pts.iter()
-        .map(|p| (p.0 - c.0).hypot(p.1 - c.1) - r)
-        .collect()
-}
-
-fn rms(v: &[f64]) -> f64 {
-    if v.is_empty() {
-        f64::INFINITY
-    } else {
-        (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
-    }
-}
-
-/// Keeps the points within max(1.5 px, 3 × the median absolute residual).
-fn keep_inliers(pts: &[(f64, f64)], c: (f64, f64), r: f64) -> Vec<(f64, f64)> {
-    let res = residuals(pts, c, r);
-    let mut abs: Vec<f64> = res.iter().map(|x| x.abs()).collect();
-    abs.sort_by(f64::total_cmp);
-    let mad = abs.get(abs.len() / 2).copied().unwrap_or(0.0);
-    let tol = (3.0 * mad).max(1.5);
-    pts.iter()
-        .zip(&res)
-        .filter(|(_, e)| e.abs() <= tol)
-        .map(|(p, _)| *p)
-        .collect()
-}
-
-/// Estimates the mirror from grey frames of one camera.
+/// Estimates the mirror from grey frames of one camera, holding the values in `hints` fixed.
 ///
 /// # Errors
-/// When the frames do not show a mirror: too little contrast between the disc and its surroundings,
-/// rims that rays do not find, or radii that make no sense — with the figures measured.
-pub fn estimate(frames: &[GrayImage]) -> Result<Estimate> {
+/// When the frames do not show a mirror: no rim that rays agree on, too little contrast across a rim
+/// that was estimated, or radii that make no sense — with the figures measured and what to give by hand.
+pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
     let (w, h, px) = mean_image(frames)?;
-    let m = Mean {
+    let g = Grey {
         w: w as usize,
         h: h as usize,
         px: &px,
     };
-    // First guess: the centroid of the bright pixels.
+    let held_names = hints.names();
+    let given: Vec<String> = [
+        ("cx", hints.cx),
+        ("cy", hints.cy),
+        ("r_inner", hints.r_inner),
+        ("r_outer", hints.r_outer),
+    ]
+    .iter()
+    .filter_map(|(n, v)| v.map(|v| format!("{n} = {v}")))
+    .collect();
+    let refuse = |why: String| {
+        if given.is_empty() {
+            Error::invalid(format!(
+                "these images do not show a catadioptric mirror ({why}); give the calibration by hand (--cx, --cy, --r-inner, --r-outer)"
+            ))
+        } else {
+            Error::invalid(format!(
+                "no mirror fits these images with {} held as given ({why}); check the values you gave, or leave them out to estimate them",
+                given.join(", ")
+            ))
+        }
+    };
+    if let (Some(cx), Some(cy), Some(r_inner), Some(r_outer)) =
+        (hints.cx, hints.cy, hints.r_inner, hints.r_outer)
+    {
+        return Ok(Estimate {
+            cx,
+            cy,
+            r_inner,
+            r_outer,
+            confidence: 1.0,
+            held: held_names,
+            outer_support: None,
+            inner_support: None,
+            inliers: 1.0,
+            rms_outer: 0.0,
+            rms_inner: 0.0,
+            contrast_outer: None,
+            contrast_inner: None,
+            contrast: f64::INFINITY,
+            frames: frames.len(),
+        });
+    }
+    // First guess: the centroid of the bright pixels (or the centre given).
     let t = otsu(&px);
-    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0.0f64);
     for (k, &v) in px.iter().enumerate() {
         if f64::from(v) > t {
-            sx += (k % w as usize) as f64;
-            sy += (k / w as usize) as f64;
+            sx += (k % g.w) as f64;
+            sy += (k / g.w) as f64;
             n += 1.0;
         }
     }
-    let refuse = |why: String| {
-        Error::invalid(format!(
-            "these images do not show a catadioptric mirror ({why}); give the calibration by hand (--cx, --cy, --r-inner, --r-outer)"
-        ))
-    };
-    if n < 100.0 {
+    if n < 100.0 && hints.centre().is_none() {
         return Err(refuse("no bright disc".into()));
     }
-    let mut c = (sx / n, sy / n);
-    let mut fit = None;
-    let mut kept = (Vec::new(), Vec::new());
-    for _ in 0..3 {
-        let (outer, inner) = rim_points(&m, c);
-        let Some(mut f) = fit_concentric(&outer, &inner) else {
-            break;
-        };
-        let (mut o, mut i) = (outer.clone(), inner.clone());
-        for _ in 0..3 {
-            o = keep_inliers(&outer, (f.0, f.1), f.2);
-            i = keep_inliers(&inner, (f.0, f.1), f.3);
-            match fit_concentric(&o, &i) {
-                Some(g) => f = g,
-                None => break,
-            }
-        }
-        c = (f.0, f.1);
-        fit = Some(f);
-        kept = (o, i);
-    }
-    let Some((cx, cy, r_outer, r_inner)) = fit else {
-        return Err(refuse(
-            "no rims found along rays from the bright centre".into(),
-        ));
+    let held = Held {
+        centre: hints.centre(),
+        r_outer: hints.r_outer,
     };
-    let inliers = (kept.0.len() + kept.1.len()) as f64 / (2 * RAYS) as f64;
-    let (rms_outer, rms_inner) = (
-        rms(&residuals(&kept.0, (cx, cy), r_outer)),
-        rms(&residuals(&kept.1, (cx, cy), r_inner)),
-    );
-    // Contrast: the annulus against the inner disc and the ring just outside the mirror.
-    let (mut ring, mut ring_n, mut dark, mut dark_n) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for (k, &v) in px.iter().enumerate() {
-        let (x, y) = ((k % w as usize) as f64, (k / w as usize) as f64);
-        let r = (x - cx).hypot(y - cy);
-        if r > r_inner + 3.0 && r < r_outer - 3.0 {
-            ring += f64::from(v);
-            ring_n += 1.0;
-        } else if r < r_inner - 3.0 || (r > r_outer + 3.0 && r < r_outer + 25.0) {
-            dark += f64::from(v);
-            dark_n += 1.0;
+    let fixed = [
+        hints.cx.is_some(),
+        hints.cy.is_some(),
+        hints.r_outer.is_some(),
+        hints.r_inner.is_some(),
+    ];
+    let estimate_outer = held.centre.is_none() || held.r_outer.is_none();
+    let estimate_inner = hints.r_inner.is_none();
+    let mut m = [
+        hints.cx.unwrap_or(sx / n.max(1.0)),
+        hints.cy.unwrap_or(sy / n.max(1.0)),
+        hints.r_outer.unwrap_or(0.0),
+        hints.r_inner.unwrap_or(0.0),
+    ];
+    let (mut outer, mut inner) = (Vec::new(), Vec::new());
+    for _ in 0..3 {
+        let rays = rims::cast(&g, (m[CX], m[CY]), t);
+        if estimate_outer {
+            let Some(((x, y, r), support)) = rims::outer_rim(&g, &rays, held) else {
+                return Err(refuse(format!(
+                    "no rim that a fifth of the rays from ({:.0}, {:.0}) agree on",
+                    m[CX], m[CY]
+                )));
+            };
+            let start = [
+                hints.cx.unwrap_or(x),
+                hints.cy.unwrap_or(y),
+                hints.r_outer.unwrap_or(r),
+                m[RI],
+            ];
+            let only_outer = [fixed[CX], fixed[CY], fixed[RO], true];
+            let fit = circle::fit_concentric(&support, &[], start, only_outer).unwrap_or(start);
+            outer = rims::keep_inliers(&support, (fit[CX], fit[CY]), fit[RO]);
+            m = circle::fit_concentric(&outer, &[], fit, only_outer).unwrap_or(fit);
+        }
+        if estimate_inner {
+            let c = (m[CX], m[CY]);
+            let Some(r) = rims::inner_radius(&g, c, m[RO]) else {
+                return Err(refuse(
+                    "no dark camera reflection at the centre: give --r-inner".into(),
+                ));
+            };
+            inner = rims::keep_inliers(&rims::inner_points(&rays, c, r), c, r);
+            m[RI] = r;
+        }
+        if let Some(joint) = circle::fit_concentric(&outer, &inner, m, fixed) {
+            m = joint;
+        }
+        if estimate_outer {
+            outer = rims::keep_inliers(&outer, (m[CX], m[CY]), m[RO]);
+        }
+        if estimate_inner {
+            inner = rims::keep_inliers(&inner, (m[CX], m[CY]), m[RI]);
         }
     }
-    let contrast = (ring / ring_n.max(1.0)) / (dark / dark_n.max(1.0)).max(1.0);
+    let c = (m[CX], m[CY]);
+    let (cx, cy, r_outer, r_inner) = (m[CX], m[CY], m[RO], m[RI]);
     if !(r_inner >= 3.0 && r_outer > r_inner + 10.0) {
+        let why = format!(
+            "r_inner {r_inner:.1} px, r_outer {r_outer:.1} px (need r_inner ≥ 3 and r_outer > r_inner + 10)"
+        );
+        return Err(if fixed[RO] || fixed[RI] {
+            Error::invalid(format!(
+                "the radii do not fit together: {why}, with {} as given and the rest estimated",
+                held_names.join(", ")
+            ))
+        } else {
+            refuse(format!("implausible radii: {why}"))
+        });
+    }
+    let support = |pts: &[(f64, f64)], r: f64| {
+        (pts.len() as f64 / rims::visible_rays(&g, c, r).max(1) as f64).min(1.0)
+    };
+    let outer_support = estimate_outer.then(|| support(&outer, r_outer));
+    let inner_support = estimate_inner.then(|| support(&inner, r_inner));
+    let rms_of = |pts: &[(f64, f64)], r: f64| {
+        if pts.is_empty() {
+            0.0
+        } else {
+            circle::rms(&circle::residuals(pts, c, r))
+        }
+    };
+    let (rms_outer, rms_inner) = (rms_of(&outer, r_outer), rms_of(&inner, r_inner));
+    let band_o = (0.05 * r_outer).max(6.0);
+    let contrast_outer = estimate_outer.then(|| {
+        ring_mean(&g, c, r_outer - band_o, r_outer - 3.0)
+            / ring_mean(&g, c, r_outer + 3.0, r_outer + band_o).max(1.0)
+    });
+    let band_i = (0.15 * r_inner).max(4.0);
+    let contrast_inner = estimate_inner.then(|| {
+        ring_mean(&g, c, r_inner + 3.0, r_inner + band_i)
+            / ring_mean(&g, c, (r_inner - band_i).max(0.0), r_inner - 3.0).max(1.0)
+    });
+    let low = |v: Option<f64>| v.is_some_and(|c| c.is_nan() || c < 1.5);
+    if low(contrast_outer) || low(contrast_inner) {
+        let show = |v: Option<f64>| v.map_or("given".into(), |c| format!("{c:.2}"));
         return Err(refuse(format!(
-            "implausible radii: inner {r_inner:.1} px, outer {r_outer:.1} px"
+            "rim contrast {} outer, {} inner (need ≥ 1.5 across each rim estimated)",
+            show(contrast_outer),
+            show(contrast_inner)
         )));
     }
-    if contrast < 1.5 || inliers < 0.5 {
-        return Err(refuse(format!(
-            "rim contrast {contrast:.2} (need ≥ 1.5), rays fitting both rims {:.0} % (need ≥ 50 %)",
-            inliers * 100.0
-        )));
-    }
-    let confidence = inliers.min(1.0)
-        * ((contrast - 1.0) / 2.0).clamp(0.0, 1.0)
-        * (1.0 - (rms_outer + rms_inner) / 4.0).clamp(0.0, 1.0);
+    let smallest =
+        |a: Option<f64>, b: Option<f64>| a.into_iter().chain(b).fold(f64::INFINITY, f64::min);
+    let inliers = smallest(outer_support, inner_support);
+    let contrast = smallest(contrast_outer, contrast_inner);
+    let confidence = confidence(inliers, rms_outer.max(rms_inner), r_outer);
     Ok(Estimate {
         cx,
         cy,
         r_inner,
         r_outer,
         confidence,
+        held: held_names,
+        outer_support,
+        inner_support,
         inliers,
         rms_outer,
         rms_inner,
+        contrast_outer,
+        contrast_inner,
         contrast,
         frames: frames.len(),
     })
@@ -557,7 +576,7 @@ mod tests {
     #[test]
     fn finds_an_off_centre_disc_to_a_fraction_of_a_pixel() {
         let frames: Vec<GrayImage> = (0..8).map(|s| disc(163.4, 117.8, 22.0, 101.5, s)).collect();
-        let e = estimate(&frames).unwrap();
+        let e = estimate(&frames, &Hints::default()).unwrap();
         assert!(
             (e.cx - 163.4).abs() < 0.3 && (e.cy - 117.8).abs() < 0.3,
             "{e:?}"
@@ -579,20 +598,23 @@ mod tests {
             })
             .collect();
         assert!(
-            estimate(&noise)
+            estimate(&noise, &Hints::default())
                 .unwrap_err()
                 .to_string()
                 .contains("do not show a catadioptric mirror")
         );
         let flat = vec![GrayImage::from_pixel(320, 240, image::Luma([128]))];
-        assert!(estimate(&flat).is_err());
+        assert!(estimate(&flat, &Hints::default()).is_err());
     }
 
     #[test]
     fn frames_of_different_sizes_are_an_error() {
-        let err = estimate(&[GrayImage::new(10, 10), GrayImage::new(12, 10)])
-            .unwrap_err()
-            .to_string();
+        let err = estimate(
+            &[GrayImage::new(10, 10), GrayImage::new(12, 10)],
+            &Hints::default(),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("frame 1 is 12×10"));
     }
 }

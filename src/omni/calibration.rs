@@ -38,6 +38,9 @@ pub struct Calibration {
     /// Rectangles of the panorama to mask (the robot's body).
     #[serde(default)]
     pub masks: Vec<MaskRect>,
+    /// How far `coldforge calibrate` trusted its estimate (0…1); absent in files written by hand.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<f64>,
 }
 
 impl Calibration {
@@ -101,6 +104,21 @@ impl Calibration {
         }
     }
 
+    /// A warning when the file records a confidence below [`super::calibrate::MIN_CONFIDENCE`]: its
+    /// panoramas may be cut wrong.
+    pub fn low_confidence_warning(&self, path: &std::path::Path) -> Option<String> {
+        let c = self.confidence?;
+        (c < super::calibrate::MIN_CONFIDENCE).then(|| {
+            format!(
+                "{}: this calibration was accepted at confidence {c:.2} (below {:.2}); check its panoramas \
+                 (a contact sheet of a few) before using them, or calibrate again with the values you know \
+                 (--cx --cy --r-inner --r-outer)",
+                path.display(),
+                super::calibrate::MIN_CONFIDENCE
+            )
+        })
+    }
+
     /// Writes the calibration as pretty JSON, atomically.
     ///
     /// # Errors
@@ -150,9 +168,20 @@ mod tests {
                 w: 2,
                 h: 4,
             }],
+            confidence: Some(0.42),
         };
         c.save(&p).unwrap();
         assert_eq!(Calibration::load(&p).unwrap(), c);
+        assert!(
+            c.low_confidence_warning(&p)
+                .unwrap()
+                .contains("confidence 0.42")
+        );
+        let trusted = Calibration {
+            confidence: Some(0.9),
+            ..c.clone()
+        };
+        assert!(trusted.low_confidence_warning(&p).is_none());
         let half = c.resized(2, 4);
         assert_eq!(
             (half.height, half.width, half.masks[0]),

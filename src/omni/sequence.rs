@@ -1,5 +1,6 @@
 //! Calibrating a sequence (`coldforge calibrate`): pick frames spread over its omni images, estimate the
-//! mirror, apply the user's overrides, check the result against the frames, find the robot's body.
+//! mirror holding the user's values fixed, refuse a low confidence, check the result against the frames,
+//! find the robot's body.
 
 use super::Calibration;
 use super::calibrate::{self, Estimate};
@@ -32,6 +33,24 @@ pub struct Options {
     pub masks: bool,
     /// Body threshold (grey-level standard deviation); None: 3 × the housing's noise, within 3..15.
     pub mask_threshold: Option<f64>,
+    /// Write the calibration even when its confidence is below [`calibrate::MIN_CONFIDENCE`].
+    pub accept_low_confidence: bool,
+}
+
+/// Frames needed to tell the robot's body (static) from the scene (moving).
+pub const MASK_MIN_FRAMES: usize = 8;
+
+/// A sequence's calibration and how it was reached.
+#[derive(Debug, Clone)]
+pub struct SequenceCalibration {
+    /// The calibration to write.
+    pub calibration: Calibration,
+    /// The estimate behind it.
+    pub estimate: Estimate,
+    /// The frames' size (width, height).
+    pub frame_size: (u32, u32),
+    /// What the user should know about the result (e.g. masks skipped, a low confidence accepted).
+    pub notes: Vec<String>,
 }
 
 /// The omni JPEGs of a sequence folder (or of a folder of images), sorted by name.
@@ -62,12 +81,12 @@ pub fn omni_images(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Estimates the calibration of `o.dir` and the frame size it was estimated on.
+/// Estimates the calibration of `o.dir`, holding the values the user gave.
 ///
 /// # Errors
-/// No frames, an image that does not decode, frames that show no mirror, overrides that make the
-/// calibration unusable.
-pub fn calibrate_sequence(o: &Options) -> Result<(Calibration, Estimate, (u32, u32))> {
+/// No frames, an image that does not decode, frames that show no mirror, a confidence below
+/// [`calibrate::MIN_CONFIDENCE`] (unless accepted), given values that make the calibration unusable.
+pub fn calibrate_sequence(o: &Options) -> Result<SequenceCalibration> {
     if o.frames == 0 {
         return Err(Error::invalid("--frames must be at least 1"));
     }
@@ -82,23 +101,59 @@ pub fn calibrate_sequence(o: &Options) -> Result<(Calibration, Estimate, (u32, u
                 .map_err(|e| Error::image(p, format!("cannot decode: {e}")))
         })
         .collect::<Result<_>>()?;
-    let est = calibrate::estimate(&frames)
+    let hints = calibrate::Hints {
+        cx: o.cx,
+        cy: o.cy,
+        r_inner: o.r_inner,
+        r_outer: o.r_outer,
+    };
+    let est = calibrate::estimate(&frames, &hints)
         .map_err(|e| e.context(format!("cannot calibrate {}", o.dir.display())))?;
+    let mut notes = Vec::new();
+    if est.confidence < calibrate::MIN_CONFIDENCE {
+        let why = format!(
+            "confidence {:.2} is below {:.2} (centre ({:.1}, {:.1}), radii {:.1} / {:.1} px; {})",
+            est.confidence,
+            calibrate::MIN_CONFIDENCE,
+            est.cx,
+            est.cy,
+            est.r_inner,
+            est.r_outer,
+            est.figures()
+        );
+        if !o.accept_low_confidence {
+            return Err(Error::invalid(format!(
+                "cannot calibrate {}: {why}. Check that the frames show the whole mirror, sharp and not \
+                 overexposed; give the values you know (--cx --cy --r-inner --r-outer: the rest is estimated \
+                 around them); or pass --accept-low-confidence to write it anyway (the file records the \
+                 confidence and `unwrap` warns)",
+                o.dir.display()
+            )));
+        }
+        notes.push(format!("accepted although {why}"));
+    }
     let mut calib = est.calibration(o.height, o.width);
     calib.theta0_deg = o.theta0_deg;
-    calib.cx = o.cx.unwrap_or(calib.cx);
-    calib.cy = o.cy.unwrap_or(calib.cy);
-    calib.r_inner = o.r_inner.unwrap_or(calib.r_inner);
-    calib.r_outer = o.r_outer.unwrap_or(calib.r_outer);
     let (w, h) = frames[0].dimensions();
     calib
         .validate(w, h)
-        .map_err(|e| e.context("the calibration (with your overrides) is not usable"))?;
-    if o.masks {
+        .map_err(|e| e.context("the calibration (with the values you gave) is not usable"))?;
+    if o.masks && frames.len() < MASK_MIN_FRAMES {
+        notes.push(format!(
+            "no robot-body masks: telling the body from the scene needs at least {MASK_MIN_FRAMES} frames, \
+             and {} were read",
+            frames.len()
+        ));
+    } else if o.masks {
         let threshold = o
             .mask_threshold
             .unwrap_or_else(|| (3.0 * calibrate::housing_noise(&frames, &calib)).clamp(3.0, 15.0));
         calib.masks = calibrate::static_masks(&frames, &calib, threshold)?;
     }
-    Ok((calib, est, (w, h)))
+    Ok(SequenceCalibration {
+        calibration: calib,
+        estimate: est,
+        frame_size: (w, h),
+        notes,
+    })
 }

@@ -454,6 +454,7 @@ mod tests {
             width: 64,
             theta0_deg: 0.0,
             masks: vec![],
+            confidence: None,
         }
     }
 

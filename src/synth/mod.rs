@@ -270,6 +270,7 @@ pub fn synthesize(opts: &SynthOptions, progress: &dyn Progress) -> Result<SynthT
             width: pano_size.0,
             theta0_deg: 0.0,
             masks: robot_masks(pano_size.0, pano_size.1),
+            confidence: None,
         },
         panorama: geometry,
         lab: LAB_PART.0,

@@ -330,6 +330,7 @@ pub fn image_input(data: &[u8]) {
         width: 32,
         theta0_deg: 90.0,
         masks: Vec::new(),
+        confidence: None,
     };
     if let Ok(map) = UnwrapMap::new(&calib, w, h, Filter::Area) {
         assert_eq!(coldforge::omni::unwrap(&img, &map).dimensions(), (32, 8));
