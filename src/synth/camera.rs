@@ -1,7 +1,8 @@
 //! The synthetic catadioptric camera: a panorama warped into a 640×480 mirror image, with sensor noise.
 //!
 //! The mirror is a bright disc centred at (cx, cy) — not the image centre — between `r_inner` (the
-//! camera's own dark reflection) and `r_outer` (the dark housing beyond). Radius maps linearly to panorama
+//! camera's own reflection: a black lens, its metal ring, the dark body) and `r_outer` (the mirror's
+//! chrome bevel, dark with two highlights, then the dark housing). Radius maps linearly to panorama
 //! row (outer = row 0 = ceiling) and image angle θ to column by θ = −2π·j/W: exactly the geometry that
 //! `unwrap` inverts (docs/cold.md, "Panoramas").
 
@@ -78,8 +79,47 @@ pub struct MirrorWarp {
     taps: Vec<Tap>,
 }
 
+/// The housing just beyond the mirror's bevel (it brightens a little further out).
 const HOUSING: f32 = 12.0;
-const REFLECTION: f32 = 9.0;
+/// The camera's reflection: its black lens, the metal ring around the lens, the dark body around that.
+const LENS: f32 = 4.0;
+const LENS_RING: f32 = 40.0;
+const BODY: f32 = 16.0;
+/// Where the lens and its ring end, as fractions of `r_inner`.
+const LENS_EDGE: f64 = 0.50;
+const LENS_RING_EDGE: f64 = 0.58;
+/// The mirror's chrome bevel just outside `r_outer`: dark, and bright where it reflects the lamps.
+const BEVEL: f32 = 6.0;
+const BEVEL_HIGHLIGHT: f32 = 190.0;
+const BEVEL_PX: f64 = 2.0;
+/// Image angles (radians) of the bevel's two highlights.
+const HIGHLIGHTS: [(f64, f64); 2] = [(0.50, 0.72), (3.60, 3.80)];
+
+/// `a` below `edge` and `b` above it, blended over one pixel.
+fn step(a: f32, b: f32, edge: f64, r: f64) -> f32 {
+    let t = (r - edge + 0.5).clamp(0.0, 1.0) as f32;
+    a + (b - a) * t
+}
+
+/// What the camera sees where it does not see the scene in the mirror: inside `r_inner` its own
+/// reflection (a black lens, the lens's metal ring, the dark body), outside `r_outer` the mirror's
+/// chrome bevel (dark, with two highlights) and then the housing. A real rig shows the same rings
+/// (docs/synth.md, "The camera"); they are what `calibrate` has to see past.
+fn background(m: &Mirror, r: f64, theta: f64) -> f32 {
+    if r <= m.r_inner {
+        let lens = step(LENS, LENS_RING, LENS_EDGE * m.r_inner, r);
+        step(lens, BODY, LENS_RING_EDGE * m.r_inner, r)
+    } else {
+        let a = theta.rem_euclid(2.0 * PI);
+        let bevel = if HIGHLIGHTS.iter().any(|&(lo, hi)| a >= lo && a < hi) {
+            BEVEL_HIGHLIGHT
+        } else {
+            BEVEL
+        };
+        let housing = HOUSING + 8.0 * ((r - m.r_outer) / 60.0).min(1.0) as f32;
+        step(bevel, housing, m.r_outer + BEVEL_PX, r)
+    }
+}
 
 impl MirrorWarp {
     /// Builds the warp for an image of `width × height` from panoramas of `pano_w × pano_h`.
@@ -93,11 +133,8 @@ impl MirrorWarp {
                 // Soft edges: one pixel of blend at each rim.
                 let alpha =
                     ((mirror.r_outer + 0.5 - r).min(r - mirror.r_inner + 0.5)).clamp(0.0, 1.0);
-                let background = if r > mirror.r_outer {
-                    HOUSING + 8.0 * ((r - mirror.r_outer) / 60.0).min(1.0) as f32
-                } else {
-                    REFLECTION
-                };
+                let theta = dy.atan2(dx);
+                let background = background(mirror, r, theta);
                 if alpha <= 0.0 {
                     taps.push(Tap {
                         index: [0; 4],
@@ -106,7 +143,6 @@ impl MirrorWarp {
                     });
                     continue;
                 }
-                let theta = dy.atan2(dx);
                 let jf = (-theta * pw / (2.0 * PI)).rem_euclid(pw);
                 let fi = ((mirror.r_outer - r) / (mirror.r_outer - mirror.r_inner) * (ph - 1.0))
                     .clamp(0.0, ph - 1.0);
@@ -249,10 +285,21 @@ mod tests {
         let got = f64::from(img.get_pixel(322, 337).0[0]);
         assert!((got - want).abs() <= 1.0, "{got} vs {want}");
         assert_eq!(img.get_pixel(5, 5).0[0], 20, "housing at the far corner");
+        // The camera's reflection, from the centre out: lens, lens ring (0.50–0.58 × 45 px), body.
+        let at = |dx: u32| img.get_pixel(322 + dx, 237).0[0];
         assert_eq!(
-            img.get_pixel(322, 237).0[0],
-            9,
-            "camera reflection at the centre"
+            (at(0), at(24), at(38)),
+            (4, 40, 16),
+            "lens, lens ring, body"
+        );
+        // The bevel just outside the rim: dark, and bright at a highlight (image angle 0.6 rad).
+        assert_eq!(img.get_pixel(322, 237 - 211).0[0], 6, "the bevel above");
+        let (s, c) = 0.6f64.sin_cos();
+        let (x, y) = (322.3 + 211.0 * c, 236.8 + 211.0 * s);
+        assert_eq!(
+            img.get_pixel(x.round() as u32, y.round() as u32).0[0],
+            190,
+            "a highlight on the bevel"
         );
     }
 }
