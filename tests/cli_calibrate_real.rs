@@ -19,6 +19,8 @@ use std::path::{Path, PathBuf};
 const OUTER: (f64, f64, f64) = (981.24, 553.35, 593.48);
 /// The inner rim's (the camera's reflection) radius (px).
 const INNER: f64 = 238.25;
+/// The inner rim's own centre (px): the camera sits 1.6 px off the mirror's axis.
+const INNER_CENTRE: (f64, f64) = (982.46, 552.39);
 
 fn frame_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/real-mirror/pyomniunwarp-example.jpg")
@@ -216,6 +218,37 @@ fn hints_are_held_and_a_low_confidence_is_refused_unless_accepted() {
     let got = Calibration::load(&wd.join("c.json")).unwrap();
     assert_eq!((got.cx, got.cy), (981.0, 553.5));
     check(&got, (OUTER.0, OUTER.1, OUTER.2, INNER), 5.0, "centre held");
+    // The rim wholly outside the frame (an 800×800 crop about the centre): refused without help, saying
+    // to give --r-outer; with it, the centre comes from the camera's reflection (so it is compared with
+    // the inner rim's labelled centre, 1.6 px from the outer rim's).
+    let colour = image::open(frame_path()).unwrap().to_rgb8();
+    let (x0, y0) = (581u32, 153u32);
+    let inside = image::imageops::crop_imm(&colour, x0, y0, 800, 800).to_image();
+    std::fs::create_dir_all(wd.join("inside")).unwrap();
+    inside.save(wd.join("inside/frame.jpg")).unwrap();
+    assert_contains!(
+        wd.fails(&["calibrate", "inside", "--out", "i.json", "--no-masks"]),
+        "give --r-outer"
+    );
+    wd.ok(&[
+        "calibrate",
+        "inside",
+        "--out",
+        "i.json",
+        "--no-masks",
+        "--r-outer",
+        "593.5",
+    ]);
+    let got = Calibration::load(&wd.join("i.json")).unwrap();
+    assert_eq!(got.r_outer, 593.5);
+    let want = (
+        INNER_CENTRE.0 - f64::from(x0),
+        INNER_CENTRE.1 - f64::from(y0),
+        OUTER.2,
+        INNER,
+    );
+    check(&got, want, 5.0, "rim outside the frame, --r-outer held");
+
     // A wrong inner radius is held too, and named when it cannot fit.
     assert_contains!(
         wd.fails(&["calibrate", "full", "--out", "bad.json", "--r-inner", "700"]),
@@ -225,14 +258,13 @@ fn hints_are_held_and_a_low_confidence_is_refused_unless_accepted() {
     // A mirror seen at a tilt (the frame squashed by 5 % vertically): its rims are ellipses, so no
     // circle fits well. Refused with the figures and what to do; written only when accepted — with its
     // confidence, which unwrap then reports.
-    let colour = image::open(frame_path()).unwrap().to_rgb8();
     let (tilted, _) = squashed(&colour, 0.40, 0.38, (0, 0));
     std::fs::create_dir_all(wd.join("tilted")).unwrap();
     tilted.save(wd.join("tilted/frame.jpg")).unwrap();
     let refused = wd.fails(&["calibrate", "tilted", "--out", "t.json", "--no-masks"]);
     assert!(!wd.join("t.json").exists(), "{refused}");
     assert_contains!(refused, "is below 0.50");
-    assert_contains!(refused, "rays fitting the outer rim");
+    assert_contains!(refused, "of the rays that see it fit");
     assert_contains!(refused, "--accept-low-confidence");
     wd.ok(&[
         "calibrate",

@@ -108,16 +108,29 @@ impl Estimate {
 
     /// The figures behind the confidence, for messages.
     pub fn figures(&self) -> String {
-        let pct = |v: Option<f64>| v.map_or("given".to_string(), |s| format!("{:.0} %", s * 100.0));
-        let ratio = |v: Option<f64>| v.map_or("given".to_string(), |c| format!("{c:.1}"));
+        let rim = |name: &str, support: Option<f64>, rms: f64, contrast: Option<f64>| match (
+            support, contrast,
+        ) {
+            (Some(s), Some(c)) => format!(
+                "{name} rim: {:.0} % of the rays that see it fit, RMS {rms:.2} px, contrast {c:.1}",
+                s * 100.0
+            ),
+            _ => format!("{name} rim: not fitted (its values given)"),
+        };
         format!(
-            "rays fitting the outer rim {}, the inner rim {}; rim RMS {:.2} / {:.2} px; contrast {} / {}",
-            pct(self.outer_support),
-            pct(self.inner_support),
-            self.rms_outer,
-            self.rms_inner,
-            ratio(self.contrast_outer),
-            ratio(self.contrast_inner)
+            "{}; {}",
+            rim(
+                "outer",
+                self.outer_support,
+                self.rms_outer,
+                self.contrast_outer
+            ),
+            rim(
+                "inner",
+                self.inner_support,
+                self.rms_inner,
+                self.contrast_inner
+            )
         )
     }
 }
@@ -200,6 +213,13 @@ fn ring_mean(g: &Grey, c: (f64, f64), a: f64, b: f64) -> f64 {
         }
     }
     if n == 0.0 { f64::NAN } else { sum / n }
+}
+
+/// The mean brightness in a band just inside the outer rim (c, r) over that in a band just outside it
+/// (bands 5 % of the radius wide, at least 6 px, 3 px clear of the rim).
+fn outer_contrast(g: &Grey, c: (f64, f64), r: f64) -> f64 {
+    let band = (0.05 * r).max(6.0);
+    ring_mean(g, c, r - band, r - 3.0) / ring_mean(g, c, r + 3.0, r + band).max(1.0)
 }
 
 /// How far to trust a fit (0…1) from the smaller share of rays that agree on a rim (`support`) and the
@@ -291,7 +311,10 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
         hints.r_outer.is_some(),
         hints.r_inner.is_some(),
     ];
+    // The outer rim is looked for unless both the centre and its radius are given; it is *seen* unless it
+    // lies out of view with its radius given (the centre then comes from the camera's reflection).
     let estimate_outer = held.centre.is_none() || held.r_outer.is_none();
+    let mut outer_seen = estimate_outer;
     let estimate_inner = hints.r_inner.is_none();
     let mut m = [
         hints.cx.unwrap_or(sx / n.max(1.0)),
@@ -302,10 +325,37 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
     let (mut outer, mut inner) = (Vec::new(), Vec::new());
     for _ in 0..3 {
         let rays = rims::cast(&g, (m[CX], m[CY]), t);
-        if estimate_outer {
-            let Some(((x, y, r), support)) = rims::outer_rim(&g, &rays, held) else {
+        if outer_seen {
+            // A rim is a step into darkness all along it, not an arc of scene edges that happens to fit.
+            let found = rims::outer_rim(&g, &rays, held)
+                .filter(|((x, y, r), _)| outer_contrast(&g, (*x, *y), *r) >= 1.5);
+            let Some(((x, y, r), support)) = found else {
+                if let (Some(r_outer), true) = (hints.r_outer, estimate_inner) {
+                    // The rim is out of view: centre the reflection's edge instead.
+                    let Some(((x, y, _), _)) = rims::reflection_rim(&g, &rays, r_outer) else {
+                        return Err(refuse(format!(
+                            "neither the rim nor the camera's reflection shows around ({:.0}, {:.0})",
+                            m[CX], m[CY]
+                        )));
+                    };
+                    outer_seen = false;
+                    outer.clear();
+                    m = [hints.cx.unwrap_or(x), hints.cy.unwrap_or(y), r_outer, m[RI]];
+                    let rays = rims::cast(&g, (m[CX], m[CY]), t);
+                    let c = (m[CX], m[CY]);
+                    let Some(r) = rims::inner_radius(&g, c, r_outer) else {
+                        return Err(refuse("no dark camera reflection at the centre".into()));
+                    };
+                    inner = rims::keep_inliers(&rims::inner_points(&rays, c, r), c, r);
+                    m[RI] = r;
+                    if let Some(fit) = circle::fit_concentric(&[], &inner, m, fixed) {
+                        m = fit;
+                    }
+                    continue;
+                }
                 return Err(refuse(format!(
-                    "no rim that a fifth of the rays from ({:.0}, {:.0}) agree on",
+                    "no rim that a fifth of the rays from ({:.0}, {:.0}) agree on; if the mirror's rim lies \
+                     outside the frame, give --r-outer and the centre is found from the camera's reflection",
                     m[CX], m[CY]
                 )));
             };
@@ -333,7 +383,7 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
         if let Some(joint) = circle::fit_concentric(&outer, &inner, m, fixed) {
             m = joint;
         }
-        if estimate_outer {
+        if outer_seen {
             outer = rims::keep_inliers(&outer, (m[CX], m[CY]), m[RO]);
         }
         if estimate_inner {
@@ -358,7 +408,7 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
     let support = |pts: &[(f64, f64)], r: f64| {
         (pts.len() as f64 / rims::visible_rays(&g, c, r).max(1) as f64).min(1.0)
     };
-    let outer_support = estimate_outer.then(|| support(&outer, r_outer));
+    let outer_support = outer_seen.then(|| support(&outer, r_outer));
     let inner_support = estimate_inner.then(|| support(&inner, r_inner));
     let rms_of = |pts: &[(f64, f64)], r: f64| {
         if pts.is_empty() {
@@ -368,11 +418,7 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
         }
     };
     let (rms_outer, rms_inner) = (rms_of(&outer, r_outer), rms_of(&inner, r_inner));
-    let band_o = (0.05 * r_outer).max(6.0);
-    let contrast_outer = estimate_outer.then(|| {
-        ring_mean(&g, c, r_outer - band_o, r_outer - 3.0)
-            / ring_mean(&g, c, r_outer + 3.0, r_outer + band_o).max(1.0)
-    });
+    let contrast_outer = outer_seen.then(|| outer_contrast(&g, c, r_outer));
     let band_i = (0.15 * r_inner).max(4.0);
     let contrast_inner = estimate_inner.then(|| {
         ring_mean(&g, c, r_inner + 3.0, r_inner + band_i)

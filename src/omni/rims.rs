@@ -154,12 +154,18 @@ pub fn tolerance(r: f64) -> f64 {
     (0.005 * r).max(1.5)
 }
 
-/// For each ray, the fall nearest the circle (c, r) within [`tolerance`], if any.
-pub fn supporting(rays: &[RayEdges], c: (f64, f64), r: f64) -> Vec<Option<Edge>> {
+/// For each ray, the edge of `edges` (its falls or its rises) nearest the circle (c, r) within
+/// [`tolerance`], if any.
+fn supporting(
+    rays: &[RayEdges],
+    edges: fn(&RayEdges) -> &[Edge],
+    c: (f64, f64),
+    r: f64,
+) -> Vec<Option<Edge>> {
     let tol = tolerance(r);
     rays.iter()
         .map(|ray| {
-            ray.falls
+            edges(ray)
                 .iter()
                 .map(|e| (e, ((e.at.0 - c.0).hypot(e.at.1 - c.1) - r).abs()))
                 .filter(|(_, dist)| *dist <= tol)
@@ -178,24 +184,29 @@ pub struct Held {
     pub r_outer: Option<f64>,
 }
 
-/// The outer rim: the circle that the rays' falls support best (their steps summed), found by a seeded
-/// random search over circles through three falls on rays at least 30° apart — or through two, when
-/// the radius is held, or one, when the centre is. Returns (cx, cy, r) and the supporting falls.
-/// None when no circle is supported by a fifth of the rays that can see it.
-pub fn outer_rim(g: &Grey, rays: &[RayEdges], held: Held) -> Option<((f64, f64, f64), Points)> {
-    let falls: Vec<(usize, Edge)> = rays
+/// The circle that the rays' `edges` support best (their steps summed), with a centre inside the image
+/// and a radius in `radii`, found by a seeded random search over circles through three edges on rays
+/// at least 30° apart — or through two, when the radius is held, or one, when the centre is. Returns
+/// (cx, cy, r) and the supporting edges' points; None when no circle is supported by a fifth of the rays
+/// that can see it and a tenth of all rays.
+fn best_circle(
+    g: &Grey,
+    rays: &[RayEdges],
+    edges: fn(&RayEdges) -> &[Edge],
+    held: Held,
+    radii: std::ops::Range<f64>,
+) -> Option<((f64, f64, f64), Points)> {
+    let all: Vec<(usize, Edge)> = rays
         .iter()
         .enumerate()
-        .flat_map(|(k, r)| r.falls.iter().map(move |e| (k, *e)))
+        .flat_map(|(k, r)| edges(r).iter().map(move |e| (k, *e)))
         .collect();
-    if falls.len() < 3 {
+    if all.len() < 3 {
         return None;
     }
-    let plausible = |c: (f64, f64), r: f64| {
-        r >= 10.0 && r <= (g.w.max(g.h) as f64) && g.contains(c.0, c.1, 0.0)
-    };
+    let plausible = |c: (f64, f64), r: f64| radii.contains(&r) && g.contains(c.0, c.1, 0.0);
     let score = |c: (f64, f64), r: f64| -> f64 {
-        supporting(rays, c, r)
+        supporting(rays, edges, c, r)
             .iter()
             .flatten()
             .map(|e| e.step.min(255.0))
@@ -215,8 +226,8 @@ pub fn outer_rim(g: &Grey, rays: &[RayEdges], held: Held) -> Option<((f64, f64, 
         d.min(RAYS - d) >= RAYS / 12
     };
     if let Some(c) = held.centre {
-        // Every fall proposes its own radius.
-        for (_, e) in &falls {
+        // Every edge proposes its own radius.
+        for (_, e) in &all {
             let r = held.r_outer.unwrap_or((e.at.0 - c.0).hypot(e.at.1 - c.1));
             consider(c, r);
             if held.r_outer.is_some() {
@@ -227,7 +238,7 @@ pub fn outer_rim(g: &Grey, rays: &[RayEdges], held: Held) -> Option<((f64, f64, 
         // Fixed seed: the same image gives the same calibration.
         let mut rng = crate::seed::rng(0x6d69_7272_6f72);
         for _ in 0..2000 {
-            let pick = |rng: &mut crate::seed::Rng| falls[rng.random_range(0..falls.len())];
+            let pick = |rng: &mut crate::seed::Rng| all[rng.random_range(0..all.len())];
             let (a, b) = (pick(&mut rng), pick(&mut rng));
             if !apart(a.0, b.0) {
                 continue;
@@ -254,13 +265,33 @@ pub fn outer_rim(g: &Grey, rays: &[RayEdges], held: Held) -> Option<((f64, f64, 
         }
     }
     let (_, (x, y, r)) = best?;
-    let support: Points = supporting(rays, (x, y), r)
+    let support: Points = supporting(rays, edges, (x, y), r)
         .into_iter()
         .flatten()
         .map(|e| e.at)
         .collect();
+    // A fifth of the rays that can see it, and at least a tenth of all (36° of arc): short arcs of
+    // straight scene edges fit large circles too.
     let visible = visible_rays(g, (x, y), r);
-    (visible > 0 && support.len() * 5 >= visible).then_some(((x, y, r), support))
+    (support.len() * 5 >= visible && support.len() * 10 >= RAYS).then_some(((x, y, r), support))
+}
+
+/// The outer rim: the circle that the rays' falls into darkness support best ([`best_circle`]), holding
+/// what the user gave. None when no circle is supported by a fifth of the rays that can see it.
+pub fn outer_rim(g: &Grey, rays: &[RayEdges], held: Held) -> Option<((f64, f64, f64), Points)> {
+    let radii = 10.0..(g.w.max(g.h) as f64);
+    best_circle(g, rays, |r| &r.falls, held, radii)
+}
+
+/// The edge of the camera's reflection as a circle, for when the outer rim is out of view (its radius
+/// given): the circle the rays' rises support best, smaller than 0.6 × `r_outer`. Its centre stands in
+/// for the mirror's.
+pub fn reflection_rim(
+    g: &Grey,
+    rays: &[RayEdges],
+    r_outer: f64,
+) -> Option<((f64, f64, f64), Points)> {
+    best_circle(g, rays, |r| &r.rises, Held::default(), 3.0..0.6 * r_outer)
 }
 
 /// How many of the [`RAYS`] directions from `c` reach radius `r` (and a few px beyond) inside the image.
