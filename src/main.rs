@@ -60,7 +60,13 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     }
-    match cmd::run(&cli) {
+    quiet_on_closed_stdout();
+    let result = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| cmd::run(&cli))) {
+        Ok(result) => result,
+        Err(payload) if is_closed_stdout(&*payload) => return ExitCode::SUCCESS,
+        Err(payload) => std::panic::resume_unwind(payload),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
         Err(err) => {
@@ -69,6 +75,28 @@ fn main() -> ExitCode {
             ExitCode::from(code)
         }
     }
+}
+
+/// `println!` panics when stdout is a pipe whose reader has gone (`coldforge … | head`). That is no
+/// failure — the command's own output was cut short by the user — so the panic's message is not shown
+/// and `main` ends the command with exit 0, as for a closed pipe returned as an error. Other panics
+/// keep the default report.
+fn quiet_on_closed_stdout() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !is_closed_stdout(info.payload()) {
+            default(info);
+        }
+    }));
+}
+
+/// Whether a panic's payload is `println!`'s report of a closed stdout pipe.
+fn is_closed_stdout(payload: &(dyn std::any::Any + Send)) -> bool {
+    let message = payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied());
+    message.is_some_and(|m| m.starts_with("failed printing to stdout") && m.contains("Broken pipe"))
 }
 
 /// Whether the error is a closed stdout pipe (`coldforge … | head`), which is no failure.

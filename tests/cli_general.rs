@@ -93,3 +93,22 @@ fn the_schema_check_catches_violations() {
         "a missing field and a negative height must fail validation"
     );
 }
+
+#[test]
+fn a_closed_stdout_pipe_ends_a_command_quietly_with_exit_0() {
+    // `coldforge synth … | head -1`: the reader is gone before the table is printed.
+    let wd = Workdir::new();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_coldforge"))
+        .args(["synth", "--out", "b", "--frames", "2"])
+        .current_dir(wd.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(wd.join("b/synth.json").exists(), "the work itself was done");
+}

@@ -329,46 +329,44 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
             // A rim is a step into darkness all along it, not an arc of scene edges that happens to fit.
             let found = rims::outer_rim(&g, &rays, held)
                 .filter(|((x, y, r), _)| outer_contrast(&g, (*x, *y), *r) >= 1.5);
-            let Some(((x, y, r), support)) = found else {
-                if let (Some(r_outer), true) = (hints.r_outer, estimate_inner) {
-                    // The rim is out of view: centre the reflection's edge instead.
-                    let Some(((x, y, _), _)) = rims::reflection_rim(&g, &rays, r_outer) else {
-                        return Err(refuse(format!(
+            let rim = match found {
+                Some(rim) => Some(rim),
+                None if hints.r_outer.is_some() && estimate_inner => {
+                    // The rim is out of view, its radius given: the camera's reflection centres the
+                    // mirror instead, and only the inner rim is fitted from here on.
+                    let ((x, y, _), _) = rims::reflection_rim(&g, &rays, m[RO]).ok_or_else(|| {
+                        refuse(format!(
                             "neither the rim nor the camera's reflection shows around ({:.0}, {:.0})",
                             m[CX], m[CY]
-                        )));
-                    };
+                        ))
+                    })?;
                     outer_seen = false;
                     outer.clear();
-                    m = [hints.cx.unwrap_or(x), hints.cy.unwrap_or(y), r_outer, m[RI]];
-                    let rays = rims::cast(&g, (m[CX], m[CY]), t);
-                    let c = (m[CX], m[CY]);
-                    let Some(r) = rims::inner_radius(&g, c, r_outer) else {
-                        return Err(refuse("no dark camera reflection at the centre".into()));
-                    };
-                    inner = rims::keep_inliers(&rims::inner_points(&rays, c, r), c, r);
-                    m[RI] = r;
-                    if let Some(fit) = circle::fit_concentric(&[], &inner, m, fixed) {
-                        m = fit;
-                    }
-                    continue;
+                    m[CX] = hints.cx.unwrap_or(x);
+                    m[CY] = hints.cy.unwrap_or(y);
+                    None
                 }
-                return Err(refuse(format!(
-                    "no rim that a fifth of the rays from ({:.0}, {:.0}) agree on; if the mirror's rim lies \
-                     outside the frame, give --r-outer and the centre is found from the camera's reflection",
-                    m[CX], m[CY]
-                )));
+                None => {
+                    return Err(refuse(format!(
+                        "no rim that a fifth of the rays from ({:.0}, {:.0}) agree on; if the mirror's rim \
+                         lies outside the frame, give --r-outer and the centre is found from the camera's \
+                         reflection",
+                        m[CX], m[CY]
+                    )));
+                }
             };
-            let start = [
-                hints.cx.unwrap_or(x),
-                hints.cy.unwrap_or(y),
-                hints.r_outer.unwrap_or(r),
-                m[RI],
-            ];
-            let only_outer = [fixed[CX], fixed[CY], fixed[RO], true];
-            let fit = circle::fit_concentric(&support, &[], start, only_outer).unwrap_or(start);
-            outer = rims::keep_inliers(&support, (fit[CX], fit[CY]), fit[RO]);
-            m = circle::fit_concentric(&outer, &[], fit, only_outer).unwrap_or(fit);
+            if let Some(((x, y, r), support)) = rim {
+                let start = [
+                    hints.cx.unwrap_or(x),
+                    hints.cy.unwrap_or(y),
+                    hints.r_outer.unwrap_or(r),
+                    m[RI],
+                ];
+                let only_outer = [fixed[CX], fixed[CY], fixed[RO], true];
+                let fit = circle::fit_concentric(&support, &[], start, only_outer).unwrap_or(start);
+                outer = rims::keep_inliers(&support, (fit[CX], fit[CY]), fit[RO]);
+                m = circle::fit_concentric(&outer, &[], fit, only_outer).unwrap_or(fit);
+            }
         }
         if estimate_inner {
             let c = (m[CX], m[CY]);
