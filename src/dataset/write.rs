@@ -499,6 +499,18 @@ mod tests {
             .collect()
     }
 
+    /// [`materialize`] as the only worker, silently, never stopped.
+    fn materialize_alone(out: &Path, config: &Config, sources: &[Source]) -> Result<Report> {
+        materialize(
+            out,
+            config,
+            sources,
+            (0, 1),
+            &crate::progress::Silent,
+            &AtomicBool::new(false),
+        )
+    }
+
     /// PNG in plain tar, `shard_size` samples a shard.
     fn tiny_settings(shard_size: usize) -> Settings {
         Settings {
@@ -526,18 +538,7 @@ mod tests {
             ..config.clone()
         };
         let dirs = tempfile::tempdir().unwrap();
-        let run = |out: &Path, config: &Config| {
-            let stop = AtomicBool::new(false);
-            materialize_keeping(
-                out,
-                config,
-                &sources,
-                (0, 1),
-                &crate::progress::Silent,
-                &stop,
-                KEEP_SOURCES_BYTES,
-            )
-        };
+        let run = |out: &Path, config: &Config| materialize_alone(out, config, &sources);
         let first_keys = |out: &Path| -> Vec<String> {
             let sc: Sidecar = crate::files::read_json(&out.join(config.sidecar_name(0))).unwrap();
             sc.samples.into_iter().map(|(k, ..)| k).collect()
@@ -594,19 +595,7 @@ mod tests {
         let written = serde_json::to_string(&older).unwrap();
         assert!(!written.contains("zstd_literals"), "{written}");
         let dirs = tempfile::tempdir().unwrap();
-        let run = |out: &Path, config: &Config| {
-            let stop = AtomicBool::new(false);
-            materialize_keeping(
-                out,
-                config,
-                &sources,
-                (0, 1),
-                &crate::progress::Silent,
-                &stop,
-                KEEP_SOURCES_BYTES,
-            )
-            .unwrap()
-        };
+        let run = |out: &Path, config: &Config| materialize_alone(out, config, &sources).unwrap();
         let (old, direct, new) = (
             dirs.path().join("old"),
             dirs.path().join("direct"),

@@ -39,8 +39,8 @@ impl Hints {
         Some((self.cx?, self.cy?))
     }
 
-    /// The names of the values given, in the calibration's field names.
-    pub fn names(&self) -> Vec<&'static str> {
+    /// The values given, with the calibration's field names.
+    pub fn given(&self) -> Vec<(&'static str, f64)> {
         [
             ("cx", self.cx),
             ("cy", self.cy),
@@ -48,7 +48,7 @@ impl Hints {
             ("r_outer", self.r_outer),
         ]
         .into_iter()
-        .filter_map(|(n, v)| v.map(|_| n))
+        .filter_map(|(n, v)| v.map(|v| (n, v)))
         .collect()
     }
 }
@@ -245,16 +245,12 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
         h: h as usize,
         px: &px,
     };
-    let held_names = hints.names();
-    let given: Vec<String> = [
-        ("cx", hints.cx),
-        ("cy", hints.cy),
-        ("r_inner", hints.r_inner),
-        ("r_outer", hints.r_outer),
-    ]
-    .iter()
-    .filter_map(|(n, v)| v.map(|v| format!("{n} = {v}")))
-    .collect();
+    let held_names: Vec<&'static str> = hints.given().iter().map(|(n, _)| *n).collect();
+    let given: Vec<String> = hints
+        .given()
+        .iter()
+        .map(|(n, v)| format!("{n} = {v}"))
+        .collect();
     let refuse = |why: String| {
         if given.is_empty() {
             Error::invalid(format!(

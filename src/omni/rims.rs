@@ -33,7 +33,7 @@ pub struct Grey<'a> {
 impl Grey<'_> {
     /// The bilinear value at (x, y); None outside the image.
     pub fn at(&self, x: f64, y: f64) -> Option<f64> {
-        if x < 0.0 || y < 0.0 || x > (self.w - 1) as f64 || y > (self.h - 1) as f64 {
+        if !self.contains(x, y) {
             return None;
         }
         let (x0, y0) = (x.floor() as usize, y.floor() as usize);
@@ -46,12 +46,9 @@ impl Grey<'_> {
         )
     }
 
-    /// Whether (x, y) lies inside the image with `margin` px to spare.
-    pub fn contains(&self, x: f64, y: f64, margin: f64) -> bool {
-        x >= margin
-            && y >= margin
-            && x <= (self.w - 1) as f64 - margin
-            && y <= (self.h - 1) as f64 - margin
+    /// Whether (x, y) lies inside the image (where [`Grey::at`] has a value).
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        x >= 0.0 && y >= 0.0 && x <= (self.w - 1) as f64 && y <= (self.h - 1) as f64
     }
 }
 
@@ -150,19 +147,19 @@ fn edges(p: &[f64], dark: f64, point: impl Fn(f64) -> (f64, f64)) -> RayEdges {
 }
 
 /// How far (px) a rim point may lie from a circle of radius `r` and still support it.
-pub fn tolerance(r: f64) -> f64 {
+fn tolerance(r: f64) -> f64 {
     (0.005 * r).max(1.5)
 }
 
-/// For each ray, the edge of `edges` (its falls or its rises) nearest the circle (c, r) within
-/// [`tolerance`], if any.
-fn supporting(
+/// For each ray, the edge of `edges` (its falls or its rises) nearest the circle (c, r), if one lies
+/// within `tol` px of it.
+fn nearest(
     rays: &[RayEdges],
     edges: fn(&RayEdges) -> &[Edge],
     c: (f64, f64),
     r: f64,
+    tol: f64,
 ) -> Vec<Option<Edge>> {
-    let tol = tolerance(r);
     rays.iter()
         .map(|ray| {
             edges(ray)
@@ -204,9 +201,9 @@ fn best_circle(
     if all.len() < 3 {
         return None;
     }
-    let plausible = |c: (f64, f64), r: f64| radii.contains(&r) && g.contains(c.0, c.1, 0.0);
+    let plausible = |c: (f64, f64), r: f64| radii.contains(&r) && g.contains(c.0, c.1);
     let score = |c: (f64, f64), r: f64| -> f64 {
-        supporting(rays, edges, c, r)
+        nearest(rays, edges, c, r, tolerance(r))
             .iter()
             .flatten()
             .map(|e| e.step.min(255.0))
@@ -265,7 +262,7 @@ fn best_circle(
         }
     }
     let (_, (x, y, r)) = best?;
-    let support: Points = supporting(rays, edges, (x, y), r)
+    let support: Points = nearest(rays, edges, (x, y), r, tolerance(r))
         .into_iter()
         .flatten()
         .map(|e| e.at)
@@ -300,7 +297,7 @@ pub fn visible_rays(g: &Grey, c: (f64, f64), r: f64) -> usize {
         .filter(|&k| {
             let a = 2.0 * PI * k as f64 / RAYS as f64;
             let rr = r + 4.0;
-            g.contains(c.0 + rr * a.cos(), c.1 + rr * a.sin(), 0.0)
+            g.contains(c.0 + rr * a.cos(), c.1 + rr * a.sin())
         })
         .count()
 }
@@ -396,16 +393,10 @@ pub fn inner_radius(g: &Grey, c: (f64, f64), r_outer: f64) -> Option<f64> {
 /// For each ray, the rise nearest radius `r` from `c` within max(3 px, 8 % of r): the inner rim's
 /// points.
 pub fn inner_points(rays: &[RayEdges], c: (f64, f64), r: f64) -> Points {
-    let window = (0.08 * r).max(3.0);
-    rays.iter()
-        .filter_map(|ray| {
-            ray.rises
-                .iter()
-                .map(|e| (e, ((e.at.0 - c.0).hypot(e.at.1 - c.1) - r).abs()))
-                .filter(|(_, dist)| *dist <= window)
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .map(|(e, _)| e.at)
-        })
+    nearest(rays, |ray| &ray.rises, c, r, (0.08 * r).max(3.0))
+        .into_iter()
+        .flatten()
+        .map(|e| e.at)
         .collect()
 }
 
