@@ -679,3 +679,41 @@ fn the_portable_paths_write_the_same_shards_as_the_vector_ones_for_every_codec()
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("COLDFORGE_PORTABLE=yes: use 1"));
 }
+
+/// `bench materialize` (docs/performance.md): one source's 352 images written to `--out`, a report
+/// that follows its schema and counts the bytes on disk; a second run into the same folder is refused
+/// (materialize would resume the finished dataset and time no work).
+#[test]
+fn bench_materialize_reports_a_whole_run_and_refuses_a_used_folder() {
+    let wd = Workdir::new();
+    let args = [
+        "--json",
+        "bench",
+        "materialize",
+        "--sources",
+        "1",
+        "--codec",
+        "jpg",
+        "--out",
+        "bm",
+    ];
+    let v: serde_json::Value = serde_json::from_str(&wd.ok(&args)).unwrap();
+    assert_schema_valid("bench-materialize.schema.json", &v);
+    assert_eq!(v["images"], 352);
+    assert_eq!(v["images_written"], 352);
+    let on_disk: u64 = std::fs::read_dir(wd.join("bm"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(".tar.zst"))
+        .map(|p| std::fs::metadata(p).unwrap().len())
+        .sum();
+    let per_image = v["bytes_per_image"].as_f64().unwrap();
+    assert!(
+        (per_image * 352.0 - on_disk as f64).abs() < 1.0,
+        "{per_image} bytes/image, {on_disk} bytes of shards"
+    );
+    wd.ok(&["verify", "bm"]);
+    let err = wd.fails(&args);
+    assert_contains!(err, "bm");
+    assert_contains!(err, "not empty");
+}

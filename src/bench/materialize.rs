@@ -70,6 +70,25 @@ pub struct Report {
     pub peak_rss_mib: Option<f64>,
 }
 
+/// Refuses an `--out` folder that already holds something: materialize would resume the dataset in
+/// it, write nothing and the report would time no work at all.
+fn refuse_a_used_folder(dir: &Path) -> Result<()> {
+    let mut entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(Error::io(dir, e).context("cannot read the --out folder")),
+    };
+    if entries.next().is_some() {
+        return Err(Error::invalid(format!(
+            "bench materialize --out {}: the folder is not empty; the benchmark times a whole run \
+             from an empty folder (materialize would resume what is there and write nothing): give \
+             a new or empty folder, or leave --out out to use a temporary one",
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Runs the benchmark, with a temporary folder (when `o.out` is None) made in `scratch`.
 ///
 /// # Errors
@@ -80,6 +99,9 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         return Err(Error::invalid("--sources must be at least 1"));
     }
     let w = img.width();
+    if let Some(dir) = &o.out {
+        refuse_a_used_folder(dir)?;
+    }
     let temp = match &o.out {
         Some(_) => None,
         None => Some(
