@@ -33,22 +33,43 @@ impl HuffmanCodes {
     }
 }
 
+/// Bytes of the segment staged before they are appended to the output: room for several blocks.
+const STAGE: usize = 4096;
+
+/// The most bytes one block can add to the stage: its bits (a DC code and magnitude of at most 22
+/// bits; 63 AC codes of at most 16 bits with magnitudes of at most 10, and at most three ZRLs and an
+/// EOB; 1,736 bits in all, 217 bytes) doubled for 0xFF stuffing, and one more stuffed 64-bit word.
+const MAX_BLOCK_BYTES: usize = 2 * 217 + 16;
+
 /// Appends bits to the entropy-coded segment, most significant first.
+///
+/// Bytes go to a fixed stage first and reach the output vector a few blocks at a time, so that a
+/// block's coder works on memory it owns with its bit buffer in registers.
 pub(super) struct BitWriter<'a> {
     out: &'a mut Vec<u8>,
     /// The newest bits at the bottom; bits above the `64 - free` valid ones are stale and are shifted
     /// out before they are written.
     acc: u64,
     free: u32,
+    stage: Box<[u8; STAGE]>,
+    /// Bytes used in `stage`.
+    staged: usize,
 }
 
-impl<'a> BitWriter<'a> {
-    pub(super) fn new(out: &'a mut Vec<u8>) -> BitWriter<'a> {
-        BitWriter {
-            out,
-            acc: 0,
-            free: 64,
-        }
+/// A [`BitWriter`]'s state while it codes a block: the bit buffer and the stage, as locals (so that
+/// they stay in registers).
+struct Bits<'s> {
+    acc: u64,
+    free: u32,
+    stage: &'s mut [u8; STAGE],
+    staged: usize,
+}
+
+impl Bits<'_> {
+    /// The bit buffer and the stage's length, for [`BitWriter::keep`].
+    #[inline(always)]
+    fn state(&self) -> (u64, u32, usize) {
+        (self.acc, self.free, self.staged)
     }
 
     /// Appends the low `n` bits of `bits` (`n` ≤ 32; higher bits of `bits` must be zero).
@@ -67,44 +88,106 @@ impl<'a> BitWriter<'a> {
         }
     }
 
-    /// Writes 64 bits, stuffing a zero byte after each 0xFF.
+    /// Stages 64 bits, stuffing a zero byte after each 0xFF.
     #[inline(always)]
     fn flush_word(&mut self, word: u64) {
-        let bytes = word.to_be_bytes();
         // A byte of `word` is 0xFF exactly where a byte of `!word` is zero.
         let inv = !word;
         let has_ff = inv.wrapping_sub(0x0101_0101_0101_0101) & !inv & 0x8080_8080_8080_8080 != 0;
         if has_ff {
-            bytes.into_iter().for_each(|b| self.push_stuffed(b));
+            self.staged = stage_stuffed(self.stage, self.staged, word, 8);
         } else {
-            self.out.extend_from_slice(&bytes);
+            self.stage[self.staged..self.staged + 8].copy_from_slice(&word.to_be_bytes());
+            self.staged += 8;
         }
+    }
+}
+
+/// Stages the top `count` bytes of `word` at `at`, each 0xFF followed by a zero; returns the new end.
+#[cold]
+#[inline(never)]
+fn stage_stuffed(stage: &mut [u8; STAGE], mut at: usize, word: u64, count: usize) -> usize {
+    for &b in &word.to_be_bytes()[..count] {
+        stage[at] = b;
+        at += 1;
+        if b == 0xFF {
+            stage[at] = 0;
+            at += 1;
+        }
+    }
+    at
+}
+
+impl<'a> BitWriter<'a> {
+    pub(super) fn new(out: &'a mut Vec<u8>) -> BitWriter<'a> {
+        BitWriter {
+            out,
+            acc: 0,
+            free: 64,
+            stage: Box::new([0; STAGE]),
+            staged: 0,
+        }
+    }
+
+    /// The bit buffer and the stage as a block's coder uses them, after moving the stage to the
+    /// output if a block might not fit in it. [`Self::keep`] stores them back.
+    #[inline(always)]
+    fn bits(&mut self) -> Bits<'_> {
+        if self.staged > STAGE - MAX_BLOCK_BYTES {
+            self.drain();
+        }
+        Bits {
+            acc: self.acc,
+            free: self.free,
+            stage: &mut self.stage,
+            staged: self.staged,
+        }
+    }
+
+    /// Stores back what [`Self::bits`] lent.
+    #[inline(always)]
+    fn keep(&mut self, (acc, free, staged): (u64, u32, usize)) {
+        (self.acc, self.free, self.staged) = (acc, free, staged);
+    }
+
+    /// Appends the staged bytes to the output.
+    fn drain(&mut self) {
+        self.out.extend_from_slice(&self.stage[..self.staged]);
+        self.staged = 0;
+    }
+
+    /// Appends the low `n` bits of `bits` (1 ≤ `n` ≤ 32; higher bits of `bits` must be zero).
+    #[cfg(test)]
+    fn put(&mut self, bits: u32, n: u32) {
+        let mut w = self.bits();
+        w.put(bits, n);
+        let state = w.state();
+        self.keep(state);
     }
 
     /// Pads the last byte with one bits (as libjpeg does) and writes what is left.
-    #[inline(always)]
     pub(super) fn finish(mut self) {
-        let used = 64 - self.free;
+        let mut w = self.bits();
+        let used = 64 - w.free;
         let pad = (8 - used % 8) % 8;
         if pad > 0 {
-            self.put((1 << pad) - 1, pad);
+            w.put((1 << pad) - 1, pad);
         }
-        let used = 64 - self.free;
-        for i in 0..used / 8 {
-            self.push_stuffed((self.acc >> (used - 8 - 8 * i)) as u8);
+        let used = 64 - w.free;
+        if used > 0 {
+            // The last whole bytes, moved to the top of a word.
+            let word = w.acc << (64 - used);
+            w.staged = stage_stuffed(w.stage, w.staged, word, (used / 8) as usize);
         }
+        let state = w.state();
+        self.keep(state);
+        self.drain();
     }
 
-    /// Writes one byte of the segment, and a zero after it if it is 0xFF.
-    #[inline(always)]
-    fn push_stuffed(&mut self, b: u8) {
-        self.out.push(b);
-        if b == 0xFF {
-            self.out.push(0);
-        }
-    }
-
-    /// Codes one quantized block whose component's previous DC was `*last_dc`.
+    /// Codes one quantized block whose component's previous DC was `*last_dc`, through the
+    /// bit-manipulation instructions when `bmi` (the caller checked that the CPU has BMI1, BMI2 and
+    /// LZCNT). A call of its own rather than inlined into the scan, where the DCT's vectors and the
+    /// scan's state left the coder's loop too few registers.
     #[inline(always)]
     pub(super) fn block(
         &mut self,
@@ -112,12 +195,56 @@ impl<'a> BitWriter<'a> {
         last_dc: &mut i32,
         dc: &HuffmanCodes,
         ac: &HuffmanCodes,
+        bmi: bool,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if bmi {
+            // SAFETY: the caller checked the CPU's extensions.
+            unsafe { self.block_bmi(block, last_dc, dc, ac) };
+            return;
+        }
+        let _ = bmi;
+        self.block_portable(block, last_dc, dc, ac);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "bmi1,bmi2,lzcnt")]
+    #[inline(never)]
+    fn block_bmi(
+        &mut self,
+        block: &Block,
+        last_dc: &mut i32,
+        dc: &HuffmanCodes,
+        ac: &HuffmanCodes,
+    ) {
+        self.code_block(block, last_dc, dc, ac);
+    }
+
+    #[inline(never)]
+    fn block_portable(
+        &mut self,
+        block: &Block,
+        last_dc: &mut i32,
+        dc: &HuffmanCodes,
+        ac: &HuffmanCodes,
+    ) {
+        self.code_block(block, last_dc, dc, ac);
+    }
+
+    #[inline(always)]
+    fn code_block(
+        &mut self,
+        block: &Block,
+        last_dc: &mut i32,
+        dc: &HuffmanCodes,
+        ac: &HuffmanCodes,
+    ) {
+        let mut w = self.bits();
         let coef = &block.coef;
         let diff = i32::from(coef[0]) - *last_dc;
         *last_dc = i32::from(coef[0]);
         let (size, value) = magnitude(diff);
-        self.put(
+        w.put(
             (dc.code[size as usize] << size) | value,
             dc.len[size as usize] + size,
         );
@@ -129,20 +256,76 @@ impl<'a> BitWriter<'a> {
             let k = nonzero.trailing_zeros();
             nonzero &= nonzero - 1;
             let mut run = k - prev - 1;
-            while run >= 16 {
-                self.put(ac.code[0xF0], ac.len[0xF0]);
-                run -= 16;
-            }
-            let (size, value) = magnitude(i32::from(coef[ZIGZAG[k as usize & 63]]));
-            let sym = ((run << 4) | size) as usize;
-            self.put((ac.code[sym] << size) | value, ac.len[sym] + size);
             prev = k;
+            if run >= 16 {
+                let state = w.state();
+                (w.acc, w.free, w.staged) = zero_runs(w.stage, state, run, ac);
+                run &= 15;
+            }
+            let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
+            let entry = u32::from(AC_MAGNITUDES[usize::from(v as u16 & 0xFFF)]);
+            let size = entry >> 11;
+            let sym = ((run << 4) | size) as usize & 0xFF;
+            w.put((ac.code[sym] << size) | (entry & 0x7FF), ac.len[sym] + size);
         }
         if prev != 63 {
-            self.put(ac.code[0], ac.len[0]);
+            w.put(ac.code[0], ac.len[0]);
         }
+        let state = w.state();
+        self.keep(state);
     }
 }
+
+/// Writes a ZRL (sixteen zeros) for each whole sixteen of a run of `run` zeros, to the bit buffer and
+/// stage of `state` (a [`Bits::state`]); returns the new state. Rare at the qualities shards use, so
+/// kept out of the coder's loop, and given the state by value so that the loop keeps it in registers.
+#[cold]
+#[inline(never)]
+fn zero_runs(
+    stage: &mut [u8; STAGE],
+    (acc, free, staged): (u64, u32, usize),
+    run: u32,
+    ac: &HuffmanCodes,
+) -> (u64, u32, usize) {
+    let mut w = Bits {
+        acc,
+        free,
+        stage,
+        staged,
+    };
+    for _ in 0..run >> 4 {
+        w.put(ac.code[0xF0], ac.len[0xF0]);
+    }
+    w.state()
+}
+
+/// The zigzag order as bytes (a smaller table for the coder's loop).
+const ZIGZAG_U8: [u8; 64] = {
+    let mut t = [0u8; 64];
+    let mut i = 0;
+    while i < 64 {
+        t[i] = ZIGZAG[i] as u8;
+        i += 1;
+    }
+    t
+};
+
+/// [`magnitude`] of every 12-bit two's-complement value `v` (indexed by `v & 0xFFF`) as `size << 11 |
+/// bits`. Quantized AC coefficients of 8-bit samples are within ±1,024 (T.81: at most 10 bits), so
+/// the table covers them with room to spare; the mask keeps any index inside it.
+const AC_MAGNITUDES: [u16; 4096] = {
+    let mut t = [0u16; 4096];
+    let mut i = 0;
+    while i < 4096 {
+        // Sign-extend the 12 bits.
+        let v = ((i as i32) << 20) >> 20;
+        let size = 32 - v.unsigned_abs().leading_zeros();
+        let bits = (if v < 0 { v - 1 } else { v }) as u32 & ((1u32 << size) - 1);
+        t[i] = ((size << 11) | bits) as u16;
+        i += 1;
+    }
+    t
+};
 
 /// The size category of `v` (bits of its magnitude) and the bits that follow its code: `v` itself if
 /// positive, `v - 1` in that many bits if negative.
@@ -166,6 +349,14 @@ mod tests {
         assert_eq!((t.code[5], t.len[5]), (0b110, 3));
         assert_eq!((t.code[6], t.len[6]), (0b1110, 4));
         assert_eq!((t.code[11], t.len[11]), (0b1_1111_1110, 9));
+    }
+
+    #[test]
+    fn the_magnitude_table_agrees_with_magnitude_for_every_12_bit_value() {
+        for v in -2048i32..2048 {
+            let entry = u32::from(AC_MAGNITUDES[(v as u16 & 0xFFF) as usize]);
+            assert_eq!((entry >> 11, entry & 0x7FF), magnitude(v), "{v}");
+        }
     }
 
     #[test]

@@ -189,15 +189,15 @@ fn scan(
                 dummy(&mut y, 3, 2);
             }
             for block in &y {
-                w.block(block, &mut last[0], dc_y, ac_y);
+                w.block(block, &mut last[0], dc_y, ac_y, avx2);
             }
             let c_at = my * 8 * c_stride + mx * 8;
             let cb_rows: [&[u8]; 8] = std::array::from_fn(|k| &p.cb[c_at + k * c_stride..][..8]);
             let cr_rows: [&[u8]; 8] = std::array::from_fn(|k| &p.cr[c_at + k * c_stride..][..8]);
             let [cb, cr] = &mut c;
             fdct::transform_pair(cb_rows, cr_rows, &quant[1], avx2, cb, cr);
-            w.block(cb, &mut last[1], dc_c, ac_c);
-            w.block(cr, &mut last[2], dc_c, ac_c);
+            w.block(cb, &mut last[1], dc_c, ac_c, avx2);
+            w.block(cr, &mut last[2], dc_c, ac_c, avx2);
         }
     }
     w.finish();
