@@ -171,7 +171,7 @@ fn scan(
             // transformed from its padding, then replaced below).
             let y_rows = |i: usize| -> [&[u8]; 8] {
                 let at = (my * 2 + i / 2) * 8 * p.y_stride + (mx * 2 + i % 2) * 8;
-                std::array::from_fn(|k| &p.y[at + k * p.y_stride..][..8])
+                rows(&p.y, at, p.y_stride)
             };
             let [y0, y1, y2, y3] = &mut y;
             fdct::transform_pair(y_rows(0), y_rows(1), &quant[0], avx2, y0, y1);
@@ -192,8 +192,7 @@ fn scan(
                 w.block(block, &mut last[0], dc_y, ac_y, avx2);
             }
             let c_at = my * 8 * c_stride + mx * 8;
-            let cb_rows: [&[u8]; 8] = std::array::from_fn(|k| &p.cb[c_at + k * c_stride..][..8]);
-            let cr_rows: [&[u8]; 8] = std::array::from_fn(|k| &p.cr[c_at + k * c_stride..][..8]);
+            let (cb_rows, cr_rows) = (rows(&p.cb, c_at, c_stride), rows(&p.cr, c_at, c_stride));
             let [cb, cr] = &mut c;
             fdct::transform_pair(cb_rows, cr_rows, &quant[1], avx2, cb, cr);
             w.block(cb, &mut last[1], dc_c, ac_c, avx2);
@@ -201,6 +200,24 @@ fn scan(
         }
     }
     w.finish();
+}
+
+/// The eight rows of the block at `at` of a plane `stride` bytes wide. (An array written out rather
+/// than `array::from_fn`, which the compiler left as a call in the scan.)
+#[inline(always)]
+fn rows(plane: &[u8], at: usize, stride: usize) -> [&[u8]; 8] {
+    let block = &plane[at..at + 7 * stride + 8];
+    let row = |k: usize| &block[k * stride..k * stride + 8];
+    [
+        row(0),
+        row(1),
+        row(2),
+        row(3),
+        row(4),
+        row(5),
+        row(6),
+        row(7),
+    ]
 }
 
 /// Makes `y[i]` a dummy block whose DC is `y[from]`'s.
