@@ -156,47 +156,42 @@ mod avx2 {
     pub(super) fn convert(src: &[u8], y: &mut [u8], cb: &mut [u8], cr: &mut [u8]) -> usize {
         let n = src.len() / 3;
         // Per 128-bit half: bytes 0, 3, 6, 9 (+1 for G, +2 for B) into the low byte of each 32-bit lane.
-        let pick = |o: i8| {
+        // Each 32-bit lane gets one pixel's two channels as 16-bit halves (`first`, `second`), for
+        // `_mm256_madd_epi16`: one instruction for two products and their sum.
+        let pick = |first: i8, second: i8| {
             let bytes: [i8; 32] = std::array::from_fn(|i| {
-                if i % 4 == 0 {
-                    o + 3 * (i % 16 / 4) as i8
-                } else {
-                    -1
+                let px = 3 * (i % 16 / 4) as i8;
+                match i % 4 {
+                    0 => px + first,
+                    2 => px + second,
+                    _ => -1,
                 }
             });
-            // SAFETY: an unaligned 32-byte load from a 32-byte array.
             unsafe { _mm256_loadu_si256(bytes.as_ptr().cast()) }
         };
-        let (pr, pg, pb) = (pick(0), pick(1), pick(2));
-        let k = _mm256_set1_epi32;
-        let mul = _mm256_mullo_epi32;
+        let (p_rg, p_bg) = (pick(0, 1), pick(2, 1));
+        // A pair of 16-bit factors for the lanes' (low, high) halves.
+        let pair = |lo: i32, hi: i32| _mm256_set1_epi32((hi << 16) | (lo & 0xFFFF));
+        // Y_G does not fit 16 signed bits: G·Y_G = G·(Y_G − 2^14) + G·2^14, the second with B.
+        let (y_rg, y_bg) = (pair(Y_R, Y_G - (1 << 14)), pair(Y_B, 1 << 14));
+        let (cb_rg, cr_bg) = (pair(CB_R, CB_G), pair(CR_B, CR_G));
+        let madd = _mm256_madd_epi16;
         let add = _mm256_add_epi32;
         let sub = _mm256_sub_epi32;
-        let offset = k(CBCR_OFFSET + ONE_HALF - 1);
+        let offset = _mm256_set1_epi32(CBCR_OFFSET + ONE_HALF - 1);
+        let one_half = _mm256_set1_epi32(ONE_HALF);
+        // The low half of each lane times 2^15 (R of an (R, G) lane, B of a (B, G) one).
+        let low_x_half = |v: __m256i| _mm256_srli_epi32(_mm256_slli_epi32(v, 16), 1);
         let mut x = 0;
         while x + 8 <= n && x * 3 + 28 <= src.len() {
-            // SAFETY: bytes x*3 .. x*3+28 lie in `src` (the loop's condition).
             let v = unsafe {
                 let p = src.as_ptr().add(x * 3);
                 _mm256_set_m128i(_mm_loadu_si128(p.add(12).cast()), _mm_loadu_si128(p.cast()))
             };
-            let (r, g, b) = (
-                _mm256_shuffle_epi8(v, pr),
-                _mm256_shuffle_epi8(v, pg),
-                _mm256_shuffle_epi8(v, pb),
-            );
-            let yv = add(
-                add(mul(r, k(Y_R)), mul(g, k(Y_G))),
-                add(mul(b, k(Y_B)), k(ONE_HALF)),
-            );
-            let cbv = sub(
-                add(_mm256_slli_epi32(b, 15), offset),
-                add(mul(r, k(CB_R)), mul(g, k(CB_G))),
-            );
-            let crv = sub(
-                add(_mm256_slli_epi32(r, 15), offset),
-                add(mul(g, k(CR_G)), mul(b, k(CR_B))),
-            );
+            let (rg, bg) = (_mm256_shuffle_epi8(v, p_rg), _mm256_shuffle_epi8(v, p_bg));
+            let yv = add(add(madd(rg, y_rg), madd(bg, y_bg)), one_half);
+            let cbv = sub(add(low_x_half(bg), offset), madd(rg, cb_rg));
+            let crv = sub(add(low_x_half(rg), offset), madd(bg, cr_bg));
             for (v, out) in [(yv, &mut *y), (cbv, &mut *cb), (crv, &mut *cr)] {
                 let v = _mm256_srli_epi32(v, 16);
                 let bytes = _mm256_packus_epi16(_mm256_packus_epi32(v, v), _mm256_setzero_si256());
@@ -256,6 +251,28 @@ mod tests {
         assert_eq!(ycc(255, 255, 255), (255, 128, 128));
         assert_eq!(ycc(255, 0, 0), (76, 85, 255));
         assert_eq!(ycc(0, 0, 255), (29, 255, 107));
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vector_conversion_computes_ycc_for_every_red_green_pair() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        // Every (r, g) with blue stepping through 0..=255 (its extremes included), as rows of 256.
+        for b in (0..=255u8).step_by(5).chain([254, 255]) {
+            for r in 0..=255u8 {
+                let src: Vec<u8> = (0..=255u8).flat_map(|g| [r, g, b]).collect();
+                let (mut y, mut cb, mut cr) = ([0u8; 256], [0u8; 256], [0u8; 256]);
+                // SAFETY: the CPU has AVX2 (checked above).
+                let done = unsafe { avx2::convert(&src, &mut y, &mut cb, &mut cr) };
+                assert!(done >= 240, "{done} pixels of 256 converted");
+                for (g, i) in (0..=255u8).zip(0..done) {
+                    let want = ycc(i32::from(r), i32::from(g), i32::from(b));
+                    assert_eq!((y[i], cb[i], cr[i]), want, "rgb ({r}, {g}, {b})");
+                }
+            }
+        }
     }
 
     #[test]
