@@ -379,7 +379,11 @@ mod avx2 {
                 )
             };
             let mag = _mm256_add_epi16(_mm256_abs_epi16(v), add);
-            let m = _mm256_mulhi_epu16(_mm256_mulhi_epu16(mag, recip), scale);
+            // Both factors of the second product are below 2^15 (|v| ≤ 8,192 plus a rounding term
+            // below 2^11, so the first product is too; the scale is at most 2^14), where the signed
+            // high product is the unsigned one. The compiler widened the unsigned form to 32-bit
+            // lanes (eight instructions where one does).
+            let m = _mm256_mulhi_epi16(_mm256_mulhi_epu16(mag, recip), scale);
             let signed = _mm256_sign_epi16(m, v);
             let at = u * 8;
             unsafe {
