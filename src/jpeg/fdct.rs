@@ -137,8 +137,8 @@ impl Block {
 /// caller checked the CPU).
 #[inline(always)]
 pub(super) fn transform_pair(
-    a: [&[u8]; 8],
-    b: [&[u8]; 8],
+    a: [&[u8; 8]; 8],
+    b: [&[u8; 8]; 8],
     q: &Quantizer,
     avx2: bool,
     out_a: &mut Block,
@@ -208,7 +208,7 @@ fn dct_1d(d: [i32; 8], first: bool) -> [i32; 8] {
 }
 
 #[inline(always)]
-fn portable_transform_block(rows: [&[u8]; 8], q: &Quantizer, out: &mut Block) {
+fn portable_transform_block(rows: [&[u8; 8]; 8], q: &Quantizer, out: &mut Block) {
     let work: [[i32; 8]; 8] =
         std::array::from_fn(|r| dct_1d(std::array::from_fn(|c| i32::from(rows[r][c]) - 128), true));
     let columns: [[i32; 8]; 8] =
@@ -351,17 +351,15 @@ mod avx2 {
     /// The AVX2 twin of two `portable_transform_block`s.
     #[target_feature(enable = "avx2")]
     pub(super) fn transform_pair(
-        a: [&[u8]; 8],
-        b: [&[u8]; 8],
+        a: [&[u8; 8]; 8],
+        b: [&[u8; 8]; 8],
         q: &Quantizer,
         out_a: &mut Block,
         out_b: &mut Block,
     ) {
         let center = _mm256_set1_epi16(128);
         let r: [__m256i; 8] = std::array::from_fn(|i| {
-            let lo: [u8; 8] = a[i][..8].try_into().expect("a padded row");
-            let hi: [u8; 8] = b[i][..8].try_into().expect("a padded row");
-            let v = _mm_set_epi64x(i64::from_le_bytes(hi), i64::from_le_bytes(lo));
+            let v = _mm_set_epi64x(i64::from_le_bytes(*b[i]), i64::from_le_bytes(*a[i]));
             _mm256_sub_epi16(_mm256_cvtepu8_epi16(v), center)
         });
         // Rows → columns (lane = row), pass 1 over rows, back, pass 2 over columns: register u
@@ -467,7 +465,7 @@ mod tests {
     fn the_integer_dct_is_within_rounding_of_the_definition() {
         let ones = Quantizer::new(&[1; 64]);
         for b in blocks() {
-            let rows: [&[u8]; 8] = std::array::from_fn(|i| &b[i][..]);
+            let rows: [&[u8; 8]; 8] = std::array::from_fn(|i| &b[i]);
             let mut block = Block::default();
             portable_transform_block(rows, &ones, &mut block);
             let out = block.coef;
@@ -515,8 +513,8 @@ mod tests {
         for steps in [&tables[0], &tables[1], &[1; 64], &[255; 64], &[8; 64]] {
             let q = Quantizer::new(steps);
             for pair in all.windows(2) {
-                let a: [&[u8]; 8] = std::array::from_fn(|i| &pair[0][i][..]);
-                let b: [&[u8]; 8] = std::array::from_fn(|i| &pair[1][i][..]);
+                let a: [&[u8; 8]; 8] = std::array::from_fn(|i| &pair[0][i]);
+                let b: [&[u8; 8]; 8] = std::array::from_fn(|i| &pair[1][i]);
                 let [mut va, mut vb, mut pa, mut pb] = [Block::default(); 4];
                 transform_pair(a, b, &q, true, &mut va, &mut vb);
                 portable_transform_block(a, &q, &mut pa);

@@ -169,7 +169,7 @@ fn scan(
         for mx in 0..mcus_x {
             // Both blocks of each row of the MCU, a pair at a time (a block outside the image is
             // transformed from its padding, then replaced below).
-            let y_rows = |i: usize| -> [&[u8]; 8] {
+            let y_rows = |i: usize| -> [&[u8; 8]; 8] {
                 let at = (my * 2 + i / 2) * 8 * p.y_stride + (mx * 2 + i % 2) * 8;
                 rows(&p.y, at, p.y_stride)
             };
@@ -205,9 +205,13 @@ fn scan(
 /// The eight rows of the block at `at` of a plane `stride` bytes wide. (An array written out rather
 /// than `array::from_fn`, which the compiler left as a call in the scan.)
 #[inline(always)]
-fn rows(plane: &[u8], at: usize, stride: usize) -> [&[u8]; 8] {
+fn rows(plane: &[u8], at: usize, stride: usize) -> [&[u8; 8]; 8] {
     let block = &plane[at..at + 7 * stride + 8];
-    let row = |k: usize| &block[k * stride..k * stride + 8];
+    let row = |k: usize| -> &[u8; 8] {
+        block[k * stride..k * stride + 8]
+            .try_into()
+            .expect("eight bytes")
+    };
     [
         row(0),
         row(1),
