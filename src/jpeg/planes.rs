@@ -182,8 +182,10 @@ mod avx2 {
         let one_half = _mm256_set1_epi32(ONE_HALF);
         // The low half of each lane times 2^15 (R of an (R, G) lane, B of a (B, G) one).
         let low_x_half = |v: __m256i| _mm256_srli_epi32(_mm256_slli_epi32(v, 16), 1);
-        let mut x = 0;
-        while x + 8 <= n && x * 3 + 28 <= src.len() {
+        // Eight pixels from byte 3·x (28 bytes read: two 16-byte loads, 12 apart): Y, Cb, Cr in the
+        // low 8 bits of 32-bit lanes.
+        let eight = |x: usize| -> [__m256i; 3] {
+            // SAFETY: the callers' conditions keep the 28 bytes at 3·x inside `src`.
             let v = unsafe {
                 let p = src.as_ptr().add(x * 3);
                 _mm256_set_m128i(_mm_loadu_si128(p.add(12).cast()), _mm_loadu_si128(p.cast()))
@@ -192,12 +194,31 @@ mod avx2 {
             let yv = add(add(madd(rg, y_rg), madd(bg, y_bg)), one_half);
             let cbv = sub(add(low_x_half(bg), offset), madd(rg, cb_rg));
             let crv = sub(add(low_x_half(rg), offset), madd(bg, cr_bg));
-            for (v, out) in [(yv, &mut *y), (cbv, &mut *cb), (crv, &mut *cr)] {
-                let v = _mm256_srli_epi32(v, 16);
+            [yv, cbv, crv].map(|v| _mm256_srli_epi32(v, 16))
+        };
+        let mut x = 0;
+        // Sixteen pixels a round, packed together: each 32-bit group of the packed bytes holds four
+        // pixels, in the order a0–3, b0–3, (copies), a4–7, b4–7 across the two halves.
+        let order = _mm256_setr_epi32(0, 4, 1, 5, 0, 0, 0, 0);
+        while x + 16 <= n && x * 3 + 52 <= src.len() {
+            let (a, b) = (eight(x), eight(x + 8));
+            for ((va, vb), out) in a.into_iter().zip(b).zip([&mut *y, &mut *cb, &mut *cr]) {
+                let words = _mm256_packus_epi32(va, vb);
+                let bytes = _mm256_permutevar8x32_epi32(_mm256_packus_epi16(words, words), order);
+                let mut sixteen = [0u8; 16];
+                // SAFETY: a 16-byte store into a 16-byte array.
+                unsafe {
+                    _mm_storeu_si128(sixteen.as_mut_ptr().cast(), _mm256_castsi256_si128(bytes))
+                };
+                out[x..x + 16].copy_from_slice(&sixteen);
+            }
+            x += 16;
+        }
+        while x + 8 <= n && x * 3 + 28 <= src.len() {
+            for (v, out) in eight(x).into_iter().zip([&mut *y, &mut *cb, &mut *cr]) {
                 let bytes = _mm256_packus_epi16(_mm256_packus_epi32(v, v), _mm256_setzero_si256());
-                let eight =
-                    _mm256_permutevar8x32_epi32(bytes, _mm256_setr_epi32(0, 4, 0, 0, 0, 0, 0, 0));
-                let eight = (_mm256_extract_epi64::<0>(eight) as u64).to_le_bytes();
+                let bytes = _mm256_permutevar8x32_epi32(bytes, order);
+                let eight = (_mm256_extract_epi64::<0>(bytes) as u64).to_le_bytes();
                 out[x..x + 8].copy_from_slice(&eight);
             }
             x += 8;
