@@ -4,10 +4,16 @@
 use super::fdct::Block;
 use super::tables::{HuffmanSpec, ZIGZAG};
 
-/// A Huffman table as the encoder uses it: each symbol's code and its length.
+/// A Huffman table as the encoder uses it: each symbol's code and its length, and both with room for
+/// the magnitude bits that follow the code (a symbol's low four bits are their count, in the DC and
+/// AC tables alike), so that coding a value takes one lookup of each.
 pub(super) struct HuffmanCodes {
     code: [u32; 256],
     len: [u32; 256],
+    /// `code[s] << (s & 15)`.
+    prefix: [u32; 256],
+    /// `len[s] + (s & 15)`.
+    span: [u32; 256],
 }
 
 impl HuffmanCodes {
@@ -17,6 +23,8 @@ impl HuffmanCodes {
         let mut t = HuffmanCodes {
             code: [0; 256],
             len: [0; 256],
+            prefix: [0; 256],
+            span: [0; 256],
         };
         let (mut code, mut k) = (0u32, 0usize);
         for (i, &count) in spec.bits.iter().enumerate() {
@@ -28,6 +36,11 @@ impl HuffmanCodes {
                 k += 1;
             }
             code <<= 1;
+        }
+        for s in 0..256 {
+            let size = s as u32 & 15;
+            t.prefix[s] = t.code[s] << size;
+            t.span[s] = t.len[s] + size;
         }
         t
     }
@@ -244,10 +257,7 @@ impl<'a> BitWriter<'a> {
         let diff = i32::from(coef[0]) - *last_dc;
         *last_dc = i32::from(coef[0]);
         let (size, value) = magnitude(diff);
-        w.put(
-            (dc.code[size as usize] << size) | value,
-            dc.len[size as usize] + size,
-        );
+        w.put(dc.prefix[size as usize] | value, dc.span[size as usize]);
 
         // The nonzero AC coefficients in zigzag order, each after its run of zeros.
         let mut nonzero = block.nonzero & !1;
@@ -266,7 +276,7 @@ impl<'a> BitWriter<'a> {
             let entry = u32::from(AC_MAGNITUDES[usize::from(v as u16 & 0xFFF)]);
             let size = entry >> 11;
             let sym = ((run << 4) | size) as usize & 0xFF;
-            w.put((ac.code[sym] << size) | (entry & 0x7FF), ac.len[sym] + size);
+            w.put(ac.prefix[sym] | (entry & 0x7FF), ac.span[sym]);
         }
         if prev != 63 {
             w.put(ac.code[0], ac.len[0]);
