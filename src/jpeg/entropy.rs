@@ -273,10 +273,9 @@ impl<'a> BitWriter<'a> {
                 run &= 15;
             }
             let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
-            let entry = u32::from(AC_MAGNITUDES[usize::from(v as u16 & 0xFFF)]);
-            let size = entry >> 11;
-            let sym = ((run << 4) | size) as usize & 0xFF;
-            w.put(ac.prefix[sym] | (entry & 0x7FF), ac.span[sym]);
+            let at = usize::from(v as u16 & 0xFFF);
+            let sym = ((run << 4) | u32::from(AC_SIZES[at])) as usize & 0xFF;
+            w.put(ac.prefix[sym] | u32::from(AC_BITS[at]), ac.span[sym]);
         }
         if prev != 63 {
             w.put(ac.code[0], ac.len[0]);
@@ -320,22 +319,38 @@ const ZIGZAG_U8: [u8; 64] = {
     t
 };
 
-/// [`magnitude`] of every 12-bit two's-complement value `v` (indexed by `v & 0xFFF`) as `size << 11 |
-/// bits`. Quantized AC coefficients of 8-bit samples are within ±1,024 (T.81: at most 10 bits), so
-/// the table covers them with room to spare; the mask keeps any index inside it.
-const AC_MAGNITUDES: [u16; 4096] = {
-    let mut t = [0u16; 4096];
+/// [`magnitude`] of every 12-bit two's-complement value `v` (indexed by `v & 0xFFF`): its size
+/// category, and in [`AC_BITS`] the bits after its code. Quantized AC coefficients of 8-bit samples
+/// are within ±1,024 (T.81: at most 10 bits), so the tables cover them with room to spare; the mask
+/// keeps any index inside them.
+const AC_SIZES: [u8; 4096] = {
+    let mut t = [0u8; 4096];
     let mut i = 0;
     while i < 4096 {
-        // Sign-extend the 12 bits.
-        let v = ((i as i32) << 20) >> 20;
-        let size = 32 - v.unsigned_abs().leading_zeros();
-        let bits = (if v < 0 { v - 1 } else { v }) as u32 & ((1u32 << size) - 1);
-        t[i] = ((size << 11) | bits) as u16;
+        t[i] = magnitude_const(i).0 as u8;
         i += 1;
     }
     t
 };
+
+/// See [`AC_SIZES`].
+const AC_BITS: [u16; 4096] = {
+    let mut t = [0u16; 4096];
+    let mut i = 0;
+    while i < 4096 {
+        t[i] = magnitude_const(i).1 as u16;
+        i += 1;
+    }
+    t
+};
+
+/// [`magnitude`] of the 12-bit two's-complement value `i`, for the tables.
+const fn magnitude_const(i: usize) -> (u32, u32) {
+    let v = ((i as i32) << 20) >> 20;
+    let size = 32 - v.unsigned_abs().leading_zeros();
+    let bits = (if v < 0 { v - 1 } else { v }) as u32 & ((1u32 << size) - 1);
+    (size, bits)
+}
 
 /// The size category of `v` (bits of its magnitude) and the bits that follow its code: `v` itself if
 /// positive, `v - 1` in that many bits if negative.
@@ -364,8 +379,12 @@ mod tests {
     #[test]
     fn the_magnitude_table_agrees_with_magnitude_for_every_12_bit_value() {
         for v in -2048i32..2048 {
-            let entry = u32::from(AC_MAGNITUDES[(v as u16 & 0xFFF) as usize]);
-            assert_eq!((entry >> 11, entry & 0x7FF), magnitude(v), "{v}");
+            let at = (v as u16 & 0xFFF) as usize;
+            assert_eq!(
+                (u32::from(AC_SIZES[at]), u32::from(AC_BITS[at])),
+                magnitude(v),
+                "{v}"
+            );
         }
     }
 
