@@ -100,23 +100,58 @@ pub fn light_mut(image: &mut RgbImage, l: &Light) {
     };
     let a = f64::from(l.peak);
     let cx = i64::from(l.cx);
-    // The columns the box covers, each once (all of them when the patch is wider than the panorama).
-    let columns: Vec<i64> = if 2 * reach + 1 >= w {
-        (0..w).collect()
+    // The columns the box covers, each once (all of them when the patch is wider than the panorama),
+    // and their offsets from the centre.
+    let columns: Vec<usize> = if 2 * reach + 1 >= w {
+        (0..w as usize).collect()
     } else {
-        (-reach..=reach).map(|d| (cx + d).rem_euclid(w)).collect()
+        (-reach..=reach)
+            .map(|d| (cx + d).rem_euclid(w) as usize)
+            .collect()
     };
+    let dxs: Vec<f64> = columns
+        .iter()
+        .map(|&x| circular_dx(x as i64, cx, w) as f64)
+        .collect();
+    let mut deltas = vec![0i32; columns.len()];
+    let row_bytes = w as usize * 3;
+    let data: &mut [u8] = image;
     for y in top..=bottom {
-        let dy = i64::from(y) - i64::from(l.cy);
-        for &x in &columns {
-            let t = l.distance(circular_dx(x, cx, w), dy);
-            if t > 1.0 {
-                continue;
-            }
-            let delta = super::photometric::round_half_away(a - (a - 5.0) * t) as i32 * l.sign;
-            let px = image.get_pixel_mut(x as u32, y);
-            for v in px.0.iter_mut() {
+        // A row's changes first (a loop of arithmetic alone, which the compiler vectorizes), then
+        // the pixels; outside the shape the change is zero.
+        l.row_deltas(&dxs, f64::from(y as i32 - l.cy), a, &mut deltas);
+        let row = &mut data[y as usize * row_bytes..][..row_bytes];
+        for (&x, &delta) in columns.iter().zip(&deltas) {
+            for v in &mut row[3 * x..3 * x + 3] {
                 *v = (i32::from(*v) + delta).clamp(0, 255) as u8;
+            }
+        }
+    }
+}
+
+impl Light {
+    /// The signed change of each pixel of the row `dy` from the centre at column offsets `dxs`:
+    /// `round(A − (A − 5)·t)·sign` inside the shape (t ≤ 1), 0 outside. The same arithmetic as
+    /// [`Light::distance`], one shape's loop at a time.
+    fn row_deltas(&self, dxs: &[f64], dy: f64, a: f64, out: &mut [i32]) {
+        let s = f64::from(self.size);
+        let h = s / 2.0;
+        let sign = self.sign;
+        let change = |t: f64| {
+            if t <= 1.0 {
+                super::photometric::round_half_away(a - (a - 5.0) * t) as i32 * sign
+            } else {
+                0
+            }
+        };
+        let pairs = out.iter_mut().zip(dxs);
+        match self.shape {
+            Shape::Circle => pairs.for_each(|(o, &dx)| *o = change((dx * dx + dy * dy).sqrt() / h)),
+            Shape::Square => pairs.for_each(|(o, &dx)| *o = change(dx.abs().max(dy.abs()) / h)),
+            Shape::Trapezoid => {
+                let dyy = if self.flipped { -dy } else { dy };
+                let hw = (0.5 + 0.5 * (dyy + h) / s) * h;
+                pairs.for_each(|(o, &dx)| *o = change((dy.abs() / h).max(dx.abs() / hw)));
             }
         }
     }
@@ -135,6 +170,63 @@ mod tests {
             peak: 100,
             sign: 1,
             flipped: false,
+        }
+    }
+
+    /// The patch pixel by pixel, straight from [`Light::distance`].
+    fn light_by_pixel(image: &RgbImage, l: &Light) -> RgbImage {
+        let mut out = image.clone();
+        let w = i64::from(image.width());
+        for (x, y, px) in out.enumerate_pixels_mut() {
+            let dy = i64::from(y) - i64::from(l.cy);
+            let t = l.distance(circular_dx(i64::from(x), i64::from(l.cx), w), dy);
+            if dy.abs() > i64::from(l.size.div_ceil(2)) || t > 1.0 {
+                continue;
+            }
+            let a = f64::from(l.peak);
+            let delta =
+                super::super::photometric::round_half_away(a - (a - 5.0) * t) as i32 * l.sign;
+            for v in px.0.iter_mut() {
+                *v = (i32::from(*v) + delta).clamp(0, 255) as u8;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_row_by_row_patch_is_the_pixel_by_pixel_one() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = |n: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state % n
+        };
+        for (w, h) in [(64u32, 24u32), (20, 9), (7, 5)] {
+            let img = RgbImage::from_fn(w, h, |x, y| {
+                image::Rgb([
+                    (x * 7 + y * 3) as u8,
+                    (x * 13) as u8 ^ 0x5a,
+                    255 - (y * 11) as u8,
+                ])
+            });
+            for i in 0..300 {
+                let shape = [Shape::Circle, Shape::Square, Shape::Trapezoid][i % 3];
+                let l = Light {
+                    shape,
+                    cx: next(u64::from(w)) as i32,
+                    cy: next(u64::from(h) + 10) as i32 - 5,
+                    size: 1 + next(40) as u32,
+                    peak: [100, 160, 5, 255][next(4) as usize],
+                    sign: if next(2) == 0 { 1 } else { -1 },
+                    flipped: next(2) == 0,
+                };
+                assert_eq!(
+                    light(&img, &l),
+                    light_by_pixel(&img, &l),
+                    "{l:?} on {w}×{h}"
+                );
+            }
         }
     }
 
