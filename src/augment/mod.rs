@@ -109,12 +109,20 @@ impl Effect {
         }
     }
 
-    /// Applies the effect to a copy.
+    /// Applies the effect to a copy (made by the effect itself where it can write straight from
+    /// the source: one pass over the image instead of two).
     #[must_use = "the function does not modify the original image"]
     pub fn apply(&self, image: &RgbImage) -> RgbImage {
-        let mut out = image.clone();
-        self.apply_mut(&mut out);
-        out
+        match *self {
+            Effect::Brightness { c } => photometric::brightness(image, c),
+            Effect::Sharpen => kernel::sharpen(image),
+            Effect::Rotate { deg } => geometric::rotate(image, deg),
+            _ => {
+                let mut out = image.clone();
+                self.apply_mut(&mut out);
+                out
+            }
+        }
     }
 }
 

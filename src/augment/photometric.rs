@@ -14,9 +14,16 @@ pub fn round_half_away(v: f64) -> f64 {
 /// Global brightness: `out = clamp(I + c)` on every channel.
 #[must_use = "the function does not modify the original image"]
 pub fn brightness(image: &RgbImage, c: i32) -> RgbImage {
-    let mut out = image.clone();
-    brightness_mut(&mut out, c);
-    out
+    // Written straight from the source (no copy first): the same saturating arithmetic.
+    let src = image.as_raw();
+    let data: Vec<u8> = if c >= 0 {
+        let c = c.min(255) as u8;
+        src.iter().map(|v| v.saturating_add(c)).collect()
+    } else {
+        let c = (-c).min(255) as u8;
+        src.iter().map(|v| v.saturating_sub(c)).collect()
+    };
+    RgbImage::from_raw(image.width(), image.height(), data).expect("same size")
 }
 
 /// [`brightness`] in place.

@@ -115,10 +115,10 @@ impl Recipe {
     /// Applies the effects left to right to a copy of `image`.
     #[must_use = "the function does not modify the original image"]
     pub fn apply(&self, image: &RgbImage) -> RgbImage {
-        // A leading rotation makes the copy itself (one pass over the image instead of two).
+        // The first effect makes the copy (itself, where it can: `Effect::apply`).
         let (mut out, rest) = match self.0.split_first() {
-            Some((Effect::Rotate { deg }, rest)) => (super::geometric::rotate(image, *deg), rest),
-            _ => (image.clone(), &self.0[..]),
+            Some((first, rest)) => (first.apply(image), rest),
+            None => (image.clone(), &self.0[..]),
         };
         for e in rest {
             e.apply_mut(&mut out);
