@@ -186,6 +186,13 @@ mod proptests {
         }
 
         #[test]
+        fn the_copying_and_in_place_forms_agree(img in arbitrary_image(), e in prop_oneof![global_effect(), light_effect().prop_map(Effect::Light)]) {
+            let mut in_place = img.clone();
+            e.apply_mut(&mut in_place);
+            prop_assert_eq!(e.apply(&img), in_place, "{}", e);
+        }
+
+        #[test]
         fn outputs_keep_the_size(img in arbitrary_image(), e in global_effect()) {
             let out = e.apply(&img);
             prop_assert_eq!(out.dimensions(), img.dimensions());
