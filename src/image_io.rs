@@ -58,6 +58,30 @@ pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>> {
     crate::jpeg::encode_rgb(img.as_raw(), w as usize, h as usize, quality)
 }
 
+/// [`encode_jpeg`] of `img` turned by `roll` columns (`numpy.roll(img, roll, axis=1)`, `roll` below
+/// the width): coldforge's encoder reads the columns in their new order, so no turned copy is made.
+///
+/// # Errors
+/// As [`encode_jpeg`].
+#[cfg(not(feature = "turbojpeg"))]
+pub fn encode_jpeg_rolled(img: &RgbImage, roll: u32, quality: u8) -> Result<Vec<u8>> {
+    let (w, h) = img.dimensions();
+    crate::jpeg::encode_rgb_rolled(img.as_raw(), w as usize, h as usize, quality, roll as usize)
+}
+
+/// [`encode_jpeg`] of `img` turned by `roll` columns (`numpy.roll(img, roll, axis=1)`): the turned
+/// copy, encoded.
+///
+/// # Errors
+/// As [`encode_jpeg`].
+#[cfg(feature = "turbojpeg")]
+pub fn encode_jpeg_rolled(img: &RgbImage, roll: u32, quality: u8) -> Result<Vec<u8>> {
+    if roll == 0 {
+        return encode_jpeg(img, quality);
+    }
+    encode_jpeg(&crate::augment::geometric::roll(img, roll), quality)
+}
+
 /// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
 /// feature, else the portable one.
 ///

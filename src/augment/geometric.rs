@@ -11,8 +11,14 @@ pub fn rotation_shift(deg: f64, width: u32) -> u32 {
 /// Rotates by `deg` degrees: `out(x, y) = I((x − shift) mod W, y)` (as `numpy.roll(img, shift, axis=1)`).
 #[must_use = "the function does not modify the original image"]
 pub fn rotate(image: &RgbImage, deg: f64) -> RgbImage {
+    roll(image, rotation_shift(deg, image.width()))
+}
+
+/// Turns by `columns` (below the width): `out(x, y) = I((x − columns) mod W, y)`.
+#[must_use = "the function does not modify the original image"]
+pub fn roll(image: &RgbImage, columns: u32) -> RgbImage {
     let row = image.width() as usize * 3;
-    let shift = rotation_shift(deg, image.width()) as usize * 3;
+    let shift = columns as usize * 3;
     let mut out = Vec::with_capacity(image.as_raw().len());
     // Each row: its last `shift` bytes move to the front (two copies per row, nothing zeroed first).
     for src in image.as_raw().chunks_exact(row) {

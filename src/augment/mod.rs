@@ -226,6 +226,16 @@ mod proptests {
         }
 
         #[test]
+        fn a_deferred_final_rotation_turns_to_the_whole_recipe(img in arbitrary_image(), effects in proptest::collection::vec(prop_oneof![global_effect(), light_effect().prop_map(Effect::Light)], 0..4), deg in proptest::option::of(-400.0f64..400.0)) {
+            let mut effects = effects;
+            effects.extend(deg.map(|deg| Effect::Rotate { deg }));
+            let r = Recipe(effects);
+            let (partial, roll) = r.apply_deferring_roll(&img);
+            prop_assert!(roll < img.width());
+            prop_assert_eq!(geometric::roll(&partial, roll), r.apply(&img), "{}", r);
+        }
+
+        #[test]
         fn recipe_text_round_trips(effects in proptest::collection::vec(prop_oneof![global_effect(), light_effect().prop_map(Effect::Light)], 0..5)) {
             let r = Recipe(effects);
             let back = Recipe::parse(&r.to_string()).map_err(|e| TestCaseError::fail(e.to_string()))?;

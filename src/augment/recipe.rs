@@ -126,6 +126,32 @@ impl Recipe {
         out
     }
 
+    /// [`Recipe::apply`] but for a final rotation, which is returned as the turn (in columns) still to
+    /// make: an encoder that reads columns in any order makes it without a turned copy
+    /// ([`crate::shard::Codec::encode_rolled`]). With no other effect the source itself comes back.
+    pub fn apply_deferring_roll<'a>(
+        &self,
+        image: &'a RgbImage,
+    ) -> (std::borrow::Cow<'a, RgbImage>, u32) {
+        let (effects, roll) = match self.0.split_last() {
+            Some((Effect::Rotate { deg }, rest)) => {
+                (rest, super::geometric::rotation_shift(*deg, image.width()))
+            }
+            _ => (&self.0[..], 0),
+        };
+        let out = match effects.split_first() {
+            None => std::borrow::Cow::Borrowed(image),
+            Some((first, rest)) => {
+                let mut out = first.apply(image);
+                for e in rest {
+                    e.apply_mut(&mut out);
+                }
+                std::borrow::Cow::Owned(out)
+            }
+        };
+        (out, roll)
+    }
+
     /// Applies the effects left to right in place.
     pub fn apply_mut(&self, image: &mut RgbImage) {
         for e in &self.0 {

@@ -104,7 +104,18 @@ pub fn regenerate(config: &Config, source: &Source, v: usize) -> Result<Vec<u8>>
         .plan
         .recipe(config.seed, &source.frame.key, v, w, h)
         .map_err(Error::invalid)?;
-    config.codec.encode(&recipe.apply(&image), config.quality)
+    encode_variant(config, &recipe, &image)
+}
+
+/// A variant's image bytes: `recipe` on `image`, encoded by the dataset's codec (a final rotation made
+/// by the encoder, [`Recipe::apply_deferring_roll`]).
+fn encode_variant(
+    config: &Config,
+    recipe: &crate::augment::Recipe,
+    image: &image::RgbImage,
+) -> Result<Vec<u8>> {
+    let (img, roll) = recipe.apply_deferring_roll(image);
+    config.codec.encode_rolled(&img, roll, config.quality)
 }
 
 /// Decoded sources are kept from shard to shard when all of them fit in this many bytes (the paper's
@@ -132,7 +143,7 @@ fn make_sample(
         .plan
         .recipe(config.seed, &src.frame.key, v, w, h)
         .map_err(Error::invalid)?;
-    let img = recipe.apply(image);
+    let data = encode_variant(config, &recipe, image)?;
     let key = sample_key(&src.frame.key, v);
     let meta = SampleMeta {
         key: key.clone(),
@@ -149,7 +160,6 @@ fn make_sample(
         variant: v,
     };
     let json = serde_json::to_vec(&meta).expect("metadata serializes");
-    let data = config.codec.encode(&img, config.quality)?;
     let frame = shard::sample_frame(
         config.container,
         &key,

@@ -39,6 +39,22 @@ fn huffman() -> &'static [HuffmanCodes; 4] {
 /// # Errors
 /// A side of zero or over 65,535 pixels, or a buffer of another length.
 pub fn encode_rgb(rgb: &[u8], width: usize, height: usize, quality: u8) -> Result<Vec<u8>> {
+    encode_rgb_rolled(rgb, width, height, quality, 0)
+}
+
+/// [`encode_rgb`] of `rgb` turned by `roll` columns (`numpy.roll(image, roll, axis=1)`: column x of
+/// the encoded image is column (x − roll) mod width of `rgb`), without making the turned copy: the
+/// bytes of `encode_rgb(turned)`.
+///
+/// # Errors
+/// As [`encode_rgb`], and a `roll` of the width or more.
+pub fn encode_rgb_rolled(
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    quality: u8,
+    roll: usize,
+) -> Result<Vec<u8>> {
     if width == 0 || height == 0 || width > 65_535 || height > 65_535 {
         return Err(Error::invalid(format!(
             "cannot encode a {width}×{height} image as JPEG: each side must be 1 to 65535 pixels"
@@ -51,16 +67,29 @@ pub fn encode_rgb(rgb: &[u8], width: usize, height: usize, quality: u8) -> Resul
             width * height * 3
         )));
     }
+    if roll >= width {
+        return Err(Error::invalid(format!(
+            "JPEG encoding: a turn of {roll} columns on a {width}-column image (at most {})",
+            width - 1
+        )));
+    }
     #[cfg(target_arch = "x86_64")]
     let vector = crate::simd::avx2_bmi2();
     #[cfg(not(target_arch = "x86_64"))]
     let vector = false;
-    Ok(encode(rgb, width, height, quality, vector))
+    Ok(encode(rgb, width, height, quality, roll, vector))
 }
 
 /// The whole file, through the vector path (`vector`: the caller checked that the CPU has AVX2, BMI1,
 /// BMI2 and LZCNT) or the portable one. The sizes are checked by [`encode_rgb`].
-fn encode(rgb: &[u8], width: usize, height: usize, quality: u8, vector: bool) -> Vec<u8> {
+fn encode(
+    rgb: &[u8],
+    width: usize,
+    height: usize,
+    quality: u8,
+    roll: usize,
+    vector: bool,
+) -> Vec<u8> {
     let steps = tables::quant_tables(quality);
     let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
     let mut out = Vec::with_capacity(width * height / 2 + 1024);
@@ -68,14 +97,14 @@ fn encode(rgb: &[u8], width: usize, height: usize, quality: u8, vector: bool) ->
     #[cfg(target_arch = "x86_64")]
     if vector {
         // SAFETY: the caller checked the CPU's extensions.
-        unsafe { planes_and_scan_avx2(&mut out, rgb, width, height, &quant) };
+        unsafe { planes_and_scan_avx2(&mut out, (rgb, roll), width, height, &quant) };
     } else {
-        planes_and_scan(&mut out, rgb, width, height, &quant, false);
+        planes_and_scan(&mut out, (rgb, roll), width, height, &quant, false);
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
         let _ = vector;
-        planes_and_scan(&mut out, rgb, width, height, &quant, false);
+        planes_and_scan(&mut out, (rgb, roll), width, height, &quant, false);
     }
     out.extend_from_slice(&[0xFF, 0xD9]);
     out
@@ -87,7 +116,7 @@ fn encode(rgb: &[u8], width: usize, height: usize, quality: u8, vector: bool) ->
 #[target_feature(enable = "avx2,bmi1,bmi2,lzcnt")]
 fn planes_and_scan_avx2(
     out: &mut Vec<u8>,
-    rgb: &[u8],
+    rgb: (&[u8], usize),
     width: usize,
     height: usize,
     quant: &[Quantizer; 2],
@@ -95,11 +124,11 @@ fn planes_and_scan_avx2(
     planes_and_scan(out, rgb, width, height, quant, true);
 }
 
-/// The planes of `rgb`, then the entropy-coded segment into `out`.
+/// The planes of `rgb` turned by `roll` columns, then the entropy-coded segment into `out`.
 #[inline(always)]
 fn planes_and_scan(
     out: &mut Vec<u8>,
-    rgb: &[u8],
+    (rgb, roll): (&[u8], usize),
     width: usize,
     height: usize,
     quant: &[Quantizer; 2],
@@ -112,7 +141,7 @@ fn planes_and_scan(
     // Taken out and put back rather than used in a closure: a closure would not be compiled with
     // the caller's target features.
     let mut planes = PLANES.take();
-    planes.fill(rgb, width, height, avx2);
+    planes.fill(rgb, roll, width, height, avx2);
     scan(out, &planes, width, height, quant, avx2);
     PLANES.set(planes);
 }
@@ -275,12 +304,52 @@ mod tests {
             let rgb = noise_image(w, h, i as u64 + 3);
             for q in [1, 50, 95, 100] {
                 assert_eq!(
-                    encode(&rgb, w, h, q, true),
-                    encode(&rgb, w, h, q, false),
+                    encode(&rgb, w, h, q, 0, true),
+                    encode(&rgb, w, h, q, 0, false),
                     "{w}×{h} q{q}"
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_turned_encode_writes_the_bytes_of_the_turned_image() {
+        for (i, &(w, h)) in [(512, 128), (1, 1), (7, 3), (33, 2), (100, 37)]
+            .iter()
+            .enumerate()
+        {
+            let rgb = noise_image(w, h, i as u64 + 11);
+            for roll in [0, 1, w / 3, w / 2 + 1, w - 1] {
+                let roll = roll.min(w - 1);
+                // The turned copy, row by row: its first `roll` pixels are the row's last ones.
+                let turned: Vec<u8> = rgb
+                    .chunks_exact(w * 3)
+                    .flat_map(|row| [&row[(w - roll) * 3..], &row[..(w - roll) * 3]].concat())
+                    .collect();
+                for vector in [false, true] {
+                    #[cfg(target_arch = "x86_64")]
+                    if vector && !crate::simd::avx2_bmi2() {
+                        continue;
+                    }
+                    #[cfg(not(target_arch = "x86_64"))]
+                    if vector {
+                        continue;
+                    }
+                    assert_eq!(
+                        encode(&rgb, w, h, 95, roll, vector),
+                        encode(&turned, w, h, 95, 0, vector),
+                        "{w}×{h} turned {roll}, vector {vector}"
+                    );
+                }
+            }
+        }
+        let e = encode_rgb_rolled(&[0; 12], 2, 2, 95, 2)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("turn of 2 columns") && e.contains("at most 1"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -38,10 +38,18 @@ fn ycc(r: i32, g: i32, b: i32) -> (u8, u8, u8) {
 }
 
 impl Planes {
-    /// Makes these the padded planes of `rgb` (`width`×`height`, 3 bytes a pixel, rows packed); `avx2`
-    /// lets the vector paths run (the caller checked the CPU).
+    /// Makes these the padded planes of `rgb` (`width`×`height`, 3 bytes a pixel, rows packed) turned
+    /// by `roll` < `width` columns (column x comes from column (x − roll) mod width); `avx2` lets the
+    /// vector paths run (the caller checked the CPU).
     #[inline(always)]
-    pub(super) fn fill(&mut self, rgb: &[u8], width: usize, height: usize, avx2: bool) {
+    pub(super) fn fill(
+        &mut self,
+        rgb: &[u8],
+        roll: usize,
+        width: usize,
+        height: usize,
+        avx2: bool,
+    ) {
         let mcus_x = width.div_ceil(16);
         let mcus_y = height.div_ceil(16);
         let y_stride = mcus_x * 16;
@@ -63,7 +71,13 @@ impl Planes {
                 let y_row = &mut self.y[(pair * 2 + half) * y_stride..][..y_stride];
                 let cb_row = &mut cb_rows[half * y_stride..][..y_stride];
                 let cr_row = &mut cr_rows[half * y_stride..][..y_stride];
-                convert_row(src, y_row, cb_row, cr_row, avx2);
+                // Turned by `roll` columns: the row's last `roll` pixels come first.
+                let split = (width - roll) * 3;
+                let (y_head, y_tail) = y_row.split_at_mut(roll);
+                let (cb_head, cb_tail) = cb_row.split_at_mut(roll);
+                let (cr_head, cr_tail) = cr_row.split_at_mut(roll);
+                convert_row(&src[split..], y_head, cb_head, cr_head, avx2);
+                convert_row(&src[..split], y_tail, cb_tail, cr_tail, avx2);
                 for row in [y_row, cb_row, cr_row] {
                     let last = row[width - 1];
                     row[width..].fill(last);
@@ -301,7 +315,7 @@ mod tests {
         // 3×3 image: column 2 and row 2 are repeated into the 16×16 MCU; chroma averages 2×2 cells.
         let rgb: Vec<u8> = (0..9u8).flat_map(|i| [i * 20, i * 20, i * 20]).collect();
         let mut p = Planes::default();
-        p.fill(&rgb, 3, 3, false);
+        p.fill(&rgb, 0, 3, 3, false);
         assert_eq!(p.y_stride, 16);
         assert_eq!(&p.y[..4], &[0, 20, 40, 40]);
         assert_eq!(&p.y[2 * 16..2 * 16 + 4], &[120, 140, 160, 160]);

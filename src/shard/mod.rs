@@ -61,6 +61,19 @@ impl Codec {
         }
     }
 
+    /// [`Codec::encode`] of `img` turned by `roll` columns (`numpy.roll(img, roll, axis=1)`, `roll`
+    /// below the width): the same bytes, and for JPEG in the default build no turned copy.
+    ///
+    /// # Errors
+    /// As [`Codec::encode`].
+    pub fn encode_rolled(self, img: &image::RgbImage, roll: u32, quality: u8) -> Result<Vec<u8>> {
+        match self {
+            Codec::Jpg => crate::image_io::encode_jpeg_rolled(img, roll, quality),
+            _ if roll == 0 => self.encode(img, quality),
+            _ => self.encode(&crate::augment::geometric::roll(img, roll), quality),
+        }
+    }
+
     /// Decodes an image of this codec.
     ///
     /// # Errors
@@ -607,6 +620,23 @@ mod tests {
             "{} mean error {err}",
             crate::image_io::jpeg_encoder_name()
         );
+    }
+
+    #[test]
+    fn a_turned_encode_is_the_encode_of_the_turned_image_for_every_codec() {
+        let img = image::RgbImage::from_fn(37, 10, |x, y| {
+            image::Rgb([(x * 7) as u8, (y * 23) as u8, (x * y) as u8])
+        });
+        for codec in [Codec::Jpg, Codec::Png, Codec::Npy] {
+            for roll in [0, 1, 18, 36] {
+                let turned = crate::augment::geometric::roll(&img, roll);
+                assert_eq!(
+                    codec.encode_rolled(&img, roll, 95).unwrap(),
+                    codec.encode(&turned, 95).unwrap(),
+                    "{codec:?} turned {roll}"
+                );
+            }
+        }
     }
 
     #[test]
