@@ -175,22 +175,26 @@ pub fn saturation_mut(image: &mut RgbImage, c: f64) {
             return;
         }
     }
-    saturation_all(data, c);
+    saturation_all::<LANES>(data, c);
 }
 
 #[inline(always)]
-fn saturation_all(data: &mut [u8], c: f64) {
+fn saturation_all<const LANES: usize>(data: &mut [u8], c: f64) {
     let mut blocks = data.chunks_exact_mut(3 * LANES);
     for block in &mut blocks {
-        saturation_block(block, c);
+        saturation_block::<LANES>(block, c);
     }
     for px in blocks.into_remainder().chunks_exact_mut(3) {
         saturation_pixel(px, c);
     }
 }
 
-/// Pixels per block of the vectorized saturation loop.
-const LANES: usize = 8;
+/// Pixels per block of the vectorized saturation loop: two with AVX2 and the baseline (measured on
+/// an AMD EPYC, AVX2: 317 µs on the benchmark panorama, against 382 with four and 465 with eight —
+/// the planar copies of wider blocks cost more than they save), eight with AVX-512 (one register of
+/// f64 lanes).
+const LANES: usize = 2;
+const LANES_AVX512: usize = 8;
 
 /// One pixel, exactly as the spec writes it.
 fn saturation_pixel(px: &mut [u8], c: f64) {
@@ -210,7 +214,7 @@ fn saturation_pixel(px: &mut [u8], c: f64) {
 /// `LANES` pixels at once with the same arithmetic as [`saturation_pixel`], written as straight-line
 /// array code so that the compiler can vectorize the divisions; grey pixels are kept by a select.
 #[inline(always)]
-fn saturation_block(block: &mut [u8], c: f64) {
+fn saturation_block<const LANES: usize>(block: &mut [u8], c: f64) {
     // Planar copies of the channels, so that every loop below runs over contiguous lanes.
     let mut bytes = [[0u8; LANES]; 3];
     for p in 0..LANES {
@@ -245,24 +249,24 @@ fn saturation_block(block: &mut [u8], c: f64) {
     }
 }
 
-/// [`saturation_all`] compiled for AVX2 (four f64 lanes instead of two); the same results.
+/// [`saturation_all`] compiled for AVX2 (its wider registers and instructions); the same results.
 ///
 /// # Safety
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn saturation_all_avx2(data: &mut [u8], c: f64) {
-    saturation_all(data, c);
+    saturation_all::<LANES>(data, c);
 }
 
-/// [`saturation_all`] compiled for AVX-512 (eight f64 lanes); the same results.
+/// [`saturation_all`] compiled for AVX-512, eight pixels a block (one register of f64 lanes); the same results.
 ///
 /// # Safety
 /// The CPU must support AVX-512 F and BW.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512bw")]
 unsafe fn saturation_all_avx512(data: &mut [u8], c: f64) {
-    saturation_all(data, c);
+    saturation_all::<LANES_AVX512>(data, c);
 }
 
 #[cfg(test)]
@@ -276,6 +280,39 @@ mod tests {
             pixels.iter().flatten().copied().collect(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn saturation_gives_the_same_bytes_whatever_its_block_width() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let data: Vec<u8> = (0..3 * 1001)
+            .map(|i| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                // Grey pixels among the others (a third of them).
+                if i / 3 % 3 == 0 {
+                    77
+                } else {
+                    (state >> 40) as u8
+                }
+            })
+            .collect();
+        for c in [0.0, 0.3, 1.0, 1.7, 4.0] {
+            let mut by_pixel = data.clone();
+            by_pixel
+                .chunks_exact_mut(3)
+                .for_each(|px| saturation_pixel(px, c));
+            for run in [
+                saturation_all::<1>,
+                saturation_all::<2>,
+                saturation_all::<8>,
+            ] {
+                let mut out = data.clone();
+                run(&mut out, c);
+                assert_eq!(out, by_pixel, "c = {c}");
+            }
+        }
     }
 
     #[test]
