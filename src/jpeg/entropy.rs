@@ -320,42 +320,31 @@ const ZIGZAG_U8: [u8; 64] = {
 };
 
 /// [`magnitude`] of every 12-bit two's-complement value `v` (indexed by `v & 0xFFF`): its size
-/// category, and in [`AC_BITS`] the bits after its code. Quantized AC coefficients of 8-bit samples
-/// are within ±1,024 (T.81: at most 10 bits), so the tables cover them with room to spare; the mask
-/// keeps any index inside them.
-const AC_SIZES: [u8; 4096] = {
-    let mut t = [0u8; 4096];
+/// category, then the bits after its code. Quantized AC coefficients of 8-bit samples are within
+/// ±1,024 (T.81: at most 10 bits), so the tables cover them with room to spare; the mask keeps any
+/// index inside them.
+const AC_MAGNITUDES: ([u8; 4096], [u16; 4096]) = {
+    let (mut sizes, mut bits) = ([0u8; 4096], [0u16; 4096]);
     let mut i = 0;
     while i < 4096 {
-        t[i] = magnitude_const(i).0 as u8;
+        // Sign-extend the 12 bits.
+        let (size, value) = magnitude(((i as i32) << 20) >> 20);
+        sizes[i] = size as u8;
+        bits[i] = value as u16;
         i += 1;
     }
-    t
+    (sizes, bits)
 };
-
-/// See [`AC_SIZES`].
-const AC_BITS: [u16; 4096] = {
-    let mut t = [0u16; 4096];
-    let mut i = 0;
-    while i < 4096 {
-        t[i] = magnitude_const(i).1 as u16;
-        i += 1;
-    }
-    t
-};
-
-/// [`magnitude`] of the 12-bit two's-complement value `i`, for the tables.
-const fn magnitude_const(i: usize) -> (u32, u32) {
-    let v = ((i as i32) << 20) >> 20;
-    let size = 32 - v.unsigned_abs().leading_zeros();
-    let bits = (if v < 0 { v - 1 } else { v }) as u32 & ((1u32 << size) - 1);
-    (size, bits)
-}
+/// See [`AC_MAGNITUDES`].
+const AC_SIZES: [u8; 4096] = AC_MAGNITUDES.0;
+/// See [`AC_MAGNITUDES`].
+const AC_BITS: [u16; 4096] = AC_MAGNITUDES.1;
 
 /// The size category of `v` (bits of its magnitude) and the bits that follow its code: `v` itself if
-/// positive, `v - 1` in that many bits if negative.
+/// positive, `v - 1` in that many bits if negative. (A `const fn`, so the tables above are built by
+/// it too.)
 #[inline(always)]
-fn magnitude(v: i32) -> (u32, u32) {
+const fn magnitude(v: i32) -> (u32, u32) {
     let size = 32 - v.unsigned_abs().leading_zeros();
     let bits = if v < 0 { v - 1 } else { v } as u32;
     (size, bits & ((1u32 << size) - 1))
