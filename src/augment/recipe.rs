@@ -4,6 +4,7 @@
 use super::{Effect, Light, Shape};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::fmt;
 
 /// An ordered list of effects.
@@ -115,41 +116,20 @@ impl Recipe {
     /// Applies the effects left to right to a copy of `image`.
     #[must_use = "the function does not modify the original image"]
     pub fn apply(&self, image: &RgbImage) -> RgbImage {
-        // The first effect makes the copy (itself, where it can: `Effect::apply`).
-        let (mut out, rest) = match self.0.split_first() {
-            Some((first, rest)) => (first.apply(image), rest),
-            None => (image.clone(), &self.0[..]),
-        };
-        for e in rest {
-            e.apply_mut(&mut out);
-        }
-        out
+        apply_effects(&self.0, image).into_owned()
     }
 
     /// [`Recipe::apply`] but for a final rotation, which is returned as the turn (in columns) still to
     /// make: an encoder that reads columns in any order makes it without a turned copy
     /// ([`crate::shard::Codec::encode_rolled`]). With no other effect the source itself comes back.
-    pub fn apply_deferring_roll<'a>(
-        &self,
-        image: &'a RgbImage,
-    ) -> (std::borrow::Cow<'a, RgbImage>, u32) {
-        let (effects, roll) = match self.0.split_last() {
-            Some((Effect::Rotate { deg }, rest)) => {
-                (rest, super::geometric::rotation_shift(*deg, image.width()))
-            }
-            _ => (&self.0[..], 0),
-        };
-        let out = match effects.split_first() {
-            None => std::borrow::Cow::Borrowed(image),
-            Some((first, rest)) => {
-                let mut out = first.apply(image);
-                for e in rest {
-                    e.apply_mut(&mut out);
-                }
-                std::borrow::Cow::Owned(out)
-            }
-        };
-        (out, roll)
+    pub fn apply_deferring_roll<'a>(&self, image: &'a RgbImage) -> (Cow<'a, RgbImage>, u32) {
+        match self.0.split_last() {
+            Some((Effect::Rotate { deg }, rest)) => (
+                apply_effects(rest, image),
+                super::geometric::rotation_shift(*deg, image.width()),
+            ),
+            _ => (apply_effects(&self.0, image), 0),
+        }
     }
 
     /// Applies the effects left to right in place.
@@ -158,6 +138,19 @@ impl Recipe {
             e.apply_mut(image);
         }
     }
+}
+
+/// `effects` left to right on `image`: the first one makes the copy (itself, where it can:
+/// [`Effect::apply`]), the others work on it in place; no effects, the image itself.
+fn apply_effects<'a>(effects: &[Effect], image: &'a RgbImage) -> Cow<'a, RgbImage> {
+    let Some((first, rest)) = effects.split_first() else {
+        return Cow::Borrowed(image);
+    };
+    let mut out = first.apply(image);
+    for e in rest {
+        e.apply_mut(&mut out);
+    }
+    Cow::Owned(out)
 }
 
 /// Checks an effect's parameters against their ranges.
