@@ -14,29 +14,25 @@ pub fn round_half_away(v: f64) -> f64 {
 /// Global brightness: `out = clamp(I + c)` on every channel.
 #[must_use = "the function does not modify the original image"]
 pub fn brightness(image: &RgbImage, c: i32) -> RgbImage {
-    // Written straight from the source (no copy first): the same saturating arithmetic.
-    let src = image.as_raw();
-    let data: Vec<u8> = if c >= 0 {
-        let c = c.min(255) as u8;
-        src.iter().map(|v| v.saturating_add(c)).collect()
-    } else {
-        let c = (-c).min(255) as u8;
-        src.iter().map(|v| v.saturating_sub(c)).collect()
-    };
+    // Written straight from the source (no copy first).
+    let shift = brightened(c);
+    let data: Vec<u8> = image.as_raw().iter().map(|&v| shift(v)).collect();
     RgbImage::from_raw(image.width(), image.height(), data).expect("same size")
 }
 
 /// [`brightness`] in place.
 pub fn brightness_mut(image: &mut RgbImage, c: i32) {
+    let shift = brightened(c);
     let data: &mut [u8] = image;
-    // Saturating byte arithmetic: the compiler turns these loops into packed adds.
-    if c >= 0 {
-        let c = c.min(255) as u8;
-        data.iter_mut().for_each(|v| *v = v.saturating_add(c));
-    } else {
-        let c = (-c).min(255) as u8;
-        data.iter_mut().for_each(|v| *v = v.saturating_sub(c));
-    }
+    data.iter_mut().for_each(|v| *v = shift(*v));
+}
+
+/// One byte's `clamp(v + c)`, as a saturating add then a saturating subtract of which one is zero:
+/// branch-free byte arithmetic, which the compiler turns into packed instructions.
+fn brightened(c: i32) -> impl Fn(u8) -> u8 {
+    let up = c.clamp(0, 255) as u8;
+    let down = (-c).clamp(0, 255) as u8;
+    move |v| v.saturating_add(up).saturating_sub(down)
 }
 
 /// The 256-entry table of `contrast(c)`: `clamp(round(64 + c·(v − 64)))`.
