@@ -76,10 +76,7 @@ pub fn encode_jpeg_rolled(img: &RgbImage, roll: u32, quality: u8) -> Result<Vec<
 /// As [`encode_jpeg`].
 #[cfg(feature = "turbojpeg")]
 pub fn encode_jpeg_rolled(img: &RgbImage, roll: u32, quality: u8) -> Result<Vec<u8>> {
-    if roll == 0 {
-        return encode_jpeg(img, quality);
-    }
-    encode_jpeg(&crate::augment::geometric::roll(img, roll), quality)
+    encode_jpeg(&crate::augment::geometric::rolled(img, roll), quality)
 }
 
 /// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`

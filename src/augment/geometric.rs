@@ -28,6 +28,15 @@ pub fn roll(image: &RgbImage, columns: u32) -> RgbImage {
     RgbImage::from_raw(image.width(), image.height(), out).expect("same size")
 }
 
+/// [`roll`], or `image` itself when `columns` is zero (for an encoder given an image and a turn).
+pub fn rolled(image: &RgbImage, columns: u32) -> std::borrow::Cow<'_, RgbImage> {
+    if columns == 0 {
+        std::borrow::Cow::Borrowed(image)
+    } else {
+        std::borrow::Cow::Owned(roll(image, columns))
+    }
+}
+
 /// [`rotate`] in place: each row's tail is held aside while the rest moves right, so no second image
 /// is allocated (a recipe's last effect is often a rotation).
 pub fn rotate_mut(image: &mut RgbImage, deg: f64) {

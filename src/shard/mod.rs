@@ -69,8 +69,7 @@ impl Codec {
     pub fn encode_rolled(self, img: &image::RgbImage, roll: u32, quality: u8) -> Result<Vec<u8>> {
         match self {
             Codec::Jpg => crate::image_io::encode_jpeg_rolled(img, roll, quality),
-            _ if roll == 0 => self.encode(img, quality),
-            _ => self.encode(&crate::augment::geometric::roll(img, roll), quality),
+            _ => self.encode(&crate::augment::geometric::rolled(img, roll), quality),
         }
     }
 
