@@ -60,10 +60,11 @@ const MAX_BLOCK_BYTES: usize = 2 * 217 + 16;
 /// block's coder works on memory it owns with its bit buffer in registers.
 pub(super) struct BitWriter<'a> {
     out: &'a mut Vec<u8>,
-    /// The newest bits at the bottom; bits above the `64 - free` valid ones are stale and are shifted
-    /// out before they are written.
+    /// The newest bits at the bottom; bits above the `pending` ones are stale and are shifted out
+    /// before they are written.
     acc: u64,
-    free: u32,
+    /// See [`Bits::pending`].
+    pending: u32,
     stage: Box<[u8; STAGE]>,
     /// Bytes used in `stage`.
     staged: usize,
@@ -73,7 +74,8 @@ pub(super) struct BitWriter<'a> {
 /// they stay in registers).
 struct Bits<'s> {
     acc: u64,
-    free: u32,
+    /// Bits in `acc` not yet staged (the newest at the bottom): at most 7 between codes.
+    pending: u32,
     stage: &'s mut [u8; STAGE],
     staged: usize,
 }
@@ -82,37 +84,45 @@ impl Bits<'_> {
     /// The bit buffer and the stage's length, for [`BitWriter::keep`].
     #[inline(always)]
     fn state(&self) -> (u64, u32, usize) {
-        (self.acc, self.free, self.staged)
+        (self.acc, self.pending, self.staged)
     }
 
-    /// Appends the low `n` bits of `bits` (`n` ≤ 32; higher bits of `bits` must be zero).
+    /// Appends the low `n` bits of `bits` (`n` ≤ 56; higher bits of `bits` must be zero) and stages
+    /// the whole bytes.
     #[inline(always)]
     fn put(&mut self, bits: u32, n: u32) {
-        let bits = u64::from(bits);
-        if n < self.free {
-            self.acc = (self.acc << n) | bits;
-            self.free -= n;
-        } else {
-            let rest = n - self.free;
-            let word = (self.acc << self.free) | (bits >> rest);
-            self.flush_word(word);
-            self.acc = bits;
-            self.free = 64 - rest;
-        }
+        self.add(bits, n);
+        self.flush();
     }
 
-    /// Stages 64 bits, stuffing a zero byte after each 0xFF.
+    /// Appends the low `n` bits of `bits` without staging them: at most 63 may be pending after.
     #[inline(always)]
-    fn flush_word(&mut self, word: u64) {
-        // A byte of `word` is 0xFF exactly where a byte of `!word` is zero.
-        let inv = !word;
+    fn add(&mut self, bits: u32, n: u32) {
+        self.acc = (self.acc << n) | u64::from(bits);
+        self.pending += n;
+    }
+
+    /// Stages the whole pending bytes, leaving at most 7 bits pending. Branch-free but for the rare
+    /// 0xFF byte: the coder stages after every second code, always, where a branch on a full buffer
+    /// (where a code's bits end depends on the image) was mispredicted about once every few codes.
+    #[inline(always)]
+    fn flush(&mut self) {
+        // The pending bits at the top of a word (two shifts, so that no bits pending is no shift by 64).
+        let top = (self.acc << (63 - self.pending)) << 1;
+        let whole = (self.pending / 8) as usize;
+        // Bytes below the pending bits are zero, and the byte they end in has a zero bit after them,
+        // so a 0xFF in `top` is a 0xFF among the whole bytes. A byte of `top` is 0xFF exactly where a
+        // byte of `!top` is zero.
+        let inv = !top;
         let has_ff = inv.wrapping_sub(0x0101_0101_0101_0101) & !inv & 0x8080_8080_8080_8080 != 0;
         if has_ff {
-            self.staged = stage_stuffed(self.stage, self.staged, word, 8);
+            self.staged = stage_stuffed(self.stage, self.staged, top, whole);
         } else {
-            self.stage[self.staged..self.staged + 8].copy_from_slice(&word.to_be_bytes());
-            self.staged += 8;
+            // Eight bytes written, the whole ones kept: the rest is overwritten by the next codes.
+            self.stage[self.staged..self.staged + 8].copy_from_slice(&top.to_be_bytes());
+            self.staged += whole;
         }
+        self.pending &= 7;
     }
 }
 
@@ -136,7 +146,7 @@ impl<'a> BitWriter<'a> {
         BitWriter {
             out,
             acc: 0,
-            free: 64,
+            pending: 0,
             stage: Box::new([0; STAGE]),
             staged: 0,
         }
@@ -151,7 +161,7 @@ impl<'a> BitWriter<'a> {
         }
         Bits {
             acc: self.acc,
-            free: self.free,
+            pending: self.pending,
             stage: &mut self.stage,
             staged: self.staged,
         }
@@ -159,8 +169,8 @@ impl<'a> BitWriter<'a> {
 
     /// Stores back what [`Self::bits`] lent.
     #[inline(always)]
-    fn keep(&mut self, (acc, free, staged): (u64, u32, usize)) {
-        (self.acc, self.free, self.staged) = (acc, free, staged);
+    fn keep(&mut self, (acc, pending, staged): (u64, u32, usize)) {
+        (self.acc, self.pending, self.staged) = (acc, pending, staged);
     }
 
     /// Appends the staged bytes to the output.
@@ -181,16 +191,9 @@ impl<'a> BitWriter<'a> {
     /// Pads the last byte with one bits (as libjpeg does) and writes what is left.
     pub(super) fn finish(mut self) {
         let mut w = self.bits();
-        let used = 64 - w.free;
-        let pad = (8 - used % 8) % 8;
+        let pad = (8 - w.pending % 8) % 8;
         if pad > 0 {
             w.put((1 << pad) - 1, pad);
-        }
-        let used = 64 - w.free;
-        if used > 0 {
-            // The last whole bytes, moved to the top of a word.
-            let word = w.acc << (64 - used);
-            w.staged = stage_stuffed(w.stage, w.staged, word, (used / 8) as usize);
         }
         let state = w.state();
         self.keep(state);
@@ -262,27 +265,48 @@ impl<'a> BitWriter<'a> {
         // The nonzero AC coefficients in zigzag order, each after its run of zeros.
         let mut nonzero = block.nonzero & !1;
         let mut prev = 0u32;
+        // Staged after every second code: two codes (at most 27 bits each) and 7 pending bits fit.
         while nonzero != 0 {
-            let k = nonzero.trailing_zeros();
-            nonzero &= nonzero - 1;
-            let mut run = k - prev - 1;
-            prev = k;
-            if run >= 16 {
-                let state = w.state();
-                (w.acc, w.free, w.staged) = zero_runs(w.stage, state, run, ac);
-                run &= 15;
+            ac_code(&mut w, coef, &mut nonzero, &mut prev, ac);
+            if nonzero == 0 {
+                break;
             }
-            let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
-            let at = usize::from(v as u16 & 0xFFF);
-            let sym = ((run << 4) | u32::from(AC_SIZES[at])) as usize & 0xFF;
-            w.put(ac.prefix[sym] | u32::from(AC_BITS[at]), ac.span[sym]);
+            ac_code(&mut w, coef, &mut nonzero, &mut prev, ac);
+            w.flush();
         }
         if prev != 63 {
-            w.put(ac.code[0], ac.len[0]);
+            w.add(ac.code[0], ac.len[0]);
         }
+        w.flush();
         let state = w.state();
         self.keep(state);
     }
+}
+
+/// Adds the code and magnitude bits of the next nonzero AC coefficient in `nonzero` (and clears its
+/// bit), after the run of zeros since `prev`; a run of sixteen or more stages first, then its ZRLs.
+#[inline(always)]
+fn ac_code(
+    w: &mut Bits<'_>,
+    coef: &[i16; 64],
+    nonzero: &mut u64,
+    prev: &mut u32,
+    ac: &HuffmanCodes,
+) {
+    let k = nonzero.trailing_zeros();
+    *nonzero &= *nonzero - 1;
+    let mut run = k - *prev - 1;
+    *prev = k;
+    if run >= 16 {
+        w.flush();
+        let state = w.state();
+        (w.acc, w.pending, w.staged) = zero_runs(w.stage, state, run, ac);
+        run &= 15;
+    }
+    let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
+    let at = usize::from(v as u16 & 0xFFF);
+    let sym = ((run << 4) | u32::from(AC_SIZES[at])) as usize & 0xFF;
+    w.add(ac.prefix[sym] | u32::from(AC_BITS[at]), ac.span[sym]);
 }
 
 /// Writes a ZRL (sixteen zeros) for each whole sixteen of a run of `run` zeros, to the bit buffer and
@@ -292,13 +316,13 @@ impl<'a> BitWriter<'a> {
 #[inline(never)]
 fn zero_runs(
     stage: &mut [u8; STAGE],
-    (acc, free, staged): (u64, u32, usize),
+    (acc, pending, staged): (u64, u32, usize),
     run: u32,
     ac: &HuffmanCodes,
 ) -> (u64, u32, usize) {
     let mut w = Bits {
         acc,
-        free,
+        pending,
         stage,
         staged,
     };
