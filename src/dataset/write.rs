@@ -232,10 +232,11 @@ fn materialize_keeping(
         indexed: false,
         interrupted: false,
     };
-    // Writing a shard (hashing, writing, syncing) runs on its own thread while the next shard's samples
-    // are made, so both cores stay busy; at most one shard waits to be written.
+    // Each shard is written (hashed, written, synced) on a thread of its own while its samples are made,
+    // batch by batch, and is finished while the next shard's are made: both cores stay busy, and little
+    // is left to write once the last sample is made.
     std::thread::scope(|scope| -> Result<()> {
-        let mut pending: Option<std::thread::ScopedJoinHandle<'_, Result<()>>> = None;
+        let mut pending: Option<ShardThread<'_>> = None;
         for s in mine {
             if stop.load(Ordering::SeqCst) {
                 report.interrupted = true;
@@ -261,9 +262,17 @@ fn materialize_keeping(
                     *keep_all.insert(keep)
                 }
             };
-            let block = if keep { range.len() } else { SOURCE_BLOCK };
-            let mut samples: Vec<(String, Vec<u8>)> = Vec::with_capacity(range.len());
-            for part in order.slice(range.clone()).chunks(block) {
+            let (batches, batches_in) = std::sync::mpsc::sync_channel(QUEUED_BATCHES);
+            let job = ShardJob {
+                path: shard_path,
+                container: config.container,
+                sidecar: side,
+                name: config.shard_name(s),
+                samples: range.len(),
+                fingerprint,
+            };
+            let writer = scope.spawn(move || job.write(batches_in));
+            for part in order.slice(range.clone()).chunks(SOURCE_BLOCK) {
                 let mut needed: Vec<usize> = part.iter().map(|&i| i as usize / variants).collect();
                 needed.sort_unstable();
                 needed.dedup();
@@ -286,21 +295,24 @@ fn materialize_keeping(
                         r
                     })
                     .collect::<Result<_>>()?;
-                samples.extend(made);
+                if batches.send(made).is_err() {
+                    // The writer stopped at a failure: it says which.
+                    return finished(writer).and(Err(Error::invalid(format!(
+                        "the writer of {} stopped early",
+                        config.shard_name(s)
+                    ))));
+                }
             }
+            drop(batches);
             if let Some(previous) = pending.take() {
-                previous.join().expect("the shard writer does not panic")?;
+                finished(previous)?;
             }
             report.written += 1;
-            report.samples_written += samples.len();
-            let name = config.shard_name(s);
-            let container = config.container;
-            pending = Some(scope.spawn(move || {
-                write_with_sidecar(&shard_path, container, &side, name, &samples, fingerprint)
-            }));
+            report.samples_written += range.len();
+            pending = Some(writer);
         }
         if let Some(last) = pending.take() {
-            last.join().expect("the shard writer does not panic")?;
+            finished(last)?;
         }
         Ok(())
     })?;
@@ -317,39 +329,67 @@ fn materialize_keeping(
     Ok(report)
 }
 
-/// Writes a shard and then its sidecar. The shard goes into place (from a temporary name) complete; a
-/// shard counts as done only with its sidecar, so a run killed between the two rewrites it, identically.
-fn write_with_sidecar(
-    shard_path: &Path,
+/// Batches of made samples queued for a shard's writer at most (each [`SOURCE_BLOCK`] samples: a few
+/// MB), so that a slow disk holds the making back instead of filling memory.
+const QUEUED_BATCHES: usize = 4;
+
+/// A shard's writer thread.
+type ShardThread<'scope> = std::thread::ScopedJoinHandle<'scope, Result<()>>;
+
+/// The result of a shard's writer.
+fn finished(writer: ShardThread<'_>) -> Result<()> {
+    writer.join().expect("the shard writer does not panic")
+}
+
+/// A shard to write from batches of samples as they are made, then its sidecar.
+struct ShardJob<'f> {
+    path: PathBuf,
     container: shard::Container,
-    side: &Path,
+    sidecar: PathBuf,
     name: String,
-    samples: &[(String, Vec<u8>)],
-    fingerprint: &str,
-) -> Result<()> {
-    let (bytes, sha256, spans) = shard::write_shard(
-        shard_path,
-        container,
-        samples.iter().map(|(_, f)| f.as_slice()),
-    )?;
-    let sidecar = Sidecar {
-        shard: ShardInfo {
-            name,
-            samples: samples.len(),
-            bytes,
-            sha256,
-        },
-        samples: samples
-            .iter()
-            .zip(&spans)
-            .map(|((key, _), &(o, l))| (key.clone(), o, l))
-            .collect(),
-        config: fingerprint.to_string(),
-    };
-    crate::files::write_atomic(
-        side,
-        &serde_json::to_vec(&sidecar).expect("a sidecar serializes"),
-    )
+    /// Samples the shard holds: fewer received (the making stopped at a failure) leave no shard.
+    samples: usize,
+    fingerprint: &'f str,
+}
+
+impl ShardJob<'_> {
+    /// Writes the shard and then its sidecar. The shard goes into place (from a temporary name)
+    /// complete; a shard counts as done only with its sidecar, so a run killed between the two rewrites
+    /// it, identically.
+    fn write(self, batches: std::sync::mpsc::Receiver<Vec<(String, Vec<u8>)>>) -> Result<()> {
+        let mut shard = shard::ShardWriter::create(&self.path, self.container)?;
+        let mut keys = Vec::with_capacity(self.samples);
+        for batch in batches {
+            for (key, frame) in batch {
+                shard.push(&frame)?;
+                keys.push(key);
+            }
+            shard.start_writeback()?;
+        }
+        if shard.samples() != self.samples {
+            // The making failed and returns its own error; the temporary is removed.
+            return Ok(());
+        }
+        let (bytes, sha256, spans) = shard.finish()?;
+        let sidecar = Sidecar {
+            shard: ShardInfo {
+                name: self.name,
+                samples: keys.len(),
+                bytes,
+                sha256,
+            },
+            samples: keys
+                .into_iter()
+                .zip(&spans)
+                .map(|(key, &(o, l))| (key, o, l))
+                .collect(),
+            config: self.fingerprint.to_string(),
+        };
+        crate::files::write_atomic(
+            &self.sidecar,
+            &serde_json::to_vec(&sidecar).expect("a sidecar serializes"),
+        )
+    }
 }
 
 /// Assembles the index from the sidecars (also the `--merge` of a distributed run): the key table
@@ -670,5 +710,91 @@ mod tests {
             assert_eq!(a, b);
             assert!(x == y, "{a} differs between the two runs");
         }
+    }
+
+    /// A source that fails to read fails the run naming the file and leaves no part of the shard (nor a
+    /// temporary) behind; the rerun, with the source readable, writes the clean run's bytes.
+    #[test]
+    fn a_source_that_fails_to_read_leaves_no_shard_and_the_rerun_completes() {
+        let good = tiny_sources();
+        let config = Config::new(Plan::paper(), &good, &tiny_settings(1056)).unwrap();
+        assert_eq!(config.shards(), 1, "one shard of several batches");
+        let dirs = tempfile::tempdir().unwrap();
+        let missing = dirs.path().join("missing.png");
+        let mut bad = good.clone();
+        bad[2].image = SourceImage::Panorama(missing.clone());
+        let out = dirs.path().join("out");
+        // Sized by the first sample's source: one that reads, so the failure comes while making.
+        let first = config.order().at(0) as usize / config.plan.variants();
+        assert_ne!(first, 2);
+        let err = materialize_keeping(
+            &out,
+            &config,
+            &bad,
+            (0, 1),
+            &crate::progress::Silent,
+            &AtomicBool::new(false),
+            0,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("missing.png"), "{err}");
+        let left: Vec<String> = std::fs::read_dir(&out)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| {
+                n.contains(".tar") || n.contains(".idx.") || n.contains(crate::files::TEMP_SUFFIX)
+            })
+            .collect();
+        assert!(left.is_empty(), "{left:?}");
+        materialize_alone(&out, &config, &good).unwrap();
+        let clean = dirs.path().join("clean");
+        materialize_alone(&clean, &config, &good).unwrap();
+        let shard = config.shard_name(0);
+        assert!(
+            std::fs::read(out.join(&shard)).unwrap() == std::fs::read(clean.join(&shard)).unwrap()
+        );
+    }
+
+    /// A shard's writer given fewer samples than its shard holds (the making stopped after some batches
+    /// had been written) puts nothing in place: no shard, no sidecar, no temporary.
+    #[test]
+    fn a_shard_writer_stopped_after_some_batches_leaves_nothing() {
+        let dirs = tempfile::tempdir().unwrap();
+        let job = |samples: usize| ShardJob {
+            path: dirs.path().join("s-000000.tar"),
+            container: shard::Container::Tar,
+            sidecar: dirs.path().join("s-000000.idx.json"),
+            name: "s-000000.tar".into(),
+            samples,
+            fingerprint: "f",
+        };
+        let batch = || -> Vec<(String, Vec<u8>)> {
+            (0..3)
+                .map(|k| (format!("k{k}"), vec![k as u8; 700]))
+                .collect()
+        };
+        let (send, receive) = std::sync::mpsc::sync_channel(QUEUED_BATCHES);
+        send.send(batch()).unwrap();
+        send.send(batch()).unwrap();
+        drop(send);
+        job(9).write(receive).unwrap();
+        assert_eq!(std::fs::read_dir(dirs.path()).unwrap().count(), 0);
+        // Given all of them, it writes both.
+        let (send, receive) = std::sync::mpsc::sync_channel(QUEUED_BATCHES);
+        for _ in 0..3 {
+            send.send(batch()).unwrap();
+        }
+        drop(send);
+        job(9).write(receive).unwrap();
+        let sidecar: Sidecar =
+            crate::files::read_json(&dirs.path().join("s-000000.idx.json")).unwrap();
+        assert_eq!(sidecar.shard.samples, 9);
+        assert_eq!(
+            sidecar.shard.bytes,
+            std::fs::metadata(dirs.path().join("s-000000.tar"))
+                .unwrap()
+                .len()
+        );
     }
 }

@@ -389,29 +389,109 @@ pub fn write_shard<'a>(
     container: Container,
     frames: impl IntoIterator<Item = &'a [u8]>,
 ) -> Result<Written> {
-    let out = crate::files::AtomicFile::create(path)?;
-    let tmp = out.temp_path().to_path_buf();
-    let mut w = std::io::BufWriter::with_capacity(1 << 20, out.file());
-    let mut hasher = sha2::Sha256::new();
-    let mut offset = 0u64;
-    let mut spans = Vec::new();
-    let end = end_frame(container)?;
-    let mut put = |f: &[u8]| -> Result<()> {
-        w.write_all(f).map_err(|e| Error::io(&tmp, e))?;
-        hasher.update(f);
-        spans.push((offset, f.len() as u64));
-        offset += f.len() as u64;
-        Ok(())
-    };
+    let mut w = ShardWriter::create(path, container)?;
     for f in frames {
-        put(f)?;
+        w.push(f)?;
     }
-    put(&end)?;
-    spans.pop();
-    w.flush().map_err(|e| Error::io(&tmp, e))?;
-    drop(w);
-    out.commit()?;
-    Ok((offset, format!("{:x}", hasher.finalize()), spans))
+    w.finish()
+}
+
+/// A shard written frame by frame as its samples are made, so that its hashing and writing overlap
+/// their making and little is left to do once the last one is in: [`ShardWriter::start_writeback`]
+/// between batches hands what is written to the disk without waiting, so the final sync has only the
+/// last batch to wait for. Put in place by [`ShardWriter::finish`]; dropped unfinished, it leaves
+/// nothing behind.
+pub struct ShardWriter {
+    out: crate::files::AtomicFile,
+    container: Container,
+    /// Frames not yet written to the file (written in pieces of [`Self::BUFFER`] bytes or more).
+    buffer: Vec<u8>,
+    hasher: sha2::Sha256,
+    /// Bytes pushed.
+    offset: u64,
+    /// Bytes already handed to the disk.
+    written_back: u64,
+    spans: Vec<(u64, u64)>,
+}
+
+impl ShardWriter {
+    /// Bytes gathered before a write to the file.
+    const BUFFER: usize = 1 << 20;
+
+    /// Starts the shard at `path` (under a temporary name until [`Self::finish`]).
+    ///
+    /// # Errors
+    /// The folder cannot be written (naming it).
+    pub fn create(path: &Path, container: Container) -> Result<ShardWriter> {
+        Ok(ShardWriter {
+            out: crate::files::AtomicFile::create(path)?,
+            container,
+            buffer: Vec::with_capacity(Self::BUFFER),
+            hasher: sha2::Sha256::new(),
+            offset: 0,
+            written_back: 0,
+            spans: Vec::new(),
+        })
+    }
+
+    /// Appends a sample's frame.
+    ///
+    /// # Errors
+    /// A write failure, naming the temporary file.
+    pub fn push(&mut self, frame: &[u8]) -> Result<()> {
+        self.put(frame)?;
+        self.spans
+            .push((self.offset - frame.len() as u64, frame.len() as u64));
+        Ok(())
+    }
+
+    fn put(&mut self, bytes: &[u8]) -> Result<()> {
+        self.hasher.update(bytes);
+        self.offset += bytes.len() as u64;
+        self.buffer.extend_from_slice(bytes);
+        if self.buffer.len() >= Self::BUFFER {
+            self.write_buffer()?;
+        }
+        Ok(())
+    }
+
+    fn write_buffer(&mut self) -> Result<()> {
+        let mut file = self.out.file();
+        file.write_all(&self.buffer)
+            .map_err(|e| Error::io(self.out.temp_path(), e))?;
+        self.buffer.clear();
+        Ok(())
+    }
+
+    /// Writes what is gathered and starts the disk writing all that is written, without waiting for
+    /// it ([`crate::files::start_writeback`]).
+    ///
+    /// # Errors
+    /// A write failure, naming the temporary file.
+    pub fn start_writeback(&mut self) -> Result<()> {
+        self.write_buffer()?;
+        crate::files::start_writeback(self.out.file(), self.written_back, self.offset);
+        self.written_back = self.offset;
+        Ok(())
+    }
+
+    /// Samples pushed so far.
+    pub fn samples(&self) -> usize {
+        self.spans.len()
+    }
+
+    /// Appends the container's end frame, syncs the shard and puts it in place. Returns its size,
+    /// SHA-256 and each sample frame's (offset, length).
+    ///
+    /// # Errors
+    /// A write or sync failure, naming the file; the temporary is removed.
+    pub fn finish(mut self) -> Result<Written> {
+        self.put(&end_frame(self.container)?)?;
+        self.write_buffer()?;
+        let (out, hasher, spans) = (self.out, self.hasher, self.spans);
+        out.commit()?;
+        Ok((self.offset, format!("{:x}", hasher.finalize()), spans))
+    }
 }
 
 /// The most a sample frame may decompress to (256 MiB: a 128×512 PNG is well under 1 MiB); a damaged
