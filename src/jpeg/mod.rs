@@ -90,24 +90,44 @@ fn encode(
     roll: usize,
     vector: bool,
 ) -> Vec<u8> {
-    let steps = tables::quant_tables(quality);
-    let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
+    let Tables { steps, quant } = Tables::of(quality);
     let mut out = Vec::with_capacity(width * height / 2 + 1024);
-    write_headers(&mut out, width as u16, height as u16, &steps);
+    write_headers(&mut out, width as u16, height as u16, steps);
     #[cfg(target_arch = "x86_64")]
     if vector {
         // SAFETY: the caller checked the CPU's extensions.
-        unsafe { planes_and_scan_avx2(&mut out, (rgb, roll), width, height, &quant) };
+        unsafe { planes_and_scan_avx2(&mut out, (rgb, roll), width, height, quant) };
     } else {
-        planes_and_scan(&mut out, (rgb, roll), width, height, &quant, false);
+        planes_and_scan(&mut out, (rgb, roll), width, height, quant, false);
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
         let _ = vector;
-        planes_and_scan(&mut out, (rgb, roll), width, height, &quant, false);
+        planes_and_scan(&mut out, (rgb, roll), width, height, quant, false);
     }
     out.extend_from_slice(&[0xFF, 0xD9]);
     out
+}
+
+/// A quality's quantization tables (luma, chroma; natural order) and their quantizers.
+struct Tables {
+    steps: [[u16; 64]; 2],
+    quant: [Quantizer; 2],
+}
+
+impl Tables {
+    /// The tables of `quality` (clamped to 1–100 as [`tables::quant_tables`] does), made the first time a
+    /// quality is asked for and kept: the quantizers' reciprocals took about 1 % of a shard sample's time.
+    fn of(quality: u8) -> &'static Tables {
+        static MADE: [std::sync::OnceLock<Tables>; 101] =
+            [const { std::sync::OnceLock::new() }; 101];
+        let quality = quality.clamp(1, 100);
+        MADE[usize::from(quality)].get_or_init(|| {
+            let steps = tables::quant_tables(quality);
+            let quant = [Quantizer::new(&steps[0]), Quantizer::new(&steps[1])];
+            Tables { steps, quant }
+        })
+    }
 }
 
 /// [`planes_and_scan`] compiled for AVX2 and the bit-manipulation extensions beside it (the same
