@@ -143,25 +143,6 @@ fn sync_folder(folder: &Path) -> std::io::Result<()> {
     File::open(folder)?.sync_all()
 }
 
-/// Starts the disk writing bytes `from..to` of `file` (written, not yet synced), without waiting: the
-/// final sync then has less to wait for. A hint only: on systems without `sync_file_range` (all but
-/// Linux), or where it fails, nothing happens, and the final sync writes everything as before.
-pub fn start_writeback(file: &File, from: u64, to: u64) {
-    #[cfg(target_os = "linux")]
-    if to > from {
-        use std::os::fd::AsRawFd;
-        let (Ok(offset), Ok(len)) = (i64::try_from(from), i64::try_from(to - from)) else {
-            return;
-        };
-        // SAFETY: the descriptor is open for as long as `file` is borrowed; the call reads no memory.
-        unsafe {
-            libc::sync_file_range(file.as_raw_fd(), offset, len, libc::SYNC_FILE_RANGE_WRITE);
-        }
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = (file, from, to);
-}
-
 /// Removes the temporaries a killed run left in `folder`, the first time this process writes there.
 fn clean_once(folder: &Path) -> Result<()> {
     static CLEANED: Mutex<Option<HashSet<PathBuf>>> = Mutex::new(None);

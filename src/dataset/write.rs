@@ -329,9 +329,11 @@ fn materialize_keeping(
     Ok(report)
 }
 
-/// Batches of made samples queued for a shard's writer at most (each [`SOURCE_BLOCK`] samples: a few
-/// MB), so that a slow disk holds the making back instead of filling memory.
-const QUEUED_BATCHES: usize = 4;
+/// Batches of made samples queued for a shard's writer at most (each [`SOURCE_BLOCK`] samples: 5.6 MB
+/// of JPEG frames at 128 × 512), so that a disk slower than the making holds it back instead of
+/// filling memory; as many as a shard of 4,096 holds, so that a write that stalls for a moment (a
+/// sync) does not.
+const QUEUED_BATCHES: usize = 16;
 
 /// A shard's writer thread.
 type ShardThread<'scope> = std::thread::ScopedJoinHandle<'scope, Result<()>>;
@@ -364,7 +366,6 @@ impl ShardJob<'_> {
                 shard.push(&frame)?;
                 keys.push(key);
             }
-            shard.start_writeback()?;
         }
         if shard.samples() != self.samples {
             // The making failed and returns its own error; the temporary is removed.

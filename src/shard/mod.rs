@@ -397,10 +397,8 @@ pub fn write_shard<'a>(
 }
 
 /// A shard written frame by frame as its samples are made, so that its hashing and writing overlap
-/// their making and little is left to do once the last one is in: [`ShardWriter::start_writeback`]
-/// between batches hands what is written to the disk without waiting, so the final sync has only the
-/// last batch to wait for. Put in place by [`ShardWriter::finish`]; dropped unfinished, it leaves
-/// nothing behind.
+/// their making and little is left to do once the last one is in. Put in place by
+/// [`ShardWriter::finish`]; dropped unfinished, it leaves nothing behind.
 pub struct ShardWriter {
     out: crate::files::AtomicFile,
     container: Container,
@@ -409,8 +407,6 @@ pub struct ShardWriter {
     hasher: sha2::Sha256,
     /// Bytes pushed.
     offset: u64,
-    /// Bytes already handed to the disk.
-    written_back: u64,
     spans: Vec<(u64, u64)>,
 }
 
@@ -429,7 +425,6 @@ impl ShardWriter {
             buffer: Vec::with_capacity(Self::BUFFER),
             hasher: sha2::Sha256::new(),
             offset: 0,
-            written_back: 0,
             spans: Vec::new(),
         })
     }
@@ -460,18 +455,6 @@ impl ShardWriter {
         file.write_all(&self.buffer)
             .map_err(|e| Error::io(self.out.temp_path(), e))?;
         self.buffer.clear();
-        Ok(())
-    }
-
-    /// Writes what is gathered and starts the disk writing all that is written, without waiting for
-    /// it ([`crate::files::start_writeback`]).
-    ///
-    /// # Errors
-    /// A write failure, naming the temporary file.
-    pub fn start_writeback(&mut self) -> Result<()> {
-        self.write_buffer()?;
-        crate::files::start_writeback(self.out.file(), self.written_back, self.offset);
-        self.written_back = self.offset;
         Ok(())
     }
 
