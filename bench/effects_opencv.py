@@ -12,6 +12,7 @@ not circular (it has no wrap mode for these filters); the work per pixel is the 
 pip install opencv-python-headless numpy
 """
 import argparse
+import itertools
 import json
 import sys
 from pathlib import Path
@@ -31,6 +32,8 @@ def main():
     img = cv2.cvtColor(cv2.imread(str(a.dir / "pano.png"), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
     lut = np.clip(np.floor(64.0 + 1.35 * (np.arange(256) - 64.0) + 0.5), 0, 255).astype(np.uint8)
     bgr = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    turned = [np.ascontiguousarray(np.roll(bgr, (k * 7919) % bgr.shape[1], axis=1)) for k in range(64)]
+    copies = itertools.cycle(turned[1:] + turned[:1])
     sharpen = np.array([[0, -1, 0], [-1, 5, -1], [0, -1, 0]], dtype=np.float32)
 
     def equalize():
@@ -53,6 +56,9 @@ def main():
         # The encode alone (the BGR copy cv2.imencode wants is made once, outside the timing), as
         # bench/materialize_opencv.py --encode-only times it.
         ("jpeg(q95): cv2.imencode, 4:2:0", lambda: cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, 95])),
+        # The same encode of 64 copies turned by different numbers of columns, in turn (coldforge's last
+        # item): an image not coded just before, as in a shard.
+        ("jpeg(q95) of 64 turned copies in turn: cv2.imencode", lambda: cv2.imencode(".jpg", next(copies), [cv2.IMWRITE_JPEG_QUALITY, 95])),
     ]
     items = []
     for name, fn in cases:

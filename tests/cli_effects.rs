@@ -184,5 +184,16 @@ fn bench_effects_times_every_effect() {
         assert!(items.contains(&name), "{name}: {items:?}");
     }
     assert!(items.iter().any(|i| i.starts_with("light(shape=trapezoid")));
+    // The encode of the same image every run, then of 64 turned copies in turn, each naming the encoder.
+    let n = items.len();
+    assert!(
+        items[n - 2].starts_with("jpeg(q95), the shards' encoder: "),
+        "{items:?}"
+    );
+    assert!(
+        items[n - 1].starts_with("jpeg(q95) of 64 turned copies in turn: "),
+        "{items:?}"
+    );
+    assert_schema_valid("bench-effects.schema.json", &out);
     assert_eq!(image::open(wd.join("fx/pano.png")).unwrap().width(), 512);
 }

@@ -22,8 +22,18 @@ pub const EFFECT_RECIPES: [&str; 11] = [
     "light(shape=trapezoid, cx=300, cy=90, size=40, peak=160, sign=+1)",
 ];
 
-/// The last item: the JPEG encode at the shards' default quality (followed by the build's encoder).
+/// The JPEG encode at the shards' default quality, of the same image every run (followed by the
+/// build's encoder).
 pub const JPEG_ITEM: &str = "jpeg(q95), the shards' encoder";
+
+/// The last item: the same encode of [`TURNED_COPIES`] copies of the panorama, each turned by a
+/// different number of columns, in turn: an image not coded just before, as in a shard (the
+/// branch predictor and the caches have not just seen it: 7 % slower than the first item on an AMD
+/// EPYC, and OpenCV's 12 %; docs/performance.md).
+pub const JPEG_FRESH_ITEM: &str = "jpeg(q95) of 64 turned copies in turn";
+
+/// The copies the last item cycles through (12.6 MB at 128 × 512: more than a core's caches).
+pub const TURNED_COPIES: usize = 64;
 
 /// What to time.
 #[derive(Debug, Clone)]
@@ -91,6 +101,25 @@ pub fn run(o: &Options) -> Result<Report> {
     }
     jpeg.item = format!("{JPEG_ITEM}: {}", crate::image_io::jpeg_encoder_name());
     items.push(jpeg);
+    let w = img.width();
+    let copies: Vec<image::RgbImage> = (0..TURNED_COPIES)
+        .map(|k| crate::augment::geometric::rolled(&img, (k as u32 * 7919) % w).into_owned())
+        .collect();
+    let mut next = 0;
+    let mut fresh = time(JPEG_FRESH_ITEM, o.runs, || {
+        next = (next + 1) % copies.len();
+        if let Err(e) = crate::image_io::encode_jpeg(&copies[next], 95) {
+            encode_error = Some(e);
+        }
+    });
+    if let Some(e) = encode_error {
+        return Err(e);
+    }
+    fresh.item = format!(
+        "{JPEG_FRESH_ITEM}: {}",
+        crate::image_io::jpeg_encoder_name()
+    );
+    items.push(fresh);
     if let Some(dir) = &o.export {
         crate::files::create_dir(dir)?;
         crate::image_io::save_by_extension(&img, &dir.join("pano.png"))?;
