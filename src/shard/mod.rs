@@ -402,7 +402,8 @@ pub fn write_shard<'a>(
 pub struct ShardWriter {
     out: crate::files::AtomicFile,
     container: Container,
-    /// Frames not yet written to the file (written in pieces of [`Self::BUFFER`] bytes or more).
+    /// Frames not yet written to the file: gathered up to [`Self::BUFFER`] bytes, a larger frame
+    /// written as it is.
     buffer: Vec<u8>,
     hasher: sha2::Sha256,
     /// Bytes pushed.
@@ -443,19 +444,31 @@ impl ShardWriter {
     fn put(&mut self, bytes: &[u8]) -> Result<()> {
         self.hasher.update(bytes);
         self.offset += bytes.len() as u64;
-        self.buffer.extend_from_slice(bytes);
-        if self.buffer.len() >= Self::BUFFER {
+        if self.buffer.len() + bytes.len() > Self::BUFFER {
             self.write_buffer()?;
         }
-        Ok(())
+        if bytes.len() >= Self::BUFFER {
+            // A frame as large as the buffer (raw pixels of a large image) is written as it is,
+            // not copied.
+            self.write(bytes)
+        } else {
+            self.buffer.extend_from_slice(bytes);
+            Ok(())
+        }
     }
 
     fn write_buffer(&mut self) -> Result<()> {
-        let mut file = self.out.file();
-        file.write_all(&self.buffer)
-            .map_err(|e| Error::io(self.out.temp_path(), e))?;
+        let buffer = std::mem::take(&mut self.buffer);
+        let written = self.write(&buffer);
+        self.buffer = buffer;
         self.buffer.clear();
-        Ok(())
+        written
+    }
+
+    fn write(&self, bytes: &[u8]) -> Result<()> {
+        let mut file = self.out.file();
+        file.write_all(bytes)
+            .map_err(|e| Error::io(self.out.temp_path(), e))
     }
 
     /// Samples pushed so far.
@@ -616,6 +629,34 @@ pub fn split_frame(frame: &[u8], container: Container) -> std::result::Result<Sa
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Frames small and larger than the writer's buffer, in any mix, lie one after another with the
+    /// end frame last, at the offsets returned, under the SHA-256 returned.
+    #[test]
+    fn the_shard_writer_lays_out_frames_of_every_size_in_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s-000000.tar");
+        let big = ShardWriter::BUFFER;
+        let frames: Vec<Vec<u8>> = [10, 2 * big + 1, 5, big - 3, big, 7, 0]
+            .iter()
+            .enumerate()
+            .map(|(k, &n)| (0..n).map(|i| (i * 31 + k * 7) as u8).collect())
+            .collect();
+        let (bytes, sha256, spans) =
+            write_shard(&path, Container::Tar, frames.iter().map(Vec::as_slice)).unwrap();
+        let written = std::fs::read(&path).unwrap();
+        let mut want: Vec<u8> = frames.concat();
+        want.extend(end_frame(Container::Tar).unwrap());
+        assert!(written == want);
+        assert_eq!(bytes, want.len() as u64);
+        assert_eq!(sha256, format!("{:x}", sha2::Sha256::digest(&want)));
+        let mut at = 0;
+        for (f, &(o, l)) in frames.iter().zip(&spans) {
+            assert_eq!((o, l), (at, f.len() as u64));
+            at += l;
+        }
+        assert_eq!(spans.len(), frames.len());
+    }
 
     #[test]
     fn a_reused_context_writes_the_frames_a_new_stream_wrote() {
