@@ -435,3 +435,16 @@ fn model_descriptors_are_cached_by_content_and_runs_repeat_exactly() {
     std::fs::copy(&files[0], &files[1]).unwrap();
     assert_eq!(origin(&localize("d", "2")), "computed");
 }
+
+#[test]
+fn bench_knn_reports_the_index_against_brute_force_under_its_schema() {
+    let wd = Workdir::new();
+    let out: Value =
+        serde_json::from_str(&wd.ok(&["--json", "bench", "knn", "--queries", "200"])).unwrap();
+    assert_schema_valid("bench-knn.schema.json", &out);
+    let items = out["items"].as_array().unwrap();
+    // The paper's map size and a million descriptors, each for one and six neighbours.
+    let maps: Vec<u64> = items.iter().map(|i| i["map"].as_u64().unwrap()).collect();
+    assert!(maps.contains(&556) && maps.contains(&1_000_000), "{maps:?}");
+    assert!(items.iter().all(|i| i["uses_tree"] == true));
+}

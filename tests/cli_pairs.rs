@@ -263,3 +263,24 @@ fn bad_sets_and_settings_fail_naming_the_problem() {
         "no pair list is written on error"
     );
 }
+
+#[test]
+fn bench_pairs_reports_both_tasks_under_its_schema() {
+    let wd = Workdir::new();
+    let out: serde_json::Value = serde_json::from_str(
+        &wd.ok(&["--json", "bench", "pairs", "--count", "2000", "--runs", "2"]),
+    )
+    .unwrap();
+    assert_schema_valid("bench-pairs.schema.json", &out);
+    let items = out["items"].as_array().unwrap();
+    for task in ["room task", "pose task"] {
+        assert!(
+            items
+                .iter()
+                .filter(|i| i["item"].as_str().unwrap().starts_with(task))
+                .all(|i| i["pairs_per_s"].as_f64().unwrap() > 0.0),
+            "{task}: {items:?}"
+        );
+    }
+    assert_eq!(out["settings"]["count"], 2000);
+}

@@ -441,6 +441,7 @@ fn bench_unwrap_reports_every_item_and_exports_its_inputs() {
             && items.contains(&"unwrap, area")
             && items.contains(&"jpeg decode (image crate)")
     );
+    assert_schema_valid("bench-unwrap.schema.json", &out);
     assert!(
         out["items"]
             .as_array()
