@@ -64,6 +64,26 @@ pub struct Settings {
 /// `bench effects`'s report.
 pub type Report = super::Report<Settings, Timing>;
 
+/// The shards' JPEG encode at q95 of `images`, one a run in turn, as `item` followed by the build's
+/// encoder.
+///
+/// # Errors
+/// An encoder failure.
+fn time_encode(item: &str, runs: usize, images: &[image::RgbImage]) -> Result<Timing> {
+    let (mut next, mut failed) = (0, None);
+    let mut timing = time(item, runs, || {
+        next = (next + 1) % images.len();
+        if let Err(e) = crate::image_io::encode_jpeg(&images[next], 95) {
+            failed = Some(e);
+        }
+    });
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    timing.item = format!("{item}: {}", crate::image_io::jpeg_encoder_name());
+    Ok(timing)
+}
+
 /// Runs the benchmark.
 ///
 /// # Errors
@@ -89,37 +109,13 @@ pub fn run(o: &Options) -> Result<Report> {
         t.min_us = (t.min_us - copy.min_us).max(0.0);
     }
     items.push(copy);
-    // The shards' JPEG encode of the same panorama (no copy: it only reads the image).
-    let mut encode_error = None;
-    let mut jpeg = time(JPEG_ITEM, o.runs, || {
-        if let Err(e) = crate::image_io::encode_jpeg(&img, 95) {
-            encode_error = Some(e);
-        }
-    });
-    if let Some(e) = encode_error {
-        return Err(e);
-    }
-    jpeg.item = format!("{JPEG_ITEM}: {}", crate::image_io::jpeg_encoder_name());
-    items.push(jpeg);
-    let w = img.width();
-    let copies: Vec<image::RgbImage> = (0..TURNED_COPIES)
-        .map(|k| crate::augment::geometric::rolled(&img, (k as u32 * 7919) % w).into_owned())
+    // The shards' JPEG encode (no copy: it only reads the image) of the same panorama every run, then
+    // of turned copies in turn.
+    items.push(time_encode(JPEG_ITEM, o.runs, std::slice::from_ref(&img))?);
+    let copies: Vec<image::RgbImage> = (0..TURNED_COPIES as u32)
+        .map(|k| crate::augment::geometric::roll(&img, k * 7919 % img.width()))
         .collect();
-    let mut next = 0;
-    let mut fresh = time(JPEG_FRESH_ITEM, o.runs, || {
-        next = (next + 1) % copies.len();
-        if let Err(e) = crate::image_io::encode_jpeg(&copies[next], 95) {
-            encode_error = Some(e);
-        }
-    });
-    if let Some(e) = encode_error {
-        return Err(e);
-    }
-    fresh.item = format!(
-        "{JPEG_FRESH_ITEM}: {}",
-        crate::image_io::jpeg_encoder_name()
-    );
-    items.push(fresh);
+    items.push(time_encode(JPEG_FRESH_ITEM, o.runs, &copies)?);
     if let Some(dir) = &o.export {
         crate::files::create_dir(dir)?;
         crate::image_io::save_by_extension(&img, &dir.join("pano.png"))?;

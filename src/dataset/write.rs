@@ -123,10 +123,11 @@ fn encode_variant(
 /// [`SOURCE_BLOCK`]), so memory does not grow with the set.
 pub const KEEP_SOURCES_BYTES: u64 = 1 << 30;
 
-/// When the sources are not kept, a shard's samples are made this many at a time, each block reading
-/// only the sources its samples come from and dropping them after: a shard of 4096 samples over
-/// 300,000 sources would otherwise hold ≈ 4,000 decoded panoramas (800 MB at 128 × 512) at once. A
-/// sample's bytes depend only on its index and its source, so the block size changes no output.
+/// A shard's samples are made this many at a time, each block handed to the shard's writer as it is
+/// made. When the sources are not kept, each block reads only the sources its samples come from and
+/// drops them after: a shard of 4096 samples over 300,000 sources would otherwise hold ≈ 4,000 decoded
+/// panoramas (800 MB at 128 × 512) at once. A sample's bytes depend only on its index and its source,
+/// so the block size changes no output.
 pub const SOURCE_BLOCK: usize = 256;
 
 /// One sample's frame; `image` is its source's panorama.
@@ -243,7 +244,8 @@ fn materialize_keeping(
                 break;
             }
             let range = config.shard_range(s);
-            let (shard_path, side) = (out.join(config.shard_name(s)), sidecar_path(out, config, s));
+            let name = config.shard_name(s);
+            let (shard_path, side) = (out.join(&name), sidecar_path(out, config, s));
             if shard_path.exists() && side.exists() {
                 report.kept += 1;
                 progress.advance(range.len() as u64);
@@ -267,7 +269,7 @@ fn materialize_keeping(
                 path: shard_path,
                 container: config.container,
                 sidecar: side,
-                name: config.shard_name(s),
+                name: name.clone(),
                 samples: range.len(),
                 fingerprint,
             };
@@ -298,8 +300,7 @@ fn materialize_keeping(
                 if batches.send(made).is_err() {
                     // The writer stopped at a failure: it says which.
                     return finished(writer).and(Err(Error::invalid(format!(
-                        "the writer of {} stopped early",
-                        config.shard_name(s)
+                        "the writer of {name} stopped early"
                     ))));
                 }
             }
@@ -367,7 +368,7 @@ impl ShardJob<'_> {
                 keys.push(key);
             }
         }
-        if shard.samples() != self.samples {
+        if keys.len() != self.samples {
             // The making failed and returns its own error; the temporary is removed.
             return Ok(());
         }

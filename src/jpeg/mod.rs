@@ -117,7 +117,7 @@ struct Tables {
 
 impl Tables {
     /// The tables of `quality` (clamped to 1–100 as [`tables::quant_tables`] does), made the first time a
-    /// quality is asked for and kept: the quantizers' reciprocals took about 1 % of a shard sample's time.
+    /// quality is asked for and kept: making the quantizers took 0.65 % of a shard sample's time.
     fn of(quality: u8) -> &'static Tables {
         static MADE: [std::sync::OnceLock<Tables>; 101] =
             [const { std::sync::OnceLock::new() }; 101];

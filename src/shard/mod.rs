@@ -458,22 +458,15 @@ impl ShardWriter {
     }
 
     fn write_buffer(&mut self) -> Result<()> {
-        let buffer = std::mem::take(&mut self.buffer);
-        let written = self.write(&buffer);
-        self.buffer = buffer;
+        self.write(&self.buffer)?;
         self.buffer.clear();
-        written
+        Ok(())
     }
 
     fn write(&self, bytes: &[u8]) -> Result<()> {
         let mut file = self.out.file();
         file.write_all(bytes)
             .map_err(|e| Error::io(self.out.temp_path(), e))
-    }
-
-    /// Samples pushed so far.
-    pub fn samples(&self) -> usize {
-        self.spans.len()
     }
 
     /// Appends the container's end frame, syncs the shard and puts it in place. Returns its size,
