@@ -94,6 +94,22 @@ pub fn light(image: &RgbImage, l: &Light) -> RgbImage {
 
 /// [`light`] in place: touches only the patch's bounding box.
 pub fn light_mut(image: &mut RgbImage, l: &Light) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::avx2() {
+        /// The same arithmetic compiled for AVX2, where rounding is one instruction rather than a
+        /// call and the row's changes vectorize: the same bytes.
+        #[target_feature(enable = "avx2")]
+        fn wide(image: &mut RgbImage, l: &Light) {
+            light_in_place(image, l)
+        }
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { wide(image, l) };
+    }
+    light_in_place(image, l)
+}
+
+#[inline(always)]
+fn light_in_place(image: &mut RgbImage, l: &Light) {
     let (w, h) = (i64::from(image.width()), image.height());
     let Some((top, bottom, reach)) = l.bounds(h) else {
         return;
@@ -133,6 +149,7 @@ impl Light {
     /// The signed change of each pixel of the row `dy` from the centre at column offsets `dxs`:
     /// `round(A − (A − 5)·t)·sign` inside the shape (t ≤ 1), 0 outside. The same arithmetic as
     /// [`Light::distance`], one shape's loop at a time.
+    #[inline(always)]
     fn row_deltas(&self, dxs: &[f64], dy: f64, a: f64, out: &mut [i32]) {
         let s = f64::from(self.size);
         let h = s / 2.0;

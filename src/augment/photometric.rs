@@ -150,6 +150,14 @@ pub fn equalize_mut(image: &mut RgbImage) {
 /// `S = (M − m)/M`, `S2 = min(1, c·S)`, `k = S2/S`, `out = clamp(round(M − (M − I)·k))`; grey pixels stay.
 #[must_use = "the function does not modify the original image"]
 pub fn saturation(image: &RgbImage, c: f64) -> RgbImage {
+    #[cfg(target_arch = "x86_64")]
+    if vector_kernel(c) {
+        // Written straight from the source (no copy first).
+        let mut data = Vec::with_capacity(image.as_raw().len());
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { avx2::saturation_into(image.as_raw(), &mut data, c) };
+        return RgbImage::from_raw(image.width(), image.height(), data).expect("same size");
+    }
     let mut out = image.clone();
     saturation_mut(&mut out, c);
     out
@@ -165,13 +173,20 @@ pub fn saturation_mut(image: &mut RgbImage, c: f64) {
             unsafe { saturation_all_avx512(data, c) };
             return;
         }
-        if crate::simd::avx2() {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { saturation_all_avx2(data, c) };
+        if vector_kernel(c) {
+            // SAFETY: the CPU supports AVX2 (checked by `vector_kernel`).
+            unsafe { avx2::saturation_in_place(data, c) };
             return;
         }
     }
     saturation_all::<LANES>(data, c);
+}
+
+/// Whether [`avx2`]'s kernel runs: an AVX2 CPU without AVX-512 (which has its own path) and a factor
+/// in the effect's range (finite, ≥ 0), for which the kernel's shortcuts give the same bytes.
+#[cfg(target_arch = "x86_64")]
+fn vector_kernel(c: f64) -> bool {
+    c.is_finite() && c >= 0.0 && !crate::simd::avx512bw() && crate::simd::avx2()
 }
 
 #[inline(always)]
@@ -185,10 +200,10 @@ fn saturation_all<const LANES: usize>(data: &mut [u8], c: f64) {
     }
 }
 
-/// Pixels per block of the vectorized saturation loop: two with AVX2 and the baseline (measured on
-/// an AMD EPYC, AVX2: 317 µs on the benchmark panorama, against 382 with four and 465 with eight —
-/// the planar copies of wider blocks cost more than they save), eight with AVX-512 (one register of
-/// f64 lanes).
+/// Pixels per block of the compiler-vectorized saturation loop: two for the portable path (measured on
+/// an AMD EPYC compiled for AVX2: 317 µs on the benchmark panorama, against 382 with four and 465 with
+/// eight — the planar copies of wider blocks cost more than they save), eight with AVX-512 (one register
+/// of f64 lanes). With AVX2 alone, [`avx2`]'s hand-written kernel runs instead.
 const LANES: usize = 2;
 const LANES_AVX512: usize = 8;
 
@@ -245,16 +260,6 @@ fn saturation_block<const LANES: usize>(block: &mut [u8], c: f64) {
     }
 }
 
-/// [`saturation_all`] compiled for AVX2 (its wider registers and instructions); the same results.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn saturation_all_avx2(data: &mut [u8], c: f64) {
-    saturation_all::<LANES>(data, c);
-}
-
 /// [`saturation_all`] compiled for AVX-512, eight pixels a block (one register of f64 lanes); the same results.
 ///
 /// # Safety
@@ -263,6 +268,155 @@ unsafe fn saturation_all_avx2(data: &mut [u8], c: f64) {
 #[target_feature(enable = "avx512f,avx512bw")]
 unsafe fn saturation_all_avx512(data: &mut [u8], c: f64) {
     saturation_all::<LANES_AVX512>(data, c);
+}
+
+/// [`saturation_pixel`] eight pixels at a time with AVX2 (f64 in two registers of four lanes): the
+/// same operations in the same order, so the same bytes; grey pixels are kept by a byte select.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    /// Byte shuffles that gather one channel of eight pixels (24 bytes, read as bytes 0–15 and 16–23)
+    /// into the low eight bytes; -1 zeroes a byte.
+    const fn gather(channel: usize) -> ([i8; 16], [i8; 16]) {
+        let (mut lo, mut hi) = ([-1i8; 16], [-1i8; 16]);
+        let mut p = 0;
+        while p < 8 {
+            let byte = 3 * p + channel;
+            if byte < 16 {
+                lo[p] = byte as i8;
+            } else {
+                hi[p] = (byte - 16) as i8;
+            }
+            p += 1;
+        }
+        (lo, hi)
+    }
+
+    /// The inverse: bytes 0–15 of the pixels from (R, G) in one register (R in bytes 0–7, G in 8–15)
+    /// and B in another, then bytes 16–23 the same way.
+    const fn scatter(first: usize) -> ([i8; 16], [i8; 16]) {
+        let (mut rg, mut b) = ([-1i8; 16], [-1i8; 16]);
+        let mut i = 0;
+        while i < 16 {
+            let byte = first + i;
+            if byte < 24 {
+                let (p, channel) = (byte / 3, byte % 3);
+                match channel {
+                    0 => rg[i] = p as i8,
+                    1 => rg[i] = (8 + p) as i8,
+                    _ => b[i] = p as i8,
+                }
+            }
+            i += 1;
+        }
+        (rg, b)
+    }
+
+    /// Appends the saturation of `src`'s pixels to `out`.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn saturation_into(src: &[u8], out: &mut Vec<u8>, c: f64) {
+        let mut blocks = src.chunks_exact(24);
+        for block in &mut blocks {
+            out.extend_from_slice(&eight(block.try_into().expect("24 bytes"), c));
+        }
+        for px in blocks.remainder().chunks_exact(3) {
+            let mut px: [u8; 3] = px.try_into().expect("3 bytes");
+            super::saturation_pixel(&mut px, c);
+            out.extend_from_slice(&px);
+        }
+    }
+
+    /// The saturation of `data`'s pixels in place.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn saturation_in_place(data: &mut [u8], c: f64) {
+        let mut blocks = data.chunks_exact_mut(24);
+        for block in &mut blocks {
+            let pixels: [u8; 24] = (*block).try_into().expect("24 bytes");
+            block.copy_from_slice(&eight(&pixels, c));
+        }
+        for px in blocks.into_remainder().chunks_exact_mut(3) {
+            super::saturation_pixel(px, c);
+        }
+    }
+
+    const GATHER: [([i8; 16], [i8; 16]); 3] = [gather(0), gather(1), gather(2)];
+    const SCATTER: [([i8; 16], [i8; 16]); 2] = [scatter(0), scatter(16)];
+
+    #[inline(always)]
+    fn load(bytes: [i8; 16]) -> __m128i {
+        // SAFETY: an unaligned 16-byte load from a 16-byte array.
+        unsafe { _mm_loadu_si128(bytes.as_ptr().cast()) }
+    }
+
+    /// Eight u8 lanes (the low eight bytes of `v`) as f64, four in each register.
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    fn wide(v: __m128i) -> [__m256d; 2] {
+        let words = _mm256_cvtepu8_epi32(v);
+        [
+            _mm256_cvtepi32_pd(_mm256_castsi256_si128(words)),
+            _mm256_cvtepi32_pd(_mm256_extracti128_si256::<1>(words)),
+        ]
+    }
+
+    /// Eight pixels' saturation scaled by `c` (finite, ≥ 0: the callers check).
+    #[inline]
+    #[target_feature(enable = "avx2")]
+    pub(super) fn eight(px: &[u8; 24], c: f64) -> [u8; 24] {
+        // SAFETY: loads of 16 and 8 bytes inside the 24-byte array.
+        let (lo, hi) = unsafe {
+            (
+                _mm_loadu_si128(px.as_ptr().cast()),
+                _mm_loadl_epi64(px.as_ptr().add(16).cast()),
+            )
+        };
+        // No closures here: they would be compiled without AVX2, and called.
+        let mut rgb = [_mm_setzero_si128(); 3];
+        for (channel, (l, h)) in rgb.iter_mut().zip(GATHER) {
+            *channel = _mm_or_si128(_mm_shuffle_epi8(lo, load(l)), _mm_shuffle_epi8(hi, load(h)));
+        }
+        let mx8 = _mm_max_epu8(_mm_max_epu8(rgb[0], rgb[1]), rgb[2]);
+        let mn8 = _mm_min_epu8(_mm_min_epu8(rgb[0], rgb[1]), rgb[2]);
+        let (one, half, cv) = (_mm256_set1_pd(1.0), _mm256_set1_pd(0.5), _mm256_set1_pd(c));
+        let (mx, mn) = (wide(mx8), wide(mn8));
+        // s = (M − m) / max(M, 1), k = min(c·s, 1) / s: a grey pixel gives NaN, replaced below.
+        let mut k = [_mm256_setzero_pd(); 2];
+        for h in 0..2 {
+            let s = _mm256_div_pd(_mm256_sub_pd(mx[h], mn[h]), _mm256_max_pd(mx[h], one));
+            k[h] = _mm256_div_pd(_mm256_min_pd(_mm256_mul_pd(cv, s), one), s);
+        }
+        let grey = _mm_cmpeq_epi8(mx8, mn8);
+        let mut out = [_mm_setzero_si128(); 3];
+        for (o, channel) in out.iter_mut().zip(rgb) {
+            let v = wide(channel);
+            let mut ints = [_mm_setzero_si128(); 2];
+            for h in 0..2 {
+                let v = _mm256_sub_pd(mx[h], _mm256_mul_pd(_mm256_sub_pd(mx[h], v[h]), k[h]));
+                // round_half_away, then the clamp to 0..=255: truncate, add one where the remainder
+                // is at least one half. The remainder's "− 1 at −0.5 or below" is left out: it only
+                // changes values below zero, which the clamp makes 0 either way; the clamp itself is
+                // the saturating packs below (v ≤ M ≤ 255 for c ≥ 0).
+                let t = _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(v);
+                let r = _mm256_sub_pd(v, t);
+                let up = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GE_OQ>(r, half), one);
+                ints[h] = _mm256_cvttpd_epi32(_mm256_add_pd(t, up));
+            }
+            let bytes = _mm_packus_epi16(_mm_packs_epi32(ints[0], ints[1]), _mm_setzero_si128());
+            *o = _mm_blendv_epi8(bytes, channel, grey);
+        }
+        let rg = _mm_unpacklo_epi64(out[0], out[1]);
+        let mut result = [0u8; 32];
+        for (part, (s_rg, s_b)) in SCATTER.into_iter().enumerate() {
+            let v = _mm_or_si128(
+                _mm_shuffle_epi8(rg, load(s_rg)),
+                _mm_shuffle_epi8(out[2], load(s_b)),
+            );
+            // SAFETY: a 16-byte store at 0 or 16 of a 32-byte array.
+            unsafe { _mm_storeu_si128(result.as_mut_ptr().add(16 * part).cast(), v) };
+        }
+        result[..24].try_into().expect("24 bytes")
+    }
 }
 
 #[cfg(test)]
@@ -396,6 +550,34 @@ mod tests {
             slow.chunks_exact_mut(3)
                 .for_each(|px| saturation_pixel(px, c));
             assert_eq!(fast.as_raw(), &slow, "c = {c}");
+        }
+    }
+
+    #[test]
+    fn saturation_gives_the_per_pixel_bytes_on_a_grid_of_colours_in_place_and_not() {
+        // Every colour of a grid over the cube (its faces, where the clamps act, included), in an
+        // image whose width leaves a tail the 8-pixel kernel does not cover; both entry points, which
+        // take the CPU's vector path where it has one.
+        let levels: Vec<u8> = (0..=255u8).step_by(5).chain([1, 254]).collect();
+        let mut pixels = Vec::new();
+        for &r in &levels {
+            for &g in &levels {
+                pixels.extend(levels.iter().map(|&b| [r, g, b]));
+            }
+        }
+        let width = 1001;
+        let height = pixels.len().div_ceil(width);
+        let mut data: Vec<u8> = pixels.iter().flatten().copied().collect();
+        data.resize(width * height * 3, 77);
+        let image = RgbImage::from_raw(width as u32, height as u32, data.clone()).unwrap();
+        for c in [0.0, 0.25, 0.3, 0.5, 0.7, 1.0, 1.3, 1.7, 2.0, 3.0, 1e6] {
+            let mut want = data.clone();
+            want.chunks_exact_mut(3)
+                .for_each(|px| saturation_pixel(px, c));
+            assert!(saturation(&image, c).as_raw() == &want, "c = {c}");
+            let mut in_place = image.clone();
+            saturation_mut(&mut in_place, c);
+            assert!(in_place.as_raw() == &want, "in place, c = {c}");
         }
     }
 
