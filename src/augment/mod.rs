@@ -115,6 +115,7 @@ impl Effect {
     pub fn apply(&self, image: &RgbImage) -> RgbImage {
         match *self {
             Effect::Brightness { c } => photometric::brightness(image, c),
+            Effect::Saturation { c } => photometric::saturation(image, c),
             Effect::Sharpen => kernel::sharpen(image),
             Effect::Rotate { deg } => geometric::rotate(image, deg),
             _ => {

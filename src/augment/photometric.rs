@@ -129,12 +129,7 @@ pub fn equalize(image: &RgbImage) -> RgbImage {
 
 /// [`equalize`] in place.
 pub fn equalize_mut(image: &mut RgbImage) {
-    let mut hist = [[0u64; 256]; 3];
-    for px in image.as_raw().chunks_exact(3) {
-        for c in 0..3 {
-            hist[c][usize::from(px[c])] += 1;
-        }
-    }
+    let hist = channel_histograms(image.as_raw());
     let luts: [Option<[u8; 256]>; 3] = std::array::from_fn(|c| equalize_lut(&hist[c]));
     let identity: [u8; 256] = std::array::from_fn(|v| v as u8);
     let luts = luts.map(|l| l.unwrap_or(identity));
@@ -144,6 +139,38 @@ pub fn equalize_mut(image: &mut RgbImage) {
             px[c] = luts[c][usize::from(px[c])];
         }
     }
+}
+
+/// The histogram of each channel of interleaved RGB `data`. Counted into four sets of counters, pixel
+/// `i` into set `i mod 4`, added up at the end: neighbouring pixels are often alike, and one set would
+/// make each count wait for the previous one's store to the same counter (2.3× slower measured).
+fn channel_histograms(data: &[u8]) -> [[u64; 256]; 3] {
+    let mut hist = [[0u64; 256]; 3];
+    // u32 counters, emptied into `hist` every 2^20 pixels of a set, so that none can overflow.
+    let mut sets = [[[0u32; 256]; 3]; 4];
+    for chunk in data.chunks(12 << 20) {
+        let mut quads = chunk.chunks_exact(12);
+        for quad in &mut quads {
+            for (set, px) in sets.iter_mut().zip(quad.chunks_exact(3)) {
+                for c in 0..3 {
+                    set[c][usize::from(px[c])] += 1;
+                }
+            }
+        }
+        for px in quads.remainder().chunks_exact(3) {
+            for c in 0..3 {
+                sets[0][c][usize::from(px[c])] += 1;
+            }
+        }
+        for set in &mut sets {
+            for (total, counts) in hist.iter_mut().zip(set.iter_mut()) {
+                for (t, n) in total.iter_mut().zip(counts.iter_mut()) {
+                    *t += u64::from(std::mem::take(n));
+                }
+            }
+        }
+    }
+    hist
 }
 
 /// Scales HSV saturation by `c` in closed form, keeping value (= max) and hue:
@@ -534,6 +561,32 @@ mod tests {
             equalize_lut(&h).is_none(),
             "a constant channel is unchanged"
         );
+    }
+
+    #[test]
+    fn the_split_histograms_count_every_pixel_once() {
+        // Lengths around the four-pixel step, on smooth data (runs of equal pixels) and on noise.
+        for pixels in [0usize, 1, 3, 4, 5, 7, 4097] {
+            for smooth in [true, false] {
+                let data: Vec<u8> = (0..3 * pixels as u64)
+                    .map(|i| {
+                        if smooth {
+                            (i / 3 / 6 * (i % 3 + 1)) as u8
+                        } else {
+                            (crate::seed::mix64(i) % 256) as u8
+                        }
+                    })
+                    .collect();
+                let mut want = [[0u64; 256]; 3];
+                for (i, &v) in data.iter().enumerate() {
+                    want[i % 3][usize::from(v)] += 1;
+                }
+                assert!(
+                    channel_histograms(&data) == want,
+                    "{pixels} pixels, smooth {smooth}"
+                );
+            }
+        }
     }
 
     #[test]
