@@ -340,6 +340,10 @@ mod avx2 {
         (rg, b)
     }
 
+    /// The shuffles of R, G and B, and of the two output halves.
+    const GATHER: [([i8; 16], [i8; 16]); 3] = [gather(0), gather(1), gather(2)];
+    const SCATTER: [([i8; 16], [i8; 16]); 2] = [scatter(0), scatter(16)];
+
     /// Appends the saturation of `src`'s pixels to `out`.
     #[target_feature(enable = "avx2")]
     pub(super) fn saturation_into(src: &[u8], out: &mut Vec<u8>, c: f64) {
@@ -367,9 +371,7 @@ mod avx2 {
         }
     }
 
-    const GATHER: [([i8; 16], [i8; 16]); 3] = [gather(0), gather(1), gather(2)];
-    const SCATTER: [([i8; 16], [i8; 16]); 2] = [scatter(0), scatter(16)];
-
+    /// A byte shuffle's indices as a register.
     #[inline(always)]
     fn load(bytes: [i8; 16]) -> __m128i {
         // SAFETY: an unaligned 16-byte load from a 16-byte array.
