@@ -146,7 +146,7 @@ pub fn equalize_mut(image: &mut RgbImage) {
 /// make each count wait for the previous one's store to the same counter (2.3× slower measured).
 fn channel_histograms(data: &[u8]) -> [[u64; 256]; 3] {
     let mut hist = [[0u64; 256]; 3];
-    // u32 counters, emptied into `hist` every 2^20 pixels of a set, so that none can overflow.
+    // u32 counters, emptied into `hist` after every 2^20 pixels (2^18 a set), so none can overflow.
     let mut sets = [[[0u32; 256]; 3]; 4];
     for chunk in data.chunks(12 << 20) {
         let mut quads = chunk.chunks_exact(12);
@@ -181,7 +181,7 @@ pub fn saturation(image: &RgbImage, c: f64) -> RgbImage {
     if vector_kernel(c) {
         // Written straight from the source (no copy first).
         let mut data = Vec::with_capacity(image.as_raw().len());
-        // SAFETY: the CPU supports AVX2 (checked just above).
+        // SAFETY: the CPU supports AVX2 (checked by `vector_kernel`).
         unsafe { avx2::saturation_into(image.as_raw(), &mut data, c) };
         return RgbImage::from_raw(image.width(), image.height(), data).expect("same size");
     }
