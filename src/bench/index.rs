@@ -102,7 +102,7 @@ fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
         zstd: crate::shard::zstd_library(),
         shard_size: 4096,
         zstd_level: 3,
-        zstd_literals: crate::shard::Literals::Raw,
+        zstd_literals: crate::shard::Literals::for_codec(Codec::Jpg),
         container: Container::TarZst,
         classes: (0..ROOMS).map(|r| format!("room-{r}")).collect(),
         sources: keys.clone(),

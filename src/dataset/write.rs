@@ -65,15 +65,15 @@ fn claim(out: &Path, config: &Config) -> Result<Config> {
     if path.exists() {
         let old: Config = crate::files::read_json(&path)?;
         // A folder begun by an older coldforge keeps the whole-list shuffle and the zstd literal
-        // handling (zstd's choice) it was begun with, so its finished shards stay valid and the rest
-        // are written the same way.
+        // handling (zstd's choice, or raw literals) it was begun with, so its finished shards stay
+        // valid and the rest are written the same way.
         let same_but_older_settings = Config {
             order: old.order,
             zstd_literals: old.zstd_literals,
             ..config.clone()
         };
         let older_or_same = (old.order == config.order || old.order.is_legacy())
-            && (old.zstd_literals == config.zstd_literals || old.zstd_literals.is_default());
+            && old.zstd_literals.finishes_as_begun(config.zstd_literals);
         if older_or_same && old == same_but_older_settings {
             return Ok(old);
         }
@@ -629,45 +629,59 @@ mod tests {
         assert!(e.contains("holds another dataset"), "{e}");
     }
 
-    /// A folder begun before `zstd_literals` existed (absent: zstd's own choice) is finished with that
-    /// choice, the same bytes a run with it gives; a new folder of PNG payloads stores literals raw.
+    /// A folder begun by an older build — before `zstd_literals` existed (absent: zstd's own choice),
+    /// or with raw literals before payloads were stored — is finished with its setting, the same bytes
+    /// a run with it gives; a new folder of PNG payloads stores them.
     #[test]
-    fn a_folder_begun_with_zstds_literal_choice_is_finished_with_it() {
+    fn a_folder_begun_with_an_older_literal_setting_is_finished_with_it() {
         let sources = tiny_sources();
         let settings = Settings {
             container: shard::Container::TarZst,
             ..tiny_settings(300)
         };
         let config = Config::new(Plan::paper(), &sources, &settings).unwrap();
-        assert_eq!(config.zstd_literals, shard::Literals::Raw);
-        let older = Config {
-            zstd_literals: shard::Literals::Auto,
-            ..config.clone()
-        };
-        let written = serde_json::to_string(&older).unwrap();
-        assert!(!written.contains("zstd_literals"), "{written}");
+        assert_eq!(config.zstd_literals, shard::Literals::Stored);
         let dirs = tempfile::tempdir().unwrap();
         let run = |out: &Path, config: &Config| materialize_alone(out, config, &sources).unwrap();
-        let (old, direct, new) = (
-            dirs.path().join("old"),
-            dirs.path().join("direct"),
-            dirs.path().join("new"),
-        );
-        std::fs::create_dir_all(&old).unwrap();
-        std::fs::write(old.join("materialize.json"), written).unwrap();
-        assert!(run(&old, &config).indexed);
-        let index = super::super::read_index(&old).unwrap();
-        assert_eq!(index.config.zstd_literals, shard::Literals::Auto);
-        let problems = super::super::verify::verify(&old, &index, &crate::progress::Silent);
-        assert!(problems.is_empty(), "{problems:?}");
-        assert!(run(&direct, &older).indexed);
-        assert!(run(&new, &config).indexed);
         let shard = |dir: &Path| std::fs::read(dir.join(config.shard_name(0))).unwrap();
-        assert_eq!(shard(&old), shard(&direct));
-        let index = super::super::read_index(&new).unwrap();
-        assert_eq!(index.config.zstd_literals, shard::Literals::Raw);
-        let problems = super::super::verify::verify(&new, &index, &crate::progress::Silent);
-        assert!(problems.is_empty(), "{problems:?}");
+        let verified = |dir: &Path, literals| {
+            let index = super::super::read_index(dir).unwrap();
+            assert_eq!(index.config.zstd_literals, literals);
+            let problems = super::super::verify::verify(dir, &index, &crate::progress::Silent);
+            assert!(problems.is_empty(), "{problems:?}");
+        };
+        for (name, literals) in [
+            ("auto", shard::Literals::Auto),
+            ("raw", shard::Literals::Raw),
+        ] {
+            let older = Config {
+                zstd_literals: literals,
+                ..config.clone()
+            };
+            let written = serde_json::to_string(&older).unwrap();
+            assert_eq!(
+                written.contains("zstd_literals"),
+                !literals.is_default(),
+                "{written}"
+            );
+            let (old, direct) = (
+                dirs.path().join(format!("old-{name}")),
+                dirs.path().join(format!("direct-{name}")),
+            );
+            std::fs::create_dir_all(&old).unwrap();
+            std::fs::write(old.join("materialize.json"), written).unwrap();
+            assert!(run(&old, &config).indexed);
+            verified(&old, literals);
+            assert!(run(&direct, &older).indexed);
+            assert_eq!(shard(&old), shard(&direct), "{name}");
+        }
+        let new = dirs.path().join("new");
+        assert!(run(&new, &config).indexed);
+        verified(&new, shard::Literals::Stored);
+        // Other frames, the same samples: the plain tar each decompresses to is the raw-literal one's.
+        let tar = |dir: &Path| zstd::stream::decode_all(&shard(dir)[..]).unwrap();
+        assert_ne!(shard(&new), shard(&dirs.path().join("direct-raw")));
+        assert_eq!(tar(&new), tar(&dirs.path().join("direct-raw")));
     }
 
     /// Sources read block by block (none kept) give the same folder as sources kept across shards.

@@ -1,5 +1,6 @@
 //! Baseline Huffman coding of quantized blocks into the entropy-coded segment: a 64-bit bit buffer,
-//! zero runs found from a bit mask of the nonzero coefficients, and 0xFF bytes stuffed with 0x00.
+//! zero runs found from a bit mask of the nonzero coefficients, and 0xFF bytes stuffed with 0x00 (when
+//! the staged bytes are moved to the output, a few blocks at a time).
 
 use super::fdct::Block;
 use super::tables::{HuffmanSpec, ZIGZAG};
@@ -51,13 +52,15 @@ const STAGE: usize = 4096;
 
 /// The most bytes one block can add to the stage: its bits (a DC code and magnitude of at most 22
 /// bits; 63 AC codes of at most 16 bits with magnitudes of at most 10, and at most three ZRLs and an
-/// EOB; 1,736 bits in all, 217 bytes) doubled for 0xFF stuffing, and one more stuffed 64-bit word.
-const MAX_BLOCK_BYTES: usize = 2 * 217 + 16;
+/// EOB; 1,736 bits in all, 217 bytes), and the rest of the last 64-bit word written.
+const MAX_BLOCK_BYTES: usize = 217 + 8;
 
 /// Appends bits to the entropy-coded segment, most significant first.
 ///
 /// Bytes go to a fixed stage first and reach the output vector a few blocks at a time, so that a
-/// block's coder works on memory it owns with its bit buffer in registers.
+/// block's coder works on memory it owns with its bit buffer in registers. The stage holds the bytes
+/// unstuffed; each 0xFF gets its 0x00 on the way out, where a vector search finds the few there are
+/// (checking every staged word for one took a sixth of the coder's instructions).
 pub(super) struct BitWriter<'a> {
     out: &'a mut Vec<u8>,
     /// The newest bits at the bottom; bits above the `pending` ones are stale and are shifted out
@@ -102,43 +105,18 @@ impl Bits<'_> {
         self.pending += n;
     }
 
-    /// Stages the whole pending bytes, leaving at most 7 bits pending. Branch-free but for the rare
-    /// 0xFF byte: the coder stages after every second code, always, where a branch on a full buffer
-    /// (where a code's bits end depends on the image) was mispredicted about once every few codes.
+    /// Stages the whole pending bytes, leaving at most 7 bits pending. Branch-free: the coder stages
+    /// after every second code, always, where a branch on a full buffer (where a code's bits end
+    /// depends on the image) was mispredicted about once every few codes.
     #[inline(always)]
     fn flush(&mut self) {
         // The pending bits at the top of a word (two shifts, so that no bits pending is no shift by 64).
         let top = (self.acc << (63 - self.pending)) << 1;
-        let whole = (self.pending / 8) as usize;
-        // Bytes below the pending bits are zero, and the byte they end in has a zero bit after them,
-        // so a 0xFF in `top` is a 0xFF among the whole bytes. A byte of `top` is 0xFF exactly where a
-        // byte of `!top` is zero.
-        let inv = !top;
-        let has_ff = inv.wrapping_sub(0x0101_0101_0101_0101) & !inv & 0x8080_8080_8080_8080 != 0;
-        if has_ff {
-            self.staged = stage_stuffed(self.stage, self.staged, top, whole);
-        } else {
-            // Eight bytes written, the whole ones kept: the rest is overwritten by the next codes.
-            self.stage[self.staged..self.staged + 8].copy_from_slice(&top.to_be_bytes());
-            self.staged += whole;
-        }
+        // Eight bytes written, the whole ones kept: the rest is overwritten by the next codes.
+        self.stage[self.staged..self.staged + 8].copy_from_slice(&top.to_be_bytes());
+        self.staged += (self.pending / 8) as usize;
         self.pending &= 7;
     }
-}
-
-/// Stages the top `count` bytes of `word` at `at`, each 0xFF followed by a zero; returns the new end.
-#[cold]
-#[inline(never)]
-fn stage_stuffed(stage: &mut [u8; STAGE], mut at: usize, word: u64, count: usize) -> usize {
-    for &b in &word.to_be_bytes()[..count] {
-        stage[at] = b;
-        at += 1;
-        if b == 0xFF {
-            stage[at] = 0;
-            at += 1;
-        }
-    }
-    at
 }
 
 impl<'a> BitWriter<'a> {
@@ -173,9 +151,16 @@ impl<'a> BitWriter<'a> {
         (self.acc, self.pending, self.staged) = (acc, pending, staged);
     }
 
-    /// Appends the staged bytes to the output.
+    /// Appends the staged bytes to the output, each 0xFF followed by a 0x00.
     fn drain(&mut self) {
-        self.out.extend_from_slice(&self.stage[..self.staged]);
+        let bytes = &self.stage[..self.staged];
+        let mut from = 0;
+        for at in memchr::memchr_iter(0xFF, bytes) {
+            self.out.extend_from_slice(&bytes[from..=at]);
+            self.out.push(0);
+            from = at + 1;
+        }
+        self.out.extend_from_slice(&bytes[from..]);
         self.staged = 0;
     }
 

@@ -12,6 +12,8 @@ use sha2::Digest;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
+mod frame;
+
 /// How sample images are stored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -201,13 +203,19 @@ pub enum Literals {
     /// costs time (about a tenth of a sample's work) and, on the paper plan's images, never pays.
     #[serde(rename = "raw")]
     Raw,
+    /// The image payload not searched for matches either: stored in raw blocks of the frame, the zero
+    /// runs of its tar header in RLE blocks, and only the members after it compressed by zstd (the
+    /// frame is still one standard zstd frame). The match search over a JPEG payload found almost
+    /// nothing and cost about a tenth of a sample's work (docs/shards.md).
+    #[serde(rename = "stored")]
+    Stored,
 }
 
 impl Literals {
-    /// The setting for payloads of `codec`: raw for the entropy-coded image formats.
+    /// The setting for payloads of `codec`: stored for the entropy-coded image formats.
     pub fn for_codec(codec: Codec) -> Literals {
         match codec {
-            Codec::Jpg | Codec::Png => Literals::Raw,
+            Codec::Jpg | Codec::Png => Literals::Stored,
             Codec::Npy => Literals::Auto,
         }
     }
@@ -215,6 +223,13 @@ impl Literals {
     /// Whether this is the default (which `materialize.json` leaves unwritten, as older folders have it).
     pub fn is_default(&self) -> bool {
         *self == Literals::default()
+    }
+
+    /// Whether a folder begun with `self` may be finished by a build whose setting for the same codec
+    /// is `now`, with `self` kept: the same, or what an older build wrote in its place (`auto` before
+    /// the setting existed, `raw` before `stored`).
+    pub fn finishes_as_begun(self, now: Literals) -> bool {
+        self == now || self.is_default() || (self == Literals::Raw && now == Literals::Stored)
     }
 }
 
@@ -274,13 +289,21 @@ pub struct ShardInfo {
     pub sha256: String,
 }
 
-/// Appends a 512-byte-aligned tar member (ustar header, data, padding) to `out`.
+/// Appends a tar member to `out`: its ustar header, its data, zeros to the next multiple of 512 bytes
+/// of the data (so members written one after another each start 512-byte aligned).
 fn tar_member(out: &mut Vec<u8>, name: &str, data: &[u8]) {
+    tar_header(out, name, data.len());
+    out.extend_from_slice(data);
+    out.resize(out.len() + data.len().next_multiple_of(512) - data.len(), 0);
+}
+
+/// The 512-byte ustar header of a regular file `name` of `size` bytes (mode 0644, owner 0, time 0).
+fn tar_header(out: &mut Vec<u8>, name: &str, size: usize) {
     let mut header = tar::Header::new_ustar();
     header
         .set_path(name)
         .expect("sample member names are short and plain");
-    header.set_size(data.len() as u64);
+    header.set_size(size as u64);
     header.set_mode(0o644);
     header.set_mtime(0);
     header.set_uid(0);
@@ -288,8 +311,6 @@ fn tar_member(out: &mut Vec<u8>, name: &str, data: &[u8]) {
     header.set_entry_type(tar::EntryType::Regular);
     header.set_cksum();
     out.extend_from_slice(header.as_bytes());
-    out.extend_from_slice(data);
-    out.resize(out.len().div_ceil(512) * 512, 0);
 }
 
 /// One sample as `container` stores it: its tar members `KEY.<ext>`, `KEY.json` and, when a class is
@@ -307,13 +328,26 @@ pub fn sample_frame(
     class: Option<u32>,
     zstd: Zstd,
 ) -> Result<Vec<u8>> {
-    // The members one after another in one buffer (header, data, padding to 512 bytes each).
-    let mut tar = Vec::with_capacity(3 * 1024 + image.len() + meta_json.len());
-    tar_member(&mut tar, &format!("{key}.{ext}"), image);
-    tar_member(&mut tar, &format!("{key}.json"), meta_json);
-    if let Some(c) = class {
-        tar_member(&mut tar, &format!("{key}.cls"), c.to_string().as_bytes());
+    let image_name = format!("{key}.{ext}");
+    // The members after the image (each header, data, padding to 512 bytes).
+    let rest = |tar: &mut Vec<u8>| {
+        tar_member(tar, &format!("{key}.json"), meta_json);
+        if let Some(c) = class {
+            tar_member(tar, &format!("{key}.cls"), c.to_string().as_bytes());
+        }
+    };
+    if container == Container::TarZst && zstd.literals == Literals::Stored {
+        // The image's bytes go into the frame as they are, never copied into a tar buffer.
+        let mut head = Vec::with_capacity(512);
+        tar_header(&mut head, &image_name, image.len());
+        let mut tail = Vec::with_capacity(3 * 512 + meta_json.len());
+        tail.resize(image.len().next_multiple_of(512) - image.len(), 0);
+        rest(&mut tail);
+        return frame::payload_stored(&head, image, &tail, zstd.level);
     }
+    let mut tar = Vec::with_capacity(3 * 1024 + image.len() + meta_json.len());
+    tar_member(&mut tar, &image_name, image);
+    rest(&mut tar);
     container.seal(tar, zstd)
 }
 
@@ -808,14 +842,18 @@ mod tests {
             "{raw_types:?}"
         );
         assert!(raw.len() > auto.len());
-        assert_eq!(Literals::for_codec(Codec::Jpg), Literals::Raw);
-        assert_eq!(Literals::for_codec(Codec::Png), Literals::Raw);
+        assert_eq!(Literals::for_codec(Codec::Jpg), Literals::Stored);
+        assert_eq!(Literals::for_codec(Codec::Png), Literals::Stored);
         assert_eq!(Literals::for_codec(Codec::Npy), Literals::Auto);
     }
 
     #[test]
     fn a_shard_reads_back_by_offset_and_as_one_tar_in_either_container() {
-        for container in [Container::TarZst, Container::Tar] {
+        for (container, literals) in [
+            (Container::TarZst, Literals::Raw),
+            (Container::TarZst, Literals::Stored),
+            (Container::Tar, Literals::Stored),
+        ] {
             let d = tempfile::tempdir().unwrap();
             let path = d.path().join(format!("t-000000.{}", container.ext()));
             let frames: Vec<Vec<u8>> = (0..3)
@@ -828,10 +866,7 @@ mod tests {
                         &[k as u8; 700],
                         b"{}",
                         class,
-                        Zstd {
-                            level: 3,
-                            literals: Literals::Raw,
-                        },
+                        Zstd { level: 3, literals },
                     )
                     .unwrap()
                 })
