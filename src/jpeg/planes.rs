@@ -163,18 +163,20 @@ mod avx2 {
     use super::*;
     use std::arch::x86_64::*;
 
-    /// [`convert_row`]'s pixels eight at a time, the same integers: each group reads 28 bytes (two
-    /// 16-byte loads, 12 apart), so groups stop where that would pass the end of `src`. Returns how
-    /// many pixels it converted.
+    /// [`convert_row`]'s pixels eight at a time, the same integers: each group reads its own 24 bytes
+    /// (two 16-byte loads, 8 apart), and a row that is not a whole number of groups ends with a group
+    /// over its last eight pixels (some converted twice, to the same values), so every pixel of a row
+    /// of at least eight is converted here. Returns how many pixels it converted: all, or none.
     #[target_feature(enable = "avx2")]
     pub(super) fn convert(src: &[u8], y: &mut [u8], cb: &mut [u8], cr: &mut [u8]) -> usize {
         let n = src.len() / 3;
         // Per 128-bit half: bytes 0, 3, 6, 9 (+1 for G, +2 for B) into the low byte of each 32-bit lane.
         // Each 32-bit lane gets one pixel's two channels as 16-bit halves (`first`, `second`), for
         // `_mm256_madd_epi16`: one instruction for two products and their sum.
+        // The upper half's pixels lie 4 bytes into its load.
         let pick = |first: i8, second: i8| {
             let bytes: [i8; 32] = std::array::from_fn(|i| {
-                let px = 3 * (i % 16 / 4) as i8;
+                let px = 3 * (i % 16 / 4) as i8 + if i < 16 { 0 } else { 4 };
                 match i % 4 {
                     0 => px + first,
                     2 => px + second,
@@ -196,13 +198,14 @@ mod avx2 {
         let one_half = _mm256_set1_epi32(ONE_HALF);
         // The low half of each lane times 2^15 (R of an (R, G) lane, B of a (B, G) one).
         let low_x_half = |v: __m256i| _mm256_srli_epi32(_mm256_slli_epi32(v, 16), 1);
-        // Eight pixels from byte 3·x (28 bytes read: two 16-byte loads, 12 apart): Y, Cb, Cr in the
-        // low 8 bits of 32-bit lanes.
+        // Eight pixels from byte 3·x (the 24 bytes there: two 16-byte loads, 8 apart): Y, Cb, Cr in
+        // the low 8 bits of 32-bit lanes.
         let eight = |x: usize| -> [__m256i; 3] {
-            // SAFETY: the callers' conditions keep the 28 bytes at 3·x inside `src`.
+            assert!(x * 3 + 24 <= src.len());
+            // SAFETY: bytes 3·x .. 3·x + 24 lie inside `src` (checked above).
             let v = unsafe {
                 let p = src.as_ptr().add(x * 3);
-                _mm256_set_m128i(_mm_loadu_si128(p.add(12).cast()), _mm_loadu_si128(p.cast()))
+                _mm256_set_m128i(_mm_loadu_si128(p.add(8).cast()), _mm_loadu_si128(p.cast()))
             };
             let (rg, bg) = (_mm256_shuffle_epi8(v, p_rg), _mm256_shuffle_epi8(v, p_bg));
             let yv = add(add(madd(rg, y_rg), madd(bg, y_bg)), one_half);
@@ -210,11 +213,14 @@ mod avx2 {
             let crv = sub(add(low_x_half(rg), offset), madd(bg, cr_bg));
             [yv, cbv, crv].map(|v| _mm256_srli_epi32(v, 16))
         };
+        if n < 8 {
+            return 0;
+        }
         let mut x = 0;
         // Sixteen pixels a round, packed together: each 32-bit group of the packed bytes holds four
         // pixels, in the order a0–3, b0–3, (copies), a4–7, b4–7 across the two halves.
         let order = _mm256_setr_epi32(0, 4, 1, 5, 0, 0, 0, 0);
-        while x + 16 <= n && x * 3 + 52 <= src.len() {
+        while x + 16 <= n {
             let (a, b) = (eight(x), eight(x + 8));
             for ((va, vb), out) in a.into_iter().zip(b).zip([&mut *y, &mut *cb, &mut *cr]) {
                 let words = _mm256_packus_epi32(va, vb);
@@ -228,16 +234,18 @@ mod avx2 {
             }
             x += 16;
         }
-        while x + 8 <= n && x * 3 + 28 <= src.len() {
-            for (v, out) in eight(x).into_iter().zip([&mut *y, &mut *cb, &mut *cr]) {
+        // What is left (fewer than 16 pixels): a group at x, then one that ends at the row's end.
+        while x < n {
+            let at = x.min(n - 8);
+            for (v, out) in eight(at).into_iter().zip([&mut *y, &mut *cb, &mut *cr]) {
                 let bytes = _mm256_packus_epi16(_mm256_packus_epi32(v, v), _mm256_setzero_si256());
                 let bytes = _mm256_permutevar8x32_epi32(bytes, order);
                 let eight = (_mm256_extract_epi64::<0>(bytes) as u64).to_le_bytes();
-                out[x..x + 8].copy_from_slice(&eight);
+                out[at..at + 8].copy_from_slice(&eight);
             }
-            x += 8;
+            x = at + 8;
         }
-        x
+        n
     }
 
     /// [`downsample`]'s outputs sixteen at a time (32 bytes of each row); returns how many it wrote.
@@ -301,12 +309,40 @@ mod tests {
                 let (mut y, mut cb, mut cr) = ([0u8; 256], [0u8; 256], [0u8; 256]);
                 // SAFETY: the CPU has AVX2 (checked above).
                 let done = unsafe { avx2::convert(&src, &mut y, &mut cb, &mut cr) };
-                assert!(done >= 240, "{done} pixels of 256 converted");
+                assert_eq!(done, 256);
                 for (g, i) in (0..=255u8).zip(0..done) {
                     let want = ycc(i32::from(r), i32::from(g), i32::from(b));
                     assert_eq!((y[i], cb[i], cr[i]), want, "rgb ({r}, {g}, {b})");
                 }
             }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vector_conversion_converts_rows_of_every_length_whole() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let src: Vec<u8> = (0..3 * 80u32).map(|i| (i * 97 % 256) as u8).collect();
+        for n in 0..=80 {
+            let (mut y, mut cb, mut cr) = ([7u8; 80], [7u8; 80], [7u8; 80]);
+            // SAFETY: the CPU has AVX2 (checked above).
+            let done = unsafe { avx2::convert(&src[..3 * n], &mut y, &mut cb, &mut cr) };
+            assert_eq!(done, if n < 8 { 0 } else { n }, "{n} pixels");
+            for i in 0..done {
+                let px = &src[3 * i..3 * i + 3];
+                let want = ycc(i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+                assert_eq!((y[i], cb[i], cr[i]), want, "pixel {i} of {n}");
+            }
+            // Nothing past the row is written.
+            assert!(
+                y[done..]
+                    .iter()
+                    .chain(&cb[done..])
+                    .chain(&cr[done..])
+                    .all(|&v| v == 7)
+            );
         }
     }
 
