@@ -630,13 +630,14 @@ mod tests {
     }
 
     /// A folder begun by an older build — before `zstd_literals` existed (absent: zstd's own choice),
-    /// or with raw literals before payloads were stored — is finished with its setting, the same bytes
-    /// a run with it gives; a new folder of PNG payloads stores them.
+    /// or with raw literals before JPEG payloads were stored — is finished with its setting, the same
+    /// bytes a run with it gives; a new folder of JPEG payloads stores them.
     #[test]
     fn a_folder_begun_with_an_older_literal_setting_is_finished_with_it() {
         let sources = tiny_sources();
         let settings = Settings {
             container: shard::Container::TarZst,
+            codec: shard::Codec::Jpg,
             ..tiny_settings(300)
         };
         let config = Config::new(Plan::paper(), &sources, &settings).unwrap();

@@ -1,8 +1,8 @@
 //! A sample's zstd frame with its image payload stored as it is: the frame format (RFC 8878) lets a
 //! frame mix block kinds, so the payload goes in raw blocks, the zero runs of the tar header before
 //! it in RLE blocks, and only the members after it (padding, `KEY.json`, `KEY.cls`) are compressed by
-//! libzstd. A JPEG or PNG payload is entropy-coded already: libzstd's match search over it found
-//! almost nothing yet cost about a tenth of a sample's work. Any zstd decoder reads these frames.
+//! libzstd. A JPEG payload is entropy-coded already: libzstd's match search over it found almost
+//! nothing yet cost about a tenth of a sample's work. Any zstd decoder reads these frames.
 //!
 //! The blocks libzstd writes for the members after the payload are copied from a frame of their own.
 //! That is exact: a frame's compression state (repeat offsets, entropy tables) changes only in

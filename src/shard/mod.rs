@@ -201,21 +201,25 @@ pub enum Literals {
     Auto,
     /// Stored as they are: JPEG and PNG payloads are entropy-coded already, so the Huffman attempt
     /// costs time (about a tenth of a sample's work) and, on the paper plan's images, never pays.
+    /// `png` datasets, and `jpg` ones begun before [`Literals::Stored`].
     #[serde(rename = "raw")]
     Raw,
     /// The image payload not searched for matches either: stored in raw blocks of the frame, the zero
     /// runs of its tar header in RLE blocks, and only the members after it compressed by zstd (the
     /// frame is still one standard zstd frame). The match search over a JPEG payload found almost
-    /// nothing and cost about a tenth of a sample's work (docs/shards.md).
+    /// nothing and cost about a tenth of a sample's work (docs/shards.md); `jpg` datasets.
     #[serde(rename = "stored")]
     Stored,
 }
 
 impl Literals {
-    /// The setting for payloads of `codec`: stored for the entropy-coded image formats.
+    /// The setting for payloads of `codec`: stored for JPEG (zstd's match search over it found almost
+    /// nothing), raw for PNG (where it still found about 2 %: docs/shards.md), zstd's choice for raw
+    /// pixels.
     pub fn for_codec(codec: Codec) -> Literals {
         match codec {
-            Codec::Jpg | Codec::Png => Literals::Stored,
+            Codec::Jpg => Literals::Stored,
+            Codec::Png => Literals::Raw,
             Codec::Npy => Literals::Auto,
         }
     }
@@ -843,7 +847,7 @@ mod tests {
         );
         assert!(raw.len() > auto.len());
         assert_eq!(Literals::for_codec(Codec::Jpg), Literals::Stored);
-        assert_eq!(Literals::for_codec(Codec::Png), Literals::Stored);
+        assert_eq!(Literals::for_codec(Codec::Png), Literals::Raw);
         assert_eq!(Literals::for_codec(Codec::Npy), Literals::Auto);
     }
 
