@@ -37,19 +37,24 @@ pub(super) fn payload_stored(
     tail: &[u8],
     level: i32,
 ) -> Result<Vec<u8>> {
+    // Literals left to zstd: these are text and tar headers.
     let tail_frame = if tail.is_empty() {
         Vec::new()
     } else {
-        compress_alone(tail, level)?
+        super::compress(
+            tail,
+            super::Zstd {
+                level,
+                literals: super::Literals::Auto,
+            },
+        )?
     };
     let size = head.len() + payload.len() + tail.len();
     let mut out = Vec::with_capacity(size - tail.len() + tail_frame.len() + 64);
     frame_header(&mut out, size as u64);
     let mut blocks = Blocks { out, last: None };
     blocks.sparse(head);
-    for chunk in payload.chunks(MAX_BLOCK) {
-        blocks.push(RAW, chunk.len(), chunk);
-    }
+    blocks.raw(payload);
     if !tail.is_empty() {
         blocks.copy_from(&tail_frame)?;
     }
@@ -134,8 +139,8 @@ impl Blocks {
         }
     }
 
-    /// The blocks of a frame of libzstd's (no dictionary, no checksum), copied as they are but for
-    /// the last-block flag.
+    /// The blocks of a frame of libzstd's (no dictionary; its checksum, of those bytes alone, left
+    /// out), copied as they are but for the last-block flag.
     fn copy_from(&mut self, frame: &[u8]) -> Result<()> {
         let unexpected = |what: &str| {
             Error::invalid(format!(
@@ -146,9 +151,10 @@ impl Blocks {
             return Err(unexpected("no frame magic"));
         }
         let &flags = frame.get(4).ok_or_else(|| unexpected("no frame header"))?;
-        if flags & 0b111 != 0 {
-            return Err(unexpected("a checksum or dictionary flag"));
+        if flags & 0b11 != 0 {
+            return Err(unexpected("a dictionary"));
         }
+        let checksum = if flags >> 2 & 1 == 1 { 4 } else { 0 };
         let single_segment = flags >> 5 & 1 == 1;
         let size_field = match flags >> 6 {
             0 => usize::from(single_segment),
@@ -177,7 +183,7 @@ impl Blocks {
                 break;
             }
         }
-        if at != frame.len() {
+        if at + checksum != frame.len() {
             return Err(unexpected("bytes after the last block"));
         }
         Ok(())
@@ -191,30 +197,6 @@ impl Blocks {
         }
         self.out
     }
-}
-
-/// `data` compressed by libzstd at `level` as a frame of its own: no checksum (the whole frame's is
-/// written around it), literals left to zstd's choice (these are text and tar headers).
-fn compress_alone(data: &[u8], level: i32) -> Result<Vec<u8>> {
-    use zstd::zstd_safe::{CCtx, CParameter, ResetDirective};
-    thread_local! {
-        // One context per thread, as for whole frames.
-        static CONTEXT: std::cell::RefCell<Option<CCtx<'static>>> = const { std::cell::RefCell::new(None) };
-    }
-    let err =
-        |code: usize| Error::invalid(format!("zstd: {}", zstd::zstd_safe::get_error_name(code)));
-    CONTEXT.with_borrow_mut(|slot| {
-        let cctx = slot.get_or_insert_with(CCtx::create);
-        cctx.reset(ResetDirective::SessionAndParameters)
-            .map_err(err)?;
-        cctx.set_parameter(CParameter::CompressionLevel(level))
-            .map_err(err)?;
-        cctx.set_parameter(CParameter::ChecksumFlag(false))
-            .map_err(err)?;
-        let mut out = Vec::with_capacity(zstd::zstd_safe::compress_bound(data.len()));
-        cctx.compress2(&mut out, data).map_err(err)?;
-        Ok(out)
-    })
 }
 
 #[cfg(test)]
