@@ -15,23 +15,86 @@ pub fn round_half_away(v: f64) -> f64 {
 #[must_use = "the function does not modify the original image"]
 pub fn brightness(image: &RgbImage, c: i32) -> RgbImage {
     // Written straight from the source (no copy first).
+    let src = image.as_raw();
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::avx2() {
+        let mut data = Vec::with_capacity(src.len());
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { brightness_avx2(src, data.spare_capacity_mut(), c) };
+        // SAFETY: `brightness_avx2` wrote every one of the `src.len()` bytes.
+        unsafe { data.set_len(src.len()) };
+        return RgbImage::from_raw(image.width(), image.height(), data).expect("same size");
+    }
     let shift = brightened(c);
-    let data: Vec<u8> = image.as_raw().iter().map(|&v| shift(v)).collect();
+    let data: Vec<u8> = src.iter().map(|&v| shift(v)).collect();
     RgbImage::from_raw(image.width(), image.height(), data).expect("same size")
+}
+
+/// [`brightness`]'s bytes of `src` written to `out` (as long), 32 at a time: the same saturating add
+/// and subtract as [`brightened`]'s (the compiler's own vectors of it were 16 bytes wide).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn brightness_avx2(src: &[u8], out: &mut [std::mem::MaybeUninit<u8>], c: i32) {
+    use std::arch::x86_64::*;
+    assert_eq!(src.len(), out.len(), "as many bytes out as in");
+    let (up, down) = brightness_shifts(c);
+    let (vu, vd) = (_mm256_set1_epi8(up as i8), _mm256_set1_epi8(down as i8));
+    let whole = src.len() / 32 * 32;
+    for i in (0..whole).step_by(32) {
+        // SAFETY: 32 bytes at `i` lie within both slices (`i + 32 <= whole <= len`).
+        unsafe {
+            let v = _mm256_loadu_si256(src.as_ptr().add(i).cast());
+            let r = _mm256_subs_epu8(_mm256_adds_epu8(v, vu), vd);
+            _mm256_storeu_si256(out.as_mut_ptr().add(i).cast(), r);
+        }
+    }
+    for (o, &v) in out[whole..].iter_mut().zip(&src[whole..]) {
+        o.write(v.saturating_add(up).saturating_sub(down));
+    }
+}
+
+/// [`brightness_avx2`] in place.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn brightness_in_place_avx2(data: &mut [u8], c: i32) {
+    use std::arch::x86_64::*;
+    let (up, down) = brightness_shifts(c);
+    let (vu, vd) = (_mm256_set1_epi8(up as i8), _mm256_set1_epi8(down as i8));
+    let mut chunks = data.chunks_exact_mut(32);
+    for chunk in &mut chunks {
+        // SAFETY: a 32-byte load and store within the chunk.
+        unsafe {
+            let v = _mm256_loadu_si256(chunk.as_ptr().cast());
+            let r = _mm256_subs_epu8(_mm256_adds_epu8(v, vu), vd);
+            _mm256_storeu_si256(chunk.as_mut_ptr().cast(), r);
+        }
+    }
+    for v in chunks.into_remainder() {
+        *v = v.saturating_add(up).saturating_sub(down);
+    }
+}
+
+/// What [`brightened`] adds and then subtracts, one of them zero.
+fn brightness_shifts(c: i32) -> (u8, u8) {
+    (c.clamp(0, 255) as u8, (-c).clamp(0, 255) as u8)
 }
 
 /// [`brightness`] in place.
 pub fn brightness_mut(image: &mut RgbImage, c: i32) {
-    let shift = brightened(c);
     let data: &mut [u8] = image;
+    #[cfg(target_arch = "x86_64")]
+    if crate::simd::avx2() {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { brightness_in_place_avx2(data, c) };
+    }
+    let shift = brightened(c);
     data.iter_mut().for_each(|v| *v = shift(*v));
 }
 
 /// One byte's `clamp(v + c)`, as a saturating add then a saturating subtract of which one is zero:
 /// branch-free byte arithmetic, which the compiler turns into packed instructions.
 fn brightened(c: i32) -> impl Fn(u8) -> u8 {
-    let up = c.clamp(0, 255) as u8;
-    let down = (-c).clamp(0, 255) as u8;
+    let (up, down) = brightness_shifts(c);
     move |v| v.saturating_add(up).saturating_sub(down)
 }
 
@@ -522,6 +585,23 @@ mod tests {
         assert_eq!(brightness(&i, 10).as_raw(), &[10, 110, 255, 15, 255, 40]);
         assert_eq!(brightness(&i, -40).as_raw(), &[0, 60, 210, 0, 215, 0]);
         assert_eq!(brightness(&i, 1000).as_raw(), &[255; 6]);
+    }
+
+    #[test]
+    fn brightness_of_every_byte_value_in_vectors_and_their_tail_is_the_clamped_sum() {
+        // 1,029 bytes: 32 whole vectors of every value (and more), then a 5-byte tail.
+        let data: Vec<u8> = (0..1029u32).map(|i| (i * 7 % 256) as u8).collect();
+        let i = RgbImage::from_raw(343, 1, data.clone()).expect("sized");
+        for c in [-300, -255, -128, -1, 0, 1, 77, 255, 300] {
+            let want: Vec<u8> = data
+                .iter()
+                .map(|&v| (i32::from(v) + c).clamp(0, 255) as u8)
+                .collect();
+            assert_eq!(brightness(&i, c).as_raw(), &want, "c = {c}");
+            let mut in_place = i.clone();
+            brightness_mut(&mut in_place, c);
+            assert_eq!(in_place.as_raw(), &want, "in place, c = {c}");
+        }
     }
 
     #[test]

@@ -47,7 +47,8 @@ impl HuffmanCodes {
     }
 }
 
-/// Bytes of the segment staged before they are appended to the output: room for several blocks.
+/// Bytes of the segment staged before they are appended to the output: room for several blocks (a
+/// power of two, see [`Bits::flush`]); the stage has eight bytes more, for the last word written.
 const STAGE: usize = 4096;
 
 /// The most bytes one block can add to the stage: its bits (a DC code and magnitude of at most 22
@@ -68,7 +69,7 @@ pub(super) struct BitWriter<'a> {
     acc: u64,
     /// See [`Bits::pending`].
     pending: u32,
-    stage: Box<[u8; STAGE]>,
+    stage: Box<[u8; STAGE + 8]>,
     /// Bytes used in `stage`.
     staged: usize,
 }
@@ -79,7 +80,7 @@ struct Bits<'s> {
     acc: u64,
     /// Bits in `acc` not yet staged (the newest at the bottom): at most 7 between codes.
     pending: u32,
-    stage: &'s mut [u8; STAGE],
+    stage: &'s mut [u8; STAGE + 8],
     staged: usize,
 }
 
@@ -113,7 +114,12 @@ impl Bits<'_> {
         // The pending bits at the top of a word (two shifts, so that no bits pending is no shift by 64).
         let top = (self.acc << (63 - self.pending)) << 1;
         // Eight bytes written, the whole ones kept: the rest is overwritten by the next codes.
-        self.stage[self.staged..self.staged + 8].copy_from_slice(&top.to_be_bytes());
+        // Written at the stage's length masked to the stage, which needs no bounds check (one was a
+        // tenth of the loop's branches): a block begins with at most `STAGE - MAX_BLOCK_BYTES` bytes
+        // staged (`BitWriter::bits`) and stages at most 217 more, so the mask never changes the
+        // index, and `BitWriter::keep` checks that it did not.
+        let at = self.staged & (STAGE - 1);
+        self.stage[at..at + 8].copy_from_slice(&top.to_be_bytes());
         self.staged += (self.pending / 8) as usize;
         self.pending &= 7;
     }
@@ -125,7 +131,7 @@ impl<'a> BitWriter<'a> {
             out,
             acc: 0,
             pending: 0,
-            stage: Box::new([0; STAGE]),
+            stage: Box::new([0; STAGE + 8]),
             staged: 0,
         }
     }
@@ -148,6 +154,8 @@ impl<'a> BitWriter<'a> {
     /// Stores back what [`Self::bits`] lent.
     #[inline(always)]
     fn keep(&mut self, (acc, pending, staged): (u64, u32, usize)) {
+        // The bound `Bits::flush` relies on (a block's bytes are bounded by `MAX_BLOCK_BYTES`).
+        assert!(staged < STAGE, "a block overran the entropy coder's stage");
         (self.acc, self.pending, self.staged) = (acc, pending, staged);
     }
 
@@ -300,7 +308,7 @@ fn ac_code(
 #[cold]
 #[inline(never)]
 fn zero_runs(
-    stage: &mut [u8; STAGE],
+    stage: &mut [u8; STAGE + 8],
     (acc, pending, staged): (u64, u32, usize),
     run: u32,
     ac: &HuffmanCodes,
