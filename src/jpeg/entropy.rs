@@ -1,6 +1,7 @@
 //! Baseline Huffman coding of quantized blocks into the entropy-coded segment: a 64-bit bit buffer,
-//! zero runs found from a bit mask of the nonzero coefficients, and 0xFF bytes stuffed with 0x00 (when
-//! the staged bytes are moved to the output, a few blocks at a time).
+//! zero runs found from a bit mask of the nonzero coefficients, each (run, coefficient) pair's code and
+//! magnitude bits in one table lookup, and 0xFF bytes stuffed with 0x00 (when the staged bytes are
+//! moved to the output, a few blocks at a time).
 
 use super::fdct::Block;
 use super::tables::{HuffmanSpec, ZIGZAG};
@@ -44,6 +45,38 @@ impl HuffmanCodes {
             t.span[s] = t.len[s] + size;
         }
         t
+    }
+}
+
+/// An AC table as the coder's loop uses it: for every zero run (0–15) before a nonzero coefficient and
+/// every 12-bit two's-complement value of the coefficient, the symbol's code with the value's magnitude
+/// bits after it, and their count — one lookup a coefficient where the run's symbol (size category,
+/// then code) took three (and the table's ZRL and EOB for the rest). 512 KiB a table; a block's
+/// coefficients are mostly small, so the entries in use are a few KiB of it.
+pub(super) struct AcCodes {
+    codes: HuffmanCodes,
+    /// At `(v & 0xFFF) << 4 | run`: `[code << size | bits, len + size]` of [`magnitude`]`(v)`'s
+    /// (size, bits) after `run` zeros (entries of sizes the table has no code for are never used:
+    /// AC coefficients of 8-bit samples have at most 10 bits).
+    coded: Box<[[u32; 2]; 1 << 16]>,
+}
+
+impl AcCodes {
+    /// The loop's table of the AC table `spec`.
+    pub(super) fn new(spec: &HuffmanSpec) -> AcCodes {
+        let codes = HuffmanCodes::new(spec);
+        let mut coded: Box<[[u32; 2]; 1 << 16]> = vec![[0u32; 2]; 1 << 16]
+            .into_boxed_slice()
+            .try_into()
+            .expect("65,536 entries");
+        for (at, entry) in coded.iter_mut().enumerate() {
+            let (value, run) = (at >> 4, at as u32 & 15);
+            // Sign-extend the 12 bits.
+            let (size, bits) = magnitude(((value as i32) << 20) >> 20);
+            let sym = ((run << 4) | size) as usize & 0xFF;
+            *entry = [codes.prefix[sym] | bits, codes.span[sym]];
+        }
+        AcCodes { codes, coded }
     }
 }
 
@@ -203,7 +236,7 @@ impl<'a> BitWriter<'a> {
         block: &Block,
         last_dc: &mut i32,
         dc: &HuffmanCodes,
-        ac: &HuffmanCodes,
+        ac: &AcCodes,
         bmi: bool,
     ) {
         #[cfg(target_arch = "x86_64")]
@@ -224,7 +257,7 @@ impl<'a> BitWriter<'a> {
         block: &Block,
         last_dc: &mut i32,
         dc: &HuffmanCodes,
-        ac: &HuffmanCodes,
+        ac: &AcCodes,
     ) {
         self.code_block(block, last_dc, dc, ac);
     }
@@ -235,7 +268,7 @@ impl<'a> BitWriter<'a> {
         block: &Block,
         last_dc: &mut i32,
         dc: &HuffmanCodes,
-        ac: &HuffmanCodes,
+        ac: &AcCodes,
     ) {
         self.code_block(block, last_dc, dc, ac);
     }
@@ -246,7 +279,7 @@ impl<'a> BitWriter<'a> {
         block: &Block,
         last_dc: &mut i32,
         dc: &HuffmanCodes,
-        ac: &HuffmanCodes,
+        ac: &AcCodes,
     ) {
         let mut w = self.bits();
         let coef = &block.coef;
@@ -268,7 +301,7 @@ impl<'a> BitWriter<'a> {
             w.flush();
         }
         if prev != 63 {
-            w.add(ac.code[0], ac.len[0]);
+            w.add(ac.codes.code[0], ac.codes.len[0]);
         }
         w.flush();
         let state = w.state();
@@ -284,7 +317,7 @@ fn ac_code(
     coef: &[i16; 64],
     nonzero: &mut u64,
     prev: &mut u32,
-    ac: &HuffmanCodes,
+    ac: &AcCodes,
 ) {
     let k = nonzero.trailing_zeros();
     *nonzero &= *nonzero - 1;
@@ -297,9 +330,9 @@ fn ac_code(
         run &= 15;
     }
     let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
-    let at = usize::from(v as u16 & 0xFFF);
-    let sym = ((run << 4) | u32::from(AC_SIZES[at])) as usize & 0xFF;
-    w.add(ac.prefix[sym] | u32::from(AC_BITS[at]), ac.span[sym]);
+    let at = (usize::from(v as u16 & 0xFFF) << 4 | run as usize) & 0xFFFF;
+    let [bits, n] = ac.coded[at];
+    w.add(bits, n);
 }
 
 /// Writes a ZRL (sixteen zeros) for each whole sixteen of a run of `run` zeros, to the bit buffer and
@@ -311,7 +344,7 @@ fn zero_runs(
     stage: &mut [u8; STAGE + 8],
     (acc, pending, staged): (u64, u32, usize),
     run: u32,
-    ac: &HuffmanCodes,
+    ac: &AcCodes,
 ) -> (u64, u32, usize) {
     let mut w = Bits {
         acc,
@@ -320,7 +353,7 @@ fn zero_runs(
         staged,
     };
     for _ in 0..run >> 4 {
-        w.put(ac.code[0xF0], ac.len[0xF0]);
+        w.put(ac.codes.code[0xF0], ac.codes.len[0xF0]);
     }
     w.state()
 }
@@ -335,27 +368,6 @@ const ZIGZAG_U8: [u8; 64] = {
     }
     t
 };
-
-/// [`magnitude`] of every 12-bit two's-complement value `v` (indexed by `v & 0xFFF`): its size
-/// category, then the bits after its code. Quantized AC coefficients of 8-bit samples are within
-/// ±1,024 (T.81: at most 10 bits), so the tables cover them with room to spare; the mask keeps any
-/// index inside them.
-const AC_MAGNITUDES: ([u8; 4096], [u16; 4096]) = {
-    let (mut sizes, mut bits) = ([0u8; 4096], [0u16; 4096]);
-    let mut i = 0;
-    while i < 4096 {
-        // Sign-extend the 12 bits.
-        let (size, value) = magnitude(((i as i32) << 20) >> 20);
-        sizes[i] = size as u8;
-        bits[i] = value as u16;
-        i += 1;
-    }
-    (sizes, bits)
-};
-/// See [`AC_MAGNITUDES`].
-const AC_SIZES: [u8; 4096] = AC_MAGNITUDES.0;
-/// See [`AC_MAGNITUDES`].
-const AC_BITS: [u16; 4096] = AC_MAGNITUDES.1;
 
 /// The size category of `v` (bits of its magnitude) and the bits that follow its code: `v` itself if
 /// positive, `v - 1` in that many bits if negative. (A `const fn`, so the tables above are built by
@@ -383,15 +395,26 @@ mod tests {
     }
 
     #[test]
-    fn the_magnitude_table_agrees_with_magnitude_for_every_12_bit_value() {
-        for v in -2048i32..2048 {
-            let at = (v as u16 & 0xFFF) as usize;
-            assert_eq!(
-                (u32::from(AC_SIZES[at]), u32::from(AC_BITS[at])),
-                magnitude(v),
-                "{v}"
-            );
+    fn every_run_and_ac_value_is_its_symbols_code_then_its_magnitude_bits() {
+        let spec = &super::super::tables::AC_LUMA;
+        let (t, codes) = (AcCodes::new(spec), HuffmanCodes::new(spec));
+        // Every value an AC coefficient of 8-bit samples can take (at most 10 bits), after every run.
+        for v in (-1023i32..=1023).filter(|&v| v != 0) {
+            for run in 0..16u32 {
+                let (size, bits) = magnitude(v);
+                let sym = (run << 4 | size) as usize;
+                assert!(codes.len[sym] > 0, "the table codes run {run}, size {size}");
+                let want = [codes.code[sym] << size | bits, codes.len[sym] + size];
+                let at = usize::from(v as u16 & 0xFFF) << 4 | run as usize;
+                assert_eq!(t.coded[at], want, "v = {v}, run = {run}");
+            }
         }
+        // Table K.5: run 0, size 1 is "00"; run 15, size 10 is the last 16-bit code.
+        assert_eq!(t.coded[1 << 4], [0b00 << 1 | 1, 3]);
+        assert_eq!(
+            t.coded[usize::from(-1023i16 as u16 & 0xFFF) << 4 | 15],
+            [0xFFFE << 10, 26]
+        );
     }
 
     #[test]

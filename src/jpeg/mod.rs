@@ -10,7 +10,7 @@ mod planes;
 mod tables;
 
 use crate::{Error, Result};
-use entropy::{BitWriter, HuffmanCodes};
+use entropy::{AcCodes, BitWriter, HuffmanCodes};
 use fdct::{Block, Quantizer};
 use std::sync::OnceLock;
 use tables::{HuffmanSpec, ZIGZAG};
@@ -20,16 +20,15 @@ use tables::{HuffmanSpec, ZIGZAG};
 pub const NAME: &str = "coldforge-jpeg 1 (libjpeg islow, standard tables), 4:2:0";
 
 /// The standard Huffman tables as codes: DC luma, AC luma, DC chroma, AC chroma.
-fn huffman() -> &'static [HuffmanCodes; 4] {
-    static CODES: OnceLock<[HuffmanCodes; 4]> = OnceLock::new();
+fn huffman() -> &'static (HuffmanCodes, AcCodes, HuffmanCodes, AcCodes) {
+    static CODES: OnceLock<(HuffmanCodes, AcCodes, HuffmanCodes, AcCodes)> = OnceLock::new();
     CODES.get_or_init(|| {
-        [
-            &tables::DC_LUMA,
-            &tables::AC_LUMA,
-            &tables::DC_CHROMA,
-            &tables::AC_CHROMA,
-        ]
-        .map(HuffmanCodes::new)
+        (
+            HuffmanCodes::new(&tables::DC_LUMA),
+            AcCodes::new(&tables::AC_LUMA),
+            HuffmanCodes::new(&tables::DC_CHROMA),
+            AcCodes::new(&tables::AC_CHROMA),
+        )
     })
 }
 
@@ -206,7 +205,7 @@ fn scan(
     quant: &[Quantizer; 2],
     avx2: bool,
 ) {
-    let [dc_y, ac_y, dc_c, ac_c] = huffman();
+    let (dc_y, ac_y, dc_c, ac_c) = huffman();
     let (y_blocks_x, y_blocks_y) = (width.div_ceil(8), height.div_ceil(8));
     let (mcus_x, mcus_y) = (width.div_ceil(16), height.div_ceil(16));
     let c_stride = p.y_stride / 2;
