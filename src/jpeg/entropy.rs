@@ -252,13 +252,7 @@ impl<'a> BitWriter<'a> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "bmi1,bmi2,lzcnt")]
     #[inline(never)]
-    fn block_bmi(
-        &mut self,
-        block: &Block,
-        last_dc: &mut i32,
-        dc: &HuffmanCodes,
-        ac: &AcCodes,
-    ) {
+    fn block_bmi(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
         self.code_block(block, last_dc, dc, ac);
     }
 
@@ -274,13 +268,7 @@ impl<'a> BitWriter<'a> {
     }
 
     #[inline(always)]
-    fn code_block(
-        &mut self,
-        block: &Block,
-        last_dc: &mut i32,
-        dc: &HuffmanCodes,
-        ac: &AcCodes,
-    ) {
+    fn code_block(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
         let mut w = self.bits();
         let coef = &block.coef;
         let diff = i32::from(coef[0]) - *last_dc;
@@ -312,13 +300,7 @@ impl<'a> BitWriter<'a> {
 /// Adds the code and magnitude bits of the next nonzero AC coefficient in `nonzero` (and clears its
 /// bit), after the run of zeros since `prev`; a run of sixteen or more stages first, then its ZRLs.
 #[inline(always)]
-fn ac_code(
-    w: &mut Bits<'_>,
-    coef: &[i16; 64],
-    nonzero: &mut u64,
-    prev: &mut u32,
-    ac: &AcCodes,
-) {
+fn ac_code(w: &mut Bits<'_>, coef: &[i16; 64], nonzero: &mut u64, prev: &mut u32, ac: &AcCodes) {
     let k = nonzero.trailing_zeros();
     *nonzero &= *nonzero - 1;
     let mut run = k - *prev - 1;
@@ -409,8 +391,9 @@ mod tests {
                 assert_eq!(t.coded[at], want, "v = {v}, run = {run}");
             }
         }
-        // Table K.5: run 0, size 1 is "00"; run 15, size 10 is the last 16-bit code.
-        assert_eq!(t.coded[1 << 4], [0b00 << 1 | 1, 3]);
+        // Table K.5: run 0, size 1 is "00" (then the magnitude bit 1: "001", three bits); run 15,
+        // size 10 is the last 16-bit code.
+        assert_eq!(t.coded[1 << 4], [0b001, 3]);
         assert_eq!(
             t.coded[usize::from(-1023i16 as u16 & 0xFFF) << 4 | 15],
             [0xFFFE << 10, 26]

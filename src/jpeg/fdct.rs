@@ -225,6 +225,7 @@ fn portable_transform_block(rows: [&[u8; 8]; 8], q: &Quantizer, out: &mut Block)
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
+    use super::super::tables::ZIGZAG;
     use super::*;
     use std::arch::x86_64::*;
 
@@ -366,7 +367,7 @@ mod avx2 {
         // holds vertical frequency u, lane = horizontal frequency (natural order), in each half.
         let pass1 = dct_1d_x16(transpose(r), true);
         let pass2 = dct_1d_x16(transpose(pass1), false);
-        let (mut nonzero_a, mut nonzero_b) = (0u64, 0u64);
+        let mut quantized = [_mm256_setzero_si256(); 8];
         for (u, v) in pass2.into_iter().enumerate() {
             // SAFETY (loads and stores): 16 lanes of the 16-entry tables; 8 lanes at u·8 of `out_*`.
             let (recip, add, scale) = unsafe {
@@ -394,16 +395,65 @@ mod avx2 {
                     _mm256_extracti128_si256::<1>(signed),
                 );
             }
-            // The row's zero lanes as bytes (bits 0–7: block a's, 16–23: block b's), then its
-            // nonzero ones moved to zigzag positions.
-            let zero = _mm256_cmpeq_epi16(signed, _mm256_setzero_si256());
-            let bits = !(_mm256_movemask_epi8(_mm256_packs_epi16(zero, zero)) as u32);
-            nonzero_a |= ZIGZAG_BITS[u][(bits & 0xFF) as usize];
-            nonzero_b |= ZIGZAG_BITS[u][(bits >> 16 & 0xFF) as usize];
+            quantized[u] = signed;
         }
-        out_a.nonzero = nonzero_a;
-        out_b.nonzero = nonzero_b;
+        (out_a.nonzero, out_b.nonzero) = nonzero_in_zigzag_order(&quantized);
     }
+
+    /// The nonzero bits of two quantized blocks (rows `u` of block a in the low halves of `rows[u]`,
+    /// of block b in the high halves) in zigzag order, as [`Block::nonzero`] has them: the rows' zero
+    /// flags packed to bytes two rows a register, moved to zigzag order by byte shuffles (in each half
+    /// at once), and read out 32 at a time. (A table lookup a row, the way before, waited on its loads
+    /// for a fifth of the transform's time.)
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn nonzero_in_zigzag_order(rows: &[__m256i; 8]) -> (u64, u64) {
+        // Register i: rows 2i and 2i + 1 (bytes 0–7 and 8–15 of each half), 0xFF where zero.
+        let none = _mm256_setzero_si256();
+        let mut flags = [none; 4];
+        for (i, f) in flags.iter_mut().enumerate() {
+            let (upper, lower) = (rows[2 * i], rows[2 * i + 1]);
+            *f = _mm256_packs_epi16(
+                _mm256_cmpeq_epi16(upper, none),
+                _mm256_cmpeq_epi16(lower, none),
+            );
+        }
+        // Register j: zigzag positions 16j .. 16j + 16 of each block.
+        let mut zigzag = [none; 4];
+        for (z, shuffles) in zigzag.iter_mut().zip(&ZIGZAG_SHUFFLES) {
+            for (&f, control) in flags.iter().zip(shuffles) {
+                // SAFETY: a 32-byte load of a 32-byte array.
+                let control = unsafe { _mm256_loadu_si256(control.as_ptr().cast()) };
+                *z = _mm256_or_si256(*z, _mm256_shuffle_epi8(f, control));
+            }
+        }
+        // Block a's 32 positions (two low halves) and block b's (two high halves), each in order.
+        let a_lo = _mm256_permute2x128_si256::<0x20>(zigzag[0], zigzag[1]);
+        let a_hi = _mm256_permute2x128_si256::<0x20>(zigzag[2], zigzag[3]);
+        let b_lo = _mm256_permute2x128_si256::<0x31>(zigzag[0], zigzag[1]);
+        let b_hi = _mm256_permute2x128_si256::<0x31>(zigzag[2], zigzag[3]);
+        let a = u64::from(_mm256_movemask_epi8(a_lo) as u32)
+            | u64::from(_mm256_movemask_epi8(a_hi) as u32) << 32;
+        let b = u64::from(_mm256_movemask_epi8(b_lo) as u32)
+            | u64::from(_mm256_movemask_epi8(b_hi) as u32) << 32;
+        (!a, !b)
+    }
+
+    /// `ZIGZAG_SHUFFLES[j][i]`: the byte shuffle (the same in both halves) that moves, from register i
+    /// of [`nonzero_in_zigzag_order`]'s flags (rows 2i and 2i + 1, natural order), the flags of zigzag
+    /// positions 16j .. 16j + 16 that lie there to their places; -1 (zero) for the others.
+    static ZIGZAG_SHUFFLES: [[[i8; 32]; 4]; 4] = {
+        let mut t = [[[-1i8; 32]; 4]; 4];
+        let mut k = 0;
+        while k < 64 {
+            let natural = ZIGZAG[k];
+            let (i, byte) = (natural / 16, (natural % 16) as i8);
+            t[k / 16][i][k % 16] = byte;
+            t[k / 16][i][16 + k % 16] = byte;
+            k += 1;
+        }
+        t
+    };
 }
 
 #[cfg(test)]
