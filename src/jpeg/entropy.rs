@@ -55,7 +55,7 @@ impl HuffmanCodes {
 /// coefficients are mostly small, so the entries in use are a few KiB of it.
 pub(super) struct AcCodes {
     codes: HuffmanCodes,
-    /// At `(v & 0xFFF) << 4 | run`: `[code << size | bits, len + size]` of [`magnitude`]`(v)`'s
+    /// At `run << 12 | (v & 0xFFF)`: `[code << size | bits, len + size]` of [`magnitude`]`(v)`'s
     /// (size, bits) after `run` zeros (entries of sizes the table has no code for are never used:
     /// AC coefficients of 8-bit samples have at most 10 bits).
     coded: Box<[[u32; 2]; 1 << 16]>,
@@ -70,7 +70,7 @@ impl AcCodes {
             .try_into()
             .expect("65,536 entries");
         for (at, entry) in coded.iter_mut().enumerate() {
-            let (value, run) = (at >> 4, at as u32 & 15);
+            let (run, value) = (at as u32 >> 12, at & 0xFFF);
             // Sign-extend the 12 bits.
             let (size, bits) = magnitude(((value as i32) << 20) >> 20);
             let sym = ((run << 4) | size) as usize & 0xFF;
@@ -312,7 +312,8 @@ fn ac_code(w: &mut Bits<'_>, coef: &[i16; 64], nonzero: &mut u64, prev: &mut u32
         run &= 15;
     }
     let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
-    let at = (usize::from(v as u16 & 0xFFF) << 4 | run as usize) & 0xFFFF;
+    // Run-major: the entries of small coefficients after short runs, most of those coded, lie together.
+    let at = ((run as usize) << 12 | usize::from(v as u16 & 0xFFF)) & 0xFFFF;
     let [bits, n] = ac.coded[at];
     w.add(bits, n);
 }
@@ -387,15 +388,15 @@ mod tests {
                 let sym = (run << 4 | size) as usize;
                 assert!(codes.len[sym] > 0, "the table codes run {run}, size {size}");
                 let want = [codes.code[sym] << size | bits, codes.len[sym] + size];
-                let at = usize::from(v as u16 & 0xFFF) << 4 | run as usize;
+                let at = (run as usize) << 12 | usize::from(v as u16 & 0xFFF);
                 assert_eq!(t.coded[at], want, "v = {v}, run = {run}");
             }
         }
         // Table K.5: run 0, size 1 is "00" (then the magnitude bit 1: "001", three bits); run 15,
         // size 10 is the last 16-bit code.
-        assert_eq!(t.coded[1 << 4], [0b001, 3]);
+        assert_eq!(t.coded[1], [0b001, 3]);
         assert_eq!(
-            t.coded[usize::from(-1023i16 as u16 & 0xFFF) << 4 | 15],
+            t.coded[15 << 12 | usize::from(-1023i16 as u16 & 0xFFF)],
             [0xFFFE << 10, 26]
         );
     }
