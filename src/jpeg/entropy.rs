@@ -353,8 +353,7 @@ const ZIGZAG_U8: [u8; 64] = {
 };
 
 /// The size category of `v` (bits of its magnitude) and the bits that follow its code: `v` itself if
-/// positive, `v - 1` in that many bits if negative. (A `const fn`, so the tables above are built by
-/// it too.)
+/// positive, `v - 1` in that many bits if negative (the DC differences, and [`AcCodes`]' table).
 #[inline(always)]
 const fn magnitude(v: i32) -> (u32, u32) {
     let size = 32 - v.unsigned_abs().leading_zeros();
