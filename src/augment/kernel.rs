@@ -132,6 +132,12 @@ fn hsum5(row: &[u8], ext: &mut Vec<u8>, out: &mut Vec<u16>) {
     }
 }
 
+/// How far into `buf` to start so that element `index` of the rest lies on a 64-byte boundary (< 32).
+fn aligned_from(buf: &[u16], index: usize) -> usize {
+    let address = buf.as_ptr() as usize + 2 * index;
+    (64 - address % 64) % 64 / 2
+}
+
 #[inline(always)]
 fn blur_in_place(image: &mut RgbImage) {
     let (w, h) = (image.width() as usize, image.height() as usize);
@@ -141,8 +147,26 @@ fn blur_in_place(image: &mut RgbImage) {
     let clamp = |y: isize| y.clamp(0, h as isize - 1) as usize;
     // The five rows of horizontal sums in the window (a ring, slot y mod 5 holds row y − 2), and their
     // running sum (≤ 6375).
-    let mut ring = vec![0u16; 5 * row];
-    let mut acc = vec![0u16; row];
+    // Both placed so that element 6, where the vector loop below starts, lies on a 64-byte boundary:
+    // unaligned 512-bit loads and stores each straddle two cache lines.
+    let mut ring_buf = vec![0u16; 5 * row + 32];
+    let mut acc_buf = vec![0u16; row + 32];
+    let (ring_at, acc_at) = (aligned_from(&ring_buf, 6), aligned_from(&acc_buf, 6));
+    let ring = &mut ring_buf[ring_at..ring_at + 5 * row];
+    let acc = &mut acc_buf[acc_at..acc_at + row];
+    // The first and last two pixels' five taps, wrapped: the same byte offsets in every row, so found
+    // once (per row they were a third of the blur's time on an AVX-512 CPU).
+    let edges: Vec<(usize, [usize; 5])> = if w < 5 {
+        Vec::new()
+    } else {
+        (0..6)
+            .chain(row - 6..row)
+            .map(|i| {
+                let tap = |d: isize| (i as isize + 3 * d).rem_euclid(row as isize) as usize;
+                (i, [tap(-2), tap(-1), tap(0), tap(1), tap(2)])
+            })
+            .collect()
+    };
     for (slot, dy) in (-2..=2).enumerate() {
         let mut r = Vec::with_capacity(row);
         hsum5(&data[clamp(dy) * row..][..row], &mut ext, &mut r);
@@ -154,7 +178,7 @@ fn blur_in_place(image: &mut RgbImage) {
         let dst = &mut head[y * row..];
         if y + 1 == h {
             dst.iter_mut()
-                .zip(&acc)
+                .zip(acc.iter())
                 .for_each(|(o, &s)| *o = ((s + 12) / 25) as u8);
             break;
         }
@@ -183,12 +207,8 @@ fn blur_in_place(image: &mut RgbImage) {
             }
             continue;
         }
-        for i in (0..6).chain(row - 6..row) {
-            let new = (-2..=2)
-                .map(|d: isize| {
-                    u16::from(src[(i as isize + 3 * d).rem_euclid(row as isize) as usize])
-                })
-                .sum();
+        for &(i, taps) in &edges {
+            let new = taps.iter().map(|&t| u16::from(src[t])).sum();
             slide(i, new);
         }
         let n = row - 12;
