@@ -105,6 +105,8 @@ pub(super) struct BitWriter<'a> {
     stage: Box<[u8; STAGE + 8]>,
     /// Bytes used in `stage`.
     staged: usize,
+    /// Whether [`Self::block`]'s vector path may use AVX-512 F and BW ([`Self::block_avx512`]).
+    avx512: bool,
 }
 
 /// A [`BitWriter`]'s state while it codes a block: the bit buffer and the stage, as locals (so that
@@ -166,6 +168,10 @@ impl<'a> BitWriter<'a> {
             pending: 0,
             stage: Box::new([0; STAGE + 8]),
             staged: 0,
+            #[cfg(target_arch = "x86_64")]
+            avx512: crate::simd::avx512bw(),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx512: false,
         }
     }
 
@@ -241,6 +247,11 @@ impl<'a> BitWriter<'a> {
     ) {
         #[cfg(target_arch = "x86_64")]
         if bmi {
+            if self.avx512 {
+                // SAFETY: the caller checked BMI1, BMI2 and LZCNT, `new` AVX-512 F and BW.
+                unsafe { self.block_avx512(block, last_dc, dc, ac) };
+                return;
+            }
             // SAFETY: the caller checked the CPU's extensions.
             unsafe { self.block_bmi(block, last_dc, dc, ac) };
             return;
@@ -253,7 +264,29 @@ impl<'a> BitWriter<'a> {
     #[target_feature(enable = "bmi1,bmi2,lzcnt")]
     #[inline(never)]
     fn block_bmi(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
-        self.code_block(block, last_dc, dc, ac);
+        self.code_block::<false>(&block.coef, block.nonzero, last_dc, dc, ac);
+    }
+
+    /// [`Self::block_bmi`] with the coefficients put in zigzag order first by two AVX-512 word
+    /// permutes, so that the coder's loop reads each coefficient straight from its position: one
+    /// dependent load less a coefficient (the encode 1.11× faster on an AMD Zen 5, docs/performance.md).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,bmi1,bmi2,lzcnt")]
+    #[inline(never)]
+    fn block_avx512(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
+        use std::arch::x86_64::*;
+        let mut zigzag = [0i16; 64];
+        // SAFETY: 64 i16 are two 512-bit vectors, in `block.coef`, `ZIGZAG_U16` and `zigzag` alike.
+        unsafe {
+            let low = _mm512_loadu_si512(block.coef.as_ptr().cast());
+            let high = _mm512_loadu_si512(block.coef.as_ptr().add(32).cast());
+            for half in 0..2 {
+                let from = _mm512_loadu_si512(ZIGZAG_U16.as_ptr().add(32 * half).cast());
+                let values = _mm512_permutex2var_epi16(low, from, high);
+                _mm512_storeu_si512(zigzag.as_mut_ptr().add(32 * half).cast(), values);
+            }
+        }
+        self.code_block::<true>(&zigzag, block.nonzero, last_dc, dc, ac);
     }
 
     #[inline(never)]
@@ -264,28 +297,36 @@ impl<'a> BitWriter<'a> {
         dc: &HuffmanCodes,
         ac: &AcCodes,
     ) {
-        self.code_block(block, last_dc, dc, ac);
+        self.code_block::<false>(&block.coef, block.nonzero, last_dc, dc, ac);
     }
 
+    /// Codes the block of coefficients `coef` (in zigzag order when `ZIGZAG`, else natural) with the
+    /// mask `nonzero` of its nonzero ones (bit k: zigzag position k).
     #[inline(always)]
-    fn code_block(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
+    fn code_block<const ZIGZAG: bool>(
+        &mut self,
+        coef: &[i16; 64],
+        nonzero: u64,
+        last_dc: &mut i32,
+        dc: &HuffmanCodes,
+        ac: &AcCodes,
+    ) {
         let mut w = self.bits();
-        let coef = &block.coef;
         let diff = i32::from(coef[0]) - *last_dc;
         *last_dc = i32::from(coef[0]);
         let (size, value) = magnitude(diff);
         w.put(dc.prefix[size as usize] | value, dc.span[size as usize]);
 
         // The nonzero AC coefficients in zigzag order, each after its run of zeros.
-        let mut nonzero = block.nonzero & !1;
+        let mut nonzero = nonzero & !1;
         let mut prev = 0u32;
         // Staged after every second code: two codes (at most 27 bits each) and 7 pending bits fit.
         while nonzero != 0 {
-            ac_code(&mut w, coef, &mut nonzero, &mut prev, ac);
+            ac_code::<ZIGZAG>(&mut w, coef, &mut nonzero, &mut prev, ac);
             if nonzero == 0 {
                 break;
             }
-            ac_code(&mut w, coef, &mut nonzero, &mut prev, ac);
+            ac_code::<ZIGZAG>(&mut w, coef, &mut nonzero, &mut prev, ac);
             w.flush();
         }
         if prev != 63 {
@@ -299,8 +340,15 @@ impl<'a> BitWriter<'a> {
 
 /// Adds the code and magnitude bits of the next nonzero AC coefficient in `nonzero` (and clears its
 /// bit), after the run of zeros since `prev`; a run of sixteen or more stages first, then its ZRLs.
+/// `coef` is in zigzag order when `ZIGZAG`, else in natural order.
 #[inline(always)]
-fn ac_code(w: &mut Bits<'_>, coef: &[i16; 64], nonzero: &mut u64, prev: &mut u32, ac: &AcCodes) {
+fn ac_code<const ZIGZAG: bool>(
+    w: &mut Bits<'_>,
+    coef: &[i16; 64],
+    nonzero: &mut u64,
+    prev: &mut u32,
+    ac: &AcCodes,
+) {
     let k = nonzero.trailing_zeros();
     *nonzero &= *nonzero - 1;
     let mut run = k - *prev - 1;
@@ -311,7 +359,11 @@ fn ac_code(w: &mut Bits<'_>, coef: &[i16; 64], nonzero: &mut u64, prev: &mut u32
         (w.acc, w.pending, w.staged) = zero_runs(w.stage, state, run, ac);
         run &= 15;
     }
-    let v = coef[usize::from(ZIGZAG_U8[k as usize & 63])];
+    let v = if ZIGZAG {
+        coef[k as usize & 63]
+    } else {
+        coef[usize::from(ZIGZAG_U8[k as usize & 63])]
+    };
     // Run-major: the entries of small coefficients after short runs, most of those coded, lie together.
     let at = ((run as usize) << 12 | usize::from(v as u16 & 0xFFF)) & 0xFFFF;
     let [bits, n] = ac.coded[at];
@@ -340,6 +392,17 @@ fn zero_runs(
     }
     w.state()
 }
+
+/// The zigzag order as 16-bit lanes, for [`BitWriter::block_avx512`]'s permutes.
+const ZIGZAG_U16: [u16; 64] = {
+    let mut t = [0u16; 64];
+    let mut i = 0;
+    while i < 64 {
+        t[i] = ZIGZAG[i] as u16;
+        i += 1;
+    }
+    t
+};
 
 /// The zigzag order as bytes (a smaller table for the coder's loop).
 const ZIGZAG_U8: [u8; 64] = {
