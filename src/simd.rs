@@ -41,6 +41,13 @@ pub fn avx512bw() -> bool {
         && std::arch::is_x86_feature_detected!("avx512bw")
 }
 
+/// Whether AVX-512 F, BW and VBMI2 (its compress instructions) may be used: the CPU has them and the
+/// portable paths are not forced.
+#[cfg(target_arch = "x86_64")]
+pub fn avx512vbmi2() -> bool {
+    avx512bw() && std::arch::is_x86_feature_detected!("avx512vbmi2")
+}
+
 /// Whether AVX2 may be used: the CPU has it and the portable paths are not forced.
 #[cfg(target_arch = "x86_64")]
 pub fn avx2() -> bool {

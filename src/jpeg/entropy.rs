@@ -107,6 +107,8 @@ pub(super) struct BitWriter<'a> {
     staged: usize,
     /// Whether [`Self::block`]'s vector path may use AVX-512 F and BW ([`Self::block_avx512`]).
     avx512: bool,
+    /// Whether it may use AVX-512 VBMI2 as well ([`Self::block_packed`]).
+    vbmi2: bool,
 }
 
 /// A [`BitWriter`]'s state while it codes a block: the bit buffer and the stage, as locals (so that
@@ -172,6 +174,10 @@ impl<'a> BitWriter<'a> {
             avx512: crate::simd::avx512bw(),
             #[cfg(not(target_arch = "x86_64"))]
             avx512: false,
+            #[cfg(target_arch = "x86_64")]
+            vbmi2: crate::simd::avx512vbmi2(),
+            #[cfg(not(target_arch = "x86_64"))]
+            vbmi2: false,
         }
     }
 
@@ -247,6 +253,11 @@ impl<'a> BitWriter<'a> {
     ) {
         #[cfg(target_arch = "x86_64")]
         if bmi {
+            if self.vbmi2 {
+                // SAFETY: the caller checked BMI1, BMI2 and LZCNT, `new` AVX-512 F, BW and VBMI2.
+                unsafe { self.block_packed(block, last_dc, dc, ac) };
+                return;
+            }
             if self.avx512 {
                 // SAFETY: the caller checked BMI1, BMI2 and LZCNT, `new` AVX-512 F and BW.
                 unsafe { self.block_avx512(block, last_dc, dc, ac) };
@@ -265,6 +276,102 @@ impl<'a> BitWriter<'a> {
     #[inline(never)]
     fn block_bmi(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
         self.code_block::<false>(&block.coef, block.nonzero, last_dc, dc, ac);
+    }
+
+    /// [`Self::block_avx512`] with the loop's table indices made for the whole block in vector
+    /// registers: the nonzero AC coefficients (zigzag order) and their positions packed to the bottom
+    /// by VBMI2's compress, each one's zero run as its position less the one before less one, and
+    /// `run << 12 | value & 0xFFF` stored for the loop, which then only looks up and appends. A block
+    /// with a run of sixteen zeros or more (ZRLs, rare at the qualities shards use) goes the way of
+    /// [`Self::block_avx512`]. The same table entries in the same order, so the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512vbmi2,bmi1,bmi2,lzcnt,popcnt")]
+    #[inline(never)]
+    fn block_packed(&mut self, block: &Block, last_dc: &mut i32, dc: &HuffmanCodes, ac: &AcCodes) {
+        use std::arch::x86_64::*;
+        let nonzero = block.nonzero & !1;
+        let (low_mask, high_mask) = (nonzero as u32, (nonzero >> 32) as u32);
+        let low_count = low_mask.count_ones() as usize;
+        let count = low_count + high_mask.count_ones() as usize;
+        // The low half's indices at 0.., the high half's right after them (each store 32 lanes).
+        let mut indices = [0u16; 96];
+        // SAFETY: 64 i16 are two 512-bit vectors (`block.coef`, `ZIGZAG_U16`, `POSITIONS_U16`); 32
+        // lanes from `low_count` ≤ 31 fit in `indices`.
+        let short_runs = unsafe {
+            let low = _mm512_loadu_si512(block.coef.as_ptr().cast());
+            let high = _mm512_loadu_si512(block.coef.as_ptr().add(32).cast());
+            let up = _mm512_loadu_si512(SHIFT_UP_U16.as_ptr().cast());
+            let (ones, fifteen, low12) = (
+                _mm512_set1_epi16(1),
+                _mm512_set1_epi16(15),
+                _mm512_set1_epi16(0xFFF),
+            );
+            // The position before the high half's first nonzero one: the low half's last (or the DC).
+            let before_high = if low_mask == 0 {
+                0
+            } else {
+                31 - low_mask.leading_zeros()
+            };
+            let mut long = 0u32;
+            for (half, mask, before, at) in
+                [(0, low_mask, 0, 0), (1, high_mask, before_high, low_count)]
+            {
+                let order = _mm512_loadu_si512(ZIGZAG_U16.as_ptr().add(32 * half).cast());
+                let positions = _mm512_loadu_si512(POSITIONS_U16.as_ptr().add(32 * half).cast());
+                let values =
+                    _mm512_maskz_compress_epi16(mask, _mm512_permutex2var_epi16(low, order, high));
+                let positions = _mm512_maskz_compress_epi16(mask, positions);
+                let previous = _mm512_mask_permutexvar_epi16(
+                    _mm512_set1_epi16(before as i16),
+                    !1,
+                    up,
+                    positions,
+                );
+                let run = _mm512_sub_epi16(_mm512_sub_epi16(positions, previous), ones);
+                let used = if mask.count_ones() == 32 {
+                    u32::MAX
+                } else {
+                    (1u32 << mask.count_ones()) - 1
+                };
+                long |= _mm512_cmpgt_epu16_mask(run, fifteen) & used;
+                let index = _mm512_or_si512(
+                    _mm512_slli_epi16::<12>(run),
+                    _mm512_and_si512(values, low12),
+                );
+                _mm512_storeu_si512(indices.as_mut_ptr().add(at).cast(), index);
+            }
+            long == 0
+        };
+        if !short_runs {
+            // (This function's features include those of `block_avx512`.)
+            self.block_avx512(block, last_dc, dc, ac);
+            return;
+        }
+        let mut w = self.bits();
+        let diff = i32::from(block.coef[0]) - *last_dc;
+        *last_dc = i32::from(block.coef[0]);
+        let (size, value) = magnitude(diff);
+        w.put(dc.prefix[size as usize] | value, dc.span[size as usize]);
+        // Staged after every second code, as in `code_block`.
+        let mut pairs = indices[..count].chunks_exact(2);
+        for pair in &mut pairs {
+            let [bits, n] = ac.coded[usize::from(pair[0])];
+            w.add(bits, n);
+            let [bits, n] = ac.coded[usize::from(pair[1])];
+            w.add(bits, n);
+            w.flush();
+        }
+        if let [last] = pairs.remainder() {
+            let [bits, n] = ac.coded[usize::from(*last)];
+            w.add(bits, n);
+        }
+        // An EOB unless the last coefficient (zigzag 63) is nonzero.
+        if nonzero >> 63 == 0 {
+            w.add(ac.codes.code[0], ac.codes.len[0]);
+        }
+        w.flush();
+        let state = w.state();
+        self.keep(state);
     }
 
     /// [`Self::block_bmi`] with the coefficients put in zigzag order first by two AVX-512 word
@@ -393,6 +500,28 @@ fn zero_runs(
     w.state()
 }
 
+/// 0..64 as 16-bit lanes: the zigzag positions, for [`BitWriter::block_packed`].
+const POSITIONS_U16: [u16; 64] = {
+    let mut t = [0u16; 64];
+    let mut i = 0;
+    while i < 64 {
+        t[i] = i as u16;
+        i += 1;
+    }
+    t
+};
+
+/// Lane i takes lane i − 1 (lane 0 is replaced), for [`BitWriter::block_packed`]'s previous positions.
+const SHIFT_UP_U16: [u16; 32] = {
+    let mut t = [0u16; 32];
+    let mut i = 1;
+    while i < 32 {
+        t[i] = (i - 1) as u16;
+        i += 1;
+    }
+    t
+};
+
 /// The zigzag order as 16-bit lanes, for [`BitWriter::block_avx512`]'s permutes.
 const ZIGZAG_U16: [u16; 64] = {
     let mut t = [0u16; 64];
@@ -427,6 +556,106 @@ const fn magnitude(v: i32) -> (u32, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Blocks of every shape the coder's paths treat apart: no AC coefficient, all 63, only the last
+    /// (no EOB), only the high half, runs of 15, 16, 31, 32 and 47 zeros (ZRLs), the largest values,
+    /// and random masks and values.
+    fn blocks() -> Vec<Block> {
+        let mut shapes: Vec<[i16; 64]> = Vec::new();
+        let mut zz = [0i16; 64];
+        zz[0] = 5;
+        shapes.push(zz);
+        // Odd, so never zero.
+        shapes.push(std::array::from_fn(|k| ((k as i16 % 7) - 3) | 1));
+        let mut only_last = [0i16; 64];
+        only_last[63] = -1023;
+        shapes.push(only_last);
+        let mut high = [0i16; 64];
+        (32..64).for_each(|k| high[k] = if k % 2 == 0 { 1023 } else { -2 });
+        shapes.push(high);
+        for run in [15usize, 16, 31, 32, 47] {
+            let mut z = [0i16; 64];
+            z[1] = 3;
+            z[2 + run.min(61)] = -7;
+            shapes.push(z);
+        }
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        for _ in 0..4000 {
+            let mut z = [0i16; 64];
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let density = state % 64;
+            for (k, v) in z.iter_mut().enumerate() {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                if k == 0 || state % 64 < density {
+                    *v = ((state >> 20) % 2047) as i16 - 1023;
+                }
+            }
+            shapes.push(z);
+        }
+        shapes
+            .into_iter()
+            .map(|zz| {
+                let mut block = Block {
+                    nonzero: 0,
+                    ..Block::default()
+                };
+                for (k, &v) in zz.iter().enumerate() {
+                    block.coef[ZIGZAG[k]] = v;
+                    block.nonzero |= u64::from(v != 0) << k;
+                }
+                block
+            })
+            .collect()
+    }
+
+    /// Every path the CPU has codes every block of [`blocks`] to the portable path's bytes.
+    #[test]
+    fn every_coder_path_writes_the_portable_paths_bytes() {
+        let (dc, ac) = (
+            HuffmanCodes::new(&super::super::tables::DC_LUMA),
+            AcCodes::new(&super::super::tables::AC_LUMA),
+        );
+        let code = |path: &dyn Fn(&mut BitWriter, &Block, &mut i32)| {
+            let mut out = Vec::new();
+            let mut w = BitWriter::new(&mut out);
+            let mut last = 0;
+            for block in &blocks() {
+                path(&mut w, block, &mut last);
+            }
+            w.finish();
+            out
+        };
+        let portable = code(&|w, b, last| w.block_portable(b, last, &dc, &ac));
+        assert!(portable.len() > 100_000);
+        #[cfg(target_arch = "x86_64")]
+        {
+            let has = |f: &str| {
+                std::arch::is_x86_feature_detected!("bmi2")
+                    && match f {
+                        "bmi" => true,
+                        "avx512" => crate::simd::avx512bw(),
+                        _ => crate::simd::avx512vbmi2(),
+                    }
+            };
+            if has("bmi") {
+                // SAFETY (each call): the CPU has the path's extensions (checked here).
+                let bmi = code(&|w, b, last| unsafe { w.block_bmi(b, last, &dc, &ac) });
+                assert!(bmi == portable, "the BMI path");
+            }
+            if has("avx512") {
+                let avx512 = code(&|w, b, last| unsafe { w.block_avx512(b, last, &dc, &ac) });
+                assert!(avx512 == portable, "the AVX-512 path");
+            }
+            if has("vbmi2") {
+                let packed = code(&|w, b, last| unsafe { w.block_packed(b, last, &dc, &ac) });
+                assert!(packed == portable, "the AVX-512 VBMI2 path");
+            }
+        }
+    }
 
     #[test]
     fn the_canonical_codes_of_the_dc_luma_table_are_the_standards() {
