@@ -155,7 +155,7 @@ fn blur_in_place(image: &mut RgbImage) {
     let ring = &mut ring_buf[ring_at..ring_at + 5 * row];
     let acc = &mut acc_buf[acc_at..acc_at + row];
     // The first and last two pixels' five taps, wrapped: the same byte offsets in every row, so found
-    // once (per row they were a third of the blur's time on an AVX-512 CPU).
+    // once (found per value, they were a sixth of the blur's time on an AVX-512 CPU).
     let edges: Vec<(usize, [usize; 5])> = if w < 5 {
         Vec::new()
     } else {
