@@ -48,8 +48,9 @@ fn brightness_avx2(src: &[u8], out: &mut [std::mem::MaybeUninit<u8>], c: i32) {
             _mm256_storeu_si256(out.as_mut_ptr().add(i).cast(), r);
         }
     }
+    let shift = brightened(c);
     for (o, &v) in out[whole..].iter_mut().zip(&src[whole..]) {
-        o.write(v.saturating_add(up).saturating_sub(down));
+        o.write(shift(v));
     }
 }
 
@@ -69,8 +70,9 @@ fn brightness_in_place_avx2(data: &mut [u8], c: i32) {
             _mm256_storeu_si256(chunk.as_mut_ptr().cast(), r);
         }
     }
+    let shift = brightened(c);
     for v in chunks.into_remainder() {
-        *v = v.saturating_add(up).saturating_sub(down);
+        *v = shift(*v);
     }
 }
 

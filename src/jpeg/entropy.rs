@@ -291,8 +291,8 @@ impl<'a> BitWriter<'a> {
         use std::arch::x86_64::*;
         let nonzero = block.nonzero & !1;
         let (low_mask, high_mask) = (nonzero as u32, (nonzero >> 32) as u32);
-        let low_count = low_mask.count_ones() as usize;
-        let count = low_count + high_mask.count_ones() as usize;
+        let (low_count, high_count) = (low_mask.count_ones(), high_mask.count_ones());
+        let count = (low_count + high_count) as usize;
         // The low half's indices at 0.., the high half's right after them (each store 32 lanes).
         let mut indices = [0u16; 96];
         // SAFETY: 64 i16 are two 512-bit vectors (`block.coef`, `ZIGZAG_U16`, `POSITIONS_U16`); 32
@@ -313,9 +313,10 @@ impl<'a> BitWriter<'a> {
                 31 - low_mask.leading_zeros()
             };
             let mut long = 0u32;
-            for (half, mask, before, at) in
-                [(0, low_mask, 0, 0), (1, high_mask, before_high, low_count)]
-            {
+            for (half, mask, used, before, at) in [
+                (0, low_mask, low_count, 0, 0),
+                (1, high_mask, high_count, before_high, low_count as usize),
+            ] {
                 let order = _mm512_loadu_si512(ZIGZAG_U16.as_ptr().add(32 * half).cast());
                 let positions = _mm512_loadu_si512(POSITIONS_U16.as_ptr().add(32 * half).cast());
                 let values =
@@ -328,12 +329,9 @@ impl<'a> BitWriter<'a> {
                     positions,
                 );
                 let run = _mm512_sub_epi16(_mm512_sub_epi16(positions, previous), ones);
-                let used = if mask.count_ones() == 32 {
-                    u32::MAX
-                } else {
-                    (1u32 << mask.count_ones()) - 1
-                };
-                long |= _mm512_cmpgt_epu16_mask(run, fifteen) & used;
+                // The lanes holding this half's `used` coefficients (up to all 32).
+                let lanes = ((1u64 << used) - 1) as u32;
+                long |= _mm512_cmpgt_epu16_mask(run, fifteen) & lanes;
                 let index = _mm512_or_si512(
                     _mm512_slli_epi16::<12>(run),
                     _mm512_and_si512(values, low12),
@@ -348,10 +346,7 @@ impl<'a> BitWriter<'a> {
             return;
         }
         let mut w = self.bits();
-        let diff = i32::from(block.coef[0]) - *last_dc;
-        *last_dc = i32::from(block.coef[0]);
-        let (size, value) = magnitude(diff);
-        w.put(dc.prefix[size as usize] | value, dc.span[size as usize]);
+        put_dc(&mut w, block.coef[0], last_dc, dc);
         // Staged after every second code, as in `code_block`.
         let mut pairs = indices[..count].chunks_exact(2);
         for pair in &mut pairs {
@@ -419,10 +414,7 @@ impl<'a> BitWriter<'a> {
         ac: &AcCodes,
     ) {
         let mut w = self.bits();
-        let diff = i32::from(coef[0]) - *last_dc;
-        *last_dc = i32::from(coef[0]);
-        let (size, value) = magnitude(diff);
-        w.put(dc.prefix[size as usize] | value, dc.span[size as usize]);
+        put_dc(&mut w, coef[0], last_dc, dc);
 
         // The nonzero AC coefficients in zigzag order, each after its run of zeros.
         let mut nonzero = nonzero & !1;
@@ -443,6 +435,16 @@ impl<'a> BitWriter<'a> {
         let state = w.state();
         self.keep(state);
     }
+}
+
+/// Stages the code and magnitude bits of the DC coefficient `value`'s difference from its component's
+/// previous one, `*last_dc`, which becomes `value`.
+#[inline(always)]
+fn put_dc(w: &mut Bits<'_>, value: i16, last_dc: &mut i32, dc: &HuffmanCodes) {
+    let diff = i32::from(value) - *last_dc;
+    *last_dc = i32::from(value);
+    let (size, bits) = magnitude(diff);
+    w.put(dc.prefix[size as usize] | bits, dc.span[size as usize]);
 }
 
 /// Adds the code and magnitude bits of the next nonzero AC coefficient in `nonzero` (and clears its
