@@ -7,7 +7,8 @@ torchvision is not needed), adaptive average pool to 4x16, head 500-500-5 with R
 loss (margin 2), SGD lr 0.001 momentum 0.9, a batch of 16 pairs = 32 images through one forward pass, random
 inputs. Each configuration runs in a process of its own so its peak RSS is its own.
 On a GPU the step ends with torch.cuda.synchronize() before the clock stops, and the peak GPU memory
-(torch.cuda.max_memory_allocated) is reported beside the host's peak RSS.
+(torch.cuda.max_memory_allocated) is reported beside the host's peak RSS, and whether cuDNN may use TF32
+(PyTorch's default, kept).
 Needs: pip install torch   (PyPI's wheel runs on the CPU, and on an NVIDIA GPU with its driver)
 Usage: python3 bench/train_torch.py [--arch simple1,simple2,alexnet,vgg16] [--input 128x512,32x128]
        [--batch 16] [--steps 3] [--threads 2] [--device cpu|cuda] [--json]
@@ -92,6 +93,8 @@ def one(arch, h, w, batch, steps, threads, device):
     if device == "cuda":
         r["gpu"] = torch.cuda.get_device_name()
         r["peak_gpu_mib"] = torch.cuda.max_memory_allocated() / 2**20
+        # PyTorch's defaults, kept: cuDNN's convolutions may use TF32 (10-bit mantissa) on Ampere and later.
+        r["cudnn_tf32"] = torch.backends.cudnn.allow_tf32
     return r
 
 

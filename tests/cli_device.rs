@@ -196,5 +196,14 @@ mod wgpu {
         assert_eq!(v["settings"]["backend"], "wgpu");
         assert_eq!(v["items"][0]["backend"], "wgpu", "{v}");
         assert!(v["items"][0]["step_s"].as_f64().unwrap() > 0.0, "{v}");
+        // The adapter's name and its pools' memory (lavapipe names itself llvmpipe).
+        assert!(
+            v["items"][0]["gpu"].as_str().is_some_and(|n| !n.is_empty()),
+            "{v}"
+        );
+        assert!(
+            v["items"][0]["gpu_reserved_mib"].as_f64().unwrap() > 0.0,
+            "{v}"
+        );
     }
 }

@@ -487,6 +487,10 @@ fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
             let Some(peak) = item["peak_rss_mib"].as_f64() else {
                 continue; // alexnet at 32x128: too small, reported as skipped
             };
+            assert!(
+                item["gpu"].is_null() && item["gpu_reserved_mib"].is_null(),
+                "{item}"
+            );
             let estimate = item["estimated_mib"].as_f64().unwrap();
             assert!(
                 (estimate - peak).abs() <= 0.2 * peak,

@@ -36,6 +36,11 @@ pub enum Step {
         estimated_mib: f64,
         /// The backend.
         backend: String,
+        /// The GPU as its backend names it; None on the CPU.
+        gpu: Option<String>,
+        /// What the GPU's memory pools held after the timed steps, MiB (the pools keep freed pages, so
+        /// ≈ the steps' peak); None on the CPU.
+        gpu_reserved_mib: Option<f64>,
     },
     /// It could not (e.g. an input too small for the network).
     Failed {
@@ -121,9 +126,19 @@ pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize, device: Compute) ->
         imagenet: false,
         skip_bad: false,
     };
+    // Each timed step ends when the device has finished it (a GPU's backward pass and update run
+    // after the loss is read back), as bench/train_torch.py synchronises CUDA before its clock stops.
+    let mut failed = None;
     let t = time(&format!("{arch} {input:?}"), steps, || {
-        trainer.step(&data, input)
+        let loss = trainer.step(&data, input);
+        if let Err(e) = trainer.sync() {
+            failed.get_or_insert(e);
+        }
+        loss
     });
+    if let Some(e) = failed {
+        return Err(e);
+    }
     Ok(Step::Measured {
         arch: arch.to_string(),
         input: [h, w],
@@ -135,5 +150,8 @@ pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize, device: Compute) ->
         peak_rss_mib: super::peak_rss_mib(),
         estimated_mib: estimate.mib(),
         backend: device.backend().to_string(),
+        gpu: crate::train::backend::gpu_name(trainer.device()),
+        gpu_reserved_mib: crate::train::backend::gpu_reserved_bytes(trainer.device())
+            .map(|b| b as f64 / f64::from(1 << 20)),
     })
 }

@@ -386,6 +386,7 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
         );
     }
     let mut items = Vec::new();
+    let mut gpu_named = false;
     for input in b.input.split(',') {
         for arch in b.arch.split(',') {
             // A process of its own per configuration, so that the peak memory is its own.
@@ -416,11 +417,24 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
                         pairs_per_s,
                         peak_rss_mib,
                         estimated_mib,
+                        gpu_reserved_mib,
+                        gpu,
                         ..
-                    } => println!(
-                        "  {arch:<10} {input:<8} step {step_s:>8.3} s   {pairs_per_s:>8.2} pairs/s   peak RSS {:>7.0} MiB (estimated {estimated_mib:.0})",
-                        peak_rss_mib.unwrap_or(f64::NAN)
-                    ),
+                    } => {
+                        if let (Some(name), false) = (gpu, gpu_named) {
+                            println!("  on {name}");
+                            gpu_named = true;
+                        }
+                        let rss = peak_rss_mib.unwrap_or(f64::NAN);
+                        match gpu_reserved_mib {
+                            Some(gpu) => println!(
+                                "  {arch:<10} {input:<8} step {step_s:>8.3} s   {pairs_per_s:>8.2} pairs/s   GPU pools {gpu:>7.0} MiB   host peak RSS {rss:>7.0} MiB"
+                            ),
+                            None => println!(
+                                "  {arch:<10} {input:<8} step {step_s:>8.3} s   {pairs_per_s:>8.2} pairs/s   peak RSS {rss:>7.0} MiB (estimated {estimated_mib:.0})"
+                            ),
+                        }
+                    }
                 }
             }
             items.push(step);

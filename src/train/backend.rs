@@ -92,6 +92,27 @@ impl Compute {
     }
 }
 
+/// A GPU as its backend names it (`NVIDIA H100 80GB HBM3`, `llvmpipe (LLVM 15.0.6, 256 bits)`); None
+/// for the CPU and in a build without a GPU backend.
+pub fn gpu_name(device: &Device) -> Option<String> {
+    #[cfg(any(feature = "cuda", feature = "wgpu"))]
+    {
+        device.identity().map(|i| i.name)
+    }
+    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
+    {
+        let _ = device;
+        None
+    }
+}
+
+/// Bytes a GPU's memory pools hold now. The pools keep freed pages for reuse, so after a few steps this
+/// is the steps' high-water mark to within a page. None for the CPU (whose peak is the process's RSS).
+pub fn gpu_reserved_bytes(device: &Device) -> Option<u64> {
+    gpu_name(device)?;
+    device.memory_pool_usage().map(|u| u.bytes_reserved)
+}
+
 /// The CPU backend's name, recorded in config.json and the benchmarks.
 pub const NAME: &str = if cfg!(feature = "backend-ndarray") {
     "ndarray"

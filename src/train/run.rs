@@ -256,6 +256,23 @@ impl Trainer {
         value
     }
 
+    /// The device the steps run on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Waits until the device has finished every operation queued so far. A GPU runs a step's backward
+    /// pass and weight update after `step` has returned (only the loss is read back); a timing that
+    /// stops at `step` would leave them out. On the CPU the work is done when `step` returns.
+    ///
+    /// # Errors
+    /// An operation the device failed to execute.
+    pub fn sync(&self) -> Result<()> {
+        self.device
+            .sync()
+            .map_err(|e| Error::invalid(format!("the {:?} device failed: {e:?}", self.device)))
+    }
+
     /// Saves the weights and the optimizer state.
     ///
     /// # Errors
