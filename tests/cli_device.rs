@@ -205,5 +205,46 @@ mod wgpu {
             v["items"][0]["gpu_reserved_mib"].as_f64().unwrap() > 0.0,
             "{v}"
         );
+        gpu_bench_runs_end_to_end(&wd);
+    }
+
+    /// scripts/gpu-bench (the run prepared for a machine with an NVIDIA GPU, which CI never has) with
+    /// small settings on this adapter, so that it does not rot unseen: the step table, the agreement and
+    /// the loader run all come out. PyTorch's side is not checked (CI's python has no torch; the
+    /// script reports that step as failed and goes on).
+    fn gpu_bench_runs_end_to_end(wd: &Workdir) {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/scripts/gpu-bench");
+        let out = std::process::Command::new("bash")
+            .args([script, env!("CARGO_BIN_EXE_coldforge"), "wgpu", "gb"])
+            .current_dir(wd.path())
+            .envs([
+                ("CUBECL_AUTOTUNE_LEVEL", "minimal"),
+                ("GPU_BENCH_ARCHS", "simple1"),
+                ("GPU_BENCH_INPUT", "32x128"),
+                ("GPU_BENCH_BATCHES", "8"),
+                ("GPU_BENCH_STEPS", "1"),
+                ("GPU_BENCH_PAIRS", "16"),
+                ("GPU_BENCH_FRAMES", "20"),
+                ("GPU_BENCH_LOADER_ARCH", "simple1"),
+                ("GPU_BENCH_LOADER_INPUT", "32x128"),
+                ("GPU_BENCH_TORCH", "cpu"),
+            ])
+            .output()
+            .expect("bash runs");
+        let log = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success() && log.contains("gpu-bench: "), "{log}");
+        let read = |f: &str| std::fs::read_to_string(wd.join("gb").join(f)).unwrap();
+        let v: Value = serde_json::from_str(&read("ours-b8-simple1.json")).unwrap();
+        assert_schema_valid("bench-train.schema.json", &v);
+        assert!(v["items"][0]["gpu"].is_string(), "{v}");
+        let steps = read("steps.txt");
+        assert!(steps.contains("| simple1, 32x128 | 8 | "), "{steps}");
+        let agreement = read("agreement.txt");
+        assert!(
+            agreement.contains("within 1e-4: True") && agreement.contains("within 1e-2: True"),
+            "{agreement}"
+        );
+        assert_eq!(read("loader-metrics.csv").lines().count(), 3, "{log}");
+        assert!(read("log.txt").contains("done"));
     }
 }
