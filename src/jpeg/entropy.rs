@@ -581,19 +581,21 @@ mod tests {
             z[2 + run.min(61)] = -7;
             shapes.push(z);
         }
+        // xorshift64
         let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        for _ in 0..4000 {
-            let mut z = [0i16; 64];
+        let mut next = || {
             state ^= state << 13;
             state ^= state >> 7;
             state ^= state << 17;
-            let density = state % 64;
+            state
+        };
+        for _ in 0..4000 {
+            let mut z = [0i16; 64];
+            let density = next() % 64;
             for (k, v) in z.iter_mut().enumerate() {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                if k == 0 || state % 64 < density {
-                    *v = ((state >> 20) % 2047) as i16 - 1023;
+                let r = next();
+                if k == 0 || r % 64 < density {
+                    *v = ((r >> 20) % 2047) as i16 - 1023;
                 }
             }
             shapes.push(z);
