@@ -19,7 +19,7 @@ pub const SYNTH: &str = "coldforge-synth/1";
 /// `coldforge experiment`'s `experiment.json`.
 pub const EXPERIMENT: &str = "coldforge-experiment/1";
 /// `unwrap.json` beside a panorama manifest.
-pub const UNWRAP: &str = "coldforge-unwrap/1";
+pub const UNWRAP: &str = "coldforge-unwrap/2";
 /// A model's descriptor cache file (`RUNDIR/descriptors/*.f32`).
 pub const DESCRIPTORS: &str = "coldforge-descriptors/1";
 /// An exported model's architecture file (`MODEL.json` beside `MODEL.safetensors`).

@@ -58,9 +58,17 @@ pub struct FrameRecord {
     pub height: u32,
 }
 
-/// Whether `key` is a valid sample key: non-empty, `[a-z0-9_-]` only.
+/// The longest key: a sample's tar members are `KEY-vNNN.json` and the like, and a ustar header holds a
+/// name of at most 100 bytes (80 leaves room for variant numbers of up to 8 digits and the extension).
+pub const MAX_KEY_BYTES: usize = 80;
+
+/// What a key must be, for errors.
+pub const KEY_RULE: &str = "a key of [a-z0-9_-] only, not empty, at most 80 bytes";
+
+/// Whether `key` is a valid sample key: non-empty, `[a-z0-9_-]` only, at most [`MAX_KEY_BYTES`].
 pub fn is_valid_key(key: &str) -> bool {
     !key.is_empty()
+        && key.len() <= MAX_KEY_BYTES
         && key
             .bytes()
             .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'_' || b == b'-')
@@ -230,7 +238,7 @@ impl Table {
     pub fn frame(&self, row: usize) -> Result<FrameRecord> {
         let key = self.text(row, "key");
         if !is_valid_key(key) {
-            return Err(self.field_error(row, "key", "a key of [a-z0-9_-] only, not empty"));
+            return Err(self.field_error(row, "key", KEY_RULE));
         }
         let condition = self.parse(row, "condition", "cloudy, night or sunny", |t| {
             Condition::ALL.into_iter().find(|c| c.as_str() == t)
@@ -300,7 +308,7 @@ pub fn labelled_rows(table: &Table) -> Result<Vec<(String, String, f64, f64)>> {
         .map(|row| {
             let key = table.text(row, "key");
             if !is_valid_key(key) {
-                return Err(table.field_error(row, "key", "a key of [a-z0-9_-] only, not empty"));
+                return Err(table.field_error(row, "key", KEY_RULE));
             }
             let room = table.parse(row, "room", "a room label", |t| {
                 Some(t.to_string()).filter(|s| !s.is_empty())

@@ -108,6 +108,7 @@ fn write_pair_inputs(dir: &Path, sources: usize) -> Result<usize> {
         sources: keys.clone(),
         k_b: None,
         order: crate::dataset::OrderKind::Feistel,
+        unwrap: None,
     };
     let total = config.total();
     crate::files::write_json(&dir.join("materialize.json"), &config)?;

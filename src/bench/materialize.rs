@@ -174,6 +174,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         zstd_level: o.zstd_level,
         container: o.container,
         k_b: None,
+        unwrap: None,
     };
     let config = Config::new(Plan::paper(), &sources, &settings)?;
     let worker = if o.first_shard_only {

@@ -143,6 +143,60 @@ impl From<LrScheduleArg> for LrSchedule {
     }
 }
 
+/// clap's check of an `HxW` value: a malformed one is a usage error (exit 2) before any work.
+pub fn size_value(text: &str) -> Result<String, String> {
+    parse_size(text)
+        .map(|_| text.to_string())
+        .map_err(|e| e.to_string())
+}
+
+/// clap's check of a `--pool` value (`none` or `HxW`).
+pub fn pool_value(text: &str) -> Result<String, String> {
+    parse_pool(text)
+        .map(|_| text.to_string())
+        .map_err(|e| e.to_string())
+}
+
+/// clap's check of a `--head` value (layer sizes joined by `-`).
+pub fn head_value(text: &str) -> Result<String, String> {
+    coldforge::train::model::parse_head(text)
+        .map(|_| text.to_string())
+        .map_err(|e| e.to_string())
+}
+
+/// clap's check of a memory size (`8GiB`, `512M`, bytes).
+pub fn memory_value(text: &str) -> Result<String, String> {
+    coldforge::train::memory::parse_size(text)
+        .map(|_| text.to_string())
+        .map_err(|e| e.to_string())
+}
+
+/// clap's check of a `--worker` value's form (`K/N`, `slurm`, `k8s/N`); the environment a scheduler's
+/// form reads is checked when the command runs.
+pub fn worker_value(text: &str) -> Result<String, String> {
+    let form = if text == "slurm" {
+        Ok(())
+    } else if let Some(n) = text.strip_prefix("k8s/") {
+        match n.trim().parse::<usize>() {
+            Ok(n) if n >= 1 => Ok(()),
+            _ => Err(format!(
+                "`{text}`: expected k8s/N with N ≥ 1 the Job's completions, e.g. k8s/16"
+            )),
+        }
+    } else {
+        parse_worker(text).map(|_| ()).map_err(|e| e.to_string())
+    };
+    form.map(|()| text.to_string())
+}
+
+/// clap's check of a comma-separated list of `HxW` sizes.
+pub fn sizes_value(text: &str) -> Result<String, String> {
+    for part in text.split(',') {
+        parse_size(part.trim()).map_err(|e| e.to_string())?;
+    }
+    Ok(text.to_string())
+}
+
 /// Parses a panorama size `HxW` (e.g. `128x512`) into (height, width).
 pub fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
     let parse = || -> Option<(u32, u32)> {
@@ -248,7 +302,7 @@ pub struct RecipeArgs {
     #[arg(long, default_value = "simple1", value_name = "ARCH")]
     pub arch: String,
     /// Network input size [default: 32x128].
-    #[arg(long, value_name = "HxW")]
+    #[arg(long, value_name = "HxW", value_parser = size_value)]
     pub input: Option<String>,
     /// Training epochs of every Siamese cell [default: 5: each starts from a trained room classifier].
     #[arg(long, value_name = "E")]
@@ -269,10 +323,10 @@ pub struct RecipeArgs {
     #[arg(long, default_value_t = 1.0)]
     pub margin: f64,
     /// `--pool` of `coldforge train`: none (the paper's flattening) or HxW.
-    #[arg(long, default_value = "none", value_name = "none|HxW")]
+    #[arg(long, default_value = "none", value_name = "none|HxW", value_parser = pool_value)]
     pub pool: String,
     /// Head of the localization networks.
-    #[arg(long, default_value = "500-500-5", value_name = "SIZES")]
+    #[arg(long, default_value = "500-500-5", value_name = "SIZES", value_parser = head_value)]
     pub head: String,
     /// Where the Siamese networks start: `places` (a place classifier of the same network trained first
     /// on the same training set, with --place-cell's squares: our stand-in for ImageNet weights), `rooms`

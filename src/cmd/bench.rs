@@ -110,7 +110,7 @@ pub struct TrainBench {
     )]
     pub arch: String,
     /// Input sizes, comma separated.
-    #[arg(long, default_value = "128x512,32x128", value_name = "SIZES")]
+    #[arg(long, default_value = "128x512,32x128", value_name = "SIZES", value_parser = crate::cli::args::sizes_value)]
     pub input: String,
     /// Pairs per step.
     #[arg(long, default_value_t = 16, value_name = "B")]
@@ -120,7 +120,7 @@ pub struct TrainBench {
     pub steps: usize,
     /// The adaptive pool before the head, as `train --pool`: HxW, or none (the paper's flattening).
     /// The default, 4x16, is the network bench/train_torch.py builds, so the figures compare.
-    #[arg(long, default_value = "4x16", value_name = "none|HxW")]
+    #[arg(long, default_value = "4x16", value_name = "none|HxW", value_parser = crate::cli::args::pool_value)]
     pub pool: String,
     /// Run one configuration `ARCH@HxW` in this process (what the benchmark starts for each).
     #[arg(long, hide = true, value_name = "ARCH@HxW")]

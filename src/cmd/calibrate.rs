@@ -26,7 +26,7 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 40, value_name = "N")]
     pub frames: usize,
     /// Panorama size the calibration unwraps to.
-    #[arg(long, default_value = "128x512", value_name = "HxW")]
+    #[arg(long, default_value = "128x512", value_name = "HxW", value_parser = crate::cli::args::size_value)]
     pub size: String,
     /// Image angle of panorama column 0 (degrees).
     #[arg(long, default_value_t = 0.0, value_name = "DEG")]

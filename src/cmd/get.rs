@@ -28,6 +28,21 @@ pub struct GetArgs {
     /// the result is the stored bytes.
     #[arg(long, value_name = "CSV")]
     pub regenerate: Option<PathBuf>,
+    /// With --regenerate of a folder made from omni frames: the calibration materialize unwrapped
+    /// them with (checked against the one materialize.json records).
+    #[arg(long, value_name = "FILE", requires = "regenerate")]
+    pub calib: Option<PathBuf>,
+}
+
+/// What `--json` prints.
+#[derive(serde::Serialize)]
+struct Summary<'a> {
+    key: &'a str,
+    image: &'a std::path::Path,
+    metadata: &'a std::path::Path,
+    bytes: usize,
+    /// Whether --regenerate gave the stored bytes (None: not asked).
+    regenerated_identical: Option<bool>,
 }
 
 /// Runs `get`.
@@ -38,23 +53,34 @@ pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     coldforge::files::write_atomic(&args.out, &image)?;
     let meta = args.out.with_extension("json");
     coldforge::files::write_atomic(&meta, &json)?;
-    if !global.quiet {
-        println!(
-            "{} → {} and {}",
-            args.key,
-            args.out.display(),
-            meta.display()
-        );
-    }
+    global.say(&format!(
+        "{} → {} and {}",
+        args.key,
+        args.out.display(),
+        meta.display()
+    ));
+    let mut regenerated = None;
     if let Some(set) = &args.regenerate {
         let meta: shard::SampleMeta =
             serde_json::from_slice(&json).context("the stored metadata does not parse")?;
-        let sources = dataset::load_sources(set, None, &Silent)?;
+        let sources = dataset::load_sources(set, args.calib.as_deref(), &Silent)?;
         let source = sources
             .iter()
             .find(|s| s.frame.key == meta.source)
             .with_context(|| format!("{}: no source `{}`", set.display(), meta.source))?;
         let config = dataset::read_config(&args.dir)?;
+        let unwrapping = dataset::sources::unwrapping(set, args.calib.as_deref())?;
+        if let (Some(there), Some(here)) = (&config.unwrap, &unwrapping) {
+            let differences = there.differences(here);
+            if !differences.is_empty() {
+                bail!(
+                    "{} was not made the way {} would make it: {}",
+                    args.dir.display(),
+                    set.display(),
+                    differences.join("; ")
+                );
+            }
+        }
         let again = dataset::regenerate(&config, source, meta.variant)?;
         if again != image {
             bail!(
@@ -63,13 +89,21 @@ pub fn run(args: &GetArgs, global: &GlobalArgs) -> anyhow::Result<()> {
                 set.display()
             );
         }
-        if !global.quiet {
-            println!(
-                "regenerated from {}: identical to the stored bytes ({} bytes)",
-                set.display(),
-                image.len()
-            );
-        }
+        global.say(&format!(
+            "regenerated from {}: identical to the stored bytes ({} bytes)",
+            set.display(),
+            image.len()
+        ));
+        regenerated = Some(true);
+    }
+    if global.json {
+        return crate::cli::print_json(&Summary {
+            key: &args.key,
+            image: &args.out,
+            metadata: &meta,
+            bytes: image.len(),
+            regenerated_identical: regenerated,
+        });
     }
     Ok(())
 }

@@ -39,7 +39,7 @@ pub struct LocalizeArgs {
     #[arg(long, value_name = "FILE")]
     pub calib: Option<PathBuf>,
     /// Panorama size for --calib.
-    #[arg(long, default_value = "128x512", value_name = "HxW")]
+    #[arg(long, default_value = "128x512", value_name = "HxW", value_parser = crate::cli::args::size_value)]
     pub size: String,
     /// The building's synth.json, for room outlines in the picture (default: a synth.json in a folder above
     /// the map's images, else the poses only).

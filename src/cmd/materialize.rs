@@ -30,7 +30,8 @@ pub struct MaterializeArgs {
     /// Output folder.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Unwrap omni frames with this calibration (when the manifest has no `panorama` column).
+    /// Unwrap omni frames with this calibration (a frames or set manifest; refused with a manifest of
+    /// panoramas, whose `panorama` column is used). Recorded in materialize.json by content.
     #[arg(long, value_name = "FILE")]
     pub calib: Option<PathBuf>,
     /// Image codec.
@@ -57,7 +58,7 @@ pub struct MaterializeArgs {
     pub zstd_level: i32,
     /// Write only the shards of worker K of N (0-based), e.g. 0/4; `slurm` takes K and N from a Slurm job
     /// array's environment, `k8s/N` K from a Kubernetes Indexed Job's JOB_COMPLETION_INDEX.
-    #[arg(long, value_name = "K/N|slurm|k8s/N")]
+    #[arg(long, value_name = "K/N|slurm|k8s/N", value_parser = crate::cli::args::worker_value)]
     pub worker: Option<String>,
     /// Assemble index.json from the shards in --out (after distributed workers).
     #[arg(long)]
@@ -82,6 +83,14 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         let config = dataset::read_config(&args.out)
             .context("nothing to merge: no materialize.json (run the workers first)")?;
         let index = dataset::write_index(&args.out, &config)?;
+        if global.json {
+            return print_json(&serde_json::json!({
+                "out": &args.out,
+                "shards": index.shards.len(),
+                "samples": index.total,
+                "index": args.out.join("index.json"),
+            }));
+        }
         global.say(&format!(
             "merged {} shards, {} samples → {}",
             index.shards.len(),
@@ -107,6 +116,7 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         zstd_level: args.zstd_level,
         container: args.container.into(),
         k_b: coldforge::sets::kb::recorded(set)?.map(|kb| kb.metres),
+        unwrap: dataset::sources::unwrapping(set, args.calib.as_deref())?,
     };
     settings.check()?;
     let worker = args
@@ -127,6 +137,9 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     // Ctrl-C or SIGTERM: the shard in hand is finished, then the run stops (exit 1) and says to rerun.
     let stop = crate::cli::stop_on_signal();
     let report = dataset::materialize(&args.out, &config, &sources, worker, &bars, &stop)?;
+    for shard in &report.repaired {
+        eprintln!("warning: {shard}: written again");
+    }
     if report.interrupted {
         anyhow::bail!(
             "interrupted: {} shard(s) written now, {} kept; the other shards of {} are not written yet: rerun the same command to resume (complete shards are kept)",

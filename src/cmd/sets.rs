@@ -21,7 +21,12 @@ pub struct SetsArgs {
     #[arg(long, value_name = "DIR")]
     pub manifests: PathBuf,
     /// A built-in set definition.
-    #[arg(long, value_name = "NAME", conflicts_with = "definition")]
+    #[arg(
+        long,
+        value_name = "NAME",
+        conflicts_with = "definition",
+        required_unless_present = "definition"
+    )]
     pub preset: Option<String>,
     /// A set definition file (JSON).
     #[arg(long, value_name = "FILE")]

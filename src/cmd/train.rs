@@ -54,7 +54,7 @@ pub struct TrainArgs {
     pub objective: ObjectiveArg,
     /// Flattening head, layer sizes separated by `-` (default 500-500-5). For --objective classify: the
     /// hidden layers (default 4096-4096, AlexNet's fc6 and fc7); one output per room is added.
-    #[arg(long, value_name = "SIZES")]
+    #[arg(long, value_name = "SIZES", value_parser = crate::cli::args::head_value)]
     pub head: Option<String>,
     /// Epochs in all (with --resume: extend the run to this many).
     #[arg(long, value_name = "E")]
@@ -76,7 +76,7 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1.0)]
     pub margin: f64,
     /// Input size HxW (images are area-averaged to it), e.g. 32x128 for quick CPU runs.
-    #[arg(long, default_value = "128x512", value_name = "HxW")]
+    #[arg(long, default_value = "128x512", value_name = "HxW", value_parser = crate::cli::args::size_value)]
     pub input: String,
     /// Seed of the weights and the pairs.
     #[arg(long, default_value_t = 1, value_name = "S")]
@@ -89,7 +89,7 @@ pub struct TrainArgs {
     pub no_imagenet: bool,
     /// Adaptive average pool before the head, HxW cells per channel (e.g. 4x16), or `none`: the head
     /// flattens the last convolutional layer as it is (the paper's reading).
-    #[arg(long, default_value = "none", value_name = "none|HxW")]
+    #[arg(long, default_value = "none", value_name = "none|HxW", value_parser = crate::cli::args::pool_value)]
     pub pool: String,
     /// torchvision-layout feature weights (features.N.weight …) from a .pth or .safetensors file.
     #[arg(long, value_name = "FILE")]
@@ -118,7 +118,7 @@ pub struct TrainArgs {
     /// The most memory a training step may take (e.g. 8GiB, 512MiB). The step's peak is estimated from
     /// the network, input and batch before the first step, and a run that would exceed this (default:
     /// the memory available now) is refused, saying what to lower.
-    #[arg(long, value_name = "SIZE")]
+    #[arg(long, value_name = "SIZE", value_parser = crate::cli::args::memory_value)]
     pub max_memory: Option<String>,
     /// Where the network runs (cuda and wgpu need a build with that cargo feature). The starting weights
     /// are the same on every device; a GPU's arithmetic is not bit-identical to the CPU's

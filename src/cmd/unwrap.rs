@@ -32,7 +32,7 @@ pub struct UnwrapArgs {
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Panorama size, overriding the calibration's.
-    #[arg(long, value_name = "HxW")]
+    #[arg(long, value_name = "HxW", value_parser = crate::cli::args::size_value)]
     pub size: Option<String>,
     /// Sampling filter.
     #[arg(long, value_enum, default_value_t = FilterArg::Bilinear)]

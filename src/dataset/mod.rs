@@ -142,6 +142,11 @@ pub struct Config {
     /// keyed permutation, whose whole-list shuffle it then means.
     #[serde(default, skip_serializing_if = "OrderKind::is_legacy")]
     pub order: OrderKind,
+    /// How the sources' panoramas were made (calibration by content, filter, size, masks): by the
+    /// calibration omni frames are unwrapped with, or as the `unwrap.json` beside a panorama manifest
+    /// records. Absent when no record says (panoramas made elsewhere, older folders).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unwrap: Option<crate::omni::batch::Unwrapping>,
 }
 
 /// The settings of a new dataset (what `Config` records besides the plan and the sources).
@@ -163,6 +168,8 @@ pub struct Settings {
     pub container: Container,
     /// The building's K_b, recorded for the pose task (None: not known).
     pub k_b: Option<f64>,
+    /// How the sources' panoramas were made ([`sources::unwrapping`]; None: not known).
+    pub unwrap: Option<crate::omni::batch::Unwrapping>,
 }
 
 impl Settings {
@@ -213,6 +220,7 @@ impl Config {
             sources: sources.iter().map(|s| s.frame.key.clone()).collect(),
             k_b: settings.k_b,
             order: OrderKind::Feistel,
+            unwrap: settings.unwrap.clone(),
         };
         // Sample numbers are u32 (the shard order of 977,856 samples is 4 MB, not 8).
         if u32::try_from(config.total()).is_err() {
@@ -362,6 +370,29 @@ impl Config {
         }
         field("K_b", text(&self.k_b), text(&other.k_b));
         field("order", text(&self.order), text(&other.order));
+        match (&self.unwrap, &other.unwrap) {
+            (Some(a), Some(b)) => out.extend(
+                a.differences(b)
+                    .into_iter()
+                    .map(|d| format!("unwrapping {d}")),
+            ),
+            (a, b) if a != b => field(
+                "unwrapping",
+                a.as_ref().map_or("not recorded".into(), |u| {
+                    format!(
+                        "recorded (calibration {})",
+                        crate::omni::batch::short(&u.calibration_sha256)
+                    )
+                }),
+                b.as_ref().map_or("not recorded".into(), |u| {
+                    format!(
+                        "recorded (calibration {})",
+                        crate::omni::batch::short(&u.calibration_sha256)
+                    )
+                }),
+            ),
+            _ => {}
+        }
         out
     }
 
@@ -442,6 +473,7 @@ mod tests {
             sources: (0..7).map(|k| format!("s{k}")).collect(),
             k_b: None,
             order: OrderKind::FisherYates,
+            unwrap: None,
         };
         for kind in [OrderKind::FisherYates, OrderKind::Feistel] {
             let config = Config {

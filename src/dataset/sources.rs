@@ -3,12 +3,30 @@
 
 use super::{Source, SourceImage};
 use crate::manifest;
+use crate::omni::batch::Unwrapping;
 use crate::omni::{Calibration, Filter, FrameUnwrapper};
 use crate::progress::Progress;
 use crate::{Error, Result};
 use rayon::prelude::*;
 use std::path::Path;
 use std::sync::Arc;
+
+/// How the pixels of `set`'s sources are made, for the dataset's config: by `calib` (area filter, no
+/// masks: how [`load_sources`] unwraps omni frames), or as the `unwrap.json` beside a panorama manifest
+/// records (None when none is there).
+///
+/// # Errors
+/// An unreadable calibration or `unwrap.json`.
+pub fn unwrapping(set: &Path, calib: Option<&Path>) -> Result<Option<Unwrapping>> {
+    match calib {
+        Some(c) => Ok(Some(Unwrapping::of(
+            &Calibration::load(c)?,
+            Filter::Area,
+            false,
+        ))),
+        None => Ok(crate::omni::batch::provenance_beside(set)?.map(|p| p.unwrapping())),
+    }
+}
 
 /// The sources of `set`: its `panorama` column's images, or (without one) its omni frames unwrapped
 /// with the calibration file `calib` (area filter). Reads the manifest and checks that every image file
@@ -32,7 +50,14 @@ pub fn load_sources(
     }
     let has_pano = extra.iter().all(|e| !e[1].is_empty());
     let unwrapper = match (has_pano, calib) {
-        (true, _) => None,
+        (true, Some(c)) => {
+            return Err(Error::invalid(format!(
+                "{}: the manifest's `panorama` column names panoramas already unwrapped, so the calibration {} would not be used: drop it, or give the frames or set manifest the panoramas were made from",
+                set.display(),
+                c.display()
+            )));
+        }
+        (true, None) => None,
         (false, Some(c)) => {
             let u = FrameUnwrapper::new(Calibration::load(c)?, Filter::Area);
             // The map is built for the first frame's size, whichever thread reads a frame first.
@@ -41,7 +66,7 @@ pub fn load_sources(
         }
         (false, None) => {
             return Err(Error::invalid(format!(
-                "{}: no `panorama` column; unwrap the frames first (`coldforge unwrap`) or give --calib",
+                "{}: no `panorama` column; unwrap the frames first (`coldforge unwrap`) or give the calibration to unwrap them with",
                 set.display()
             )));
         }

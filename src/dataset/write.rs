@@ -17,8 +17,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 pub struct Report {
     /// Shards written now.
     pub written: usize,
-    /// Shards found complete and kept.
+    /// Shards found complete and kept (their sidecar's config, size and SHA-256 checked).
     pub kept: usize,
+    /// Shards found in place but not whole (another size or checksum than their sidecar records, or
+    /// written with another config), written again.
+    pub repaired: Vec<String>,
     /// Samples written now.
     pub samples_written: usize,
     /// Whether index.json was written.
@@ -229,6 +232,7 @@ fn materialize_keeping(
     let mut report = Report {
         written: 0,
         kept: 0,
+        repaired: Vec::new(),
         samples_written: 0,
         indexed: false,
         interrupted: false,
@@ -247,9 +251,20 @@ fn materialize_keeping(
             let name = config.shard_name(s);
             let (shard_path, side) = (out.join(&name), sidecar_path(out, config, s));
             if shard_path.exists() && side.exists() {
-                report.kept += 1;
-                progress.advance(range.len() as u64);
-                continue;
+                match damage(&shard_path, &side, fingerprint)? {
+                    None => {
+                        report.kept += 1;
+                        progress.advance(range.len() as u64);
+                        continue;
+                    }
+                    // Not what this run would write: written again (the sidecar first, so a run
+                    // killed now finds the shard not done).
+                    Some(why) => {
+                        remove(&side)?;
+                        remove(&shard_path)?;
+                        report.repaired.push(format!("{name}: {why}"));
+                    }
+                }
             }
             let keep = match keep_all {
                 Some(keep) => keep,
@@ -330,6 +345,45 @@ fn materialize_keeping(
     Ok(report)
 }
 
+/// Why the shard in place is not the one its sidecar describes (another config's fingerprint, another
+/// size, another SHA-256), or None when it is whole.
+///
+/// # Errors
+/// A shard or sidecar that cannot be read.
+fn damage(shard: &Path, sidecar: &Path, fingerprint: &str) -> Result<Option<String>> {
+    let Ok(side) = crate::files::read_json::<Sidecar>(sidecar) else {
+        return Ok(Some(format!(
+            "its sidecar {} is unreadable",
+            sidecar.display()
+        )));
+    };
+    if side.config != fingerprint {
+        return Ok(Some(
+            "it was written with another materialize.json than this folder's".into(),
+        ));
+    }
+    let bytes = std::fs::metadata(shard)
+        .map_err(|e| Error::io(shard, e))?
+        .len();
+    if bytes != side.shard.bytes {
+        return Ok(Some(format!(
+            "{bytes} bytes, but its sidecar records {}",
+            side.shard.bytes
+        )));
+    }
+    let sha256 = crate::files::sha256_of(shard)?;
+    if sha256 != side.shard.sha256 {
+        return Ok(Some(
+            "its SHA-256 is not the one its sidecar records".into(),
+        ));
+    }
+    Ok(None)
+}
+
+fn remove(path: &Path) -> Result<()> {
+    std::fs::remove_file(path).map_err(|e| Error::io(path, e))
+}
+
 /// Batches of made samples queued for a shard's writer at most (each [`SOURCE_BLOCK`] samples: 5.6 MB
 /// of JPEG frames at 128 × 512), so that a disk slower than the making holds it back instead of
 /// filling memory; as many as a shard of 4,096 holds, so that a write that stalls for a moment (a
@@ -341,7 +395,16 @@ type ShardThread<'scope> = std::thread::ScopedJoinHandle<'scope, Result<()>>;
 
 /// The result of a shard's writer.
 fn finished(writer: ShardThread<'_>) -> Result<()> {
-    writer.join().expect("the shard writer does not panic")
+    writer.join().unwrap_or_else(|panic| {
+        let message = panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "no message".into());
+        Err(Error::invalid(format!(
+            "a shard writer thread failed ({message}); the shard in hand was not put in place: rerun to resume"
+        )))
+    })
 }
 
 /// A shard to write from batches of samples as they are made, then its sidecar.
@@ -574,6 +637,7 @@ mod tests {
             zstd_level: 1,
             container: shard::Container::Tar,
             k_b: None,
+            unwrap: None,
         }
     }
 

@@ -254,10 +254,13 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &dyn Progress) -
     })
 }
 
-/// The sequences under every root, sorted by lab, part and sequence; a sequence found twice is ingested
-/// once, the other copy's files rejected.
+/// The sequences under every root, sorted by lab, part and sequence. Copies of one sequence — the same
+/// sequence id under the same lab and part, or under any layout when their `omni_cam/` folders share an
+/// image name (a name is a time to the microsecond and a pose) — are ingested once: the most complete copy
+/// (a readable places.lst first, then the most images) is taken, and every other copy's files are
+/// rejected naming the one taken.
 fn find_all_sequences(roots: &[PathBuf], rejects: &mut Rejects) -> Result<Vec<FoundSequence>> {
-    let mut sequences: Vec<FoundSequence> = Vec::new();
+    let mut found_all: Vec<FoundSequence> = Vec::new();
     for root in roots {
         if !root.exists() {
             return Err(Error::invalid(format!(
@@ -269,23 +272,66 @@ fn find_all_sequences(roots: &[PathBuf], rejects: &mut Rejects) -> Result<Vec<Fo
         for p in problems {
             rejects.push(&p.path, p.reason, false);
         }
-        for f in found {
-            if let Some(first) = sequences
-                .iter()
-                .find(|s| s.id == f.id && s.lab == f.lab && s.part == f.part)
-            {
-                let reason = format!(
-                    "duplicate of the sequence at {}: only the first is ingested",
-                    rejects.rel(&first.dir)
-                );
-                for file in list_dir(&omni_dir(&f)).unwrap_or_default() {
-                    rejects.push(&file, reason.clone(), true);
-                }
+        found_all.extend(found);
+    }
+    let names: Vec<std::collections::HashSet<std::ffi::OsString>> = found_all
+        .iter()
+        .map(|f| {
+            list_dir(&omni_dir(f))
+                .unwrap_or_default()
+                .into_iter()
+                .filter_map(|p| p.file_name().map(|n| n.to_os_string()))
+                .filter(|n| FrameName::parse(&n.to_string_lossy()).is_ok())
+                .collect()
+        })
+        .collect();
+    let copies = |a: usize, b: usize| {
+        let (x, y) = (&found_all[a], &found_all[b]);
+        x.id == y.id && ((x.lab == y.lab && x.part == y.part) || !names[a].is_disjoint(&names[b]))
+    };
+    // How complete a copy is: a readable places.lst, then its images.
+    let completeness = |i: usize| {
+        let places = found_all[i].dir.join("localization").join("places.lst");
+        (std::fs::read(places).is_ok(), names[i].len())
+    };
+    let mut taken = vec![true; found_all.len()];
+    for a in 0..found_all.len() {
+        for b in a + 1..found_all.len() {
+            if !(taken[a] && taken[b] && copies(a, b)) {
                 continue;
             }
-            sequences.push(f);
+            // The earlier one wins a tie, so the choice follows the order of the roots given.
+            let (keep, drop) = if completeness(b) > completeness(a) {
+                (b, a)
+            } else {
+                (a, b)
+            };
+            taken[drop] = false;
+            let (has_places, images) = completeness(keep);
+            let reason = format!(
+                "a copy of the sequence at {} ({}, {images} images), which is ingested instead of this copy ({})",
+                rejects.rel(&found_all[keep].dir),
+                if has_places {
+                    "with places.lst"
+                } else {
+                    "without places.lst"
+                },
+                match completeness(drop) {
+                    (true, n) => format!("with places.lst, {n} images"),
+                    (false, n) => format!("without places.lst, {n} images"),
+                }
+            );
+            rejects.push(&found_all[drop].dir, reason.clone(), false);
+            for file in list_dir(&omni_dir(&found_all[drop])).unwrap_or_default() {
+                rejects.push(&file, reason.clone(), true);
+            }
         }
     }
+    let mut sequences: Vec<FoundSequence> = found_all
+        .into_iter()
+        .zip(taken)
+        .filter_map(|(f, t)| t.then_some(f))
+        .collect();
     sequences.sort_by(|a, b| (&a.lab, &a.part, a.id).cmp(&(&b.lab, &b.part, b.id)));
     Ok(sequences)
 }

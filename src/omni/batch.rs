@@ -60,6 +60,187 @@ struct Job {
     target: PathBuf,
 }
 
+/// What a panorama's pixels depend on besides its omni image: recorded in `unwrap.json` and in a shard
+/// folder's `materialize.json` ([`crate::dataset::Config`]), and checked whenever a run reuses either.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Unwrapping {
+    /// [`Calibration::digest`] of the calibration as used (at the panorama size).
+    pub calibration_sha256: String,
+    /// The sampling filter.
+    pub filter: Filter,
+    /// Panorama height, width.
+    pub size: [u32; 2],
+    /// Whether the calibration's mask rectangles were painted black.
+    pub masks: bool,
+}
+
+impl Unwrapping {
+    /// The unwrapping of `calib` (at its panorama size) with `filter`, masks painted or not.
+    pub fn of(calib: &Calibration, filter: Filter, masks: bool) -> Unwrapping {
+        Unwrapping {
+            calibration_sha256: calib.digest(masks),
+            filter,
+            size: [calib.height, calib.width],
+            masks,
+        }
+    }
+
+    /// What differs between `self` (recorded) and `other` (this run's), a phrase per setting.
+    pub fn differences(&self, other: &Unwrapping) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.calibration_sha256 != other.calibration_sha256 {
+            out.push(format!(
+                "calibration: sha256 {} there, {} in this run (another calibration, or another panorama size)",
+                short(&self.calibration_sha256),
+                short(&other.calibration_sha256)
+            ));
+        }
+        if self.filter != other.filter {
+            out.push(format!(
+                "filter: {:?} there, {:?} in this run",
+                self.filter, other.filter
+            ));
+        }
+        if self.size != other.size {
+            out.push(format!(
+                "size: {}×{} there, {}×{} in this run",
+                self.size[0], self.size[1], other.size[0], other.size[1]
+            ));
+        }
+        if self.masks != other.masks {
+            out.push(format!(
+                "masks painted: {} there, {} in this run",
+                self.masks, other.masks
+            ));
+        }
+        out
+    }
+}
+
+/// The first 12 hex digits of a digest, for messages.
+pub fn short(digest: &str) -> &str {
+    digest.get(..12).unwrap_or(digest)
+}
+
+/// `unwrap.json` (`schemas/unwrap.schema.json`): what a panorama folder was made from and how.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// [`crate::formats::UNWRAP`].
+    pub format: String,
+    /// The frames or set manifest that was unwrapped, as given (None: image paths were given).
+    pub manifest: Option<PathBuf>,
+    /// The calibration file, as given.
+    pub calibration: PathBuf,
+    /// [`Unwrapping::calibration_sha256`].
+    pub calibration_sha256: String,
+    /// The sampling filter.
+    pub filter: Filter,
+    /// Panorama height, width.
+    pub size: [u32; 2],
+    /// Whether the calibration's mask rectangles were painted black.
+    pub masks: bool,
+    /// The building's K_b (m) from the sets.json beside the manifest.
+    pub k_b: Option<f64>,
+    /// Where K_b came from.
+    pub k_b_origin: Option<String>,
+}
+
+impl Provenance {
+    /// How the panoramas were made.
+    pub fn unwrapping(&self) -> Unwrapping {
+        Unwrapping {
+            calibration_sha256: self.calibration_sha256.clone(),
+            filter: self.filter,
+            size: self.size,
+            masks: self.masks,
+        }
+    }
+}
+
+/// The provenance `unwrap.json` of the panorama folder beside `manifest`, when there is one.
+///
+/// # Errors
+/// An unreadable `unwrap.json`, or one of an older format (which recorded no calibration checksum).
+pub fn provenance_beside(manifest: &Path) -> Result<Option<Provenance>> {
+    let path = manifest
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join("unwrap.json");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    read_provenance(&path).map(Some)
+}
+
+fn read_provenance(path: &Path) -> Result<Provenance> {
+    let v: serde_json::Value = crate::files::read_json(path)?;
+    let found = v["format"].as_str().unwrap_or("(none)");
+    if found != crate::formats::UNWRAP {
+        return Err(Error::format(
+            path,
+            None,
+            format!(
+                "format `{found}`, but this coldforge reads `{}`: written by an older coldforge, it records no calibration checksum; rewrite the panoramas with `coldforge unwrap --force`",
+                crate::formats::UNWRAP
+            ),
+        ));
+    }
+    serde_json::from_value(v).map_err(|e| Error::format(path, None, e.to_string()))
+}
+
+/// Refuses to reuse `out` when its panoramas were made otherwise than this run would make them: the
+/// recorded unwrapping must be this run's, and every panorama kept must have this run's size. Two inputs
+/// that would be written to one file are refused too.
+fn check_reuse(o: &Options, jobs: &[Job], wanted: &Unwrapping) -> Result<()> {
+    let mut targets: std::collections::HashMap<&Path, &Path> = std::collections::HashMap::new();
+    for job in jobs {
+        if let Some(first) = targets.insert(&job.target, &job.source) {
+            return Err(Error::invalid(format!(
+                "{} and {} would both be written to {}: unwrap them into separate folders (or rename one)",
+                first.display(),
+                job.source.display(),
+                job.target.display()
+            )));
+        }
+    }
+    if o.force {
+        return Ok(());
+    }
+    let recorded = o.out.join("unwrap.json");
+    if recorded.is_file() {
+        let there = read_provenance(&recorded)?;
+        let differences = there.unwrapping().differences(wanted);
+        if !differences.is_empty() {
+            return Err(Error::invalid(format!(
+                "{} holds panoramas made otherwise: {}; use another --out, or --force to rewrite them",
+                o.out.display(),
+                differences.join("; ")
+            )));
+        }
+    }
+    // Without a record (an older folder, files put there by hand) each kept file is checked by size.
+    for job in jobs.iter().filter(|j| j.target.exists()) {
+        let (w, h) = image::image_dimensions(&job.target).map_err(|e| {
+            Error::image(
+                &job.target,
+                format!("cannot be read to be kept ({e}); remove it, or give --force"),
+            )
+        })?;
+        if [h, w] != wanted.size {
+            return Err(Error::image(
+                &job.target,
+                format!(
+                    "is {h}×{w}, but this run makes {}×{} panoramas: use another --out, or --force to rewrite them",
+                    wanted.size[0], wanted.size[1]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Unwraps the images and writes `panoramas.csv` (for a manifest) and `rejects.csv` (when some failed).
 /// A failed image does not stop the others: the report says how many failed and the first.
 ///
@@ -107,6 +288,8 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
             "nothing to unwrap: the manifest has no rows",
         ));
     }
+    let wanted = Unwrapping::of(&o.calib, o.filter, o.apply_masks);
+    check_reuse(o, &jobs, &wanted)?;
     // The map is built for the first image's size; every image must share it.
     let unwrapper = FrameUnwrapper::new(o.calib.clone(), o.filter);
     unwrapper
@@ -130,10 +313,14 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
         .filter_map(|(i, r)| r.as_ref().err().map(|e| (i, e)))
         .collect();
     let skipped = outcomes.iter().filter(|r| matches!(r, Ok(false))).count();
-    if let (Some((rows, extra)), Inputs::Manifest(csv)) = (&frames, &o.inputs) {
+    if let Some((rows, extra)) = &frames {
         write_panorama_manifest(&o.out, rows, extra, &outcomes)?;
-        write_provenance(o, csv)?;
     }
+    let manifest = match &o.inputs {
+        Inputs::Manifest(csv) => Some(csv.as_path()),
+        Inputs::Images(_) => None,
+    };
+    write_provenance(o, manifest, wanted)?;
     if !failures.is_empty() {
         manifest::write_csv(
             &o.out.join("rejects.csv"),
@@ -180,22 +367,27 @@ fn write_panorama_manifest(
     })
 }
 
-/// `unwrap.json` beside `panoramas.csv` (`schemas/unwrap.schema.json`): where the panoramas came from, and
-/// the building's K_b carried from the sets.json beside the manifest, so that `pairs` and `train` given
-/// `panoramas.csv` use the building's K_b ([`crate::sets::kb`]).
-fn write_provenance(o: &Options, manifest: &Path) -> Result<()> {
-    let kb = crate::sets::kb::recorded(manifest)?;
+/// `unwrap.json` (`schemas/unwrap.schema.json`): how the panoramas were made, and (from a manifest) the
+/// building's K_b carried from the sets.json beside it, so that `pairs` and `train` given `panoramas.csv`
+/// use the building's K_b ([`crate::sets::kb`]).
+fn write_provenance(o: &Options, manifest: Option<&Path>, unwrapping: Unwrapping) -> Result<()> {
+    let kb = match manifest {
+        Some(m) => crate::sets::kb::recorded(m)?,
+        None => None,
+    };
     crate::files::write_json(
         &o.out.join("unwrap.json"),
-        &serde_json::json!({
-            "format": crate::formats::UNWRAP,
-            "manifest": manifest,
-            "calibration": o.calib_path,
-            "filter": o.filter,
-            "size": [o.calib.height, o.calib.width],
-            "k_b": kb.as_ref().map(|k| k.metres),
-            "k_b_origin": kb.map(|k| k.origin),
-        }),
+        &Provenance {
+            format: crate::formats::UNWRAP.into(),
+            manifest: manifest.map(Path::to_path_buf),
+            calibration: o.calib_path.clone(),
+            calibration_sha256: unwrapping.calibration_sha256,
+            filter: unwrapping.filter,
+            size: unwrapping.size,
+            masks: unwrapping.masks,
+            k_b: kb.as_ref().map(|k| k.metres),
+            k_b_origin: kb.map(|k| k.origin),
+        },
     )
 }
 

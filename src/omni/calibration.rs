@@ -44,6 +44,23 @@ pub struct Calibration {
 }
 
 impl Calibration {
+    /// SHA-256 (hex) of what the unwrapped pixels depend on: every value but the confidence, and the
+    /// masks only when they are painted. Two files with the same values give the same digest.
+    pub fn digest(&self, masks_painted: bool) -> String {
+        use sha2::Digest as _;
+        let used = Calibration {
+            confidence: None,
+            masks: if masks_painted {
+                self.masks.clone()
+            } else {
+                Vec::new()
+            },
+            ..self.clone()
+        };
+        let bytes = serde_json::to_vec(&used).expect("a calibration serializes");
+        format!("{:x}", sha2::Sha256::digest(&bytes))
+    }
+
     /// Reads a calibration file, or the `camera` of a `synth.json`.
     ///
     /// # Errors

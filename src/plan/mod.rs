@@ -191,7 +191,16 @@ fn draw_with(
             effects.push(item.to_string());
             continue;
         };
-        let (name, args) = (&item[..open], item[open + 1..].trim_end_matches(')'));
+        // Exactly one closing parenthesis, last: `rotate(10..350` or `rotate(10))` is not a template.
+        let args = match item[open + 1..].strip_suffix(')') {
+            Some(args) if !args.contains(['(', ')']) => args,
+            _ => {
+                return Err(format!(
+                    "`{item}`: expected NAME(ARGS) with one closing parenthesis at the end"
+                ));
+            }
+        };
+        let name = &item[..open];
         let drawn: Vec<String> = args
             .split(',')
             .map(|arg| match arg.split_once('=') {
@@ -489,6 +498,12 @@ mod tests {
         assert!(bad.check().unwrap_err().contains("1ue"));
         // A range whose high end is out of bounds.
         assert!(plan("brightness(1..=900)", 1).check().is_err());
+        // A missing or doubled closing parenthesis, as `apply --recipe` refuses it.
+        for text in ["rotate(10..350", "rotate(10..350))", "rotate(1(0)"] {
+            let e = plan(text, 1).check().unwrap_err();
+            assert!(e.contains("closing parenthesis"), "{text}: {e}");
+        }
+        assert!(plan("rotate(10..350)", 1).check().is_ok());
         // Found by the fuzzer next: a real range for a whole-number parameter, whole at both ends.
         let real = plan(
             "light(shape=circle, cx=any, cy=any, size=15..540, peak=160, sign=-1)",

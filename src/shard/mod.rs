@@ -295,18 +295,27 @@ pub struct ShardInfo {
 
 /// Appends a tar member to `out`: its ustar header, its data, zeros to the next multiple of 512 bytes
 /// of the data (so members written one after another each start 512-byte aligned).
-fn tar_member(out: &mut Vec<u8>, name: &str, data: &[u8]) {
-    tar_header(out, name, data.len());
+fn tar_member(out: &mut Vec<u8>, name: &str, data: &[u8]) -> Result<()> {
+    tar_header(out, name, data.len())?;
     out.extend_from_slice(data);
     out.resize(out.len() + data.len().next_multiple_of(512) - data.len(), 0);
+    Ok(())
 }
 
 /// The 512-byte ustar header of a regular file `name` of `size` bytes (mode 0644, owner 0, time 0).
-fn tar_header(out: &mut Vec<u8>, name: &str, size: usize) {
+///
+/// # Errors
+/// A name the ustar header cannot hold (over 100 bytes; keys are bounded by
+/// [`crate::manifest::MAX_KEY_BYTES`], so only a caller that skipped that check meets it).
+fn tar_header(out: &mut Vec<u8>, name: &str, size: usize) -> Result<()> {
     let mut header = tar::Header::new_ustar();
-    header
-        .set_path(name)
-        .expect("sample member names are short and plain");
+    header.set_path(name).map_err(|e| {
+        Error::invalid(format!(
+            "tar member `{name}` ({} bytes): {e}; sample keys must be at most {} bytes",
+            name.len(),
+            crate::manifest::MAX_KEY_BYTES
+        ))
+    })?;
     header.set_size(size as u64);
     header.set_mode(0o644);
     header.set_mtime(0);
@@ -315,6 +324,7 @@ fn tar_header(out: &mut Vec<u8>, name: &str, size: usize) {
     header.set_entry_type(tar::EntryType::Regular);
     header.set_cksum();
     out.extend_from_slice(header.as_bytes());
+    Ok(())
 }
 
 /// One sample as `container` stores it: its tar members `KEY.<ext>`, `KEY.json` and, when a class is
@@ -334,24 +344,25 @@ pub fn sample_frame(
 ) -> Result<Vec<u8>> {
     let image_name = format!("{key}.{ext}");
     // The members after the image (each header, data, padding to 512 bytes).
-    let rest = |tar: &mut Vec<u8>| {
-        tar_member(tar, &format!("{key}.json"), meta_json);
+    let rest = |tar: &mut Vec<u8>| -> Result<()> {
+        tar_member(tar, &format!("{key}.json"), meta_json)?;
         if let Some(c) = class {
-            tar_member(tar, &format!("{key}.cls"), c.to_string().as_bytes());
+            tar_member(tar, &format!("{key}.cls"), c.to_string().as_bytes())?;
         }
+        Ok(())
     };
     if container == Container::TarZst && zstd.literals == Literals::Stored {
         // The image's bytes go into the frame as they are, never copied into a tar buffer.
         let mut head = Vec::with_capacity(512);
-        tar_header(&mut head, &image_name, image.len());
+        tar_header(&mut head, &image_name, image.len())?;
         let mut tail = Vec::with_capacity(3 * 512 + meta_json.len());
         tail.resize(image.len().next_multiple_of(512) - image.len(), 0);
-        rest(&mut tail);
+        rest(&mut tail)?;
         return frame::payload_stored(&head, image, &tail, zstd.level);
     }
     let mut tar = Vec::with_capacity(3 * 1024 + image.len() + meta_json.len());
-    tar_member(&mut tar, &image_name, image);
-    rest(&mut tar);
+    tar_member(&mut tar, &image_name, image)?;
+    rest(&mut tar)?;
     container.seal(tar, zstd)
 }
 
@@ -930,7 +941,9 @@ mod tests {
     fn members_must_be_image_json_then_an_optional_class_number() {
         let frame = |parts: &[(&str, &[u8])]| -> Vec<u8> {
             let mut out = Vec::new();
-            parts.iter().for_each(|(n, d)| tar_member(&mut out, n, d));
+            parts
+                .iter()
+                .for_each(|(n, d)| tar_member(&mut out, n, d).unwrap());
             out
         };
         let ok = frame(&[("a.png", b"x"), ("a.json", b"{}"), ("a.cls", b"7")]);

@@ -470,6 +470,20 @@ pub struct Loader {
     handle: Option<std::thread::JoinHandle<Duration>>,
     /// Time the consumer spent waiting for a batch.
     pub waited: Duration,
+    /// Time the loader spent idle, once it has ended.
+    idle: Duration,
+}
+
+/// The error of a loader thread that panicked, with its message.
+fn loader_panic(panic: &(dyn std::any::Any + Send)) -> crate::Error {
+    let message = panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into());
+    crate::Error::invalid(format!(
+        "the data loader's thread failed ({message}); the epoch was not finished, and nothing of it was saved"
+    ))
 }
 
 impl Loader {
@@ -540,26 +554,41 @@ impl Loader {
             receiver,
             handle: Some(handle),
             waited: Duration::ZERO,
+            idle: Duration::ZERO,
         }
     }
 
     /// The next batch, or None at the end.
     ///
     /// # Errors
-    /// The loader's error (an image that cannot be loaded).
+    /// The loader's error (an image that cannot be loaded), or its thread's failure: a loader that
+    /// ends by panicking is an error, never the end of the epoch.
     pub fn next_batch(&mut self) -> Option<Result<Batch>> {
         let t = Instant::now();
         let b = self.receiver.recv().ok();
         self.waited += t.elapsed();
+        if b.is_none() {
+            // The loader has ended: normally, or by a panic, which its join says.
+            if let Some(handle) = self.handle.take() {
+                match handle.join() {
+                    Ok(idle) => self.idle = idle,
+                    Err(panic) => return Some(Err(loader_panic(panic.as_ref()))),
+                }
+            }
+        }
         b
     }
 
     /// Stops the loader and returns the time it spent idle (blocked because the queue was full).
-    pub fn finish(mut self) -> Duration {
+    ///
+    /// # Errors
+    /// The loader's thread panicked.
+    pub fn finish(mut self) -> Result<Duration> {
         drop(std::mem::replace(&mut self.receiver, sync_channel(1).1));
-        self.handle
-            .take()
-            .map_or(Duration::ZERO, |h| h.join().unwrap_or_default())
+        match self.handle.take() {
+            None => Ok(self.idle),
+            Some(h) => h.join().map_err(|panic| loader_panic(panic.as_ref())),
+        }
     }
 }
 

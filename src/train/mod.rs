@@ -6,6 +6,7 @@
 //! (`backend`).
 
 pub mod backend;
+pub mod commit;
 pub mod data;
 pub mod eval;
 pub mod evaluate;

@@ -3,6 +3,7 @@
 //! metrics.csv, checkpoints, state.json (for --resume and Ctrl-C), loss.png.
 
 use super::backend::Compute;
+use super::commit::Commit;
 use super::data::{Batch, Images, InputSpec, Loader};
 use super::loss::contrastive;
 use super::model::{Branch, ModelSpec};
@@ -441,12 +442,34 @@ fn load_all_but_last_layer(model: &mut Branch, path: &Path) -> Result<String> {
 }
 
 /// Where a run stands (state.json): epochs finished, and steps into the next one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct RunState {
     /// Epochs finished.
     pub epochs_done: usize,
     /// Steps of the next epoch already taken (after a Ctrl-C).
     pub steps_done: usize,
+    /// What those steps measured, so that the epoch's metrics row covers the whole epoch when it is
+    /// resumed (absent when no step of the next epoch is taken).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub partial: Option<PartialEpoch>,
+}
+
+/// The sums of an epoch's steps taken so far.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PartialEpoch {
+    /// The sum of the trained steps' losses.
+    pub loss_sum: f64,
+    /// Steps trained (a step whose every sample was damaged is taken, not trained).
+    pub trained: usize,
+    /// Pairs trained.
+    pub pairs: usize,
+    /// Seconds spent.
+    pub seconds: f64,
+    /// Seconds the trainer waited for data.
+    pub waited: f64,
+    /// Seconds the loader waited for the trainer.
+    pub idle: f64,
 }
 
 /// One metrics.csv row.
@@ -626,13 +649,17 @@ pub fn train(
     mut on_step: impl FnMut(usize, usize, f32),
 ) -> Result<Ended> {
     std::fs::create_dir_all(run.dir.join("checkpoints")).map_err(|e| Error::io(&run.dir, e))?;
+    // A run killed while its files changed: finish the change it committed, or drop the one it had not.
+    super::commit::recover(&run.dir)?;
     let mut state = run.read_state()?;
     if run.model().exists() {
         trainer.load(&run.model(), &run.optim())?;
     } else {
         // The initial weights: `--epochs 0` gives an untrained baseline to evaluate.
-        trainer.save(&run.model(), &run.optim())?;
-        save_model(trainer.model(), &run.checkpoint(0))?;
+        let mut commit = Commit::begin(&run.dir)?;
+        trainer.save(&commit.stage(&run.model()), &commit.stage(&run.optim()))?;
+        save_model(trainer.model(), &commit.stage(&run.checkpoint(0)))?;
+        commit.finish()?;
     }
     let sampler = Arc::new(sampler);
     let images = Arc::new((images, None));
@@ -666,14 +693,22 @@ pub fn train(
                 3,
             ),
         };
-        let (mut loss_sum, mut steps, mut trained, mut pairs) = (0.0f64, 0usize, 0usize, 0usize);
+        // The epoch's sums so far: a resumed epoch continues those of its first part.
+        let mut sums = state.partial.unwrap_or_default();
+        let mut steps = 0usize;
+        let mut skipped: Vec<[String; 4]> = Vec::new();
         let mut interrupted = false;
         while let Some(batch) = loader.next_batch() {
             let batch = batch?;
             let step = state.steps_done + steps + 1;
-            if !batch.skipped.is_empty() {
-                append_skipped(run, epoch + 1, step, &batch.skipped)?;
-            }
+            skipped.extend(batch.skipped.iter().map(|(key, error)| {
+                [
+                    (epoch + 1).to_string(),
+                    step.to_string(),
+                    key.clone(),
+                    error.clone(),
+                ]
+            }));
             if batch.len == 0 {
                 // Every sample of the batch was damaged and left out: the step is spent, untrained.
                 steps += 1;
@@ -688,54 +723,95 @@ pub fn train(
             let loss = trainer.step(&batch, config.input());
             if !loss.is_finite() {
                 return Err(Error::invalid(format!(
-                    "the loss became {loss} at epoch {} step {}: lower --lr",
+                    "the loss became {loss} at epoch {} step {}: lower the learning rate",
                     epoch + 1,
                     state.steps_done + steps + 1
                 )));
             }
-            loss_sum += f64::from(loss);
-            trained += 1;
+            sums.loss_sum += f64::from(loss);
+            sums.trained += 1;
             steps += 1;
-            pairs += batch.len;
+            sums.pairs += batch.len;
             on_step(epoch + 1, state.steps_done + steps, loss);
             if stop.load(Ordering::SeqCst) && state.steps_done + steps < steps_per_epoch {
                 interrupted = true;
                 break;
             }
         }
-        let waited = loader.waited;
-        let idle = loader.finish();
-        let seconds = started.elapsed().as_secs_f64();
-        trainer.save(&run.model(), &run.optim())?;
+        sums.waited += loader.waited.as_secs_f64();
+        sums.idle += loader.finish()?.as_secs_f64();
+        sums.seconds += started.elapsed().as_secs_f64();
+        if !interrupted && state.steps_done + steps != steps_per_epoch {
+            // The loader ended early without an error of its own: never an epoch marked done short.
+            return Err(Error::invalid(format!(
+                "the data loader of epoch {} ended after {} of its {steps_per_epoch} steps",
+                epoch + 1,
+                state.steps_done + steps
+            )));
+        }
+        let mut commit = Commit::begin(&run.dir)?;
+        trainer.save(&commit.stage(&run.model()), &commit.stage(&run.optim()))?;
+        if !skipped.is_empty() {
+            commit.write(
+                &run.skipped(),
+                &with_rows(&run.skipped(), &SKIPPED_COLUMNS, &skipped)?,
+            )?;
+        }
         if interrupted {
             state.steps_done += steps;
-            crate::files::write_json(&run.state(), &state)?;
+            state.partial = Some(sums);
+            commit.write(&run.state(), &json_bytes(&state))?;
+            commit.finish()?;
             return Ok(Ended::Interrupted(state));
         }
-        save_model(trainer.model(), &run.checkpoint(epoch + 1))?;
-        append_metrics(
-            run,
-            &EpochMetrics {
-                epoch: epoch + 1,
-                loss: loss_sum / trained.max(1) as f64,
-                pairs,
-                pairs_per_s: pairs as f64 / seconds,
-                seconds,
-                data_wait_share: waited.as_secs_f64() / seconds,
-                loader_idle_share: idle.as_secs_f64() / seconds,
-            },
+        save_model(trainer.model(), &commit.stage(&run.checkpoint(epoch + 1)))?;
+        let row = EpochMetrics {
+            epoch: epoch + 1,
+            loss: sums.loss_sum / sums.trained.max(1) as f64,
+            pairs: sums.pairs,
+            pairs_per_s: sums.pairs as f64 / sums.seconds,
+            seconds: sums.seconds,
+            data_wait_share: sums.waited / sums.seconds,
+            loader_idle_share: sums.idle / sums.seconds,
+        };
+        commit.write(
+            &run.metrics(),
+            &with_rows(&run.metrics(), &METRICS_COLUMNS, &[row.cells()])?,
         )?;
         state = RunState {
             epochs_done: epoch + 1,
             steps_done: 0,
+            partial: None,
         };
-        crate::files::write_json(&run.state(), &state)?;
+        commit.write(&run.state(), &json_bytes(&state))?;
+        commit.finish()?;
         crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
         if stop.load(Ordering::SeqCst) && state.epochs_done < config.epochs {
             return Ok(Ended::Interrupted(state));
         }
     }
     Ok(Ended::Finished)
+}
+
+fn json_bytes<T: Serialize>(value: &T) -> Vec<u8> {
+    let mut bytes = serde_json::to_vec_pretty(value).expect("a run file serializes");
+    bytes.push(b'\n');
+    bytes
+}
+
+impl EpochMetrics {
+    /// The row's cells, in [`METRICS_COLUMNS`] order.
+    fn cells(&self) -> [String; 7] {
+        [
+            self.epoch.to_string(),
+            self.loss.to_string(),
+            self.pairs.to_string(),
+            format!("{:.3}", self.pairs_per_s),
+            format!("{:.3}", self.seconds),
+            format!("{:.4}", self.data_wait_share),
+            format!("{:.4}", self.loader_idle_share),
+        ]
+    }
 }
 
 /// The columns of metrics.csv.
@@ -752,57 +828,32 @@ pub const METRICS_COLUMNS: [&str; 7] = [
 /// The columns of skipped.csv.
 pub const SKIPPED_COLUMNS: [&str; 4] = ["epoch", "step", "key", "error"];
 
-/// Appends the samples a batch left out to skipped.csv.
-fn append_skipped(
-    run: &RunDir,
-    epoch: usize,
-    step: usize,
-    skipped: &[(String, String)],
-) -> Result<()> {
-    use std::io::Write;
-    let path = run.skipped();
-    let new = !path.exists();
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .map_err(|e| Error::io(&path, e))?;
-    let mut w = csv::Writer::from_writer(Vec::new());
-    let failed = |e: csv::Error| Error::format(&path, None, format!("cannot write: {e}"));
-    if new {
-        w.write_record(SKIPPED_COLUMNS).map_err(failed)?;
+/// A CSV file's bytes with `rows` added: its present bytes (or the header, for a new file), then the
+/// rows.
+///
+/// # Errors
+/// A file that cannot be read, a row that cannot be written.
+fn with_rows<const N: usize>(
+    path: &Path,
+    columns: &[&str; N],
+    rows: &[[String; N]],
+) -> Result<Vec<u8>> {
+    let present = path.exists();
+    let old = if present {
+        std::fs::read(path).map_err(|e| Error::io(path, e))?
+    } else {
+        Vec::new()
+    };
+    let mut w = csv::Writer::from_writer(old);
+    let failed = |e: csv::Error| Error::format(path, None, format!("cannot write: {e}"));
+    if !present {
+        w.write_record(columns).map_err(failed)?;
     }
-    for (key, error) in skipped {
-        w.write_record([&epoch.to_string(), &step.to_string(), key, error])
-            .map_err(failed)?;
+    for row in rows {
+        w.write_record(row).map_err(failed)?;
     }
-    let bytes = w
-        .into_inner()
-        .map_err(|e| Error::format(&path, None, e.to_string()))?;
-    let mut file = file;
-    file.write_all(&bytes).map_err(|e| Error::io(&path, e))
-}
-
-fn append_metrics(run: &RunDir, m: &EpochMetrics) -> Result<()> {
-    use std::io::Write;
-    let path = run.metrics();
-    let new = !path.exists();
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .map_err(|e| Error::io(&path, e))?;
-    let mut text = String::new();
-    if new {
-        text.push_str(&METRICS_COLUMNS.join(","));
-        text.push('\n');
-    }
-    text.push_str(&format!(
-        "{},{},{},{:.3},{:.3},{:.4},{:.4}\n",
-        m.epoch, m.loss, m.pairs, m.pairs_per_s, m.seconds, m.data_wait_share, m.loader_idle_share
-    ));
-    f.write_all(text.as_bytes())
-        .map_err(|e| Error::io(&path, e))
+    w.into_inner()
+        .map_err(|e| Error::format(path, None, e.to_string()))
 }
 
 #[cfg(test)]
