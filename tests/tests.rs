@@ -17,6 +17,7 @@ mod cli_pairs;
 mod cli_sets;
 mod cli_synth;
 mod cli_train;
+mod cli_trust;
 mod cli_unwrap;
 mod fuzz_corpus;
 mod golden;

@@ -37,13 +37,23 @@ pub struct ApplyArgs {
 /// Runs `apply`.
 pub fn run(args: &ApplyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let recipe = match (&args.recipe, &args.recipe_json) {
-        (Some(text), _) => Recipe::parse(text)?,
+        // A malformed recipe text is a malformed value: a usage error (exit 2).
+        (Some(text), _) => Recipe::parse(text).map_err(|e| crate::cli::Exit {
+            code: crate::cli::EXIT_USAGE,
+            message: e.to_string(),
+        })?,
         (None, Some(file)) => {
             let json = std::fs::read_to_string(file)
                 .with_context(|| format!("cannot read {}", file.display()))?;
             Recipe::from_json(&json).map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?
         }
-        (None, None) => bail!("give --recipe TEXT or --recipe-json FILE"),
+        (None, None) => {
+            return Err(crate::cli::Exit {
+                code: crate::cli::EXIT_USAGE,
+                message: "give --recipe TEXT or --recipe-json FILE".into(),
+            }
+            .into());
+        }
     };
     let img = image::open(&args.input)
         .with_context(|| format!("cannot read the image {}", args.input.display()))?

@@ -247,7 +247,22 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             rundir.skipped().display()
         );
     }
+    let losses = rundir.read_losses()?;
+    // What --json prints: the run's state, its losses and (when asked) its evaluation.
+    let summary = |state: run::RunState, finished: bool, evaluation: Option<serde_json::Value>| {
+        print_json(&serde_json::json!({
+            "out": &args.out,
+            "finished": finished,
+            "epochs_done": state.epochs_done,
+            "steps_done": state.steps_done,
+            "losses": losses.iter().map(|(e, l)| serde_json::json!({"epoch": e, "loss": l})).collect::<Vec<_>>(),
+            "evaluation": evaluation,
+        }))
+    };
     if let Ended::Interrupted(s) = ended {
+        if global.json {
+            return summary(s, false, None);
+        }
         println!(
             "interrupted: saved after {} epoch(s) and {} step(s); continue with `coldforge train --out {} --resume`",
             s.epochs_done,
@@ -260,30 +275,43 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         "run: {} (model.bpk, metrics.csv, loss.png)",
         args.out.display()
     ));
+    let done = run::RunState {
+        epochs_done: config.epochs,
+        ..Default::default()
+    };
     if config.objective == Objective::Classify {
+        let mut evaluation = None;
         if let Some(data) = &args.eval_data {
-            classify_and_report(
+            evaluation = Some(classify_and_report(
                 &rundir,
                 std::slice::from_ref(data),
                 args.device.into(),
                 global,
-            )?;
+            )?);
         }
-        return Ok(());
+        return if global.json {
+            summary(done, true, evaluation)
+        } else {
+            Ok(())
+        };
     }
+    let mut evaluation = None;
     if let Some(pairs) = &args.eval_pairs {
         let data = args
             .eval_data
             .clone()
             .unwrap_or_else(|| config.data.path.clone());
-        evaluate_and_report(
+        evaluation = Some(evaluate_and_report(
             &rundir,
             pairs,
             &data,
             args.threshold,
             args.device.into(),
             global,
-        )?;
+        )?);
+    }
+    if global.json {
+        return summary(done, true, evaluation);
     }
     Ok(())
 }
@@ -348,7 +376,12 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
                 args.model.display()
             );
         }
-        return classify_and_report(&rundir, &args.data, args.device.into(), global);
+        let report = classify_and_report(&rundir, &args.data, args.device.into(), global)?;
+        return if global.json {
+            print_json(&report)
+        } else {
+            Ok(())
+        };
     }
     let Some(pairs) = &args.pairs else {
         bail!("--pairs CSV is needed to evaluate a Siamese run (make one with `coldforge pairs`)");
@@ -356,14 +389,18 @@ pub fn run_evaluate(args: &EvaluateArgs, global: &GlobalArgs) -> anyhow::Result<
     let [data] = args.data.as_slice() else {
         bail!("a Siamese run is evaluated on one --data (the pairs' images)");
     };
-    evaluate_and_report(
+    let report = evaluate_and_report(
         &rundir,
         pairs,
         data,
         args.threshold,
         args.device.into(),
         global,
-    )
+    )?;
+    if global.json {
+        print_json(&report)?;
+    }
+    Ok(())
 }
 
 fn evaluate_and_report(
@@ -373,16 +410,13 @@ fn evaluate_and_report(
     threshold: f64,
     device: Compute,
     global: &GlobalArgs,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<serde_json::Value> {
     let report = evaluate::evaluate_pairs(rundir, pairs, data, threshold, device, &global.bars())?;
-    if global.json {
-        return print_json(&report);
-    }
-    if !global.quiet {
+    if !global.quiet && !global.json {
         print_table(report.arch.name(), &report.result);
         println!("  written: {}", rundir.dir.join("eval.json").display());
     }
-    Ok(())
+    Ok(serde_json::to_value(&report)?)
 }
 
 /// Classifies the test sets with a room classifier and prints its accuracy per set and condition.
@@ -391,15 +425,12 @@ fn classify_and_report(
     data: &[PathBuf],
     device: Compute,
     global: &GlobalArgs,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<serde_json::Value> {
     let report = evaluate::evaluate_classifier(rundir, data, device, &global.bars())?;
-    if global.json {
-        return print_json(&report);
-    }
-    if !global.quiet {
+    if !global.quiet && !global.json {
         print_classify(&report, &rundir.dir.join("classify-eval.json"));
     }
-    Ok(())
+    Ok(serde_json::to_value(&report)?)
 }
 
 /// The paper's accuracy table layout: network, global, same-room and different-room accuracy.

@@ -44,7 +44,9 @@ impl Commit {
     /// Where to write the new version of `target` (a path inside the run folder); it is put in place by
     /// [`Commit::finish`].
     pub fn stage(&mut self, target: &Path) -> PathBuf {
-        let name = self.files.len().to_string();
+        // The target's own name after a number: a writer that adds an extension it misses finds it.
+        let file = target.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let name = format!("{}-{file}", self.files.len());
         let relative = target
             .strip_prefix(&self.run)
             .unwrap_or(target)
@@ -159,7 +161,7 @@ mod tests {
         let list = serde_json::to_vec(&c.files).unwrap();
         std::fs::write(c.staging.join(LIST), list).unwrap();
         std::fs::rename(&c.staging, run.join(COMMITTED)).unwrap();
-        std::fs::rename(run.join(COMMITTED).join("0"), run.join("a")).unwrap();
+        std::fs::rename(run.join(COMMITTED).join("0-a"), run.join("a")).unwrap();
         recover(run).unwrap();
         assert_eq!(std::fs::read_to_string(run.join("a")).unwrap(), "newest a");
         assert_eq!(
