@@ -32,13 +32,15 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
-    /// Starts writing `target`: creates and locks a new temporary beside it, after removing a killed
-    /// run's temporaries from that folder (once per folder and process).
+    /// Starts writing `target`: creates its folder (and parents) when missing, then creates and locks a
+    /// new temporary beside it, after removing a killed run's temporaries from that folder (once per
+    /// folder and process).
     ///
     /// # Errors
-    /// The folder cannot be written (naming it).
+    /// The folder cannot be made or written (naming it).
     pub fn create(target: &Path) -> Result<Self> {
         let folder = folder_of(target);
+        create_dir(&folder)?;
         clean_once(&folder)?;
         let name = target
             .file_name()

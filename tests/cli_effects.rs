@@ -53,7 +53,8 @@ fn apply_writes_the_recipe_result_as_png_or_jpeg() {
 fn apply_errors_point_at_the_problem() {
     let wd = Workdir::new();
     let input = photo();
-    let err = wd.fails(&[
+    // A malformed recipe text is a malformed value: a usage error (exit 2).
+    let err = wd.usage_error(&[
         "apply",
         "--recipe",
         "brightness(-50); blurr",
@@ -63,7 +64,7 @@ fn apply_errors_point_at_the_problem() {
     assert_contains!(err, "unknown effect `blurr`");
     assert_contains!(err, "^^^^^");
     assert_contains!(
-        wd.fails(&[
+        wd.usage_error(&[
             "apply",
             "--recipe",
             "light(shape=circle, cx=1, cy=1, size=20, peak=4, sign=1)",

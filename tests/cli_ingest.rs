@@ -218,7 +218,7 @@ fn bad_input_is_rejected_with_reasons_and_nothing_is_lost() {
     has("seq2_sunny2", "cannot read");
     has(
         "copies/cold-freiburg/part_a/seq2_cloudy3/omni_cam",
-        "duplicate of the sequence at",
+        "a copy of the sequence at",
     );
 
     let frames = coldforge::manifest::read_frames(&wd.join("m/frames.csv")).unwrap();

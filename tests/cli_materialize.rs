@@ -162,7 +162,7 @@ fn workers_and_merge_give_the_single_run() {
         "3 workers + merge = one run"
     );
     assert_contains!(
-        wd.fails(&[
+        wd.usage_error(&[
             "materialize",
             "--plan",
             "plan.json",

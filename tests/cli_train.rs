@@ -183,7 +183,18 @@ fn bad_settings_fail_with_a_reason() {
         fails(&["--arch", "alexnet", "--input", "32x128"]),
         "too small for alexnet"
     );
-    assert_contains!(fails(&["--head", "500-0-5"]), "head `500-0-5`");
+    assert_contains!(
+        wd.usage_error(&[
+            "train",
+            "--out",
+            "x",
+            "--data",
+            "p/panoramas.csv",
+            "--head",
+            "500-0-5"
+        ]),
+        "head `500-0-5`"
+    );
     assert_contains!(
         fails(&["--pretrained", "w.pth"]),
         "simple2 has no torchvision feature layout"
@@ -534,7 +545,7 @@ fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
         "nothing is written for a refused run"
     );
     assert_contains!(
-        wd.fails(&simple1(&["--max-memory", "lots"])),
+        wd.usage_error(&simple1(&["--max-memory", "lots"])),
         "--max-memory lots: give a size such as 8GiB"
     );
     // A run that fits says what it will take.
@@ -547,4 +558,138 @@ fn the_memory_estimate_holds_to_measured_peaks_and_refuses_what_cannot_fit() {
         "1GiB",
     ]));
     assert_contains!(out, "memory: a step needs about");
+}
+
+/// QUICK with another number of pairs per epoch.
+fn quick_with_pairs(pairs: &str) -> Vec<&str> {
+    QUICK.map(|a| if a == "160" { pairs } else { a }).to_vec()
+}
+
+/// metrics.csv's columns that do not depend on the machine's speed: epoch, loss, pairs.
+fn metrics_without_timing(wd: &Workdir, run: &str) -> Vec<String> {
+    std::fs::read_to_string(wd.join(run).join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').take(3).collect::<Vec<_>>().join(","))
+        .collect()
+}
+
+/// Starts `coldforge train` of `run` (a new run, or `--resume` once its config.json is there).
+fn start_or_resume(wd: &Workdir, run: &str, pairs: &str, epochs: &str) -> std::process::Child {
+    let mut args: Vec<String> = vec!["train".into(), "--out".into(), run.into()];
+    if wd.join(run).join("config.json").exists() {
+        args.push("--resume".into());
+    } else {
+        args.extend(quick_with_pairs(pairs).iter().map(|s| s.to_string()));
+        args.extend(["--epochs".to_string(), epochs.to_string()]);
+    }
+    std::process::Command::new(env!("CARGO_BIN_EXE_coldforge"))
+        .args(&args)
+        .current_dir(wd.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// Case 7 of "Nothing silently wrong": an epoch interrupted part-way (Ctrl-C) and resumed has the
+/// metrics row a straight run writes (its pairs and mean loss over the whole epoch), not its second
+/// part's.
+#[test]
+fn an_epoch_resumed_part_way_has_the_straight_runs_metrics_row() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    let mut args = vec!["train", "--out", "straight", "--epochs", "2"];
+    args.extend(quick_with_pairs("960"));
+    wd.ok(&args);
+    let straight = metrics_without_timing(&wd, "straight");
+    assert_eq!(straight.len(), 3, "{straight:?}");
+    let mut rng = coldforge::seed::rng(47);
+    let mut mid_epoch = 0;
+    for attempt in 0..4 {
+        let run = format!("stopped-{attempt}");
+        let child = start_or_resume(&wd, &run, "960", "2");
+        let t = std::time::Instant::now();
+        while !wd.join(&run).join("checkpoints/epoch-000.bpk").exists()
+            && t.elapsed().as_secs() < 60
+        {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let delay = rand::Rng::random_range(&mut rng, 0..250);
+        std::thread::sleep(std::time::Duration::from_millis(delay));
+        crate::util::send_signal(&child, 2);
+        assert!(child.wait_with_output().unwrap().status.success());
+        let state: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(wd.join(&run).join("state.json"))
+                .unwrap_or_else(|_| br#"{"epochs_done": 2, "steps_done": 0}"#.to_vec()),
+        )
+        .unwrap();
+        if state["steps_done"].as_u64().unwrap_or(0) > 0 {
+            mid_epoch += 1;
+        }
+        wd.ok(&["train", "--out", &run, "--resume"]);
+        assert_eq!(
+            metrics_without_timing(&wd, &run),
+            straight,
+            "stopped after {delay} ms"
+        );
+        assert_eq!(
+            std::fs::read(wd.join(&run).join("model.bpk")).unwrap(),
+            std::fs::read(wd.join("straight/model.bpk")).unwrap()
+        );
+    }
+    assert!(
+        mid_epoch > 0,
+        "no attempt stopped part-way through an epoch"
+    );
+}
+
+/// Case 19: `train` killed (SIGKILL: no chance to save) at random moments and resumed each time ends
+/// with the straight run's weights and metrics.csv — never an epoch trained twice or a row appended
+/// twice.
+#[test]
+fn train_killed_at_random_moments_and_resumed_equals_a_straight_run() {
+    let wd = Workdir::new();
+    panoramas(&wd);
+    let mut args = vec!["train", "--out", "straight", "--epochs", "3"];
+    args.extend(quick_with_pairs("480"));
+    let started = std::time::Instant::now();
+    wd.ok(&args);
+    let whole = started.elapsed().as_millis() as u64;
+    let mut rng = coldforge::seed::rng(19);
+    let mut kills = 0;
+    for _ in 0..12 {
+        let mut child = start_or_resume(&wd, "killed", "480", "3");
+        let delay = rand::Rng::random_range(&mut rng, 0..whole.max(50));
+        std::thread::sleep(std::time::Duration::from_millis(delay));
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        crate::util::send_signal(&child, 9);
+        child.wait().unwrap();
+        kills += 1;
+    }
+    // Finish it (a run whose first start was killed before its config.json is started again).
+    let mut child = start_or_resume(&wd, "killed", "480", "3");
+    assert!(child.wait().unwrap().success());
+    assert!(kills > 0);
+    assert_eq!(
+        metrics_without_timing(&wd, "killed"),
+        metrics_without_timing(&wd, "straight"),
+        "after {kills} kill(s)"
+    );
+    assert_eq!(
+        std::fs::read(wd.join("killed/model.bpk")).unwrap(),
+        std::fs::read(wd.join("straight/model.bpk")).unwrap(),
+        "after {kills} kill(s)"
+    );
+    for e in 0..=3 {
+        let name = format!("checkpoints/epoch-{e:03}.bpk");
+        assert_eq!(
+            std::fs::read(wd.join("killed").join(&name)).unwrap(),
+            std::fs::read(wd.join("straight").join(&name)).unwrap(),
+            "{name}"
+        );
+    }
+    assert!(!wd.join("killed/.commit-staging").exists());
 }

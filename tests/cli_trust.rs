@@ -466,5 +466,8 @@ fn get_regenerates_from_omni_frames_with_the_recorded_calibration() {
         wd.ok(&strs(&get(Some("c1.json")))),
         "identical to the stored bytes"
     );
-    assert_contains!(wd.fails(&strs(&get(Some("c2.json")))), "calibration: sha256");
+    assert_contains!(
+        wd.fails(&strs(&get(Some("c2.json")))),
+        "calibration: sha256"
+    );
 }

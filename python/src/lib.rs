@@ -119,17 +119,18 @@ struct Shards {
 }
 
 impl Shards {
+    /// Sample `key`: KeyError for a key the dataset does not hold; ValueError (naming the file) for one
+    /// it holds that cannot be read — a damaged table or shard is never taken for a missing key.
     fn read(&self, py: Python<'_>, key: &str) -> PyResult<(Vec<u8>, Vec<u8>)> {
         let table = &self.table;
-        let candidates = py.detach(|| table.candidates(key)).map_err(py_err)?;
-        if candidates.is_empty() {
-            return Err(PyKeyError::new_err(format!(
+        match py.detach(|| table.read_if_held(key)).map_err(py_err)? {
+            Some(sample) => Ok(sample),
+            None => Err(PyKeyError::new_err(format!(
                 "{}: no sample with key `{key}` ({} samples)",
                 self.dir.display(),
                 table.len()
-            )));
+            ))),
         }
-        py.detach(|| table.read(key)).map_err(py_err)
     }
 }
 
@@ -155,8 +156,8 @@ impl Shards {
         self.table.len() as usize
     }
 
-    fn __contains__(&self, py: Python<'_>, key: &str) -> bool {
-        py.detach(|| self.table.contains(key))
+    fn __contains__(&self, py: Python<'_>, key: &str) -> PyResult<bool> {
+        py.detach(|| self.table.contains(key)).map_err(py_err)
     }
 
     /// Every key, sorted (made from `materialize.json`: the dataset's sources × variants).

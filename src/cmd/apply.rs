@@ -1,7 +1,7 @@
 //! `coldforge apply`: one recipe on one image.
 
 use crate::cli::GlobalArgs;
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Args;
 use coldforge::augment::Recipe;
 use std::path::PathBuf;

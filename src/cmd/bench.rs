@@ -119,7 +119,8 @@ pub struct TrainBench {
     #[arg(long, default_value_t = 3, value_name = "N")]
     pub steps: usize,
     /// The adaptive pool before the head, as `train --pool`: HxW, or none (the paper's flattening).
-    /// The default, 4x16, is the network bench/train_torch.py builds, so the figures compare.
+    /// The default, 4x16, is the network bench/train_torch.py builds, so the figures compare; it is not
+    /// `train`'s default (none): give --pool none to time the network `coldforge train` trains by default.
     #[arg(long, default_value = "4x16", value_name = "none|HxW", value_parser = crate::cli::args::pool_value)]
     pub pool: String,
     /// Run one configuration `ARCH@HxW` in this process (what the benchmark starts for each).
@@ -377,10 +378,15 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
     device.require_built()?;
     if !global.json {
         println!(
-            "bench train: batch {} pairs (2 × {} images), pool {}, {} timed steps, backend {}, {threads} threads",
+            "bench train: batch {} pairs (2 × {} images), pool {}{}, {} timed steps, backend {}, {threads} threads",
             b.batch,
             b.batch,
             b.pool,
+            if b.pool == "none" {
+                " (train's default)"
+            } else {
+                " (bench/train_torch.py's network; `train` trains with --pool none unless told)"
+            },
             b.steps,
             device.backend(),
         );

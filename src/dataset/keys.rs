@@ -353,6 +353,8 @@ pub struct KeyTable {
     file: std::fs::File,
     header: Header,
     start: u64,
+    /// The folder's materialize.json, read the first time a key is not found (None: unreadable).
+    config: std::sync::OnceLock<Option<super::Config>>,
 }
 
 impl KeyTable {
@@ -414,6 +416,7 @@ impl KeyTable {
             file,
             header,
             start,
+            config: std::sync::OnceLock::new(),
         })
     }
 
@@ -480,13 +483,42 @@ impl KeyTable {
     /// A key the folder lacks; a missing, truncated or damaged shard, or a table that does not match it
     /// (naming the shard and key).
     pub fn read(&self, key: &str) -> Result<(Vec<u8>, Vec<u8>)> {
-        let candidates = self.candidates(key)?;
-        if candidates.is_empty() {
-            return Err(Error::invalid(format!(
+        self.read_if_held(key)?.ok_or_else(|| {
+            Error::invalid(format!(
                 "{}: no sample with key `{key}` ({} samples)",
                 self.dir.display(),
                 self.header.records
-            )));
+            ))
+        })
+    }
+
+    /// Whether the folder's dataset (materialize.json) holds `key`; None when it cannot be read.
+    fn dataset_holds(&self, key: &str) -> Option<bool> {
+        self.config
+            .get_or_init(|| super::read_config(&self.dir).ok())
+            .as_ref()
+            .map(|c| c.holds(key))
+    }
+
+    /// Sample `key` as [`KeyTable::read`] gives it, or None when the folder's dataset does not hold it.
+    ///
+    /// # Errors
+    /// A key the dataset holds but the table has no record of (the table is damaged), and the errors of
+    /// [`KeyTable::read`] but the missing key.
+    pub fn read_if_held(&self, key: &str) -> Result<Option<(Vec<u8>, Vec<u8>)>> {
+        let candidates = self.candidates(key)?;
+        if candidates.is_empty() {
+            if self.dataset_holds(key) == Some(true) {
+                return Err(Error::format(
+                    &self.path,
+                    None,
+                    format!(
+                        "has no record of `{key}`, which the dataset holds (materialize.json): the table is damaged; rebuild it with `coldforge materialize --merge --out {}`",
+                        self.dir.display()
+                    ),
+                ));
+            }
+            return Ok(None);
         }
         let want = format!("{key}.{}", self.header.codec.ext());
         let mut last = None;
@@ -503,7 +535,9 @@ impl KeyTable {
             }
             let path = self.shard_path(r);
             match shard::read_sample(&path, self.header.container, r.offset, u64::from(r.length)) {
-                Ok(sample) if sample.image_name == want => return Ok((sample.image, sample.json)),
+                Ok(sample) if sample.image_name == want => {
+                    return Ok(Some((sample.image, sample.json)));
+                }
                 Ok(sample) => {
                     last = Some((
                         path,
@@ -517,6 +551,10 @@ impl KeyTable {
             }
         }
         let (path, m) = last.expect("at least one candidate");
+        if self.dataset_holds(key) == Some(false) {
+            // A record under the key's hash that is another key's (a hash shared): not this dataset's.
+            return Ok(None);
+        }
         Err(Error::image(
             &path,
             format!(
@@ -558,8 +596,11 @@ impl KeyTable {
     }
 
     /// Whether the folder holds `key` (its record found and its member named for it).
-    pub fn contains(&self, key: &str) -> bool {
-        self.read(key).is_ok()
+    ///
+    /// # Errors
+    /// A key the dataset holds that cannot be read (a damaged table or shard): never taken for "absent".
+    pub fn contains(&self, key: &str) -> Result<bool> {
+        self.read_if_held(key).map(|found| found.is_some())
     }
 
     /// Every record, in table order, streamed in blocks (for `verify`).

@@ -275,6 +275,20 @@ impl Config {
         sample_key(&self.sources[i as usize / variants], i as usize % variants)
     }
 
+    /// Whether `key` is one of the dataset's sample keys (`SOURCE-vNNN` of a source and a variant it
+    /// has).
+    pub fn holds(&self, key: &str) -> bool {
+        let Some(source) = source_of(key) else {
+            return false;
+        };
+        let variant = &key[source.len() + 2..];
+        variant.len() >= 3
+            && variant
+                .parse::<usize>()
+                .is_ok_and(|v| v < self.plan.variants() && sample_key(source, v) == key)
+            && self.sources.iter().any(|s| s == source)
+    }
+
     /// Every sample key, sorted.
     pub fn keys(&self) -> Vec<String> {
         let mut keys: Vec<String> = (0..self.total() as u32).map(|i| self.key_of(i)).collect();

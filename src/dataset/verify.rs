@@ -148,7 +148,28 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
         fingerprint = fingerprint.wrapping_add(f);
     }
     problems.extend(check_key_table(dir, index, fingerprint));
+    problems.extend(check_config(dir, index));
     problems
+}
+
+/// `materialize.json`, which readers of the folder (its keys, the pair sampler, the trainer) open:
+/// present, readable and the dataset index.json describes.
+fn check_config(dir: &Path, index: &Index) -> Option<Problem> {
+    let problem = match super::read_config(dir) {
+        Ok(config) if config == index.config => return None,
+        Ok(config) => format!(
+            "differs from index.json's dataset in {}",
+            index.config.differences(&config).join("; ")
+        ),
+        Err(e) => format!("{e}"),
+    };
+    Some(Problem {
+        shard: "materialize.json".into(),
+        key: None,
+        problem: format!(
+            "{problem}: readers of the folder (keys, pairs, train) need it; `coldforge materialize` with the folder's arguments writes it again"
+        ),
+    })
 }
 
 /// Whether the key table finds `key` where its sidecar puts it (shard `s`, bytes `offset`+`length`);

@@ -45,7 +45,9 @@ impl Commit {
     /// [`Commit::finish`].
     pub fn stage(&mut self, target: &Path) -> PathBuf {
         // The target's own name after a number: a writer that adds an extension it misses finds it.
-        let file = target.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let file = target
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
         let name = format!("{}-{file}", self.files.len());
         let relative = target
             .strip_prefix(&self.run)

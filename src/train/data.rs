@@ -596,6 +596,28 @@ impl Loader {
 mod tests {
     use super::*;
 
+    /// A loader whose thread panics is an error for the consumer (never the end of the epoch), and for
+    /// `finish`; one that ends normally ends the stream.
+    #[test]
+    fn a_loader_thread_that_panics_is_an_error_not_the_end_of_the_epoch() {
+        let mut loader = Loader::spawn(2, |_emit| panic!("a source went missing"));
+        let e = loader
+            .next_batch()
+            .expect("an error, not the end")
+            .unwrap_err();
+        assert!(e.to_string().contains("a source went missing"), "{e}");
+        assert!(
+            loader.finish().is_ok(),
+            "the panic was reported once, by next_batch"
+        );
+        let loader = Loader::spawn(2, |_emit| panic!("later"));
+        std::thread::sleep(Duration::from_millis(50));
+        assert!(loader.finish().unwrap_err().to_string().contains("later"));
+        let mut loader = Loader::spawn(2, |_emit| {});
+        assert!(loader.next_batch().is_none());
+        assert!(loader.finish().is_ok());
+    }
+
     /// The direct formula, one output value at a time (what `to_input` computed before its loops were
     /// laid out for speed).
     fn reference(img: &RgbImage, h: usize, w: usize, imagenet: bool) -> Vec<f32> {

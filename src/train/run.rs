@@ -790,6 +790,8 @@ pub fn train(
             return Ok(Ended::Interrupted(state));
         }
     }
+    // Drawn again from metrics.csv: a run killed after its last commit may not have drawn it.
+    crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
     Ok(Ended::Finished)
 }
 
