@@ -15,7 +15,9 @@ docs/python.md describes the API; every error is a Python exception carrying the
 from __future__ import annotations
 
 import json as _json
+import multiprocessing as _mp
 import os as _os
+from multiprocessing import context as _mp_context
 from typing import Any, Callable, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as _np
@@ -188,6 +190,15 @@ class PairSampler(_Reopened):
         return f"coldforge.PairSampler({a['source']!r}, task={a['task']!r}, same={a['same']}, seed={a['seed']})"
 
 
+def _nonnegative(name: str, value: Any) -> int:
+    """`value` as a whole number ≥ 0, or a TypeError / ValueError naming the argument."""
+    if isinstance(value, bool) or not isinstance(value, (int, _np.integer)):
+        raise TypeError(f"{name}={value!r}: give a whole number")
+    if value < 0:
+        raise ValueError(f"{name}={value}: give a number ≥ 0")
+    return int(value)
+
+
 class PairDataset:
     """A map-style dataset of labelled pairs for PyTorch (or anything that indexes).
 
@@ -239,7 +250,9 @@ class PairDataset:
         )
         self._plan = plan
         self._plan_seed = plan_seed
-        self._epoch = int(epoch)
+        # The epoch lives in shared memory, which DataLoader worker processes inherit: `set_epoch` in
+        # the main process is seen by persistent workers too (they keep the dataset they were given).
+        self._epoch = _mp.RawValue("q", _nonnegative("epoch", epoch))
         self._sampler: Optional[PairSampler] = PairSampler(self.source, **self._sampler_args)
         self._images: Optional[_native.Images] = None
         self._pairs: Optional[tuple] = None
@@ -247,11 +260,15 @@ class PairDataset:
         self._len = len(self._sampler)
 
     def set_epoch(self, epoch: int) -> None:
-        self._epoch = int(epoch)
+        """Moves to epoch `epoch`: every later item, in this process and in DataLoader workers (persistent
+        ones included, which read the epoch from shared memory), is a pair of that epoch. Call it before
+        iterating the loader for the epoch."""
+        self._epoch.value = _nonnegative("epoch", epoch)
 
     @property
     def epoch(self) -> int:
-        return self._epoch
+        """The current epoch."""
+        return self._epoch.value
 
     @property
     def k_b(self) -> float:
@@ -266,11 +283,12 @@ class PairDataset:
         return self._sampler
 
     def _epoch_pairs(self) -> tuple:
-        if self._pairs is None or self._pairs_epoch != self._epoch:
+        epoch = self._epoch.value
+        if self._pairs is None or self._pairs_epoch != epoch:
             sampler = self._open_sampler()
-            a, b, labels = sampler.epoch_arrays(self._epoch)
+            a, b, labels = sampler.epoch_arrays(epoch)
             self._pairs = (sampler.keys(0), sampler.keys(1), a, b, labels)
-            self._pairs_epoch = self._epoch
+            self._pairs_epoch = epoch
         return self._pairs
 
     def pair(self, index: int) -> Tuple[str, str, float]:
@@ -317,13 +335,19 @@ class PairDataset:
         state["_images"] = None
         state["_pairs"] = None
         state["_pairs_epoch"] = None
+        # Shared memory goes only to a process being started (a DataLoader worker); anything else
+        # (a file, another machine) gets the epoch's number.
+        if _mp_context.get_spawning_popen() is None:
+            state["_epoch"] = self._epoch.value
         return state
 
     def __setstate__(self, state: dict) -> None:
+        if isinstance(state["_epoch"], int):
+            state["_epoch"] = _mp.RawValue("q", state["_epoch"])
         self.__dict__.update(state)
 
     def __repr__(self) -> str:
         return (
             f"coldforge.PairDataset({self.source!r}, task={self._sampler_args['task']!r}, "
-            f"epoch={self._epoch}, size={self.size}, pairs={self._len})"
+            f"epoch={self.epoch}, size={self.size}, pairs={self._len})"
         )

@@ -119,3 +119,27 @@ def test_the_pytorch_example_trains_simple2_from_the_shards(building, tmp_path):
     assert len(losses) == 2 and all(l == l and l > 0 for l in losses), r.stdout
     state = torch.load(out)
     assert state["0.weight"].shape == (3, 3, 3, 3)
+
+
+@pytest.mark.parametrize("context", ["fork", "spawn"])
+def test_set_epoch_reaches_persistent_workers(building, context):
+    """With persistent_workers=True the workers keep the dataset they were given; set_epoch still reaches
+    them (the epoch is in shared memory), so each epoch serves its own pairs."""
+    kw = dict(task="room", seed=5, count=24, size=(16, 64), as_tensor=True)
+    ds = coldforge.PairDataset(building / "z", **kw)
+    loader = torch.utils.data.DataLoader(ds, batch_size=8, num_workers=2, persistent_workers=True,
+                                         multiprocessing_context=context)
+    expected = []
+    for epoch in range(3):
+        alone = coldforge.PairDataset(building / "z", epoch=epoch, **kw)
+        expected.append(multiset(torch.utils.data.DataLoader(alone, batch_size=8)))
+    assert expected[0] != expected[1] != expected[2]
+    for epoch in range(3):
+        ds.set_epoch(epoch)
+        assert multiset(loader) == expected[epoch], f"epoch {epoch}"
+    # Pickled outside a process start (to a file, say), it carries the epoch's number.
+    import pickle
+    again = pickle.loads(pickle.dumps(ds))
+    assert again.epoch == 2 and again.pair(0) == ds.pair(0)
+    again.set_epoch(0)
+    assert ds.epoch == 2

@@ -3,13 +3,14 @@
 import io
 import json
 import pickle
+import subprocess
 
 import numpy as np
 import pytest
 from PIL import Image
 
 import coldforge
-from conftest import cf
+from conftest import BIN, cf
 
 
 @pytest.mark.parametrize("folder", ["z", "t", "n"])
@@ -98,3 +99,46 @@ def test_a_folder_without_its_key_table_says_how_to_write_it(building, tmp_path)
         coldforge.Shards(old).keys()
     with pytest.raises(KeyError, match="no sample with key `nope`"):
         coldforge.Shards(building / "t")["nope"]
+
+
+def test_a_folder_without_its_config_fails_verify_and_a_damaged_key_table_is_not_a_missing_key(
+    building, tmp_path
+):
+    import shutil
+
+    # Without materialize.json, keys() and PairDataset cannot open the folder: verify says so.
+    bare = tmp_path / "bare"
+    shutil.copytree(building / "z", bare)
+    (bare / "materialize.json").unlink()
+    problems = coldforge.Shards(bare).verify()
+    assert [p["shard"] for p in problems] == ["materialize.json"], problems
+    cli = subprocess.run([str(BIN), "verify", str(bare)], capture_output=True, text=True)
+    assert cli.returncode == 3 and "materialize.json" in cli.stdout + cli.stderr
+
+    # 16 bytes of the key table's records flipped: the keys whose records moved are damage, never
+    # "not in the folder".
+    flipped = tmp_path / "flipped"
+    shutil.copytree(building / "z", flipped)
+    table = flipped / "index.keys"
+    raw = bytearray(table.read_bytes())
+    middle = len(raw) // 2
+    for i in range(middle, middle + 16):
+        raw[i] ^= 0xFF
+    table.write_bytes(bytes(raw))
+    shards = coldforge.Shards(flipped)
+    keys = shards.keys()
+    damaged = 0
+    for key in keys:
+        try:
+            present = key in shards
+        except ValueError as e:
+            assert "index.keys" in str(e) and "damaged" in str(e) or "verify" in str(e), e
+            with pytest.raises(ValueError):
+                shards[key]
+            damaged += 1
+            continue
+        assert present, key
+    assert damaged >= 1
+    assert "nope" not in shards
+    with pytest.raises(KeyError):
+        shards["nope"]
