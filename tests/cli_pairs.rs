@@ -251,7 +251,7 @@ fn bad_sets_and_settings_fail_naming_the_problem() {
             "--out",
             "p.csv"
         ]),
-        "--same 80 is not a share"
+        "same-room share 80: give a number from 0 to 1"
     );
     std::fs::create_dir_all(wd.join("notshards")).unwrap();
     assert_contains!(

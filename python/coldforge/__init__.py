@@ -150,17 +150,18 @@ class PairSampler(_Reopened):
         plan: Optional[str] = None,
         plan_seed: int = 1,
     ) -> None:
+        _share("same", same)
         args = dict(
             source=_os.fspath(source),
             task=task,
             same=same,
-            seed=seed,
+            seed=_nonnegative("seed", seed),
             kb=kb,
-            count=count,
+            count=None if count is None else _positive("count", count),
             with_=None if with_ is None else _os.fspath(with_),
             allow_self=allow_self,
             plan=plan,
-            plan_seed=plan_seed,
+            plan_seed=_nonnegative("plan_seed", plan_seed),
         )
         super().__init__(**args)
 
@@ -176,11 +177,12 @@ class PairSampler(_Reopened):
         return self._open().k_b_from
 
     def epoch(self, epoch: int) -> Iterator[Tuple[str, str, float]]:
-        return iter(self._open().epoch(epoch))
+        """Epoch `epoch`'s pairs as (a_key, b_key, label) tuples, in `coldforge pairs`'s order."""
+        return iter(self._open().epoch(_nonnegative("epoch", epoch)))
 
     def epoch_arrays(self, epoch: int):
         """Epoch `epoch` as (first indices, second indices, labels) NumPy arrays into `keys(0)`/`keys(1)`."""
-        return self._open().epoch_arrays(epoch)
+        return self._open().epoch_arrays(_nonnegative("epoch", epoch))
 
     def keys(self, which: int = 0) -> list:
         return self._open().keys(which)
@@ -188,6 +190,23 @@ class PairSampler(_Reopened):
     def __repr__(self) -> str:
         a = self._args
         return f"coldforge.PairSampler({a['source']!r}, task={a['task']!r}, same={a['same']}, seed={a['seed']})"
+
+
+def _share(name: str, value: Any) -> float:
+    """`value` as a share from 0 to 1, or a TypeError / ValueError naming the argument."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, _np.integer, _np.floating)):
+        raise TypeError(f"{name}={value!r}: give a number from 0 to 1")
+    if not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{name}={value}: give a number from 0 to 1 (0.5 = half the pairs from the same room)")
+    return float(value)
+
+
+def _positive(name: str, value: Any) -> int:
+    """`value` as a whole number ≥ 1, or a TypeError / ValueError naming the argument."""
+    value = _nonnegative(name, value)
+    if value == 0:
+        raise ValueError(f"{name}=0: give a number ≥ 1")
+    return value
 
 
 def _nonnegative(name: str, value: Any) -> int:
@@ -233,10 +252,10 @@ class PairDataset:
         as_tensor: bool = False,
         dtype: str = "float32",
     ) -> None:
-        if len(size) != 2 or any(int(s) <= 0 for s in size):
-            raise ValueError(f"size {size!r}: give (H, W), both positive")
+        if not isinstance(size, (tuple, list)) or len(size) != 2:
+            raise ValueError(f"size={size!r}: give (H, W), both whole numbers ≥ 1")
         self.source = _os.fspath(source)
-        self.size = (int(size[0]), int(size[1]))
+        self.size = (_positive("size[0]", size[0]), _positive("size[1]", size[1]))
         self.transform = transform
         if dtype not in ("float32", "uint8"):
             raise ValueError(f"dtype {dtype!r}: give 'float32' or 'uint8'")
@@ -307,6 +326,8 @@ class PairDataset:
         released. The items are views of one batch array per side."""
         pairs = []
         for index in indices:
+            if isinstance(index, bool) or not isinstance(index, (int, _np.integer)):
+                raise TypeError(f"index {index!r}: give a whole number")
             index = int(index)
             if index < 0:
                 index += self._len

@@ -238,14 +238,16 @@ impl Images {
     /// `paper`, `small` or a plan file — of every panorama, under `plan_seed`).
     #[new]
     #[pyo3(signature = (source, plan=None, plan_seed=1))]
-    fn new(source: PathBuf, plan: Option<&str>, plan_seed: u64) -> PyResult<Self> {
-        let (images, _) = open_images(&source, plan, plan_seed)?;
+    fn new(source: PathBuf, plan: Option<&str>, plan_seed: i128) -> PyResult<Self> {
+        let (images, _) = open_images(&source, plan, whole("plan_seed", plan_seed)?)?;
         Ok(Images { images })
     }
 
-    /// The image of `key` (H × W × 3 uint8).
+    /// The image of `key` (H × W × 3 uint8). A key the source does not hold raises KeyError.
     fn load<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
-        let img = py.detach(|| self.images.load(key)).map_err(py_err)?;
+        let img = py
+            .detach(|| self.images.load(key))
+            .map_err(|e| self.load_err(std::slice::from_ref(&key.to_string()), e))?;
         image_array(py, &img)
     }
 
@@ -266,7 +268,7 @@ impl Images {
                     .load(key)
                     .map(|img| to_input(&img, h, w, imagenet))
             })
-            .map_err(py_err)?;
+            .map_err(|e| self.load_err(std::slice::from_ref(&key.to_string()), e))?;
         f32_array(py, &data, &[3, h, w])
     }
 
@@ -303,7 +305,7 @@ impl Images {
             Ok(())
         })?;
         if let Some(e) = failure {
-            return Err(py_err(e));
+            return Err(self.load_err(&keys, e));
         }
         let shape = PyTuple::new(py, [keys.len(), 3, h, w])?;
         py.import("numpy")?
@@ -316,6 +318,17 @@ impl Images {
 }
 
 impl Images {
+    /// A load failure as Python raises it: KeyError naming the first key the source does not hold,
+    /// else the library's error (a damaged or unreadable image).
+    fn load_err(&self, keys: &[String], e: coldforge::Error) -> PyErr {
+        match keys.iter().find(|k| !self.images.holds(k)) {
+            Some(key) => {
+                PyKeyError::new_err(format!("image key `{key}` is not in the source ({e})"))
+            }
+            None => py_err(e),
+        }
+    }
+
     /// Writes the input of each key of `keys` into its slot of `bytes` (3 × h × w values each, float32
     /// or with `uint8` bytes).
     fn fill(
@@ -370,6 +383,19 @@ impl Images {
     }
 }
 
+/// Argument `name` (taken as any Python int, so PyO3's own error for another type names the argument)
+/// as a whole number ≥ 0: ValueError naming it for a negative or too large one (rather than a bare
+/// OverflowError).
+fn whole(name: &str, value: i128) -> PyResult<u64> {
+    u64::try_from(value).map_err(|_| {
+        PyValueError::new_err(if value < 0 {
+            format!("{name}={value}: give a number ≥ 0")
+        } else {
+            format!("{name}={value}: too large")
+        })
+    })
+}
+
 fn check_size((h, w): (usize, usize)) -> PyResult<(usize, usize)> {
     if h == 0 || w == 0 || h > 8192 || w > 8192 {
         return Err(PyValueError::new_err(format!(
@@ -387,6 +413,12 @@ fn open_images(source: &Path, plan: Option<&str>, plan_seed: u64) -> PyResult<(L
         )));
     }
     let opened = match plan {
+        Some(_) if source.is_dir() => {
+            return Err(PyValueError::new_err(format!(
+                "{}: plan= makes the variants of a panorama manifest's images, and this is a shard folder (its variants are already made): drop plan, or give the panorama manifest",
+                source.display()
+            )));
+        }
         Some(p) => LibImages::planned(source, load_plan(p)?, plan_seed),
         None if source.is_dir() => LibImages::shards(source),
         None => LibImages::panoramas(source),
@@ -629,10 +661,13 @@ impl Plan {
     fn recipe(
         &self,
         source_key: &str,
-        variant: usize,
-        seed: u64,
+        variant: i128,
+        seed: i128,
         size: (usize, usize),
     ) -> PyResult<Recipe> {
+        let variant = usize::try_from(whole("variant", variant)?)
+            .map_err(|_| PyValueError::new_err("variant: too large"))?;
+        let seed = whole("seed", seed)?;
         let (h, w) = check_size(size)?;
         self.plan
             .recipe(seed, source_key, variant, w as u32, h as u32)

@@ -92,7 +92,7 @@ def test_batches_are_the_items_and_uint8_is_the_pixels(building):
         coldforge.PairDataset(building / "z", dtype="uint8", imagenet=True)
     with pytest.raises(ValueError, match="imagenet"):
         images.inputs(keys, (16, 64), imagenet=True, uint8=True)
-    with pytest.raises(ValueError, match="nope"):
+    with pytest.raises(KeyError, match="nope"):  # docs/python.md: an unknown key is a KeyError
         images.inputs([keys[0], "nope"], (16, 64))
 
 

@@ -493,7 +493,7 @@ impl KeyTable {
     }
 
     /// Whether the folder's dataset (materialize.json) holds `key`; None when it cannot be read.
-    fn dataset_holds(&self, key: &str) -> Option<bool> {
+    pub fn dataset_holds(&self, key: &str) -> Option<bool> {
         self.config
             .get_or_init(|| super::read_config(&self.dir).ok())
             .as_ref()

@@ -378,13 +378,13 @@ impl PairSampler {
     pub fn new(a: Pool, b: Option<Pool>, config: PairConfig) -> Result<PairSampler> {
         if !(0.0..=1.0).contains(&config.same) {
             return Err(Error::invalid(format!(
-                "--same {} is not a share: give a number from 0 to 1 (0.5 = half the pairs from the same room)",
+                "same-room share {}: give a number from 0 to 1 (0.5 = half the pairs from the same room)",
                 config.same
             )));
         }
         if config.count == 0 {
             return Err(Error::invalid(
-                "--count 0: an epoch needs at least one pair",
+                "pairs per epoch 0: an epoch needs at least one pair",
             ));
         }
         if !(config.k_b.is_finite() && config.k_b > 0.0) {
@@ -856,7 +856,8 @@ mod tests {
     fn bad_configurations_are_refused_with_reasons() {
         let err = |r: Result<PairSampler>| r.unwrap_err().to_string();
         assert!(
-            err(PairSampler::new(pool(), None, config(Task::Room, 1.5))).contains("--same 1.5")
+            err(PairSampler::new(pool(), None, config(Task::Room, 1.5)))
+                .contains("same-room share 1.5")
         );
         let mut c = config(Task::Pose, 0.5);
         c.k_b = 2.0;

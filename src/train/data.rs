@@ -107,6 +107,22 @@ impl Images {
         ))
     }
 
+    /// Whether `key` is one of these images (for callers that tell an unknown key from damage).
+    pub fn holds(&self, key: &str) -> bool {
+        match self {
+            Images::Files(files) => files.contains_key(key),
+            Images::Shards { table, .. } => table
+                .dataset_holds(key)
+                .unwrap_or_else(|| table.candidates(key).is_ok_and(|c| !c.is_empty())),
+            Images::Plan { files, plan, .. } => source_of(key).is_some_and(|s| {
+                files.contains_key(s)
+                    && key[s.len() + 2..]
+                        .parse::<usize>()
+                        .is_ok_and(|v| v < plan.variants())
+            }),
+        }
+    }
+
     /// The image of `key`.
     ///
     /// # Errors

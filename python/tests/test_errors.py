@@ -1,0 +1,71 @@
+"""Python exceptions are the documented types and name the Python argument (case 14 of "Nothing silently
+wrong"): KeyError for a key a source does not hold, TypeError / ValueError naming the argument for a bad
+number, never a value quietly truncated or a CLI flag in a message."""
+
+import numpy as np
+import pytest
+
+import coldforge
+
+
+def test_an_unknown_key_is_a_keyerror_everywhere(building):
+    for source in (building / "z", building / "p" / "panoramas.csv"):
+        images = coldforge.Images(source)
+        with pytest.raises(KeyError, match="nope"):
+            images.load("nope")
+        with pytest.raises(KeyError, match="nope"):
+            images.input("nope", (16, 64))
+        key = coldforge.PairSampler(source).keys()[0]
+        with pytest.raises(KeyError, match="nope"):
+            images.inputs([key, "nope"], (16, 64))
+    planned = coldforge.Images(building / "p" / "panoramas.csv", plan=str(building / "plan.json"))
+    with pytest.raises(KeyError):
+        planned.load("nope-v000")
+
+
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda b: coldforge.PairSampler(b / "z", seed=-1), "seed"),
+        (lambda b: coldforge.PairSampler(b / "z", count=-5), "count"),
+        (lambda b: coldforge.PairSampler(b / "z", count=0), "count"),
+        (lambda b: coldforge.PairSampler(b / "z").epoch(-1), "epoch"),
+        (lambda b: coldforge.PairSampler(b / "z").epoch_arrays(-1), "epoch"),
+        (lambda b: coldforge.PairDataset(b / "z", seed=-1), "seed"),
+        (lambda b: coldforge.PairDataset(b / "z", epoch=-1), "epoch"),
+        (lambda b: coldforge.PairDataset(b / "z").set_epoch(-1), "epoch"),
+        (lambda b: coldforge.Plan("small").recipe("k", -1), "variant"),
+        (lambda b: coldforge.Plan("small").recipe("k", 0, seed=-1), "seed"),
+        (lambda b: coldforge.Images(b / "z", plan_seed=-1), "plan_seed"),
+        (lambda b: coldforge.PairSampler(b / "z", same=1.5), "same"),
+    ],
+)
+def test_a_bad_number_is_a_valueerror_naming_the_argument(building, call, name):
+    with pytest.raises(ValueError, match=rf"^{name}="):
+        call(building)
+
+
+def test_a_fraction_where_a_whole_number_is_wanted_is_a_typeerror(building):
+    with pytest.raises(TypeError, match=r"size\[0\]=32.7"):
+        coldforge.PairDataset(building / "z", size=(32.7, 128))
+    ds = coldforge.PairDataset(building / "z", count=8, size=(16, 64))
+    with pytest.raises(TypeError, match="1.5"):
+        ds[1.5]
+    with pytest.raises(TypeError, match="epoch"):
+        ds.set_epoch(1.0)
+    with pytest.raises(TypeError, match="variant"):
+        coldforge.Plan("small").recipe("k", 1.0)
+    assert ds[np.int64(3)][2] == ds[3][2]
+
+
+def test_messages_name_the_python_argument_not_a_flag(building):
+    with pytest.raises(ValueError) as e:
+        coldforge.PairSampler(building / "z", same=2.0)
+    assert "--" not in str(e.value)
+
+
+def test_a_plan_over_a_shard_folder_says_what_plan_is_for(building):
+    with pytest.raises(ValueError, match="shard folder.*drop plan"):
+        coldforge.PairSampler(building / "z", plan="small")
+    with pytest.raises(ValueError, match="shard folder.*drop plan"):
+        coldforge.Images(building / "z", plan="small")
