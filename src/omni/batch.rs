@@ -327,7 +327,13 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
             &["file", "reason"],
             failures
                 .iter()
-                .map(|(i, e)| [jobs[*i].source.display().to_string(), e.to_string()]),
+                // Relative to rejects.csv's folder, as ingest writes its rejects.
+                .map(|(i, e)| {
+                    [
+                        manifest::manifest_path(&jobs[*i].source, &o.out),
+                        e.to_string(),
+                    ]
+                }),
         )?;
     }
     Ok(Report {
