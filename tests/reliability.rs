@@ -520,12 +520,17 @@ fn damaged_shards_are_reported_precisely_and_readers_fail_clearly_or_skip() {
     materialize(&wd, "s", &[]);
     let (bad, missing) = damage(&wd);
     let err = wd.fails_with(3, &["verify", "s"]);
-    assert_contains!(
-        err,
-        format!(
-            "train-000001.tar.zst {}: the frame does not decompress",
-            bad[0]
-        )
+    // One line per damaged shard, its samples counted and the first named (--json lists every one).
+    assert_contains!(err, "train-000001.tar.zst: ");
+    assert_contains!(err, "damaged sample(s), the first");
+    assert_contains!(err, ": the frame does not decompress");
+    let lines = err
+        .lines()
+        .filter(|l| l.starts_with("train-000001.tar.zst"))
+        .count();
+    assert!(
+        lines <= 2,
+        "one line per problem of the shard, not per sample:\n{err}"
     );
     assert_contains!(err, "train-000001.tar.zst: SHA-256 differs");
     assert_contains!(err, "train-000002.tar.zst: ");
@@ -536,7 +541,9 @@ fn damaged_shards_are_reported_precisely_and_readers_fail_clearly_or_skip() {
     let misled = bad.last().unwrap();
     assert_contains!(
         err,
-        format!("train-000005.tar.zst {misled}: index.keys points at shard #5 bytes")
+        format!(
+            "train-000005.tar.zst: 1 damaged sample(s), the first {misled}: index.keys points at shard #5 bytes"
+        )
     );
     assert_contains!(err, "index.keys: its records are not the sidecars'");
     // Every damaged key is named, and nothing else is.

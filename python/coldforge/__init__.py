@@ -342,10 +342,13 @@ class PairDataset:
         items = []
         for i, (_, _, label) in enumerate(pairs):
             a, b = batch[i], batch[n + i]
+            if self.as_tensor:
+                # The tensors first, so that `transform` gets what the items hold.
+                a, b = torch.as_tensor(a), torch.as_tensor(b)
             if self.transform is not None:
                 a, b = self.transform(a), self.transform(b)
             if self.as_tensor:
-                items.append((torch.as_tensor(a), torch.as_tensor(b), torch.tensor(label, dtype=torch.float32)))
+                items.append((a, b, torch.tensor(label, dtype=torch.float32)))
             else:
                 items.append((a, b, _np.float32(label)))
         return items

@@ -147,6 +147,13 @@ class Branch(nn.Module):
         return torch.flatten(x, 1)
 
     def forward(self, x):
+        want = tuple(self.spec["input"])
+        if x.dim() != 4 or x.shape[1] != 3 or tuple(x.shape[-2:]) != want:
+            raise ValueError(
+                f"input of shape {tuple(x.shape)}, but this branch takes N x 3 x {want[0]} x {want[1]} "
+                f"(net.spec['input'], the size it was trained at): convert with "
+                f"coldforge.Images(...).inputs(keys, size={want}) or PairDataset(..., size={want})"
+            )
         x = self.features(x)
         for i, fc in enumerate(self.head):
             x = fc(x)

@@ -64,6 +64,16 @@ fn f32_array<'py>(py: Python<'py>, values: &[f32], shape: &[usize]) -> PyResult<
     to_array(py, bytes, shape, "float32")
 }
 
+/// Whether `value` is a torch tensor (without importing torch when it was not imported).
+fn is_torch_tensor(value: &Bound<'_, PyAny>) -> PyResult<bool> {
+    let py = value.py();
+    let modules = py.import("sys")?.getattr("modules")?;
+    match modules.get_item("torch") {
+        Ok(torch) => value.is_instance(&torch.getattr("Tensor")?),
+        Err(_) => Ok(false),
+    }
+}
+
 /// A NumPy H × W × 3 uint8 array (any strides) as an image, or a `TypeError` saying what was given.
 /// The array's memory is read through the buffer protocol: one copy, into the image.
 fn from_array(array: &Bound<'_, PyAny>) -> PyResult<image::RgbImage> {
@@ -230,6 +240,10 @@ impl Shards {
 #[pyclass(module = "coldforge._native", frozen)]
 struct Images {
     images: LibImages,
+    /// The constructor's arguments, which it pickles as.
+    source: PathBuf,
+    plan: Option<String>,
+    plan_seed: u64,
 }
 
 #[pymethods]
@@ -239,8 +253,23 @@ impl Images {
     #[new]
     #[pyo3(signature = (source, plan=None, plan_seed=1))]
     fn new(source: PathBuf, plan: Option<&str>, plan_seed: i128) -> PyResult<Self> {
-        let (images, _) = open_images(&source, plan, whole("plan_seed", plan_seed)?)?;
-        Ok(Images { images })
+        let plan_seed = whole("plan_seed", plan_seed)?;
+        let (images, _) = open_images(&source, plan, plan_seed)?;
+        Ok(Images {
+            images,
+            source,
+            plan: plan.map(str::to_string),
+            plan_seed,
+        })
+    }
+
+    /// Pickles as its arguments (a DataLoader worker reopens the source).
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let me = slf.get();
+        let args = (me.source.clone(), me.plan.clone(), me.plan_seed).into_pyobject(slf.py())?;
+        Ok((slf.get_type().into_any(), args))
     }
 
     /// The image of `key` (H × W × 3 uint8). A key the source does not hold raises KeyError.
@@ -590,16 +619,38 @@ impl Recipe {
         serde_json::to_string(&self.recipe).expect("a recipe serializes")
     }
 
-    /// Applies the recipe to an H × W × 3 uint8 array; returns a new array.
+    /// Applies the recipe to an H × W × 3 uint8 array, or a CPU torch tensor of that shape and dtype;
+    /// returns a new one of the same kind.
     fn __call__<'py>(
         &self,
         py: Python<'py>,
         image: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let tensor = is_torch_tensor(image)?;
+        let array = if tensor {
+            image.call_method0("numpy").map_err(|e| {
+                PyTypeError::new_err(format!(
+                    "a torch tensor is read as a NumPy array, which this one cannot give ({e}): move it to the CPU and detach it first"
+                ))
+            })?
+        } else {
+            image.clone()
+        };
         // In place on the one copy `from_array` made.
-        let mut img = from_array(image)?;
+        let mut img = from_array(&array)?;
         py.detach(|| self.recipe.apply_mut(&mut img));
-        image_array(py, &img)
+        let out = image_array(py, &img)?;
+        if tensor {
+            return py.import("torch")?.call_method1("from_numpy", (out,));
+        }
+        Ok(out)
+    }
+
+    fn __hash__(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        self.recipe.to_string().hash(&mut h);
+        h.finish()
     }
 
     fn __str__(&self) -> String {
@@ -677,6 +728,20 @@ impl Plan {
 
     fn __repr__(&self) -> String {
         format!("Plan({:?})", self.spec)
+    }
+
+    /// Plans compare by value (name, description, templates and counts), whatever file they came from.
+    fn __eq__(&self, other: &Self) -> bool {
+        self.plan == other.plan
+    }
+
+    fn __hash__(&self) -> u64 {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        serde_json::to_string(&self.plan)
+            .expect("a plan serializes")
+            .hash(&mut h);
+        h.finish()
     }
 
     fn __reduce__<'py>(

@@ -52,6 +52,9 @@ def test_the_torch_branch_gives_coldforge_descriptors(building, arch, size, extr
         got = net(x).numpy()
     assert got.shape == want.shape
     assert np.abs(got - want).max() < 1e-4, np.abs(got - want).max()
+    # An input of another size than the branch was trained at is refused, saying which it takes.
+    with pytest.raises(ValueError, match=rf"N x 3 x {h} x {w} \(net.spec\['input'\]"):
+        net(torch.zeros(1, 3, 2 * h, 2 * w))
 
 
 def test_one_sgd_step_gives_the_same_loss_and_weights(building):

@@ -55,8 +55,11 @@ impl Lines {
         let secs = self.start.elapsed().as_secs_f64();
         let rate = self.done as f64 / secs.max(1e-9);
         let share = 100.0 * self.done as f64 / self.total.max(1) as f64;
-        let tail = if finished {
+        let tail = if finished && self.done >= self.total {
             format!("done in {}", clock(secs))
+        } else if finished {
+            // Ended short of the total (an interruption, an error): never "done".
+            format!("stopped after {}", clock(secs))
         } else if rate > 0.0 {
             let left = self.total.saturating_sub(self.done) as f64 / rate;
             format!("ETA {}", clock(left))
@@ -69,9 +72,21 @@ impl Lines {
             format!(", {}", self.message)
         };
         eprintln!(
-            "{}: {}/{} ({share:.1} %), {rate:.1}/s, {tail}{message}",
-            self.what, self.done, self.total
+            "{}: {}/{} ({share:.1} %), {}/s, {tail}{message}",
+            self.what,
+            self.done,
+            self.total,
+            rate_text(rate)
         );
+    }
+}
+
+/// A rate for people: whole numbers from 100 up, one decimal below.
+fn rate_text(rate: f64) -> String {
+    if rate >= 100.0 {
+        format!("{rate:.0}")
+    } else {
+        format!("{rate:.1}")
     }
 }
 
@@ -150,8 +165,15 @@ impl Progress for Bars {
         };
         let bar = ProgressBar::with_draw_target(Some(total), target);
         bar.set_style(
-            ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} ETA {eta}")
+            ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {rate} ETA {eta}")
                 .expect("the template is valid")
+                // A rate as a plain number ("5387/s", "3.2/s"), not indicatif's "5,386.8051/s".
+                .with_key(
+                    "rate",
+                    |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                        let _ = write!(w, "{}/s", rate_text(state.per_sec()));
+                    },
+                )
                 .progress_chars("=> "),
         );
         bar.set_message(what.to_string());

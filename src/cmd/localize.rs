@@ -77,6 +77,9 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         device: args.device.into(),
     };
     let report = run::run(&options, &global.bars())?;
+    for warning in &report.warnings {
+        eprintln!("warning: {warning}");
+    }
     if global.json {
         return print_json(&report);
     }

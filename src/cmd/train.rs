@@ -56,7 +56,7 @@ pub struct TrainArgs {
     /// hidden layers (default 4096-4096, AlexNet's fc6 and fc7); one output per room is added.
     #[arg(long, value_name = "SIZES", value_parser = crate::cli::args::head_value)]
     pub head: Option<String>,
-    /// Epochs in all (with --resume: extend the run to this many).
+    /// Epochs in all [default: 5] (with --resume: extend the run to this many).
     #[arg(long, value_name = "E")]
     pub epochs: Option<usize>,
     /// Pairs per step.

@@ -26,13 +26,21 @@ pub fn run(args: &VerifyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             &serde_json::json!({ "shards": index.shards.len(), "samples": index.total, "problems": problems }),
         )?;
     } else {
-        for p in &problems {
-            eprintln!(
-                "{}{}: {}",
-                p.shard,
-                p.key.as_ref().map(|k| format!(" {k}")).unwrap_or_default(),
-                p.problem
-            );
+        // One line per shard: its own problems, then how many samples are damaged and the first.
+        for (shard, of_shard) in group_by_shard(&problems) {
+            let (whole, samples): (Vec<&dataset::Problem>, Vec<&dataset::Problem>) =
+                of_shard.iter().partition(|p| p.key.is_none());
+            for p in &whole {
+                eprintln!("{shard}: {}", p.problem);
+            }
+            if let Some(first) = samples.first() {
+                eprintln!(
+                    "{shard}: {} damaged sample(s), the first {}: {}",
+                    samples.len(),
+                    first.key.as_deref().unwrap_or_default(),
+                    first.problem
+                );
+            }
         }
         if !global.quiet && problems.is_empty() {
             println!(
@@ -47,12 +55,30 @@ pub fn run(args: &VerifyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         return Err(crate::cli::Exit {
             code: crate::cli::EXIT_DAMAGE,
             message: format!(
-                "{}: {} problem(s) found (listed above)",
+                "{}: {} problem(s) found in {} file(s) ({})",
                 args.dir.display(),
-                problems.len()
+                problems.len(),
+                group_by_shard(&problems).len(),
+                if global.json {
+                    "listed in the JSON"
+                } else {
+                    "listed above; --json lists every sample"
+                }
             ),
         }
         .into());
     }
     Ok(())
+}
+
+/// The problems per shard, in the order the shards were first named.
+fn group_by_shard(problems: &[dataset::Problem]) -> Vec<(&str, Vec<&dataset::Problem>)> {
+    let mut groups: Vec<(&str, Vec<&dataset::Problem>)> = Vec::new();
+    for p in problems {
+        match groups.iter_mut().find(|(s, _)| *s == p.shard) {
+            Some((_, list)) => list.push(p),
+            None => groups.push((&p.shard, vec![p])),
+        }
+    }
+    groups
 }

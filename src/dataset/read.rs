@@ -11,7 +11,19 @@ use std::path::Path;
 /// A missing or malformed index (naming the field).
 pub fn read_index(dir: &Path) -> Result<Index> {
     let path = dir.join("index.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        let missing = e.kind() == std::io::ErrorKind::NotFound;
+        let error = Error::io(&path, e);
+        if missing {
+            error.context(format!(
+                "{} is not a finished shard folder (`coldforge materialize` writes index.json last; after workers, `coldforge materialize --merge --out {}`)",
+                dir.display(),
+                dir.display()
+            ))
+        } else {
+            error
+        }
+    })?;
     parse_index(&text, &path)
 }
 

@@ -149,7 +149,33 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
     }
     problems.extend(check_key_table(dir, index, fingerprint));
     problems.extend(check_config(dir, index));
+    problems.extend(check_strays(dir, index));
     problems
+}
+
+/// Shard files in the folder that index.json does not list (of another run, or put there by hand): a
+/// reader of the folder never sees them, so they are named rather than passed over.
+fn check_strays(dir: &Path, index: &Index) -> Vec<Problem> {
+    let listed: std::collections::HashSet<&str> =
+        index.shards.iter().map(|s| s.name.as_str()).collect();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut strays: Vec<String> = entries
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".tar.zst") || n.ends_with(".tar"))
+        .filter(|n| !listed.contains(n.as_str()))
+        .collect();
+    strays.sort();
+    strays
+        .into_iter()
+        .map(|name| Problem {
+            shard: name,
+            key: None,
+            problem: "a shard file index.json does not list (another run's, or put there by hand): no reader of the folder sees it; remove it, or rebuild the index with `coldforge materialize --merge`".into(),
+        })
+        .collect()
 }
 
 /// `materialize.json`, which readers of the folder (its keys, the pair sampler, the trainer) open:

@@ -401,6 +401,7 @@ mod tests {
             recall_depth: 1,
             building: None,
             methods: vec![method],
+            warnings: Vec::new(),
         };
         let rows = localization_rows(&report);
         assert_eq!(

@@ -27,6 +27,10 @@ pub struct Reject {
     /// Whether `file` is a file found in an `omni_cam/` folder (these, plus the frames, are every file found).
     #[serde(skip)]
     pub is_image_file: bool,
+    /// Whether it is a file an operating system leaves in folders (`.DS_Store`, `Thumbs.db`): listed,
+    /// and ignored — it does not fail `--strict`.
+    #[serde(skip)]
+    pub ignored: bool,
 }
 
 /// What ingest found in one sequence.
@@ -168,16 +172,16 @@ pub fn ingest_into(
                 .join(", ")
         )));
     }
-    if strict && !result.rejects.is_empty() {
-        let first: Vec<String> = result
-            .rejects
+    let failing: Vec<&Reject> = result.rejects.iter().filter(|r| !r.ignored).collect();
+    if strict && !failing.is_empty() {
+        let first: Vec<String> = failing
             .iter()
             .take(5)
             .map(|r| format!("  {}: {}", r.file, r.reason))
             .collect();
         return Err(Error::invalid(format!(
             "--strict: {} reject(s), the first:\n{}\nall are in {}; no frames.csv was written",
-            result.rejects.len(),
+            failing.len(),
             first.join("\n"),
             out.join("rejects.csv").display()
         )));
@@ -207,6 +211,7 @@ impl Rejects<'_> {
             file: self.rel(file),
             reason,
             is_image_file,
+            ignored: false,
         });
     }
 }
@@ -362,10 +367,19 @@ fn list_candidates<'a>(
         listed.push(files.iter().map(|p| name_of(p)).collect());
         for path in files {
             let name = name_of(&path);
+            if !path.is_dir() && is_junk(&name) {
+                rejects.push(
+                    &path,
+                    "junk file left by the operating system; ignored".into(),
+                    true,
+                );
+                if let Some(last) = rejects.list.last_mut() {
+                    last.ignored = true;
+                }
+                continue;
+            }
             let reason = if path.is_dir() {
                 Some("a folder inside omni_cam/ (expected only images)".to_string())
-            } else if is_junk(&name) {
-                Some("junk file left by the operating system; ignored".to_string())
             } else {
                 None
             };

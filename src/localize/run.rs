@@ -114,6 +114,10 @@ pub struct Report {
     pub building: Option<PathBuf>,
     /// Each method's figures, in the order given.
     pub methods: Vec<MethodReport>,
+    /// What the sets call for saying ([`overlaps`]): test sets that share images, test images that are
+    /// map images. Empty (and absent in the file) when there is nothing to say.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 impl Report {
@@ -258,6 +262,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
         ));
     }
     let (map, tests) = read_sets(opts)?;
+    let warnings = overlaps(&map, &tests);
     let (building_file, building) = match &opts.building {
         Some(p) => (Some(p.clone()), Some(Building::from_synth(p)?)),
         // A synth.json found by looking around is used only when it reads as one.
@@ -315,9 +320,44 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
         recall_depth: metrics::recall_depth(map.len()),
         building: building_file,
         methods: reports,
+        warnings,
     };
     crate::files::write_json(&opts.out.join("localize.json"), &report)?;
     Ok(report)
+}
+
+/// What the caller should be told about the sets (printed as warnings): test sets that share images
+/// (counted once in the overall, per-condition and per-room figures), and test images that are also
+/// map images (they find themselves: not held out).
+pub fn overlaps(map: &PlaceSet, tests: &[PlaceSet]) -> Vec<String> {
+    use std::collections::HashSet;
+    fn keys(s: &PlaceSet) -> HashSet<&str> {
+        s.places.iter().map(|p| p.key.as_str()).collect()
+    }
+    let map_keys = keys(map);
+    let mut out = Vec::new();
+    for (i, a) in tests.iter().enumerate() {
+        let a_keys = keys(a);
+        let in_map = a_keys.intersection(&map_keys).count();
+        if in_map > 0 {
+            out.push(format!(
+                "test set {} shares {in_map} of its {} images with the map {}: those queries find themselves (error 0), so it is not a held-out test set",
+                a.name,
+                a.len(),
+                map.name
+            ));
+        }
+        for b in &tests[i + 1..] {
+            let shared = a_keys.intersection(&keys(b)).count();
+            if shared > 0 {
+                out.push(format!(
+                    "test sets {} and {} share {shared} images: the overall, per-condition and per-room figures count each once, each set's own row counts them",
+                    a.name, b.name
+                ));
+            }
+        }
+    }
+    out
 }
 
 fn summarise(
@@ -328,10 +368,13 @@ fn summarise(
     dim: usize,
     seconds: f64,
 ) -> MethodReport {
+    // Each query image once, however many of the test sets hold it (the per-set rows count it in each).
+    let mut seen = std::collections::HashSet::new();
     let all: Vec<(&QueryResult, &Place)> = tests
         .iter()
         .zip(results)
         .flat_map(|(set, rs)| rs.iter().map(move |r| (r, &set.places[r.query])))
+        .filter(|(_, p)| seen.insert(p.key.as_str()))
         .collect();
     let mut conditions: BTreeMap<String, Vec<&QueryResult>> = BTreeMap::new();
     let mut rooms: BTreeMap<String, Vec<&QueryResult>> = BTreeMap::new();

@@ -617,10 +617,9 @@ mod tests {
     #[test]
     fn a_loader_thread_that_panics_is_an_error_not_the_end_of_the_epoch() {
         let mut loader = Loader::spawn(2, |_emit| panic!("a source went missing"));
-        let e = loader
-            .next_batch()
-            .expect("an error, not the end")
-            .unwrap_err();
+        let Some(Err(e)) = loader.next_batch() else {
+            panic!("an error, not a batch or the end");
+        };
         assert!(e.to_string().contains("a source went missing"), "{e}");
         assert!(
             loader.finish().is_ok(),
