@@ -471,3 +471,157 @@ fn get_regenerates_from_omni_frames_with_the_recorded_calibration() {
         "calibration: sha256"
     );
 }
+
+/// verify names a shard index.json does not list and a missing materialize.json; a folder without
+/// index.json is explained, not a bare "No such file or directory"; one line per damaged shard.
+#[test]
+fn verify_names_strays_and_a_missing_config_and_groups_damage_by_shard() {
+    let wd = Workdir::new();
+    sources(&wd);
+    materialize(&wd, "s", &[]);
+    std::fs::copy(
+        wd.join("s/train-000001.tar.zst"),
+        wd.join("s/train-000099.tar.zst"),
+    )
+    .unwrap();
+    let e = wd.fails_with(3, &["verify", "s"]);
+    assert_contains!(
+        e,
+        "train-000099.tar.zst: a shard file index.json does not list"
+    );
+    std::fs::remove_file(wd.join("s/train-000099.tar.zst")).unwrap();
+    std::fs::rename(wd.join("s/materialize.json"), wd.join("materialize.json")).unwrap();
+    assert_contains!(wd.fails_with(3, &["verify", "s"]), "materialize.json: ");
+    std::fs::rename(wd.join("materialize.json"), wd.join("s/materialize.json")).unwrap();
+    // A truncated shard: one line for it, its samples counted.
+    let shard = wd.join("s/train-000002.tar.zst");
+    let bytes = std::fs::read(&shard).unwrap();
+    std::fs::write(&shard, &bytes[..bytes.len() / 3]).unwrap();
+    let e = wd.fails_with(3, &["verify", "s"]);
+    let lines: Vec<&str> = e
+        .lines()
+        .filter(|l| l.starts_with("train-000002"))
+        .collect();
+    assert!(
+        lines.len() <= 3,
+        "one line per problem of the shard, not one per sample:\n{e}"
+    );
+    assert_contains!(e, "damaged sample(s), the first");
+    std::fs::remove_file(wd.join("s/index.json")).unwrap();
+    assert_contains!(wd.fails(&["verify", "s"]), "is not a finished shard folder");
+}
+
+/// Junk files an operating system leaves are listed and ignored, so they do not fail --strict; a
+/// sequence that gives no frame is said loudly.
+#[test]
+fn ingest_ignores_junk_under_strict_and_warns_of_a_sequence_without_frames() {
+    let wd = Workdir::new();
+    wd.ok(&["synth", "--out", "b", "--frames", "3"]);
+    let seq = wd.join("b/cold-freiburg/part_a/seq2_cloudy2");
+    std::fs::write(seq.join("omni_cam/.DS_Store"), b"junk").unwrap();
+    wd.ok(&["ingest", "b", "--out", "m", "--strict"]);
+    assert_contains!(
+        std::fs::read_to_string(wd.join("m/rejects.csv")).unwrap(),
+        "junk file left by the operating system; ignored"
+    );
+    std::fs::remove_file(seq.join("localization/places.lst")).unwrap();
+    let out = wd.run(&["ingest", "b", "--out", "m2"]);
+    assert!(out.status.success());
+    assert_contains!(
+        String::from_utf8_lossy(&out.stderr),
+        "warning: seq2_cloudy2 at"
+    );
+    assert_contains!(String::from_utf8_lossy(&out.stderr), ": 0 frames");
+    wd.fails(&["ingest", "b", "--out", "m3", "--strict"]);
+}
+
+/// localize counts a query image once in its overall figures however many test sets hold it, and warns
+/// of test sets that share images or hold map images.
+#[test]
+fn localize_counts_a_shared_query_once_and_warns_of_overlaps() {
+    let wd = Workdir::new();
+    crate::util::building_with_sets(&wd, "200");
+    let run = |tests: &[&str]| {
+        let mut args = vec![
+            "--json",
+            "localize",
+            "--descriptor",
+            "gist",
+            "--calib",
+            "b/synth.json",
+            "--map",
+            "s/map.csv",
+            "--out",
+            "loc",
+            "--test",
+        ];
+        args.extend_from_slice(tests);
+        let out = wd.run(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        crate::util::assert_schema_valid("localize.schema.json", &report);
+        (report, String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (alone, _) = run(&["s/test1_cloudy.csv"]);
+    let (twice, stderr) = run(&["s/test1_cloudy.csv", "s/test4.csv"]);
+    let (four, _) = run(&["s/test4.csv"]);
+    let queries = |r: &serde_json::Value| r["methods"][0]["overall"]["queries"].clone();
+    assert_eq!(
+        queries(&twice),
+        queries(&four),
+        "{}",
+        twice["methods"][0]["overall"]
+    );
+    assert_ne!(queries(&twice), queries(&alone));
+    assert_contains!(stderr, "warning: test sets test1_cloudy and test4 share");
+    let (with_map, stderr) = run(&["s/map.csv"]);
+    assert_contains!(stderr, "shares");
+    assert_contains!(stderr, "with the map");
+    assert_eq!(with_map["warnings"].as_array().unwrap().len(), 1);
+}
+
+/// Case 15: writers create a missing parent folder rather than failing on a temporary's name.
+#[test]
+fn apply_and_export_create_missing_folders() {
+    let wd = Workdir::new();
+    sources(&wd);
+    let pano = std::fs::read_dir(wd.join("p"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "png"))
+        .unwrap();
+    wd.ok(&[
+        "apply",
+        "--recipe",
+        "rotate(10)",
+        pano.to_str().unwrap(),
+        "out/deep/y.png",
+    ]);
+    assert!(wd.join("out/deep/y.png").is_file());
+    wd.ok(&[
+        "train",
+        "--out",
+        "r",
+        "--data",
+        "p/panoramas.csv",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+        "--epochs",
+        "0",
+    ]);
+    wd.ok(&["export", "--model", "r", "--out", "a/new/x.safetensors"]);
+    assert!(wd.join("a/new/x.safetensors").is_file() && wd.join("a/new/x.json").is_file());
+}
+
+/// `train --help` gives the defaults a user needs to know what a run does.
+#[test]
+fn train_help_gives_the_epochs_default() {
+    let wd = Workdir::new();
+    assert_contains!(wd.ok(&["train", "--help"]), "Epochs in all [default: 5]");
+}
