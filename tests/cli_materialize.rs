@@ -527,7 +527,7 @@ fn a_folder_indexed_by_an_older_coldforge_is_reindexed_by_merge() {
     assert_contains!(e, "lists elsewhere-v000 where the dataset puts");
     assert_contains!(
         wd.fails_with(3, &["verify", "s"]),
-        "train-000002.tar.zst elsewhere-v000: its sidecar lists elsewhere-v000 where the dataset puts"
+        "train-000002.tar.zst: 3 damaged sample(s), the first elsewhere-v000: its sidecar lists elsewhere-v000 where the dataset puts"
     );
 }
 

@@ -582,6 +582,46 @@ fn localize_counts_a_shared_query_once_and_warns_of_overlaps() {
     assert_contains!(stderr, "shares");
     assert_contains!(stderr, "with the map");
     assert_eq!(with_map["warnings"].as_array().unwrap().len(), 1);
+    // A rerun with other methods leaves no picture of the last run's.
+    assert!(wd.join("loc/cdf-gist.png").is_file());
+    wd.ok(&[
+        "localize",
+        "--descriptor",
+        "hog",
+        "--calib",
+        "b/synth.json",
+        "--map",
+        "s/map.csv",
+        "--out",
+        "loc",
+        "--test",
+        "s/test1_cloudy.csv",
+    ]);
+    assert!(wd.join("loc/cdf-hog.png").is_file());
+    assert!(!wd.join("loc/cdf-gist.png").exists() && !wd.join("loc/building-gist.png").exists());
+
+    // sets rerun with another definition: the folder holds exactly the sets its sets.json lists.
+    std::fs::write(
+        wd.join("t2.json"),
+        r#"{"name": "t2", "sets": [{"name": "training2_source", "sequences": ["seq2_cloudy3"]}]}"#,
+    )
+    .unwrap();
+    wd.ok(&[
+        "sets",
+        "--manifests",
+        "m",
+        "--definition",
+        "t2.json",
+        "--out",
+        "s",
+    ]);
+    let mut csvs: Vec<String> = std::fs::read_dir(wd.join("s"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".csv"))
+        .collect();
+    csvs.sort();
+    assert_eq!(csvs, ["training2_source.csv"]);
 }
 
 /// Case 15: writers create a missing parent folder rather than failing on a temporary's name.
@@ -624,4 +664,48 @@ fn apply_and_export_create_missing_folders() {
 fn train_help_gives_the_epochs_default() {
     let wd = Workdir::new();
     assert_contains!(wd.ok(&["train", "--help"]), "Epochs in all [default: 5]");
+}
+
+/// `--keep-checkpoints N` keeps the latest N epochs' checkpoints and the initial weights', and a resume
+/// may set it.
+#[test]
+fn keep_checkpoints_keeps_the_latest_and_the_initial_weights() {
+    let wd = Workdir::new();
+    sources(&wd);
+    let base = [
+        "train",
+        "--out",
+        "r",
+        "--data",
+        "p/panoramas.csv",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+        "--pairs-per-epoch",
+        "16",
+    ];
+    wd.ok(&[&base[..], &["--epochs", "3", "--keep-checkpoints", "1"]].concat());
+    let names = || {
+        let mut v: Vec<String> = std::fs::read_dir(wd.join("r/checkpoints"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(), ["epoch-000.bpk", "epoch-003.bpk"]);
+    wd.ok(&[
+        "train",
+        "--out",
+        "r",
+        "--resume",
+        "--epochs",
+        "5",
+        "--keep-checkpoints",
+        "2",
+    ]);
+    assert_eq!(names(), ["epoch-000.bpk", "epoch-004.bpk", "epoch-005.bpk"]);
+    assert_eq!(json(&wd.join("r/config.json"))["keep_checkpoints"], 2);
+    crate::util::assert_schema_valid("train-config.schema.json", &json(&wd.join("r/config.json")));
 }

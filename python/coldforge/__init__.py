@@ -91,6 +91,7 @@ class Shards(_Reopened):
 
     @property
     def path(self) -> str:
+        """The shard folder."""
         return self._args["path"]
 
     @property
@@ -108,6 +109,7 @@ class Shards(_Reopened):
         return iter(self.keys())
 
     def keys(self) -> list:
+        """Every sample key, sorted (the dataset's sources x variants, from `materialize.json`)."""
         return self._open().keys()
 
     def __getitem__(self, key: str) -> Tuple[Any, dict]:
@@ -115,9 +117,12 @@ class Shards(_Reopened):
         return image, _json.loads(meta)
 
     def raw(self, key: str) -> bytes:
+        """The stored image bytes of `key` (JPEG, PNG or .npy), exactly as `coldforge get` writes them."""
         return self._open().raw(key)
 
     def verify(self) -> list:
+        """Checks every shard and sample as `coldforge verify` does: the problems as dicts (shard, key or
+        None, problem), empty when the folder is sound. Ctrl-C interrupts it."""
         return [
             {"shard": shard, "key": key, "problem": problem}
             for shard, key, problem in self._open().verify()
@@ -170,10 +175,12 @@ class PairSampler(_Reopened):
 
     @property
     def k_b(self) -> float:
+        """The K_b (metres) the pose labels are divided by."""
         return self._open().k_b
 
     @property
     def k_b_from(self) -> str:
+        """Where K_b came from (the argument, or the file that recorded the building's)."""
         return self._open().k_b_from
 
     def epoch(self, epoch: int) -> Iterator[Tuple[str, str, float]]:
@@ -185,6 +192,7 @@ class PairSampler(_Reopened):
         return self._open().epoch_arrays(_nonnegative("epoch", epoch))
 
     def keys(self, which: int = 0) -> list:
+        """The image keys of the first (`which=0`) or second (`which=1`) pool, in index order."""
         return self._open().keys(which)
 
     def __repr__(self) -> str:
@@ -251,6 +259,7 @@ class PairDataset:
         imagenet: bool = False,
         as_tensor: bool = False,
         dtype: str = "float32",
+        skip_bad_samples: bool = False,
     ) -> None:
         if not isinstance(size, (tuple, list)) or len(size) != 2:
             raise ValueError(f"size={size!r}: give (H, W), both whole numbers ≥ 1")
@@ -263,6 +272,9 @@ class PairDataset:
             raise ValueError("imagenet=True normalises to floats: give dtype='float32' with it")
         self.imagenet = imagenet
         self.as_tensor = as_tensor
+        self.skip_bad_samples = bool(skip_bad_samples)
+        #: With `skip_bad_samples`, the (key, error) of each image this process could not read.
+        self.skipped: List[Tuple[str, str]] = []
         self.dtype = dtype
         self._sampler_args = dict(
             task=task, same=same, seed=seed, kb=kb, count=count, plan=plan, plan_seed=plan_seed
@@ -291,6 +303,7 @@ class PairDataset:
 
     @property
     def k_b(self) -> float:
+        """The sampler's K_b (metres)."""
         return self._open_sampler().k_b
 
     def __len__(self) -> int:
@@ -335,7 +348,16 @@ class PairDataset:
         if self._images is None:
             self._images = _native.Images(self.source, self._plan, self._plan_seed)
         keys = [p[0] for p in pairs] + [p[1] for p in pairs]
-        batch = self._images.inputs(keys, self.size, self.imagenet, self.dtype == "uint8")
+        try:
+            batch = self._images.inputs(keys, self.size, self.imagenet, self.dtype == "uint8")
+        except ValueError:
+            # A damaged image (a missing key stays a KeyError): as `train --skip-bad-samples`, its pairs
+            # are left out of the batch and reported; without the option, the error stands.
+            if not self.skip_bad_samples:
+                raise
+            pairs = self._readable(pairs)
+            keys = [p[0] for p in pairs] + [p[1] for p in pairs]
+            batch = self._images.inputs(keys, self.size, self.imagenet, self.dtype == "uint8")
         n = len(pairs)
         if self.as_tensor:
             import torch
@@ -352,6 +374,26 @@ class PairDataset:
             else:
                 items.append((a, b, _np.float32(label)))
         return items
+
+    def _readable(self, pairs: List[tuple]) -> List[tuple]:
+        """The pairs whose two images can be read; each image that cannot is warned of and listed in
+        `skipped`. A batch with none left is an error naming its images."""
+        import warnings
+
+        bad = {}
+        for key in {k for p in pairs for k in p[:2]}:
+            try:
+                self._images.load(key)
+            except ValueError as e:
+                bad[key] = str(e)
+        for key, error in sorted(bad.items()):
+            self.skipped.append((key, error))
+            warnings.warn(f"coldforge: left out of the batch (skip_bad_samples): {key}: {error}", stacklevel=3)
+        kept = [p for p in pairs if p[0] not in bad and p[1] not in bad]
+        if not kept:
+            raise ValueError(f"every pair of the batch has a damaged image ({', '.join(sorted(bad))}): "
+                             "run `coldforge verify` on the shard folder")
+        return kept
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)

@@ -64,6 +64,39 @@ fn f32_array<'py>(py: Python<'py>, values: &[f32], shape: &[usize]) -> PyResult<
     to_array(py, bytes, shape, "float32")
 }
 
+/// Runs `work` on a thread of its own while this thread checks for signals between waits of a fifth of a
+/// second (the GIL released while it waits): Ctrl-C raises KeyboardInterrupt within that time, and the
+/// work's `stop` flag is set so that it ends early (its result is dropped).
+fn interruptible<T: Send + 'static>(
+    py: Python<'_>,
+    work: impl FnOnce(&std::sync::atomic::AtomicBool) -> T + Send + 'static,
+) -> PyResult<T> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::mpsc::RecvTimeoutError;
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = std::sync::Arc::clone(&stop);
+    let (sender, receiver) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let _ = sender.send(work(&flag));
+    });
+    loop {
+        match py.detach(|| receiver.recv_timeout(std::time::Duration::from_millis(200))) {
+            Ok(value) => return Ok(value),
+            Err(RecvTimeoutError::Timeout) => {
+                if let Err(interrupted) = py.check_signals() {
+                    stop.store(true, Ordering::Relaxed);
+                    return Err(interrupted);
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                return Err(pyo3::exceptions::PyRuntimeError::new_err(
+                    "coldforge's worker thread failed (a bug: please report it with the call that caused it)",
+                ));
+            }
+        }
+    }
+}
+
 /// Whether `value` is a torch tensor (without importing torch when it was not imported).
 fn is_torch_tensor(value: &Bound<'_, PyAny>) -> PyResult<bool> {
     let py = value.py();
@@ -206,17 +239,23 @@ impl Shards {
 
     /// Checks every shard and sample as `coldforge verify` does; returns the problems as (shard, key or
     /// None, problem) — empty when the folder is sound.
+    ///
+    /// Ctrl-C interrupts it within a fifth of a second (KeyboardInterrupt).
     fn verify(&self, py: Python<'_>) -> PyResult<Vec<(String, Option<String>, String)>> {
-        let problems = py.detach(|| {
-            let index = dataset::read_index(&self.dir)?;
-            Ok::<_, coldforge::Error>(dataset::verify(
-                &self.dir,
+        let dir = self.dir.clone();
+        let problems = interruptible(py, move |stop| {
+            let index = dataset::read_index(&dir)?;
+            Ok::<_, coldforge::Error>(dataset::verify_until(
+                &dir,
                 &index,
                 &coldforge::progress::Silent,
+                stop,
             ))
-        });
+        })?;
+        // None only when stopped, which `interruptible` has already raised.
         Ok(problems
             .map_err(py_err)?
+            .unwrap_or_default()
             .into_iter()
             .map(|p| (p.shard, p.key, p.problem))
             .collect())
@@ -467,7 +506,8 @@ fn load_plan(name: &str) -> PyResult<plan::Plan> {
 /// Labelled pairs exactly as `coldforge pairs` draws them, over a set manifest or a shard folder.
 #[pyclass(module = "coldforge._native", frozen)]
 struct PairSampler {
-    sampler: pairs::PairSampler,
+    /// Shared with the thread an interruptible call runs on.
+    sampler: std::sync::Arc<pairs::PairSampler>,
     k_b_from: String,
 }
 
@@ -525,7 +565,10 @@ impl PairSampler {
             allow_self,
         };
         let sampler = pairs::PairSampler::new(first, second, config).map_err(py_err)?;
-        Ok(PairSampler { sampler, k_b_from })
+        Ok(PairSampler {
+            sampler: std::sync::Arc::new(sampler),
+            k_b_from,
+        })
     }
 
     /// Pairs per epoch.
@@ -545,26 +588,36 @@ impl PairSampler {
         self.k_b_from.clone()
     }
 
-    /// Epoch `epoch`'s pairs: (a_key, b_key, label), in `coldforge pairs`'s order.
-    fn epoch(&self, py: Python<'_>, epoch: u64) -> Vec<(String, String, f64)> {
-        let (a, b) = (self.sampler.first(), self.sampler.second());
-        py.detach(|| {
-            self.sampler
+    /// Epoch `epoch`'s pairs: (a_key, b_key, label), in `coldforge pairs`'s order. Ctrl-C interrupts it
+    /// within a fifth of a second.
+    fn epoch(&self, py: Python<'_>, epoch: u64) -> PyResult<Vec<(String, String, f64)>> {
+        let sampler = std::sync::Arc::clone(&self.sampler);
+        interruptible(py, move |stop| {
+            let (a, b) = (sampler.first(), sampler.second());
+            sampler
                 .epoch(epoch)
+                .take_while(|_| !stop.load(std::sync::atomic::Ordering::Relaxed))
                 .map(|p| (a.key(p.a).into_owned(), b.key(p.b).into_owned(), p.label))
                 .collect()
         })
     }
 
     /// Epoch `epoch`'s pairs as three arrays: first and second image indices into `keys(0)` and
-    /// `keys(1)`, and labels (float64) — for samplers of millions of pairs.
+    /// `keys(1)`, and labels (float64) — for samplers of millions of pairs. Ctrl-C interrupts it within a
+    /// fifth of a second.
     #[allow(clippy::type_complexity)]
     fn epoch_arrays<'py>(
         &self,
         py: Python<'py>,
         epoch: u64,
     ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        let pairs: Vec<pairs::Pair> = py.detach(|| self.sampler.epoch(epoch).collect());
+        let sampler = std::sync::Arc::clone(&self.sampler);
+        let pairs: Vec<pairs::Pair> = interruptible(py, move |stop| {
+            sampler
+                .epoch(epoch)
+                .take_while(|_| !stop.load(std::sync::atomic::Ordering::Relaxed))
+                .collect()
+        })?;
         let n = [pairs.len()];
         let bytes =
             |f: &dyn Fn(&pairs::Pair) -> [u8; 8]| -> Vec<u8> { pairs.iter().flat_map(f).collect() };

@@ -143,3 +143,70 @@ def test_set_epoch_reaches_persistent_workers(building, context):
     assert again.epoch == 2 and again.pair(0) == ds.pair(0)
     again.set_epoch(0)
     assert ds.epoch == 2
+
+
+def test_skip_bad_samples_leaves_damaged_pairs_out_as_the_cli_does(building, tmp_path):
+    import shutil
+    import warnings
+
+    bad = tmp_path / "bad"
+    shutil.copytree(building / "z", bad)
+    shard = bad / "train-000001.tar.zst"
+    raw = bytearray(shard.read_bytes())
+    for i in range(700, len(raw) - 700, 997):
+        raw[i] ^= 0x5A
+    shard.write_bytes(bytes(raw))
+    kw = dict(task="room", seed=5, count=48, size=(16, 64))
+    strict = coldforge.PairDataset(bad, **kw)
+    with pytest.raises(ValueError):
+        for start in range(0, 48, 8):
+            strict.__getitems__(list(range(start, start + 8)))
+    lenient = coldforge.PairDataset(bad, skip_bad_samples=True, **kw)
+    whole = coldforge.PairDataset(building / "z", **kw)
+    got = 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for start in range(0, 48, 8):
+            try:
+                items = lenient.__getitems__(list(range(start, start + 8)))
+            except ValueError as e:
+                assert "every pair of the batch" in str(e)
+                continue
+            got += len(items)
+    assert lenient.skipped and got < 48
+    assert any("skip_bad_samples" in str(w.message) for w in caught)
+    skipped = {k for k, _ in lenient.skipped}
+    # Every pair kept is one of the sound folder's, with the same pixels.
+    for i in range(48):
+        a_key, b_key, _ = whole.pair(i)
+        if a_key not in skipped and b_key not in skipped:
+            a, b, _ = lenient[i]
+            np.testing.assert_array_equal(a, whole[i][0])
+
+
+def test_long_calls_answer_ctrl_c_within_a_second(building):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = (
+        "import coldforge, sys\n"
+        f"s = coldforge.PairSampler({str(building / 'z')!r}, count=60_000_000)\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        "    s.epoch_arrays(0)\n"
+        "    print('finished', flush=True)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out = p.stdout.readline().strip()
+    answered = time.monotonic() - sent
+    p.wait(timeout=60)
+    assert out == "interrupted", out
+    assert answered < 1.0, answered

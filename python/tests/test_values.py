@@ -50,3 +50,24 @@ def test_transform_gets_tensors_when_the_items_are_tensors(building):
     ds = coldforge.PairDataset(building / "z", count=4, size=(16, 64), transform=transform)
     ds[0]
     assert seen[2:] == [np.ndarray, np.ndarray]
+
+
+def test_every_public_method_has_a_docstring_and_a_signature():
+    import inspect
+
+    for name in ("Shards", "PairSampler", "PairDataset", "Recipe", "Plan", "Images"):
+        cls = getattr(coldforge, name)
+        assert cls.__doc__, name
+        for attr, member in vars(cls).items():
+            if attr.startswith("_"):
+                continue
+            target = member.fget if isinstance(member, property) else member
+            if not callable(target):
+                continue
+            assert getattr(target, "__doc__", None), f"{name}.{attr} has no docstring"
+            if not isinstance(member, (property, staticmethod)) and not attr.startswith("__"):
+                try:
+                    inspect.signature(getattr(cls, attr))
+                except ValueError:
+                    pytest.fail(f"{name}.{attr} has no signature inspect can read")
+    assert coldforge.load_torch.__doc__

@@ -108,13 +108,18 @@ pub struct TrainArgs {
     /// The run folder.
     #[arg(long, value_name = "RUNDIR")]
     pub out: PathBuf,
-    /// Continue the run in --out (its config.json; only --epochs and --skip-bad-samples may change).
+    /// Continue the run in --out (its config.json; only --epochs, --skip-bad-samples and
+    /// --keep-checkpoints may change).
     #[arg(long)]
     pub resume: bool,
     /// Leave out samples that cannot be loaded (a damaged shard: see `coldforge verify`) instead of
     /// stopping at the first; each is listed in RUNDIR/skipped.csv with its error.
     #[arg(long)]
     pub skip_bad_samples: bool,
+    /// Keep only the latest N epochs' checkpoints (RUNDIR/checkpoints/epoch-NNN.bpk) besides epoch 0's,
+    /// the initial weights [default: every epoch's]: a checkpoint is the whole network's weights.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
+    pub keep_checkpoints: Option<u64>,
     /// The most memory a training step may take (e.g. 8GiB, 512MiB). The step's peak is estimated from
     /// the network, input and batch before the first step, and a run that would exceed this (default:
     /// the memory available now) is refused, saying what to lower.
@@ -170,6 +175,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             &rundir,
             args.epochs,
             args.skip_bad_samples,
+            args.keep_checkpoints.map(|n| n as usize),
             max_memory(args)?,
             args.device.into(),
         )?
@@ -350,6 +356,7 @@ fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
         pretrained: args.pretrained.clone(),
         init: args.init.clone(),
         skip_bad_samples: args.skip_bad_samples,
+        keep_checkpoints: args.keep_checkpoints.map(|n| n as usize),
         place_cell: args.place_cell,
         max_memory: max_memory(args)?,
         device: args.device.into(),

@@ -20,7 +20,7 @@ pub mod write;
 pub use keys::{KEYS_FILE, KeyTable};
 pub use read::{parse_index, read_config, read_index};
 pub use sources::load_sources;
-pub use verify::{Problem, verify};
+pub use verify::{Problem, verify, verify_until};
 pub use write::{KEEP_SOURCES_BYTES, Report, materialize, regenerate, write_index};
 
 use crate::manifest::FrameRecord;

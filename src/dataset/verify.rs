@@ -27,7 +27,25 @@ pub struct Problem {
 /// (compared by an order-free sum of each record's hash). Streams: a shard and its sidecar at a time per
 /// thread, the key table in blocks. Returns every problem found.
 pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem> {
+    verify_until(
+        dir,
+        index,
+        progress,
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+    .unwrap_or_default()
+}
+
+/// [`verify`], stopping early once `stop` is set (a caller that was interrupted): then None, as the
+/// shards left unread were not checked.
+pub fn verify_until(
+    dir: &Path,
+    index: &Index,
+    progress: &dyn Progress,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Option<Vec<Problem>> {
     use sha2::Digest;
+    use std::sync::atomic::Ordering;
     progress.start("verify", index.total as u64);
     // Which samples each shard holds (4 bytes a sample): a sidecar must list exactly those.
     let order = index.config.order();
@@ -39,6 +57,9 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
         .par_iter()
         .enumerate()
         .map(|(s, info)| {
+            if stop.load(Ordering::Relaxed) {
+                return (Vec::new(), 0);
+            }
             let path = dir.join(&info.name);
             let p = |key: Option<&String>, problem: String| Problem {
                 shard: info.name.clone(),
@@ -150,7 +171,7 @@ pub fn verify(dir: &Path, index: &Index, progress: &dyn Progress) -> Vec<Problem
     problems.extend(check_key_table(dir, index, fingerprint));
     problems.extend(check_config(dir, index));
     problems.extend(check_strays(dir, index));
-    problems
+    (!stop.load(Ordering::Relaxed)).then_some(problems)
 }
 
 /// Shard files in the folder that index.json does not list (of another run, or put there by hand): a

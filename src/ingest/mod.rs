@@ -394,6 +394,11 @@ fn list_candidates<'a>(
                     name,
                     parsed,
                 }),
+                Err(_) if name.to_ascii_lowercase().ends_with(".jpg") => rejects.push(
+                    &path,
+                    "a `.jpg` name: COLD names its frames `.jpeg`, and places.lst names them so; rename it back to `.jpeg` (calibrate and unwrap read any JPEG given by path)".into(),
+                    true,
+                ),
                 Err(e) => rejects.push(&path, format!("file name does not parse: {e}"), true),
             }
         }

@@ -273,6 +273,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
     };
     let methods = methods(opts)?;
     crate::files::create_dir(&opts.out)?;
+    remove_stale_pictures(&opts.out, &methods)?;
 
     let mut rows: Vec<Vec<String>> = Vec::new();
     let mut reports = Vec::with_capacity(methods.len());
@@ -324,6 +325,26 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
     };
     crate::files::write_json(&opts.out.join("localize.json"), &report)?;
     Ok(report)
+}
+
+/// A rerun into a folder with other methods: the pictures of the methods the last run's localize.json
+/// names and this run does not are removed, so the folder's pictures are its report's.
+fn remove_stale_pictures(out: &Path, methods: &[Method]) -> Result<()> {
+    let Ok(old) = Report::read(&out.join("localize.json")) else {
+        return Ok(());
+    };
+    for m in old.methods {
+        if methods.iter().any(|now| now.name() == m.name) {
+            continue;
+        }
+        for kind in ["building", "cdf"] {
+            let stale = out.join(format!("{kind}-{}.png", file_part(&m.name)));
+            if stale.is_file() {
+                std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 /// What the caller should be told about the sets (printed as warnings): test sets that share images

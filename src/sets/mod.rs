@@ -290,6 +290,24 @@ pub fn write_sets(def: &Definition, manifests: &Path, out: &Path) -> Result<Summ
     })?;
     let built = def.build(&frames)?;
     crate::files::create_dir(out)?;
+    // A rerun into the folder with another definition: the set files the last run wrote and this one
+    // does not are removed, so the folder holds exactly the sets its sets.json lists.
+    if let Ok(old) = crate::files::read_json::<serde_json::Value>(&out.join("sets.json")) {
+        let now: Vec<String> = built.iter().map(|s| format!("{}.csv", s.name)).collect();
+        for file in old["sets"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|s| s["file"].as_str())
+        {
+            let stale = out.join(file);
+            let plain = std::path::Path::new(file).file_name() == Some(std::ffi::OsStr::new(file));
+            if plain && file.ends_with(".csv") && !now.iter().any(|n| n == file) && stale.is_file()
+            {
+                std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+            }
+        }
+    }
     // The set manifests' image paths are relative to their own folder.
     let rebase = |f: &FrameRecord| manifest::rebase(f, manifests, out);
     let mut summaries = Vec::new();

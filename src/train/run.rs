@@ -125,6 +125,10 @@ pub struct TrainConfig {
     /// of stopping; absent in older configs: false.
     #[serde(default)]
     pub skip_bad_samples: bool,
+    /// How many of the latest epochs' checkpoints are kept besides the initial weights' (epoch 0);
+    /// None: every epoch's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub keep_checkpoints: Option<usize>,
 }
 
 impl TrainConfig {
@@ -785,6 +789,15 @@ pub fn train(
         };
         commit.write(&run.state(), &json_bytes(&state))?;
         commit.finish()?;
+        if let Some(keep) = config.keep_checkpoints {
+            // After the commit, so a run killed here has them all; epoch 0 (the initial weights) stays.
+            for e in 1..(epoch + 1).saturating_sub(keep.max(1)) + 1 {
+                let old = run.checkpoint(e);
+                if old.exists() {
+                    std::fs::remove_file(&old).map_err(|err| Error::io(&old, err))?;
+                }
+            }
+        }
         crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
         if stop.load(Ordering::SeqCst) && state.epochs_done < config.epochs {
             return Ok(Ended::Interrupted(state));

@@ -60,6 +60,8 @@ pub struct TrainOptions {
     pub init: Option<PathBuf>,
     /// Leave out samples that cannot be loaded.
     pub skip_bad_samples: bool,
+    /// Keep only the latest this many epochs' checkpoints besides epoch 0's (None: all).
+    pub keep_checkpoints: Option<usize>,
     /// For a classifier: classify places (squares of this side in metres within each room), not rooms.
     pub place_cell: Option<f64>,
     /// The most memory a step may take, bytes (None: what the machine has available).
@@ -159,6 +161,7 @@ impl TrainConfig {
             rooms,
             place_cell: o.place_cell,
             skip_bad_samples: o.skip_bad_samples,
+            keep_checkpoints: o.keep_checkpoints,
         })
     }
 }
@@ -289,7 +292,7 @@ fn places(pool: &Pool, cell: f64) -> Result<Pool> {
 }
 
 /// Continues the run in `rundir`, extended to `epochs` in all when given; `skip_bad_samples` may be
-/// turned on; `max_memory` and `device` as in [`TrainOptions`] (a run may move between devices: the
+/// turned on, `keep_checkpoints` set; `max_memory` and `device` as in [`TrainOptions`] (a run may move between devices: the
 /// weights and optimizer state are plain numbers).
 ///
 /// # Errors
@@ -298,6 +301,7 @@ pub fn resume(
     rundir: &RunDir,
     epochs: Option<usize>,
     skip_bad_samples: bool,
+    keep_checkpoints: Option<usize>,
     max_memory: Option<f64>,
     device: Compute,
 ) -> Result<Session> {
@@ -312,6 +316,9 @@ pub fn resume(
         config.epochs = e;
     }
     config.skip_bad_samples |= skip_bad_samples;
+    if keep_checkpoints.is_some() {
+        config.keep_checkpoints = keep_checkpoints;
+    }
     config.backend = device.backend().into();
     let (images, pool) = config.data.open()?;
     let pool = match config.place_cell {
