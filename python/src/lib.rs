@@ -79,8 +79,17 @@ fn interruptible<T: Send + 'static>(
     std::thread::spawn(move || {
         let _ = sender.send(work(&flag));
     });
+    // In a mutex only so that the waiting closure may be sent across the GIL's release (a receiver is
+    // not Sync); nothing else takes it.
+    let receiver = std::sync::Mutex::new(receiver);
     loop {
-        match py.detach(|| receiver.recv_timeout(std::time::Duration::from_millis(200))) {
+        let waited = py.detach(|| {
+            receiver
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .recv_timeout(std::time::Duration::from_millis(200))
+        });
+        match waited {
             Ok(value) => return Ok(value),
             Err(RecvTimeoutError::Timeout) => {
                 if let Err(interrupted) = py.check_signals() {
