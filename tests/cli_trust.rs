@@ -659,11 +659,14 @@ fn apply_and_export_create_missing_folders() {
     assert!(wd.join("a/new/x.safetensors").is_file() && wd.join("a/new/x.json").is_file());
 }
 
-/// `train --help` gives the defaults a user needs to know what a run does.
+/// `train --help` gives the defaults a user needs to know what a run does; case 16: `bench train` says
+/// that its default pool is not the one `train` trains with.
 #[test]
-fn train_help_gives_the_epochs_default() {
+fn train_help_gives_the_epochs_default_and_bench_train_names_its_pool() {
     let wd = Workdir::new();
     assert_contains!(wd.ok(&["train", "--help"]), "Epochs in all [default: 5]");
+    let help = wd.ok(&["bench", "train", "--help"]).replace('\n', " ");
+    assert_contains!(help, "it is not `train`'s default (none)");
 }
 
 /// `--keep-checkpoints N` keeps the latest N epochs' checkpoints and the initial weights', and a resume

@@ -375,12 +375,16 @@ impl Images {
             .checked_mul(per * width)
             .ok_or_else(|| PyValueError::new_err("the batch is too large"))?;
         let mut failure = None;
+        let mut interrupted = None;
         let buffer = PyByteArray::new_with(py, len, |bytes| {
             failure = py
-                .detach(|| self.fill(&keys, h, w, imagenet, uint8, bytes))
+                .detach(|| self.fill(&keys, h, w, imagenet, uint8, bytes, &mut interrupted))
                 .err();
             Ok(())
         })?;
+        if let Some(signal) = interrupted {
+            return Err(signal);
+        }
         if let Some(e) = failure {
             return Err(self.load_err(&keys, e));
         }
@@ -416,9 +420,10 @@ impl Images {
         imagenet: bool,
         uint8: bool,
         bytes: &mut [u8],
+        interrupted: &mut Option<PyErr>,
     ) -> coldforge::Result<()> {
         if uint8 {
-            return self.fill_slots(keys, 3 * h * w, bytes, |img, slot| {
+            return self.fill_slots(keys, 3 * h * w, bytes, interrupted, |img, slot| {
                 to_input_u8_into(img, h, w, slot)
             });
         }
@@ -430,22 +435,32 @@ impl Images {
                 "internal: the batch buffer is not aligned for float32",
             ));
         }
-        self.fill_slots(keys, 3 * h * w, values, |img, slot| {
+        self.fill_slots(keys, 3 * h * w, values, interrupted, |img, slot| {
             to_input_into(img, h, w, imagenet, slot)
         })
     }
 
     /// Slot `i` of `out` (`per` values each) gets `convert` of key `i`'s image; each distinct key is
-    /// decoded once and its slot copied to the later ones that name it.
+    /// decoded once and its slot copied to the later ones that name it. Every tenth of a second it takes
+    /// the GIL for a moment to check for signals: a Ctrl-C is put in `interrupted` and the filling stops.
     fn fill_slots<T: Copy>(
         &self,
         keys: &[String],
         per: usize,
         out: &mut [T],
+        interrupted: &mut Option<PyErr>,
         convert: impl Fn(&image::RgbImage, &mut [T]),
     ) -> coldforge::Result<()> {
         let mut first: std::collections::HashMap<&str, usize> = std::collections::HashMap::new();
+        let mut checked = std::time::Instant::now();
         for (slot, key) in keys.iter().enumerate() {
+            if checked.elapsed() > std::time::Duration::from_millis(100) {
+                checked = std::time::Instant::now();
+                if let Err(signal) = Python::attach(|py| py.check_signals()) {
+                    *interrupted = Some(signal);
+                    return Ok(());
+                }
+            }
             if let Some(&earlier) = first.get(key.as_str()) {
                 out.copy_within(earlier * per..(earlier + 1) * per, slot * per);
                 continue;

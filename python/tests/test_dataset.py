@@ -210,3 +210,36 @@ def test_long_calls_answer_ctrl_c_within_a_second(building):
     p.wait(timeout=60)
     assert out == "interrupted", out
     assert answered < 1.0, answered
+
+
+def test_a_long_batch_of_inputs_answers_ctrl_c_within_a_second(building, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    plan = tmp_path / "many.json"
+    plan.write_text('{"name": "many", "groups": [{"recipe": "brightness(-50..=50)", "count": 2000}]}')
+    manifest = str(building / "p" / "panoramas.csv")
+    script = (
+        "import coldforge, time\n"
+        f"im = coldforge.Images({manifest!r}, plan={str(plan)!r})\n"
+        f"keys = coldforge.PairSampler({manifest!r}, plan={str(plan)!r}).keys()\n"
+        "print('ready', flush=True)\n"
+        "t = time.monotonic()\n"
+        "try:\n"
+        "    im.inputs(keys, (8, 32), uint8=True)\n"
+        "    print('finished', time.monotonic() - t, flush=True)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(0.3)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out = p.stdout.readline().strip()
+    answered = time.monotonic() - sent
+    p.wait(timeout=60)
+    assert out == "interrupted", f"{out} (the batch ended before the signal: make it longer)"
+    assert answered < 1.0, answered
