@@ -378,7 +378,7 @@ impl Images {
         let mut interrupted = None;
         let buffer = PyByteArray::new_with(py, len, |bytes| {
             failure = py
-                .detach(|| self.fill(&keys, h, w, imagenet, uint8, bytes, &mut interrupted))
+                .detach(|| self.fill(&keys, (h, w), imagenet, uint8, bytes, &mut interrupted))
                 .err();
             Ok(())
         })?;
@@ -415,8 +415,7 @@ impl Images {
     fn fill(
         &self,
         keys: &[String],
-        h: usize,
-        w: usize,
+        (h, w): (usize, usize),
         imagenet: bool,
         uint8: bool,
         bytes: &mut [u8],
