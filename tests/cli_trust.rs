@@ -19,6 +19,23 @@ fn calibration(wd: &Workdir, name: &str, dx: f64) {
     std::fs::write(wd.join(name), serde_json::to_vec_pretty(&camera).unwrap()).unwrap();
 }
 
+/// `coldforge train` of Simple 1 at 16 × 64 over `p/panoramas.csv` into `out`, with `extra`.
+fn train_simple1(wd: &Workdir, out: &str, extra: &[&str]) -> String {
+    let mut args = vec![
+        "train",
+        "--out",
+        out,
+        "--data",
+        "p/panoramas.csv",
+        "--arch",
+        "simple1",
+        "--input",
+        "16x64",
+    ];
+    args.extend_from_slice(extra);
+    wd.ok(&args)
+}
+
 fn strs(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
@@ -642,19 +659,7 @@ fn apply_and_export_create_missing_folders() {
         "out/deep/y.png",
     ]);
     assert!(wd.join("out/deep/y.png").is_file());
-    wd.ok(&[
-        "train",
-        "--out",
-        "r",
-        "--data",
-        "p/panoramas.csv",
-        "--arch",
-        "simple1",
-        "--input",
-        "16x64",
-        "--epochs",
-        "0",
-    ]);
+    train_simple1(&wd, "r", &["--epochs", "0"]);
     wd.ok(&["export", "--model", "r", "--out", "a/new/x.safetensors"]);
     assert!(wd.join("a/new/x.safetensors").is_file() && wd.join("a/new/x.json").is_file());
 }
@@ -675,20 +680,18 @@ fn train_help_gives_the_epochs_default_and_bench_train_names_its_pool() {
 fn keep_checkpoints_keeps_the_latest_and_the_initial_weights() {
     let wd = Workdir::new();
     sources(&wd);
-    let base = [
-        "train",
-        "--out",
+    train_simple1(
+        &wd,
         "r",
-        "--data",
-        "p/panoramas.csv",
-        "--arch",
-        "simple1",
-        "--input",
-        "16x64",
-        "--pairs-per-epoch",
-        "16",
-    ];
-    wd.ok(&[&base[..], &["--epochs", "3", "--keep-checkpoints", "1"]].concat());
+        &[
+            "--pairs-per-epoch",
+            "16",
+            "--epochs",
+            "3",
+            "--keep-checkpoints",
+            "1",
+        ],
+    );
     let names = || {
         let mut v: Vec<String> = std::fs::read_dir(wd.join("r/checkpoints"))
             .unwrap()

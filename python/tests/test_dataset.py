@@ -184,12 +184,26 @@ def test_skip_bad_samples_leaves_damaged_pairs_out_as_the_cli_does(building, tmp
             np.testing.assert_array_equal(a, whole[i][0])
 
 
-def test_long_calls_answer_ctrl_c_within_a_second(building):
+def interrupt(script, after=0.5):
+    """Runs `script` in a Python of its own, sends it SIGINT `after` seconds past its "ready" line, and
+    returns its next line and how long after the signal it came."""
     import signal
     import subprocess
     import sys
     import time
 
+    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(after)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out = p.stdout.readline().strip()
+    answered = time.monotonic() - sent
+    p.wait(timeout=60)
+    return out, answered
+
+
+def test_long_calls_answer_ctrl_c_within_a_second(building):
     script = (
         "import coldforge, sys\n"
         f"s = coldforge.PairSampler({str(building / 'z')!r}, count=60_000_000)\n"
@@ -200,24 +214,12 @@ def test_long_calls_answer_ctrl_c_within_a_second(building):
         "except KeyboardInterrupt:\n"
         "    print('interrupted', flush=True)\n"
     )
-    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "ready"
-    time.sleep(0.5)
-    sent = time.monotonic()
-    p.send_signal(signal.SIGINT)
-    out = p.stdout.readline().strip()
-    answered = time.monotonic() - sent
-    p.wait(timeout=60)
+    out, answered = interrupt(script)
     assert out == "interrupted", out
     assert answered < 1.0, answered
 
 
 def test_a_long_batch_of_inputs_answers_ctrl_c_within_a_second(building, tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
-
     plan = tmp_path / "many.json"
     plan.write_text('{"name": "many", "groups": [{"recipe": "brightness(-50..=50)", "count": 2000}]}')
     manifest = str(building / "p" / "panoramas.csv")
@@ -233,13 +235,6 @@ def test_a_long_batch_of_inputs_answers_ctrl_c_within_a_second(building, tmp_pat
         "except KeyboardInterrupt:\n"
         "    print('interrupted', flush=True)\n"
     )
-    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "ready"
-    time.sleep(0.3)
-    sent = time.monotonic()
-    p.send_signal(signal.SIGINT)
-    out = p.stdout.readline().strip()
-    answered = time.monotonic() - sent
-    p.wait(timeout=60)
+    out, answered = interrupt(script, after=0.3)
     assert out == "interrupted", f"{out} (the batch ended before the signal: make it longer)"
     assert answered < 1.0, answered
