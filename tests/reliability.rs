@@ -85,13 +85,17 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
     let mut progress = Vec::new();
     let mut rng = coldforge::seed::rng(2026);
     let (mut landed, mut runs) = (0, 0);
+    // The folder being killed into. A machine faster than the windows expect (or one that was slowed
+    // while T was measured) may finish a folder before every kill has landed: that folder is checked and
+    // the soak goes on in a fresh one, so the K kills land whatever the machine's speed.
+    let (mut folders, mut dir) = (1, "k".to_string());
     while landed < kills {
         runs += 1;
         assert!(runs < kills * 4, "{landed} kills landed in {runs} runs");
-        let moment = rng.random_range(window(landed, done(&wd.join("k"))));
+        let moment = rng.random_range(window(landed, done(&wd.join(&dir))));
         let mut child = Command::new(env!("CARGO_BIN_EXE_coldforge"))
             .args(SOAK)
-            .arg("k")
+            .arg(&dir)
             .current_dir(wd.path())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -102,8 +106,8 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
             child.kill().unwrap(); // SIGKILL
             child.wait().unwrap();
             landed += 1;
-            nothing_damaged(&wd.join("k"), &reference, &format!("after kill {landed}"));
-            progress.push(done(&wd.join("k")));
+            nothing_damaged(&wd.join(&dir), &reference, &format!("after kill {landed}"));
+            progress.push(done(&wd.join(&dir)));
         } else {
             let out = child.wait_with_output().unwrap();
             assert!(
@@ -111,18 +115,22 @@ fn soak_materialize_killed_at_random_moments_resumes_to_identical_bytes() {
                 "{}",
                 String::from_utf8_lossy(&out.stderr)
             );
-            break;
+            assert!(
+                tree(&wd.join(&dir)) == reference,
+                "{dir}, finished after {landed} kills in all: the uninterrupted run's bytes"
+            );
+            folders += 1;
+            dir = format!("k{folders}");
         }
     }
-    assert_eq!(landed, kills, "the run finished after {landed} kills");
-    wd.ok(&[&SOAK[..], &["k"]].concat());
+    wd.ok(&[&SOAK[..], &[&dir]].concat());
     assert!(
-        tree(&wd.join("k")) == reference,
+        tree(&wd.join(&dir)) == reference,
         "after {landed} kills and resumes: the uninterrupted run's bytes, and no temporaries left"
     );
-    wd.ok(&["verify", "k"]);
+    wd.ok(&["verify", &dir]);
     eprintln!(
-        "soak: {landed} SIGKILLs survived over {runs} runs (one run: {whole_s:.2} s, start-up {startup_s:.3} s); shards done at each kill: {progress:?} of 99"
+        "soak: {landed} SIGKILLs survived over {runs} runs in {folders} folder(s) (one run: {whole_s:.2} s, start-up {startup_s:.3} s); shards done at each kill: {progress:?} of 99"
     );
 }
 
