@@ -503,27 +503,12 @@ fn open_images(source: &Path, plan: Option<&str>, plan_seed: u64) -> PyResult<(L
             source.display()
         )));
     }
-    let opened = match plan {
-        Some(_) if source.is_dir() => {
-            return Err(PyValueError::new_err(format!(
-                "{}: plan= makes the variants of a panorama manifest's images, and this is a shard folder (its variants are already made): drop plan, or give the panorama manifest",
-                source.display()
-            )));
-        }
-        Some(p) => LibImages::planned(source, load_plan(p)?, plan_seed),
-        None if source.is_dir() => LibImages::shards(source),
-        None => LibImages::panoramas(source),
-    };
-    opened.map_err(py_err)
+    let plan = plan.map(load_plan).transpose()?;
+    LibImages::open(source, plan, plan_seed).map_err(py_err)
 }
 
 fn load_plan(name: &str) -> PyResult<plan::Plan> {
-    if Path::new(name).is_file() {
-        plan::Plan::load(Path::new(name))
-    } else {
-        plan::Plan::preset(name)
-    }
-    .map_err(py_err)
+    plan::Plan::resolve(name).map_err(py_err)
 }
 
 /// Labelled pairs exactly as `coldforge pairs` draws them, over a set manifest or a shard folder.

@@ -65,7 +65,7 @@ def test_messages_name_the_python_argument_not_a_flag(building):
 
 
 def test_a_plan_over_a_shard_folder_says_what_plan_is_for(building):
-    with pytest.raises(ValueError, match="shard folder.*drop plan"):
+    with pytest.raises(ValueError, match="shard folder.*drop the plan"):
         coldforge.PairSampler(building / "z", plan="small")
-    with pytest.raises(ValueError, match="shard folder.*drop plan"):
+    with pytest.raises(ValueError, match="shard folder.*drop the plan"):
         coldforge.Images(building / "z", plan="small")

@@ -556,6 +556,29 @@ mod tests {
                 run(&mut out, c);
                 assert_eq!(out, by_pixel, "c = {c}");
             }
+            // Each vector path this CPU can run, whichever the dispatcher would pick: the AVX2 kernel
+            // runs in production only on AVX2 CPUs without AVX-512, so an AVX-512 machine tests it here.
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    let mut into = Vec::new();
+                    // SAFETY: the CPU has AVX2 (checked just above).
+                    unsafe { avx2::saturation_into(&data, &mut into, c) };
+                    assert_eq!(into, by_pixel, "AVX2 into, c = {c}");
+                    let mut in_place = data.clone();
+                    // SAFETY: as above.
+                    unsafe { avx2::saturation_in_place(&mut in_place, c) };
+                    assert_eq!(in_place, by_pixel, "AVX2 in place, c = {c}");
+                }
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+                {
+                    let mut out = data.clone();
+                    // SAFETY: the CPU has AVX-512 F and BW (checked just above).
+                    unsafe { saturation_all_avx512(&mut out, c) };
+                    assert_eq!(out, by_pixel, "AVX-512, c = {c}");
+                }
+            }
         }
     }
 

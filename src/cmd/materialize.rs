@@ -102,11 +102,7 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let (Some(plan_arg), Some(set)) = (&args.plan, &args.set) else {
         bail!("give --plan and --set (or --merge)")
     };
-    let plan = if Path::new(plan_arg).is_file() {
-        Plan::load(Path::new(plan_arg))?
-    } else {
-        Plan::preset(plan_arg)?
-    };
+    let plan = Plan::resolve(plan_arg)?;
     let settings = Settings {
         name: args.name.clone(),
         seed: args.seed,

@@ -34,8 +34,11 @@ pub fn read_index(dir: &Path) -> Result<Index> {
 /// Bad JSON or fields (with line), or an index that contradicts itself.
 pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
     let index: Index = serde_json::from_str(text).map_err(|e| {
-        // Before the key table, index.json listed every sample itself.
-        let older = if e.to_string().contains("unknown field `samples`") {
+        // Before the key table, index.json listed every sample itself, in a top-level `samples`: that
+        // layout is told by its structure (the JSON parses and has the field), not by the error's text.
+        let older = serde_json::from_str::<serde_json::Value>(text)
+            .is_ok_and(|v| v.get("samples").is_some_and(|s| s.is_array() || s.is_object()));
+        let older = if older {
             format!(
                 "; it was written by an older coldforge (every key in index.json): rebuild the index with `coldforge materialize --merge --out {}`",
                 path.parent().unwrap_or(Path::new(".")).display()

@@ -309,6 +309,20 @@ impl Plan {
         Ok(())
     }
 
+    /// The plan `spec` names, the one way every caller reads it: a plan file when `spec` is a file, else a
+    /// preset (`paper`, `small`).
+    ///
+    /// # Errors
+    /// As [`Plan::load`] for a file, [`Plan::preset`] for a name.
+    pub fn resolve(spec: &str) -> Result<Plan> {
+        let path = std::path::Path::new(spec);
+        if path.is_file() {
+            Plan::load(path)
+        } else {
+            Plan::preset(spec)
+        }
+    }
+
     /// A built-in plan by name.
     ///
     /// # Errors

@@ -55,6 +55,25 @@ fn panorama_files(set: &Path) -> Result<(HashMap<String, PathBuf>, Pool)> {
 }
 
 impl Images {
+    /// The images of `source` and their pool, the one way every caller chooses: with `plan`, every
+    /// variant of that plan of a panorama manifest's images (`plan_seed`); else a shard folder's
+    /// samples, or a panorama manifest's panoramas.
+    ///
+    /// # Errors
+    /// A plan over a shard folder (its variants are already made), and the errors of
+    /// [`Images::planned`], [`Images::shards`] and [`Images::panoramas`].
+    pub fn open(source: &Path, plan: Option<Plan>, plan_seed: u64) -> Result<(Images, Pool)> {
+        match plan {
+            Some(_) if source.is_dir() => Err(Error::invalid(format!(
+                "{} is a shard folder, whose variants are already made: a plan makes the variants of a panorama manifest's images; drop the plan, or give the panorama manifest",
+                source.display()
+            ))),
+            Some(plan) => Images::planned(source, plan, plan_seed),
+            None if source.is_dir() => Images::shards(source),
+            None => Images::panoramas(source),
+        }
+    }
+
     /// The images of a shard folder, with their pool.
     ///
     /// # Errors

@@ -38,16 +38,12 @@ impl DataSpec {
     /// A missing or malformed source.
     pub fn open(&self) -> Result<(Images, Pool)> {
         match &self.plan {
-            Some(plan) => {
-                let plan = if Path::new(plan).is_file() {
-                    crate::plan::Plan::load(Path::new(plan))?
-                } else {
-                    crate::plan::Plan::preset(plan)?
-                };
-                Images::planned(&self.path, plan, self.plan_seed)
-            }
-            None if self.path.is_dir() => Images::shards(&self.path),
-            None => Images::panoramas(&self.path),
+            Some(plan) => Images::open(
+                &self.path,
+                Some(crate::plan::Plan::resolve(plan)?),
+                self.plan_seed,
+            ),
+            None => Images::open(&self.path, None, self.plan_seed),
         }
     }
 }
