@@ -44,6 +44,15 @@ pub enum Error {
     },
 }
 
+/// A panic's message, from its payload (`panic!` with a literal gives a `&str`, with arguments a
+/// `String`); None for another payload.
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
+    payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied())
+}
+
 impl Error {
     /// An I/O error on `path`.
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {

@@ -92,11 +92,8 @@ fn quiet_on_closed_stdout() {
 
 /// Whether a panic's payload is `println!`'s report of a closed stdout pipe.
 fn is_closed_stdout(payload: &(dyn std::any::Any + Send)) -> bool {
-    let message = payload
-        .downcast_ref::<String>()
-        .map(String::as_str)
-        .or_else(|| payload.downcast_ref::<&str>().copied());
-    message.is_some_and(|m| m.starts_with("failed printing to stdout") && m.contains("Broken pipe"))
+    coldforge::error::panic_message(payload)
+        .is_some_and(|m| m.starts_with("failed printing to stdout") && m.contains("Broken pipe"))
 }
 
 /// Whether the error is a closed stdout pipe (`coldforge … | head`), which is no failure.

@@ -396,11 +396,7 @@ type ShardThread<'scope> = std::thread::ScopedJoinHandle<'scope, Result<()>>;
 /// The result of a shard's writer.
 fn finished(writer: ShardThread<'_>) -> Result<()> {
     writer.join().unwrap_or_else(|panic| {
-        let message = panic
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| panic.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "no message".into());
+        let message = crate::error::panic_message(panic.as_ref()).unwrap_or("no message");
         Err(Error::invalid(format!(
             "a shard writer thread failed ({message}); the shard in hand was not put in place: rerun to resume"
         )))

@@ -511,11 +511,7 @@ pub struct Loader {
 
 /// The error of a loader thread that panicked, with its message.
 fn loader_panic(panic: &(dyn std::any::Any + Send)) -> crate::Error {
-    let message = panic
-        .downcast_ref::<&str>()
-        .map(|s| s.to_string())
-        .or_else(|| panic.downcast_ref::<String>().cloned())
-        .unwrap_or_else(|| "no message".into());
+    let message = crate::error::panic_message(panic).unwrap_or("no message");
     crate::Error::invalid(format!(
         "the data loader's thread failed ({message}); the epoch was not finished, and nothing of it was saved"
     ))
