@@ -1,4 +1,7 @@
-//! The library's error type: every failure names the file (and line or field) it concerns.
+//! The library's error type. Every failure has a kind a caller can act on ([`Kind`]: not found, invalid
+//! input, damaged data, I/O, interrupted, unsupported), names what it concerns (the file and line, the
+//! key, the URL) and carries the chain of what was being done. The binary prints the chain; the Python
+//! binding raises the exception of the kind (docs/architecture.md, "Errors").
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -6,25 +9,64 @@ use std::path::{Path, PathBuf};
 /// A library result.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// Everything the library can fail with. Each variant carries the path it concerns where there is one,
+/// What kind of failure an [`Error`] is: what a caller can do about it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// A file, folder, key or URL that is not there: give the right one, or make it first.
+    NotFound,
+    /// A value, option or file content that is not valid: fix the input.
+    Invalid,
+    /// Data that fails its own checks (a checksum, a size, a frame that does not decode): write it
+    /// again from its sources.
+    Damaged,
+    /// The operating system failed a read or write (permissions, a full disk).
+    Io,
+    /// A stop was asked for (a signal) before the work finished; rerunning goes on.
+    Interrupted,
+    /// Something this build or this format version does not do: another version or feature does.
+    Unsupported,
+}
+
+/// What a [`Error::NotFound`] looked for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Subject {
+    /// A file or folder.
+    File(PathBuf),
+    /// A sample or image key, in the dataset or source named by the message.
+    Key(String),
+    /// An object store URL.
+    Url(String),
+}
+
+impl fmt::Display for Subject {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Subject::File(path) => write!(f, "{}", path.display()),
+            Subject::Key(key) => write!(f, "key `{key}`"),
+            Subject::Url(url) => f.write_str(url),
+        }
+    }
+}
+
+/// Everything the library can fail with. Each variant carries what it concerns where there is one,
 /// so that the binary can print one message that tells the user what to fix.
 #[derive(Debug)]
 pub enum Error {
-    /// An I/O error on a file or directory.
+    /// An I/O error on a file or directory (of kind [`Kind::NotFound`] when the file is not there).
     Io {
         /// The file or directory.
         path: PathBuf,
         /// The underlying error.
         source: std::io::Error,
     },
-    /// An image could not be decoded or encoded.
+    /// An image could not be decoded or encoded (damaged data).
     Image {
         /// The image file.
         path: PathBuf,
         /// What the codec said.
         message: String,
     },
-    /// A file's content does not match its format.
+    /// A file's content does not match its format (invalid input).
     Format {
         /// The file.
         path: PathBuf,
@@ -35,6 +77,36 @@ pub enum Error {
     },
     /// A parameter or option is invalid (not tied to one file).
     Invalid(String),
+    /// A file, key or URL that is not there.
+    NotFound {
+        /// What was looked for.
+        subject: Subject,
+        /// The whole message: what was looked for (naming it), where, and what to do.
+        message: String,
+    },
+    /// Data that fails its own checks.
+    Damaged {
+        /// The damaged file (a shard, an index, a weight file).
+        path: PathBuf,
+        /// Which check failed and what to do.
+        message: String,
+    },
+    /// Something this build or format version does not do.
+    Unsupported {
+        /// The file, where one is concerned (e.g. one written by an older coldforge).
+        path: Option<PathBuf>,
+        /// What is not supported and what to do.
+        message: String,
+    },
+    /// A stop was asked for before the work finished.
+    Interrupted(String),
+    /// An error with what to do about it, said after it (`error\n(hint)`).
+    Hint {
+        /// The error.
+        error: Box<Error>,
+        /// What to do.
+        hint: String,
+    },
     /// An error with what was being done when it happened.
     Context {
         /// What was being done.
@@ -84,6 +156,94 @@ impl Error {
         Error::Invalid(message.into())
     }
 
+    /// A file or folder that is not there (`message`, whole: naming it, what it should have been, what
+    /// to do).
+    pub fn file_not_found(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
+        Error::NotFound {
+            subject: Subject::File(path.as_ref().to_path_buf()),
+            message: message.into(),
+        }
+    }
+
+    /// A key that is not there (`message`, whole: naming it and where it was looked for).
+    pub fn key_not_found(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::NotFound {
+            subject: Subject::Key(key.into()),
+            message: message.into(),
+        }
+    }
+
+    /// Data in `path` that fails its own checks.
+    pub fn damaged(path: impl AsRef<Path>, message: impl Into<String>) -> Self {
+        Error::Damaged {
+            path: path.as_ref().to_path_buf(),
+            message: message.into(),
+        }
+    }
+
+    /// Something this build or format version does not do, concerning `path` where there is one.
+    pub fn unsupported(path: Option<&Path>, message: impl Into<String>) -> Self {
+        Error::Unsupported {
+            path: path.map(Path::to_path_buf),
+            message: message.into(),
+        }
+    }
+
+    /// Work stopped on request before it finished.
+    pub fn interrupted(message: impl Into<String>) -> Self {
+        Error::Interrupted(message.into())
+    }
+
+    /// The kind: what a caller can do about it (a context keeps its cause's).
+    pub fn kind(&self) -> Kind {
+        match self {
+            Error::Io { source, .. } => match source.kind() {
+                std::io::ErrorKind::NotFound => Kind::NotFound,
+                std::io::ErrorKind::Interrupted => Kind::Interrupted,
+                _ => Kind::Io,
+            },
+            Error::Image { .. } | Error::Damaged { .. } => Kind::Damaged,
+            Error::Format { .. } | Error::Invalid(_) => Kind::Invalid,
+            Error::NotFound { .. } => Kind::NotFound,
+            Error::Unsupported { .. } => Kind::Unsupported,
+            Error::Interrupted(_) => Kind::Interrupted,
+            Error::Context { error, .. } | Error::Hint { error, .. } => error.kind(),
+        }
+    }
+
+    /// The error under every context: the one whose kind and subject these are.
+    pub fn cause(&self) -> &Error {
+        match self {
+            Error::Context { error, .. } | Error::Hint { error, .. } => error.cause(),
+            e => e,
+        }
+    }
+
+    /// What a not-found error looked for; None for another kind (an I/O error's missing file included:
+    /// its path is [`Error::path`]).
+    pub fn subject(&self) -> Option<&Subject> {
+        match self.cause() {
+            Error::NotFound { subject, .. } => Some(subject),
+            _ => None,
+        }
+    }
+
+    /// The file the error concerns, where there is one.
+    pub fn path(&self) -> Option<&Path> {
+        match self.cause() {
+            Error::Io { path, .. }
+            | Error::Image { path, .. }
+            | Error::Format { path, .. }
+            | Error::Damaged { path, .. }
+            | Error::NotFound {
+                subject: Subject::File(path),
+                ..
+            } => Some(path),
+            Error::Unsupported { path, .. } => path.as_deref(),
+            _ => None,
+        }
+    }
+
     /// This error, prefixed with what was being done (`context: error`).
     #[must_use]
     pub fn context(self, context: impl Into<String>) -> Self {
@@ -93,11 +253,20 @@ impl Error {
         }
     }
 
+    /// This error followed by what to do about it (`error\n(hint)`), keeping its kind.
+    #[must_use]
+    pub fn hint(self, hint: impl Into<String>) -> Self {
+        Error::Hint {
+            error: Box::new(self),
+            hint: hint.into(),
+        }
+    }
+
     /// The I/O error underneath, if any (e.g. to tell a closed pipe from a real failure).
     pub fn io_error(&self) -> Option<&std::io::Error> {
         match self {
             Error::Io { source, .. } => Some(source),
-            Error::Context { error, .. } => error.io_error(),
+            Error::Context { error, .. } | Error::Hint { error, .. } => error.io_error(),
             _ => None,
         }
     }
@@ -120,8 +289,19 @@ impl fmt::Display for Error {
                 line: None,
                 message,
             } => write!(f, "{}: {}", path.display(), message),
-            Error::Invalid(message) => f.write_str(message),
+            Error::Invalid(message) | Error::Interrupted(message) => f.write_str(message),
+            Error::NotFound { message, .. } => f.write_str(message),
+            Error::Damaged { path, message }
+            | Error::Unsupported {
+                path: Some(path),
+                message,
+            } => write!(f, "{}: {}", path.display(), message),
+            Error::Unsupported {
+                path: None,
+                message,
+            } => f.write_str(message),
             Error::Context { context, error } => write!(f, "{context}: {error}"),
+            Error::Hint { error, hint } => write!(f, "{error}\n({hint})"),
         }
     }
 }
@@ -145,6 +325,40 @@ mod tests {
         let e = Error::io("x.jpeg", std::io::Error::other("disk on fire")).context("reading");
         let chain = format!("{:#}", anyhow::Error::from(e));
         assert_eq!(chain, "reading: x.jpeg: disk on fire");
+    }
+
+    #[test]
+    fn a_kind_survives_its_context_and_names_its_subject() {
+        let e = Error::file_not_found("run/model.bpk", "run/model.bpk: no trained weights yet")
+            .context("evaluating");
+        assert_eq!(e.kind(), Kind::NotFound);
+        assert_eq!(e.path(), Some(Path::new("run/model.bpk")));
+        assert_eq!(
+            e.to_string(),
+            "evaluating: run/model.bpk: no trained weights yet"
+        );
+        let missing = Error::io("a.csv", std::io::Error::from(std::io::ErrorKind::NotFound));
+        assert_eq!(missing.kind(), Kind::NotFound);
+        let denied = Error::io(
+            "a.csv",
+            std::io::Error::from(std::io::ErrorKind::PermissionDenied),
+        );
+        assert_eq!(denied.kind(), Kind::Io);
+        let key = Error::key_not_found("s-0001", "shards/: no sample with key `s-0001`");
+        assert_eq!(key.subject(), Some(&Subject::Key("s-0001".into())));
+        assert_eq!(key.to_string(), "shards/: no sample with key `s-0001`");
+        assert_eq!(
+            Error::damaged("a.tar", "SHA-256 differs").kind(),
+            Kind::Damaged
+        );
+        assert_eq!(Error::image("a.png", "bad").kind(), Kind::Damaged);
+        assert_eq!(Error::format("a.csv", Some(2), "bad").kind(), Kind::Invalid);
+        let old = Error::unsupported(Some(Path::new("i.json")), "older");
+        assert_eq!(
+            (old.kind(), old.to_string().as_str()),
+            (Kind::Unsupported, "i.json: older")
+        );
+        assert_eq!(Error::interrupted("stopped").kind(), Kind::Interrupted);
     }
 
     #[test]

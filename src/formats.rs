@@ -33,9 +33,8 @@ pub fn check(path: &Path, found: &str, expected: &str) -> Result<()> {
     if found == expected {
         return Ok(());
     }
-    Err(Error::format(
-        path,
-        None,
+    Err(Error::unsupported(
+        Some(path),
         format!(
             "format `{found}`, but this coldforge reads `{expected}`: the file was written by another \
              version of coldforge, or is another kind of file; write it again with this version"

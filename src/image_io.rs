@@ -1,4 +1,5 @@
-//! Encoding and saving images: every JPEG coldforge writes is encoded here.
+//! Encoding and saving images: every JPEG coldforge writes is encoded here; and the column turn of a
+//! panorama (`roll`) that the encoders and the rotate effect share.
 
 use crate::{Error, Result};
 use image::RgbImage;
@@ -76,7 +77,7 @@ pub fn encode_jpeg_rolled(img: &RgbImage, roll: u32, quality: u8) -> Result<Vec<
 /// As [`encode_jpeg`].
 #[cfg(feature = "turbojpeg")]
 pub fn encode_jpeg_rolled(img: &RgbImage, roll: u32, quality: u8) -> Result<Vec<u8>> {
-    encode_jpeg(&crate::augment::geometric::rolled(img, roll), quality)
+    encode_jpeg(&rolled(img, roll), quality)
 }
 
 /// Encodes a baseline JPEG (4:2:0) with the build's fastest encoder: libjpeg-turbo with the `turbojpeg`
@@ -139,18 +140,44 @@ pub fn save_by_extension(img: &RgbImage, path: &Path) -> Result<()> {
     crate::files::write_atomic(path, bytes.get_ref())
 }
 
+/// Turns by `columns` (below the width): `out(x, y) = I((x − columns) mod W, y)`.
+#[must_use = "the function does not modify the original image"]
+pub fn roll(image: &RgbImage, columns: u32) -> RgbImage {
+    let row = image.width() as usize * 3;
+    let shift = columns as usize * 3;
+    let mut out = Vec::with_capacity(image.as_raw().len());
+    // Each row: its last `shift` bytes move to the front (two copies per row, nothing zeroed first).
+    for src in image.as_raw().chunks_exact(row) {
+        out.extend_from_slice(&src[row - shift..]);
+        out.extend_from_slice(&src[..row - shift]);
+    }
+    RgbImage::from_raw(image.width(), image.height(), out).expect("same size")
+}
+
+/// [`roll`], or `image` itself when `columns` is zero (for an encoder given an image and a turn).
+pub fn rolled(image: &RgbImage, columns: u32) -> std::borrow::Cow<'_, RgbImage> {
+    if columns == 0 {
+        std::borrow::Cow::Borrowed(image)
+    } else {
+        std::borrow::Cow::Owned(roll(image, columns))
+    }
+}
+
+/// The version of crate `name` in the workspace's Cargo.lock (for tests that check a recorded version).
+#[cfg(test)]
+pub(crate) fn locked_version(name: &str) -> String {
+    let lock = include_str!("../Cargo.lock");
+    let at = lock
+        .find(&format!("name = \"{name}\"\nversion = \""))
+        .unwrap_or_else(|| panic!("{name} is not in Cargo.lock"));
+    let rest = &lock[at..];
+    let v = &rest[rest.find("version = \"").unwrap() + 11..];
+    v[..v.find('"').unwrap()].to_string()
+}
+
 #[cfg(test)]
 mod tests {
-    /// The version of crate `name` in the workspace's Cargo.lock.
-    fn locked(name: &str) -> String {
-        let lock = include_str!("../Cargo.lock");
-        let at = lock
-            .find(&format!("name = \"{name}\"\nversion = \""))
-            .unwrap_or_else(|| panic!("{name} is not in Cargo.lock"));
-        let rest = &lock[at..];
-        let v = &rest[rest.find("version = \"").unwrap() + 11..];
-        v[..v.find('"').unwrap()].to_string()
-    }
+    use super::locked_version as locked;
 
     #[test]
     fn the_recorded_encoder_versions_are_the_locked_ones() {
@@ -163,12 +190,5 @@ mod tests {
         } else {
             assert_eq!(name, crate::jpeg::NAME);
         }
-        let zstd = crate::shard::zstd_library();
-        let sys = locked("zstd-sys");
-        // zstd-sys's version carries the libzstd it bundles: 2.0.x+zstd.1.5.y.
-        assert!(
-            sys.ends_with(&format!("+zstd.{}", &zstd["libzstd ".len()..])),
-            "{zstd} {sys}"
-        );
     }
 }

@@ -14,6 +14,7 @@ pub mod dataset;
 pub mod demo;
 pub mod draw;
 pub mod error;
+pub mod evaluate;
 pub mod experiment;
 pub mod files;
 pub mod formats;
@@ -35,6 +36,7 @@ pub mod shard;
 pub mod simd;
 pub mod stages;
 pub mod synth;
+pub mod timing;
 pub mod train;
 
 pub use error::{Error, Result};

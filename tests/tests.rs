@@ -3,6 +3,7 @@
 #[macro_use]
 mod util;
 
+mod architecture;
 mod cli_calibrate_real;
 mod cli_classify;
 mod cli_demo;

@@ -32,6 +32,8 @@ __all__ = [
     "Plan",
     "Images",
     "load_torch",
+    "DamagedDataError",
+    "UnsupportedError",
     "__version__",
 ]
 
@@ -39,6 +41,8 @@ __version__: str = _native.__version__
 Recipe = _native.Recipe
 Plan = _native.Plan
 Images = _native.Images
+DamagedDataError = _native.DamagedDataError
+UnsupportedError = _native.UnsupportedError
 
 
 def load_torch(path: "str | _os.PathLike[str]"):

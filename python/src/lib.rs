@@ -10,24 +10,40 @@ use coldforge::pairs::{self, PairConfig, Pool, Task};
 use coldforge::plan;
 use coldforge::train::data::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
 use pyo3::buffer::PyBuffer;
-use pyo3::exceptions::{PyFileNotFoundError, PyKeyError, PyTypeError, PyValueError};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyInterruptedError, PyKeyError, PyOSError, PyTypeError, PyValueError,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes, PyTuple};
 use std::path::{Path, PathBuf};
 
-/// A library error as the Python exception a user expects, with the library's message (which names the
-/// file, row or field and what to do): a missing file is `FileNotFoundError`, anything else `ValueError`.
+pyo3::create_exception!(
+    _native,
+    DamagedDataError,
+    PyValueError,
+    "Data that fails its own checks (a checksum, a size, an image that does not decode): write it again from its sources."
+);
+pyo3::create_exception!(
+    _native,
+    UnsupportedError,
+    PyValueError,
+    "Something this build or format version of coldforge does not do (a file written by an older coldforge, a device not built in)."
+);
+
+/// A library error as the Python exception of its kind, with the library's message (which names the
+/// file, row, field or key and what to do). The mapping is the library's kinds' (docs/python.md):
+/// the binding checks nothing itself.
 fn py_err(e: coldforge::Error) -> PyErr {
+    use coldforge::error::{Kind, Subject};
     let message = e.to_string();
-    let mut cause: &coldforge::Error = &e;
-    while let coldforge::Error::Context { error, .. } = cause {
-        cause = error;
-    }
-    match cause {
-        coldforge::Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
-            PyFileNotFoundError::new_err(message)
-        }
-        _ => PyValueError::new_err(message),
+    match (e.kind(), e.subject()) {
+        (Kind::NotFound, Some(Subject::Key(_))) => PyKeyError::new_err(message),
+        (Kind::NotFound, _) => PyFileNotFoundError::new_err(message),
+        (Kind::Invalid, _) => PyValueError::new_err(message),
+        (Kind::Damaged, _) => DamagedDataError::new_err(message),
+        (Kind::Unsupported, _) => UnsupportedError::new_err(message),
+        (Kind::Io, _) => PyOSError::new_err(message),
+        (Kind::Interrupted, _) => PyInterruptedError::new_err(message),
     }
 }
 
@@ -175,14 +191,7 @@ impl Shards {
     /// it holds that cannot be read — a damaged table or shard is never taken for a missing key.
     fn read(&self, py: Python<'_>, key: &str) -> PyResult<(Vec<u8>, Vec<u8>)> {
         let table = &self.table;
-        match py.detach(|| table.read_if_held(key)).map_err(py_err)? {
-            Some(sample) => Ok(sample),
-            None => Err(PyKeyError::new_err(format!(
-                "{}: no sample with key `{key}` ({} samples)",
-                self.dir.display(),
-                table.len()
-            ))),
-        }
+        py.detach(|| table.read(key)).map_err(py_err)
     }
 }
 
@@ -322,9 +331,7 @@ impl Images {
 
     /// The image of `key` (H × W × 3 uint8). A key the source does not hold raises KeyError.
     fn load<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyAny>> {
-        let img = py
-            .detach(|| self.images.load(key))
-            .map_err(|e| self.load_err(std::slice::from_ref(&key.to_string()), e))?;
+        let img = py.detach(|| self.images.load(key)).map_err(py_err)?;
         image_array(py, &img)
     }
 
@@ -345,7 +352,7 @@ impl Images {
                     .load(key)
                     .map(|img| to_input(&img, h, w, imagenet))
             })
-            .map_err(|e| self.load_err(std::slice::from_ref(&key.to_string()), e))?;
+            .map_err(py_err)?;
         f32_array(py, &data, &[3, h, w])
     }
 
@@ -386,7 +393,7 @@ impl Images {
             return Err(signal);
         }
         if let Some(e) = failure {
-            return Err(self.load_err(&keys, e));
+            return Err(py_err(e));
         }
         let shape = PyTuple::new(py, [keys.len(), 3, h, w])?;
         py.import("numpy")?
@@ -399,17 +406,6 @@ impl Images {
 }
 
 impl Images {
-    /// A load failure as Python raises it: KeyError naming the first key the source does not hold,
-    /// else the library's error (a damaged or unreadable image).
-    fn load_err(&self, keys: &[String], e: coldforge::Error) -> PyErr {
-        match keys.iter().find(|k| !self.images.holds(k)) {
-            Some(key) => {
-                PyKeyError::new_err(format!("image key `{key}` is not in the source ({e})"))
-            }
-            None => py_err(e),
-        }
-    }
-
     /// Writes the input of each key of `keys` into its slot of `bytes` (3 × h × w values each, float32
     /// or with `uint8` bytes).
     fn fill(
@@ -497,12 +493,6 @@ fn check_size((h, w): (usize, usize)) -> PyResult<(usize, usize)> {
 }
 
 fn open_images(source: &Path, plan: Option<&str>, plan_seed: u64) -> PyResult<(LibImages, Pool)> {
-    if !source.exists() {
-        return Err(PyFileNotFoundError::new_err(format!(
-            "{}: no such shard folder or manifest",
-            source.display()
-        )));
-    }
     let plan = plan.map(load_plan).transpose()?;
     LibImages::open(source, plan, plan_seed).map_err(py_err)
 }
@@ -549,12 +539,6 @@ impl PairSampler {
             }
         };
         let pool = |p: &Path| -> PyResult<Pool> {
-            if !p.exists() {
-                return Err(PyFileNotFoundError::new_err(format!(
-                    "{}: no such set manifest or shard folder",
-                    p.display()
-                )));
-            }
             match plan {
                 Some(name) => Ok(open_images(p, Some(name), plan_seed)?.1),
                 None => Pool::open(p).map_err(py_err),
@@ -839,6 +823,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PairSampler>()?;
     m.add_class::<Recipe>()?;
     m.add_class::<Plan>()?;
+    m.add("DamagedDataError", m.py().get_type::<DamagedDataError>())?;
+    m.add("UnsupportedError", m.py().get_type::<UnsupportedError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -69,3 +69,40 @@ def test_a_plan_over_a_shard_folder_says_what_plan_is_for(building):
         coldforge.PairSampler(building / "z", plan="small")
     with pytest.raises(ValueError, match="shard folder.*drop the plan"):
         coldforge.Images(building / "z", plan="small")
+
+
+def copy_folder(building, name, tmp_path):
+    import shutil
+
+    shutil.copytree(building / name, tmp_path / name)
+    return tmp_path / name
+
+
+def test_each_error_kind_is_its_exception(building, tmp_path):
+    """The library's error kinds (docs/python.md, "Exceptions"): the binding raises by kind and checks
+    nothing itself."""
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        coldforge.Images(building / "nowhere")
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        coldforge.PairSampler(building / "nowhere.csv")
+    # A shard whose bytes were damaged after it was written: DamagedDataError (a ValueError).
+    damaged = copy_folder(building, "t", tmp_path)
+    shards = coldforge.Shards(damaged)
+    key = shards.keys()[0]
+    for shard in damaged.glob("*.tar"):  # every sample's JPEG start marker and header overwritten
+        data = bytearray(shard.read_bytes())
+        start = data.find(b"\xff\xd8\xff")
+        while start >= 0:
+            data[start : start + 64] = b"\x00" * 64
+            start = data.find(b"\xff\xd8\xff", start + 64)
+        shard.write_bytes(bytes(data))
+    with pytest.raises(coldforge.DamagedDataError):
+        coldforge.Images(damaged).load(key)
+    assert issubclass(coldforge.DamagedDataError, ValueError)
+    # A folder whose index another format version wrote: UnsupportedError (a ValueError).
+    other = copy_folder(building, "z", tmp_path)
+    index = other / "index.json"
+    index.write_text(index.read_text().replace("coldforge-shards/1", "coldforge-shards/0"))
+    with pytest.raises(coldforge.UnsupportedError, match="coldforge-shards/0"):
+        coldforge.Shards(other)
+    assert issubclass(coldforge.UnsupportedError, ValueError)

@@ -14,28 +14,7 @@ pub fn rotate(image: &RgbImage, deg: f64) -> RgbImage {
     roll(image, rotation_shift(deg, image.width()))
 }
 
-/// Turns by `columns` (below the width): `out(x, y) = I((x − columns) mod W, y)`.
-#[must_use = "the function does not modify the original image"]
-pub fn roll(image: &RgbImage, columns: u32) -> RgbImage {
-    let row = image.width() as usize * 3;
-    let shift = columns as usize * 3;
-    let mut out = Vec::with_capacity(image.as_raw().len());
-    // Each row: its last `shift` bytes move to the front (two copies per row, nothing zeroed first).
-    for src in image.as_raw().chunks_exact(row) {
-        out.extend_from_slice(&src[row - shift..]);
-        out.extend_from_slice(&src[..row - shift]);
-    }
-    RgbImage::from_raw(image.width(), image.height(), out).expect("same size")
-}
-
-/// [`roll`], or `image` itself when `columns` is zero (for an encoder given an image and a turn).
-pub fn rolled(image: &RgbImage, columns: u32) -> std::borrow::Cow<'_, RgbImage> {
-    if columns == 0 {
-        std::borrow::Cow::Borrowed(image)
-    } else {
-        std::borrow::Cow::Owned(roll(image, columns))
-    }
-}
+pub use crate::image_io::{roll, rolled};
 
 /// [`rotate`] in place: each row's tail is held aside while the rest moves right, so no second image
 /// is allocated (a recipe's last effect is often a rotation).

@@ -2,12 +2,9 @@
 //! backward, SGD — on random inputs, per architecture and input size. The command runs each
 //! configuration in a process of its own (so the peak memory is its own) and collects their [`Step`]s.
 
-use super::time;
 use crate::Result;
 use crate::train::backend::Compute;
-use crate::train::data::{Batch, InputSpec};
 use crate::train::model::{Arch, ModelSpec};
-use crate::train::run::Trainer;
 use serde::{Deserialize, Serialize};
 
 /// One configuration's step, or why it could not run.
@@ -102,56 +99,19 @@ pub fn step(
 /// An invalid spec, a step larger than the memory (checked on the CPU only: a GPU's free memory is not
 /// read), a device this build or machine does not have.
 pub fn step_of(spec: &ModelSpec, batch: usize, steps: usize, device: Compute) -> Result<Step> {
-    use rand::Rng as _;
-    let ([h, w], arch) = (spec.input, spec.arch.name());
-    // What `train` refuses, this refuses too, before allocating anything.
-    let estimate = crate::train::memory::check(spec, 2 * batch, batch, None, device)?;
-    let mut trainer = Trainer::new(spec, 0.001, 0.9, 2.0, 1, device)?;
-    let mut rng = crate::seed::rng(1);
-    let mut pixels = || {
-        (0..batch * 3 * h * w)
-            .map(|_| rng.random::<f32>())
-            .collect::<Vec<f32>>()
-    };
-    let data = Batch {
-        a: pixels(),
-        b: pixels(),
-        labels: (0..batch).map(|i| (i % 2) as f32).collect(),
-        len: batch,
-        skipped: Vec::new(),
-    };
-    let input = InputSpec {
-        h,
-        w,
-        imagenet: false,
-        skip_bad: false,
-    };
-    // Each timed step ends when the device has finished it (a GPU's backward pass and update run
-    // after the loss is read back), as bench/train_torch.py synchronises CUDA before its clock stops.
-    let mut failed = None;
-    let t = time(&format!("{arch} {input:?}"), steps, || {
-        let loss = trainer.step(&data, input);
-        if let Err(e) = trainer.sync() {
-            failed.get_or_insert(e);
-        }
-        loss
-    });
-    if let Some(e) = failed {
-        return Err(e);
-    }
+    let t = crate::train::timing::time_step(spec, batch, steps, device)?;
     Ok(Step::Measured {
-        arch: arch.to_string(),
-        input: [h, w],
+        arch: spec.arch.name().to_string(),
+        input: spec.input,
         batch,
-        steps: t.runs,
-        step_s: t.median_us * 1e-6,
-        min_step_s: t.min_us * 1e-6,
-        pairs_per_s: batch as f64 / (t.median_us * 1e-6),
+        steps: t.steps,
+        step_s: t.step_s,
+        min_step_s: t.min_step_s,
+        pairs_per_s: batch as f64 / t.step_s,
         peak_rss_mib: super::peak_rss_mib(),
-        estimated_mib: estimate.mib(),
+        estimated_mib: t.estimated_mib,
         backend: device.backend().to_string(),
-        gpu: crate::train::backend::gpu_name(trainer.device()),
-        gpu_reserved_mib: crate::train::backend::gpu_reserved_bytes(trainer.device())
-            .map(|b| b as f64 / f64::from(1 << 20)),
+        gpu: t.gpu,
+        gpu_reserved_mib: t.gpu_reserved_mib,
     })
 }

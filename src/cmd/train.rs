@@ -6,10 +6,10 @@ use crate::cli::args::{DeviceArg, LrScheduleArg, ObjectiveArg, TaskArg, parse_po
 use crate::cli::print_json;
 use anyhow::bail;
 use clap::Args;
+use coldforge::evaluate::{self, ClassifyEval, Count};
 use coldforge::progress::Progress as _;
 use coldforge::train::backend::Compute;
 use coldforge::train::eval::RoomEval;
-use coldforge::train::evaluate::{self, ClassifyEval, Count};
 use coldforge::train::run::{self, Ended, Objective, RunDir};
 use coldforge::train::setup::{self, TrainOptions};
 use std::path::{Path, PathBuf};

@@ -376,10 +376,10 @@ impl KeyTable {
                 } else {
                     "the folder is not a finished shard folder (`coldforge materialize` writes index.json and index.keys last)".into()
                 };
-                return Err(Error::invalid(format!(
-                    "{} is missing: {hint}",
-                    path.display()
-                )));
+                return Err(Error::file_not_found(
+                    &path,
+                    format!("{} is missing: {hint}", path.display()),
+                ));
             }
             Err(e) => return Err(Error::io(&path, e)),
         };
@@ -388,9 +388,8 @@ impl KeyTable {
         file.read_exact_at(&mut head, 0)
             .map_err(|e| Error::io(&path, e))?;
         let damaged = |m: String| {
-            Error::format(
+            Error::damaged(
                 &path,
-                None,
                 format!(
                     "{m}; rebuild it with `coldforge materialize --merge --out {}`",
                     dir.display()
@@ -484,11 +483,14 @@ impl KeyTable {
     /// (naming the shard and key).
     pub fn read(&self, key: &str) -> Result<(Vec<u8>, Vec<u8>)> {
         self.read_if_held(key)?.ok_or_else(|| {
-            Error::invalid(format!(
-                "{}: no sample with key `{key}` ({} samples)",
-                self.dir.display(),
-                self.header.records
-            ))
+            Error::key_not_found(
+                key,
+                format!(
+                    "{}: no sample with key `{key}` ({} samples)",
+                    self.dir.display(),
+                    self.header.records
+                ),
+            )
         })
     }
 
@@ -509,9 +511,8 @@ impl KeyTable {
         let candidates = self.candidates(key)?;
         if candidates.is_empty() {
             if self.dataset_holds(key) == Some(true) {
-                return Err(Error::format(
+                return Err(Error::damaged(
                     &self.path,
-                    None,
                     format!(
                         "has no record of `{key}`, which the dataset holds (materialize.json): the table is damaged; rebuild it with `coldforge materialize --merge --out {}`",
                         self.dir.display()

@@ -46,17 +46,16 @@ pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
         } else {
             String::new()
         };
-        Error::format(
-            path,
-            Some(e.line() as u64),
-            format!("not a shard index: {e}{older}"),
-        )
+        if older.is_empty() {
+            Error::format(path, Some(e.line() as u64), format!("not a shard index: {e}"))
+        } else {
+            Error::unsupported(Some(path), format!("not a shard index: {e}{older}"))
+        }
     })?;
     crate::formats::check(path, &index.config.format, FORMAT)?;
     index.check().map_err(|m| {
-        Error::format(
+        Error::damaged(
             path,
-            None,
             format!("{m}; the index is damaged: rebuild it with `coldforge materialize --merge`"),
         )
     })?;

@@ -491,9 +491,8 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
         }
         let expected = order.slice(config.shard_range(s));
         let foreign = |m: String| {
-            Error::format(
+            Error::damaged(
                 &side,
-                None,
                 format!(
                     "{m}: the sidecar belongs to another dataset or is damaged; remove {} and it, and rerun `coldforge materialize`",
                     config.shard_name(s)

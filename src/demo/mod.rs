@@ -5,10 +5,10 @@
 
 pub mod report;
 
+use crate::evaluate::PairEval;
 use crate::experiment::{self, Layout, Recipe, Table};
 use crate::localize::run::Report as LocalizeReport;
 use crate::sets::Summary as SetsSummary;
-use crate::train::evaluate::PairEval;
 use crate::train::run::{RunDir, TrainConfig};
 use crate::{Error, Result};
 use serde::Serialize;

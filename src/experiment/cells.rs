@@ -725,15 +725,13 @@ fn epoch_seconds(cells: &[Cell]) -> Result<(f64, f64, Steps)> {
         let step_s = match steps.iter().find(|(k, _)| *k == key) {
             Some((_, s)) => *s,
             None => {
-                let s = match crate::bench::train::step_of(
+                let s = crate::train::timing::time_step(
                     &c.spec,
                     c.batch,
                     1,
                     crate::train::backend::Compute::Cpu,
-                )? {
-                    crate::bench::train::Step::Measured { step_s, .. } => step_s,
-                    _ => 0.0,
-                };
+                )?
+                .step_s;
                 steps.push((key, s));
                 s
             }

@@ -5,9 +5,9 @@
 use super::cells::{Cell, Recipe, Sizing, Table, Training};
 use super::{Options, paper};
 use crate::Result;
+use crate::evaluate::PairEval;
 use crate::localize::run::Report as LocalizeReport;
 use crate::stages::{StageLog, shell_line};
-use crate::train::evaluate::PairEval;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -117,7 +117,7 @@ impl Report {
             let run = super::run_dir(l, &c.name);
             let (room, room_accuracy) = if c.classifier {
                 let path = run.join("classify-eval.json");
-                let e: crate::train::evaluate::ClassifyEval = crate::files::read_json(&path)?;
+                let e: crate::evaluate::ClassifyEval = crate::files::read_json(&path)?;
                 crate::formats::check(&path, &e.format, crate::formats::CLASSIFY_EVAL)?;
                 (None, Some(e.overall.accuracy))
             } else {

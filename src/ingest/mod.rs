@@ -268,10 +268,13 @@ fn find_all_sequences(roots: &[PathBuf], rejects: &mut Rejects) -> Result<Vec<Fo
     let mut found_all: Vec<FoundSequence> = Vec::new();
     for root in roots {
         if !root.exists() {
-            return Err(Error::invalid(format!(
-                "{}: no such folder; give the folder that holds the COLD sequences",
-                root.display()
-            )));
+            return Err(Error::file_not_found(
+                root,
+                format!(
+                    "{}: no such folder; give the folder that holds the COLD sequences",
+                    root.display()
+                ),
+            ));
         }
         let (found, problems) = discover::find_sequences(root);
         for p in problems {

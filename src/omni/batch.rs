@@ -178,9 +178,8 @@ fn read_provenance(path: &Path) -> Result<Provenance> {
     let v: serde_json::Value = crate::files::read_json(path)?;
     let found = v["format"].as_str().unwrap_or("(none)");
     if found != crate::formats::UNWRAP {
-        return Err(Error::format(
-            path,
-            None,
+        return Err(Error::unsupported(
+            Some(path),
             format!(
                 "format `{found}`, but this coldforge reads `{}`: written by an older coldforge, it records no calibration checksum; rewrite the panoramas with `coldforge unwrap --force`",
                 crate::formats::UNWRAP

@@ -64,7 +64,7 @@ pub fn omni_images(dir: &Path) -> Result<Vec<PathBuf>> {
         dir.to_path_buf()
     };
     let mut files: Vec<PathBuf> = std::fs::read_dir(&omni)
-        .map_err(|e| Error::invalid(format!("cannot read {}: {e}", omni.display())))?
+        .map_err(|e| Error::io(&omni, e).context("cannot read"))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             p.extension()

@@ -71,12 +71,28 @@ pub fn resolve_k_b(
     first: &Pool,
     second: Option<&Pool>,
 ) -> Result<(f64, String)> {
-    let kb = crate::sets::kb::resolve(given, from, || {
+    let kb = crate::sets::kb::resolve(given, recorded_k_b(from)?, || {
         let mut all = first.items().iter().map(|i| [i.x, i.y]).collect::<Vec<_>>();
         if let Some(b) = second {
             all.extend(b.items().iter().map(|i| [i.x, i.y]));
         }
         crate::geom::max_distance(&all)
-    })?;
+    });
     Ok((kb.metres, kb.origin))
+}
+
+/// The building's K_b recorded for `data`: a shard folder's, in its `materialize.json`, or the one
+/// beside a manifest file ([`crate::sets::kb::recorded`]); None when none is recorded.
+///
+/// # Errors
+/// A record that cannot be read.
+pub fn recorded_k_b(data: &Path) -> Result<Option<crate::sets::kb::KB>> {
+    if data.is_dir() {
+        let config = crate::dataset::read_config(data)?;
+        return Ok(config.k_b.map(|metres| crate::sets::kb::KB {
+            metres,
+            origin: format!("from {}", data.join("materialize.json").display()),
+        }));
+    }
+    crate::sets::kb::recorded(data)
 }

@@ -174,11 +174,14 @@ impl Pool {
         let index = crate::dataset::read_index(dir)?;
         let sources_path = dir.join(crate::dataset::SOURCES_FILE);
         if !sources_path.exists() {
-            return Err(Error::invalid(format!(
-                "{} is missing: it gives the room and pose of each sample's source; rerun `coldforge materialize` into {} (it keeps the finished shards and writes the file)",
-                sources_path.display(),
-                dir.display()
-            )));
+            return Err(Error::file_not_found(
+                &sources_path,
+                format!(
+                    "{} is missing: it gives the room and pose of each sample's source; rerun `coldforge materialize` into {} (it keeps the finished shards and writes the file)",
+                    sources_path.display(),
+                    dir.display()
+                ),
+            ));
         }
         // The table is dropped once read: at 284,000 sources it is most of this function's peak memory.
         let mut labels: HashMap<String, (String, f64, f64)> = {
@@ -212,6 +215,9 @@ impl Pool {
     /// # Errors
     /// As those.
     pub fn open(path: &Path) -> Result<Pool> {
+        if !path.exists() {
+            return Err(missing_source(path));
+        }
         if path.is_dir() {
             Pool::from_shards(path)
         } else {
@@ -589,6 +595,14 @@ pub const PAIR_COLUMNS: [&str; 7] = [
     "b_room",
     "distance_m",
 ];
+
+/// A source (a set or panorama manifest, a shard folder) that is not there.
+pub fn missing_source(source: &Path) -> Error {
+    Error::file_not_found(
+        source,
+        format!("{}: no such set manifest or shard folder", source.display()),
+    )
+}
 
 #[cfg(test)]
 mod tests {

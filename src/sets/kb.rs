@@ -15,19 +15,13 @@ pub struct KB {
     pub origin: String,
 }
 
-/// The building's K_b recorded for `data`: the `k_b` of a `sets.json` or `unwrap.json` beside a manifest
-/// file, or of a shard folder's `materialize.json`; None when none is recorded.
+/// The building's K_b recorded beside the manifest file `data`: the `k_b` of a `sets.json` or
+/// `unwrap.json` in its folder; None when none is recorded. (A shard folder's, in its
+/// `materialize.json`, is read where shard folders are: `pairs::list::recorded_k_b`.)
 ///
 /// # Errors
 /// A `sets.json` or `unwrap.json` that cannot be read, or whose `k_b` is not a positive number.
 pub fn recorded(data: &Path) -> Result<Option<KB>> {
-    if data.is_dir() {
-        let config = crate::dataset::read_config(data)?;
-        return Ok(config.k_b.map(|metres| KB {
-            metres,
-            origin: format!("from {}", data.join("materialize.json").display()),
-        }));
-    }
     let Some(dir) = data.parent() else {
         return Ok(None);
     };
@@ -55,30 +49,32 @@ pub fn recorded(data: &Path) -> Result<Option<KB>> {
     Ok(None)
 }
 
-/// K_b for `data`: `given` (`--kb`), else the recorded one ([`recorded`]), else `fallback` — the largest
-/// distance between two images at hand, which is the building's only when they span it (the origin says so).
-///
-/// # Errors
-/// As [`recorded`].
-pub fn resolve(given: Option<f64>, data: &Path, fallback: impl FnOnce() -> f64) -> Result<KB> {
+/// K_b: `given` (`--kb`), else `recorded` (the building's, read by [`recorded`] or from a shard
+/// folder), else `fallback` — the largest distance between two images at hand, which is the building's
+/// only when they span it (the origin says so).
+pub fn resolve(given: Option<f64>, recorded: Option<KB>, fallback: impl FnOnce() -> f64) -> KB {
     if let Some(metres) = given {
-        return Ok(KB {
+        return KB {
             metres,
             origin: "--kb".into(),
-        });
+        };
     }
-    if let Some(kb) = recorded(data)? {
-        return Ok(kb);
+    if let Some(kb) = recorded {
+        return kb;
     }
-    Ok(KB {
+    KB {
         metres: fallback(),
         origin: "the largest distance between two images at hand (no sets.json, unwrap.json or materialize.json records the building's); give --kb for the building's".into(),
-    })
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn resolve(given: Option<f64>, data: &Path, fallback: impl FnOnce() -> f64) -> Result<KB> {
+        Ok(super::resolve(given, recorded(data)?, fallback))
+    }
 
     #[test]
     fn k_b_is_found_beside_a_set_or_panorama_manifest_and_given_wins() {

@@ -675,6 +675,17 @@ mod tests {
     /// Frames small and larger than the writer's buffer, in any mix, lie one after another with the
     /// end frame last, at the offsets returned, under the SHA-256 returned.
     #[test]
+    fn the_recorded_zstd_is_the_locked_one() {
+        let zstd = zstd_library();
+        let sys = crate::image_io::locked_version("zstd-sys");
+        // zstd-sys's version carries the libzstd it bundles: 2.0.x+zstd.1.5.y.
+        assert!(
+            sys.ends_with(&format!("+zstd.{}", &zstd["libzstd ".len()..])),
+            "{zstd} {sys}"
+        );
+    }
+
+    #[test]
     fn the_shard_writer_lays_out_frames_of_every_size_in_order() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("s-000000.tar");

@@ -62,11 +62,14 @@ impl Compute {
         if self.is_built() {
             return Ok(());
         }
-        Err(Error::invalid(format!(
-            "--device {}: this coldforge was built without it; rebuild with `cargo build --release --features {}` (or use --device cpu)",
-            self.name(),
-            self.name()
-        )))
+        Err(Error::unsupported(
+            None,
+            format!(
+                "--device {}: this coldforge was built without it; rebuild with `cargo build --release --features {}` (or use --device cpu)",
+                self.name(),
+                self.name()
+            ),
+        ))
     }
 
     /// The device for inference (no autodiff).
@@ -161,7 +164,7 @@ mod gpu {
 
     #[cfg(not(feature = "cuda"))]
     pub fn cuda() -> Result<Device> {
-        Err(Error::invalid("not built with CUDA"))
+        Err(Error::unsupported(None, "not built with CUDA"))
     }
 
     /// The adapter wgpu picks by default (a discrete GPU first); `CUBECL_WGPU_DEFAULT_DEVICE` overrides
@@ -183,7 +186,7 @@ mod gpu {
 
     #[cfg(not(feature = "wgpu"))]
     pub fn wgpu() -> Result<Device> {
-        Err(Error::invalid("not built with wgpu"))
+        Err(Error::unsupported(None, "not built with wgpu"))
     }
 }
 

@@ -63,6 +63,9 @@ impl Images {
     /// A plan over a shard folder (its variants are already made), and the errors of
     /// [`Images::planned`], [`Images::shards`] and [`Images::panoramas`].
     pub fn open(source: &Path, plan: Option<Plan>, plan_seed: u64) -> Result<(Images, Pool)> {
+        if !source.exists() {
+            return Err(crate::pairs::missing_source(source));
+        }
         match plan {
             Some(_) if source.is_dir() => Err(Error::invalid(format!(
                 "{} is a shard folder, whose variants are already made: a plan makes the variants of a panorama manifest's images; drop the plan, or give the panorama manifest",
@@ -169,6 +172,7 @@ impl Images {
             Images::Plan { files, plan, seed } => {
                 let (source, v) = source_of(key)
                     .and_then(|s| Some((s, key[s.len() + 2..].parse::<usize>().ok()?)))
+                    .filter(|(_, v)| *v < plan.variants())
                     .ok_or_else(|| unknown(key, "the plan's samples (SOURCE-vNNN)"))?;
                 let img = open(
                     files
@@ -185,7 +189,7 @@ impl Images {
 }
 
 fn unknown(key: &str, what: &str) -> Error {
-    Error::invalid(format!("image key {key} is not in {what}"))
+    Error::key_not_found(key, format!("image key {key} is not in {what}"))
 }
 
 /// The area-average taps of resampling `n_in` pixels to `n_out`: for each output pixel, the source
@@ -411,9 +415,9 @@ fn keep_good<T>(
             }
             Err((key, e)) if input.skip_bad => k.skipped.push((key, e.to_string())),
             Err((_, e)) => {
-                return Err(Error::invalid(format!(
-                    "{e}\n(to leave damaged samples out of training instead, give --skip-bad-samples)"
-                )));
+                return Err(e.hint(
+                    "to leave damaged samples out of training instead, give --skip-bad-samples",
+                ));
             }
         }
     }

@@ -94,11 +94,14 @@ pub fn export(run: &Path, epoch: Option<usize>, out: &Path) -> Result<Exported> 
             let config = dir.read_config()?;
             let file = dir.checkpoint(e);
             if !file.exists() {
-                return Err(Error::invalid(format!(
-                    "{} has no checkpoint of epoch {e} ({} is missing; checkpoints/ lists those kept)",
-                    run.display(),
-                    file.display()
-                )));
+                return Err(Error::file_not_found(
+                    &file,
+                    format!(
+                        "{} has no checkpoint of epoch {e} ({} is missing; checkpoints/ lists those kept)",
+                        run.display(),
+                        file.display()
+                    ),
+                ));
             }
             let mut branch = Branch::new(&config.model, &super::backend::inference())?;
             load_model_into(&mut branch, &file)?;

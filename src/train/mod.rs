@@ -1,15 +1,13 @@
 //! The Siamese trainer (burn, on the CPU): architectures and head (`model`), the contrastive loss (`loss`),
 //! images by key and the batch loader (`data`), the run loop and run folder (`run`), a new or resumed
 //! run's config, data and trainer (`setup`), the learning-rate schedule (`schedule`), room-discrimination
-//! evaluation (`eval`) and the evaluation reports of a run (`evaluate`: eval.json, classify-eval.json),
-//! torchvision weights (`pretrained`), and the one place the backend is chosen
+//! evaluation (`eval`), one timed step (`timing`), torchvision weights (`pretrained`), and the one place the backend is chosen
 //! (`backend`).
 
 pub mod backend;
 pub mod commit;
 pub mod data;
 pub mod eval;
-pub mod evaluate;
 pub mod export;
 pub mod loss;
 pub mod memory;
@@ -18,3 +16,4 @@ pub mod pretrained;
 pub mod run;
 pub mod schedule;
 pub mod setup;
+pub mod timing;

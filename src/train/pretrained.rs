@@ -27,10 +27,10 @@ pub fn load(model: &mut Branch, arch: Arch, file: &Path) -> Result<String> {
         )));
     }
     if !file.is_file() {
-        return Err(Error::invalid(format!(
-            "pretrained weights {}: no such file",
-            file.display()
-        )));
+        return Err(Error::file_not_found(
+            file,
+            format!("pretrained weights {}: no such file", file.display()),
+        ));
     }
     let (remaps, only_features) = layout(arch);
     let is_safetensors = file.extension().is_some_and(|e| e == "safetensors");

@@ -384,7 +384,10 @@ pub fn save_model(model: &Branch, path: &Path) -> Result<()> {
 /// A missing file or one for another model.
 pub fn load_model_into(model: &mut Branch, path: &Path) -> Result<()> {
     if !path.exists() {
-        return Err(Error::invalid(format!("{} does not exist", path.display())));
+        return Err(Error::file_not_found(
+            path,
+            format!("{} does not exist", path.display()),
+        ));
     }
     let mut store = BurnpackStore::from_file(path).auto_extension(false);
     model.load_from(&mut store).map(|_| ()).map_err(|e| {
@@ -559,21 +562,27 @@ impl RunDir {
     /// A missing or malformed config, no weights yet, weights of another architecture.
     pub fn load_trained(&self, compute: Compute) -> Result<(TrainConfig, Branch)> {
         if !self.dir.is_dir() {
-            return Err(Error::invalid(format!(
-                "{} is not a run folder: give the --out folder of `coldforge train`",
-                self.dir.display()
-            )));
+            return Err(Error::file_not_found(
+                &self.dir,
+                format!(
+                    "{} is not a run folder: give the --out folder of `coldforge train`",
+                    self.dir.display()
+                ),
+            ));
         }
         let config = self.read_config()?;
         let device = super::backend::inference();
         let mut model = Branch::new(&config.model, &device)?;
         let weights = self.model();
         if !weights.exists() {
-            return Err(Error::invalid(format!(
-                "{} has no trained weights yet ({} is missing): train first, or resume with `coldforge train --resume`",
-                self.dir.display(),
-                weights.display()
-            )));
+            return Err(Error::file_not_found(
+                &weights,
+                format!(
+                    "{} has no trained weights yet ({} is missing): train first, or resume with `coldforge train --resume`",
+                    self.dir.display(),
+                    weights.display()
+                ),
+            ));
         }
         load_model_into(&mut model, &weights)?;
         let model = match compute {

@@ -130,7 +130,9 @@ impl TrainConfig {
             }
             None => None,
         };
-        let kb = crate::sets::kb::resolve(o.kb, &o.data, || pool.max_distance())?;
+        let kb = crate::sets::kb::resolve(o.kb, crate::pairs::list::recorded_k_b(&o.data)?, || {
+            pool.max_distance()
+        });
         // The inputs are normalised as the weights were trained: ImageNet's for torchvision weights, the
         // starting run's for --init.
         let imagenet = o.imagenet.unwrap_or(match &init {
@@ -174,18 +176,24 @@ fn init_from(dir: &std::path::Path, model: &ModelSpec) -> Result<(PathBuf, Train
         dir: dir.to_path_buf(),
     };
     if !from.config().is_file() {
-        return Err(Error::invalid(format!(
-            "--init {}: not a run folder (no config.json); give the --out folder of a finished `coldforge train`",
-            dir.display()
-        )));
+        return Err(Error::file_not_found(
+            from.config(),
+            format!(
+                "--init {}: not a run folder (no config.json); give the --out folder of a finished `coldforge train`",
+                dir.display()
+            ),
+        ));
     }
     let config = from.read_config()?;
     if !from.model().is_file() {
-        return Err(Error::invalid(format!(
-            "--init {}: no trained weights yet ({} is missing)",
-            dir.display(),
-            from.model().display()
-        )));
+        return Err(Error::file_not_found(
+            from.model(),
+            format!(
+                "--init {}: no trained weights yet ({} is missing)",
+                dir.display(),
+                from.model().display()
+            ),
+        ));
     }
     let theirs = &config.model;
     let keep = model.head.len() - 1;

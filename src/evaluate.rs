@@ -2,14 +2,14 @@
 //! room classifier's accuracy per test set, lighting condition and room against the majority-room share
 //! (`classify-eval.json`). Both return typed reports that the command prints and the demo reads.
 
-use super::backend::Compute;
-use super::data::Images;
-use super::eval::{self, Layer, RoomEval, descriptors_of};
-use super::model::Arch;
-use super::run::{RunDir, TrainConfig};
 use crate::localize::places::PlaceSet;
 use crate::manifest::Table;
 use crate::progress::Progress;
+use crate::train::backend::Compute;
+use crate::train::data::Images;
+use crate::train::eval::{self, Layer, RoomEval, descriptors_of};
+use crate::train::model::Arch;
+use crate::train::run::{RunDir, TrainConfig};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
