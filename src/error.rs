@@ -272,9 +272,64 @@ impl Error {
     }
 }
 
+/// Marks the start of a setting's name in a message ([`setting`]).
+const SETTING_START: char = '⟨';
+/// Marks its end.
+const SETTING_END: char = '⟩';
+
+/// A setting named in a message (`setting("kb")`, `setting("max_memory")`), by its name in the
+/// library's options: each front end writes it in its own terms — the binary as its flag (`--kb`,
+/// `--max-memory`), the Python binding as its argument (`kb=`), [`Error`]'s `Display` as `` `kb` ``.
+/// Library messages never spell a command-line flag themselves.
+pub fn setting(name: &str) -> String {
+    format!("{SETTING_START}{name}{SETTING_END}")
+}
+
+/// `text` with each setting it names ([`setting`]) written by `phrase`.
+pub fn phrase_settings(text: &str, phrase: &dyn Fn(&str) -> String) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(start) = rest.find(SETTING_START) {
+        out.push_str(&rest[..start]);
+        let after = &rest[start + SETTING_START.len_utf8()..];
+        match after.find(SETTING_END) {
+            Some(end) => {
+                out.push_str(&phrase(&after[..end]));
+                rest = &after[end + SETTING_END.len_utf8()..];
+            }
+            None => {
+                rest = after;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// A setting as [`Error`]'s `Display` writes it: `` `name` ``.
+pub fn plain_setting(name: &str) -> String {
+    format!("`{name}`")
+}
+
+impl Error {
+    /// The message with every setting it names written by `phrase` (the binary: `--kb`; Python: `kb=`).
+    pub fn render(&self, phrase: &dyn Fn(&str) -> String) -> String {
+        phrase_settings(&Raw(self).to_string(), phrase)
+    }
+}
+
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
+        f.write_str(&self.render(&plain_setting))
+    }
+}
+
+/// An error's message with its settings still marked.
+struct Raw<'a>(&'a Error);
+
+impl fmt::Display for Raw<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
             Error::Io { path, source } => write!(f, "{}: {}", path.display(), source),
             Error::Image { path, message } => {
                 write!(f, "{}: image error: {}", path.display(), message)
@@ -300,8 +355,8 @@ impl fmt::Display for Error {
                 path: None,
                 message,
             } => f.write_str(message),
-            Error::Context { context, error } => write!(f, "{context}: {error}"),
-            Error::Hint { error, hint } => write!(f, "{error}\n({hint})"),
+            Error::Context { context, error } => write!(f, "{context}: {}", Raw(error)),
+            Error::Hint { error, hint } => write!(f, "{}\n({hint})", Raw(error)),
         }
     }
 }
@@ -359,6 +414,22 @@ mod tests {
             (Kind::Unsupported, "i.json: older")
         );
         assert_eq!(Error::interrupted("stopped").kind(), Kind::Interrupted);
+    }
+
+    #[test]
+    fn a_setting_is_written_in_each_front_ends_terms() {
+        let e = Error::invalid(format!("K_b is too small: give a larger {}", setting("kb")))
+            .context(format!("with {}", setting("max_memory")));
+        assert_eq!(
+            e.to_string(),
+            "with `max_memory`: K_b is too small: give a larger `kb`"
+        );
+        let flag = |s: &str| format!("--{}", s.replace('_', "-"));
+        assert_eq!(
+            e.render(&flag),
+            "with --max-memory: K_b is too small: give a larger --kb"
+        );
+        assert_eq!(phrase_settings("no setting", &flag), "no setting");
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub mod localize;
 pub mod manifest;
 pub mod omni;
 pub mod pairs;
+pub mod pipeline;
 pub mod plan;
 pub mod plot;
 pub mod progress;

@@ -70,7 +70,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) if is_broken_pipe(&err) => ExitCode::SUCCESS,
         Err(err) => {
-            eprintln!("coldforge: {}", error_message(&err));
+            eprintln!("coldforge: {}", cli::error_message(&err));
             let code = err.downcast_ref::<cli::Exit>().map_or(1, |e| e.code);
             ExitCode::from(code)
         }
@@ -105,10 +105,4 @@ fn is_broken_pipe(err: &anyhow::Error) -> bool {
         });
         io.is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
     })
-}
-
-/// The error and its causes, `: `-joined. The library's errors are whole messages (none has a source),
-/// so each cause is said once.
-fn error_message(err: &anyhow::Error) -> String {
-    format!("{err:#}")
 }

@@ -1,6 +1,7 @@
-//! Stages: a pipeline as a list of ordinary coldforge commands, each stage reused when it finished with
-//! the same commands (its marker file exists and `stages.json` recorded those commands), so a rerun
-//! picks up where a killed one stopped. The demo and `coldforge experiment` run through it.
+//! Stages: a pipeline as a list of steps (typed library calls: `pipeline::Step`), each stage reused when
+//! it finished with the same steps (its marker file exists and `stages.json` recorded those steps, each
+//! as the command line that does the same, which the caller writes), so a rerun picks up where a killed
+//! one stopped. The demo and `coldforge experiment` run through it.
 
 use crate::{Error, Result};
 use serde::Serialize;
@@ -8,8 +9,11 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Runs one coldforge command (its arguments, without the program name), as the command line would.
-pub type CommandRunner<'a> = dyn FnMut(&[String]) -> Result<()> + 'a;
+/// Runs one step.
+pub type StepRunner<'a, S> = dyn FnMut(&S) -> Result<()> + 'a;
+
+/// A step as the coldforge command line that does the same (its arguments, without the program name).
+pub type Describe<'a, S> = dyn Fn(&S) -> Vec<String> + 'a;
 
 /// One stage as it ran (or was reused), for summaries and reports.
 #[derive(Debug, Clone, Serialize)]
@@ -35,23 +39,24 @@ fn shell_lines<S: serde::Serializer>(
 
 /// A stage: what it runs, the file whose presence says it finished (written last), what to remove
 /// before running it.
-pub struct Stage {
+pub struct Stage<S> {
     /// Its name (unique in a pipeline).
     pub name: String,
     /// What it does, in a sentence.
     pub what: String,
-    /// The file whose presence says it finished (written last by its last command).
+    /// The file whose presence says it finished (written last by its last step).
     pub marker: PathBuf,
     /// What to remove before running it.
     pub clean: Vec<PathBuf>,
-    /// Its commands.
-    pub commands: Vec<Vec<String>>,
+    /// Its steps.
+    pub steps: Vec<S>,
 }
 
 /// Runs stages, reusing finished ones: a stage is finished when its marker exists and it ran with the
-/// same commands; once a stage runs, every later one runs too.
-pub struct Runner<'a, 'b> {
-    run_command: &'a mut CommandRunner<'b>,
+/// same steps; once a stage runs, every later one runs too.
+pub struct Runner<'a, 'b, S> {
+    run_step: &'a mut StepRunner<'b, S>,
+    describe: &'a Describe<'b, S>,
     say: &'a dyn Fn(&str),
     fresh: bool,
     /// The stages so far.
@@ -62,20 +67,23 @@ pub struct Runner<'a, 'b> {
     record: BTreeMap<String, Vec<Vec<String>>>,
 }
 
-impl<'a, 'b> Runner<'a, 'b> {
-    /// A runner whose record of finished stages is `record_path` (read unless `fresh`).
+impl<'a, 'b, S> Runner<'a, 'b, S> {
+    /// A runner whose record of finished stages is `record_path` (read unless `fresh`): each step run
+    /// by `run_step` and recorded, logged and shown as `describe` writes it.
     pub fn new(
-        run_command: &'a mut CommandRunner<'b>,
+        run_step: &'a mut StepRunner<'b, S>,
+        describe: &'a Describe<'b, S>,
         say: &'a dyn Fn(&str),
         fresh: bool,
         record_path: PathBuf,
-    ) -> Runner<'a, 'b> {
+    ) -> Runner<'a, 'b, S> {
         let record = match std::fs::read_to_string(&record_path) {
             Ok(text) if !fresh => serde_json::from_str(&text).unwrap_or_default(),
             _ => BTreeMap::new(),
         };
         Runner {
-            run_command,
+            run_step,
+            describe,
             say,
             fresh,
             log: Vec::new(),
@@ -88,18 +96,19 @@ impl<'a, 'b> Runner<'a, 'b> {
     ///
     /// # Errors
     /// A command fails (naming it); the record cannot be written.
-    pub fn stage(&mut self, stage: Stage) -> Result<bool> {
+    pub fn stage(&mut self, stage: Stage<S>) -> Result<bool> {
         let Stage {
             name,
             what,
             marker,
             clean,
-            commands,
+            steps,
         } = stage;
+        let commands: Vec<Vec<String>> = steps.iter().map(|s| (self.describe)(s)).collect();
         let same = self.record.get(&name) == Some(&commands);
         let ran = if !self.fresh && same && marker.exists() {
             (self.say)(&format!(
-                "stage {name}: reusing {} (pass --fresh to run it again)",
+                "stage {name}: reusing {} (pass ⟨fresh⟩ to run it again)",
                 marker.display()
             ));
             None
@@ -109,9 +118,9 @@ impl<'a, 'b> Runner<'a, 'b> {
             for p in &clean {
                 remove(p)?;
             }
-            for c in &commands {
+            for (step, c) in steps.iter().zip(&commands) {
                 (self.say)(&format!("  $ {}", shell_line(c)));
-                (self.run_command)(c)
+                (self.run_step)(step)
                     .map_err(|e| e.context(format!("`{}` failed", shell_line(c))))?;
             }
             let s = t.elapsed().as_secs_f64();
@@ -158,14 +167,4 @@ pub fn shell_line(args: &[String]) -> String {
         .chain(args.iter().map(quote))
         .collect::<Vec<_>>()
         .join(" ")
-}
-
-/// Owned arguments.
-pub fn strings(args: &[&str]) -> Vec<String> {
-    args.iter().map(|s| s.to_string()).collect()
-}
-
-/// A path as an argument.
-pub fn p(path: &Path) -> String {
-    path.display().to_string()
 }

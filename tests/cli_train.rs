@@ -317,7 +317,7 @@ fn k_b_is_the_buildings_in_pairs_and_in_train_whatever_data_they_are_given() {
     ]);
     let config = json("given/config.json");
     assert_eq!(config["k_b"].as_f64(), Some(40.0));
-    assert_eq!(config["k_b_origin"], "--kb");
+    assert_eq!(config["k_b_origin"], "given");
 }
 
 #[test]

@@ -30,12 +30,17 @@ pyo3::create_exception!(
     "Something this build or format version of coldforge does not do (a file written by an older coldforge, a device not built in)."
 );
 
+/// A library setting as its Python argument: `kb` → `kb=`.
+fn argument(setting: &str) -> String {
+    format!("{setting}=")
+}
+
 /// A library error as the Python exception of its kind, with the library's message (which names the
 /// file, row, field or key and what to do). The mapping is the library's kinds' (docs/python.md):
 /// the binding checks nothing itself.
 fn py_err(e: coldforge::Error) -> PyErr {
     use coldforge::error::{Kind, Subject};
-    let message = e.to_string();
+    let message = e.render(&argument);
     match (e.kind(), e.subject()) {
         (Kind::NotFound, Some(Subject::Key(_))) => PyKeyError::new_err(message),
         (Kind::NotFound, _) => PyFileNotFoundError::new_err(message),

@@ -241,7 +241,7 @@ mod proptests {
             let r = Recipe(effects);
             let back = Recipe::parse(&r.to_string()).map_err(|e| TestCaseError::fail(e.to_string()))?;
             prop_assert_eq!(&back, &r);
-            prop_assert_eq!(Recipe::from_json(&r.to_json()).map_err(TestCaseError::fail)?, r);
+            prop_assert_eq!(Recipe::from_json(&r.to_json()).map_err(|e| TestCaseError::fail(e.to_string()))?, r);
         }
     }
 }

@@ -100,10 +100,13 @@ impl Recipe {
     ///
     /// # Errors
     /// Bad JSON, an unknown effect or field, a parameter out of range.
-    pub fn from_json(json: &str) -> Result<Recipe, String> {
-        let r: Recipe = serde_json::from_str(json).map_err(|e| format!("not a recipe: {e}"))?;
+    pub fn from_json(json: &str) -> crate::Result<Recipe> {
+        let r: Recipe = serde_json::from_str(json)
+            .map_err(|e| crate::Error::invalid(format!("not a recipe: {e}")))?;
         for (i, e) in r.0.iter().enumerate() {
-            validate(e).map_err(|m| format!("effect {} ({}): {m}", i + 1, e.name()))?;
+            validate(e).map_err(|m| {
+                crate::Error::invalid(format!("effect {} ({}): {m}", i + 1, e.name()))
+            })?;
         }
         Ok(r)
     }
@@ -153,7 +156,7 @@ fn apply_effects<'a>(effects: &[Effect], image: &'a RgbImage) -> Cow<'a, RgbImag
     Cow::Owned(out)
 }
 
-/// Checks an effect's parameters against their ranges.
+/// Checks an effect's parameters against their ranges (the reason, for the caller to place).
 fn validate(e: &Effect) -> Result<(), String> {
     match *e {
         Effect::Brightness { c } if !(-255..=255).contains(&c) => {
@@ -475,7 +478,9 @@ mod tests {
         ] {
             assert_eq!(Recipe::from_json(text).unwrap(), want, "{text}");
         }
-        let err = Recipe::from_json(r#"[{"effect":"brightness","c":1.5}]"#).unwrap_err();
+        let err = Recipe::from_json(r#"[{"effect":"brightness","c":1.5}]"#)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("1.5 is not an integer"), "{err}");
         assert!(Recipe::from_json(r#"[{"effect":"brightness","c":1e12}]"#).is_err());
     }
@@ -522,8 +527,9 @@ mod tests {
         assert!(
             Recipe::from_json(r#"[{"effect":"blurr"}]"#)
                 .unwrap_err()
+                .to_string()
                 .contains("unknown variant")
         );
-        assert!(Recipe::from_json(r#"[{"effect":"light","shape":"circle","cx":1,"cy":1,"size":0,"peak":100,"sign":1,"flipped":false}]"#).unwrap_err().contains("size"));
+        assert!(Recipe::from_json(r#"[{"effect":"light","shape":"circle","cx":1,"cy":1,"size":0,"peak":100,"sign":1,"flipped":false}]"#).unwrap_err().to_string().contains("size"));
     }
 }

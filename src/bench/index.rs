@@ -279,7 +279,7 @@ fn records(
 pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Report> {
     if o.real == 0 || o.records < o.real as u64 {
         return Err(Error::invalid(format!(
-            "bench index: --records ({}) must be at least the real samples ({}), which must be at least 1",
+            "bench index: ⟨records⟩ ({}) must be at least the real samples ({}), which must be at least 1",
             o.records, o.real
         )));
     }

@@ -76,13 +76,13 @@ fn refuse_a_used_folder(dir: &Path) -> Result<()> {
     let mut entries = match std::fs::read_dir(dir) {
         Ok(entries) => entries,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
-        Err(e) => return Err(Error::io(dir, e).context("cannot read the --out folder")),
+        Err(e) => return Err(Error::io(dir, e).context("cannot read the ⟨out⟩ folder")),
     };
     if entries.next().is_some() {
         return Err(Error::invalid(format!(
-            "bench materialize --out {}: the folder is not empty; the benchmark times a whole run \
+            "bench materialize ⟨out⟩ {}: the folder is not empty; the benchmark times a whole run \
              from an empty folder (materialize would resume what is there and write nothing): give \
-             a new or empty folder, or leave --out out to use a temporary one",
+             a new or empty folder, or leave ⟨out⟩ out to use a temporary one",
             dir.display()
         )));
     }
@@ -96,7 +96,7 @@ fn refuse_a_used_folder(dir: &Path) -> Result<()> {
 pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Report> {
     let (img, source) = super::inputs::panorama(o.image.as_deref())?;
     if o.sources == 0 {
-        return Err(Error::invalid("--sources must be at least 1"));
+        return Err(Error::invalid("⟨sources⟩ must be at least 1"));
     }
     let w = img.width();
     if let Some(dir) = &o.out {

@@ -66,7 +66,7 @@ pub fn run(o: &Options) -> Result<Report> {
                     let est = calibrate::estimate(&[grey], &calibrate::Hints::default())?;
                     if est.confidence < calibrate::MIN_CONFIDENCE {
                         return Err(Error::invalid(format!(
-                            "{}: the mirror estimated from this one frame has confidence {:.2} (below {:.2}; {}): give its calibration with --calib",
+                            "{}: the mirror estimated from this one frame has confidence {:.2} (below {:.2}; {}): give its calibration with ⟨calib⟩",
                             path.display(),
                             est.confidence,
                             calibrate::MIN_CONFIDENCE,

@@ -4,6 +4,7 @@
 
 pub mod args;
 pub mod progress;
+pub mod steps;
 
 use crate::cmd;
 use clap::{Args, Parser, Subcommand};
@@ -50,6 +51,7 @@ impl GlobalArgs {
 
     /// Prints `message` unless `--quiet`: on stdout, or on stderr with `--json` (stdout is the JSON's).
     pub fn say(&self, message: &str) {
+        let message = phrased(message);
         match (self.quiet, self.json) {
             (true, _) => {}
             (false, false) => println!("{message}"),
@@ -80,6 +82,28 @@ impl std::fmt::Display for Exit {
 }
 
 impl std::error::Error for Exit {}
+
+/// A library setting as its flag: `max_memory` → `--max-memory`.
+pub fn flag(setting: &str) -> String {
+    format!("--{}", setting.replace('_', "-"))
+}
+
+/// A library text (a message, warning or note) with every setting it names written as its flag.
+pub fn phrased(text: &str) -> String {
+    coldforge::error::phrase_settings(text, &flag)
+}
+
+/// An error's message as the command line prints it: the chain of what was being done, each
+/// library error with its settings written as flags.
+pub fn error_message(err: &anyhow::Error) -> String {
+    err.chain()
+        .map(|cause| match cause.downcast_ref::<coldforge::Error>() {
+            Some(e) => e.render(&flag),
+            None => phrased(&cause.to_string()),
+        })
+        .collect::<Vec<_>>()
+        .join(": ")
+}
 
 /// The process's stop flag, once [`stop_on_signal`] has installed it.
 static STOP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =

@@ -77,7 +77,7 @@ pub fn run(args: &CalibrateArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let (calib, est) = (&result.calibration, &result.estimate);
     calib.save(&args.out)?;
     for note in &result.notes {
-        eprintln!("warning: {note}");
+        eprintln!("warning: {}", crate::cli::phrased(note));
     }
     if global.json {
         return crate::cli::print_json(&serde_json::json!({

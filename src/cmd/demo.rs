@@ -1,10 +1,11 @@
 //! `coldforge demo`: the whole pipeline on a small synthetic building (`coldforge::demo` holds the stages
-//! and the report); this file gives it the way to run one coldforge command — parsed by clap exactly as
-//! the command line would be, and run in this process — and prints the paper-style tables.
+//! and the report); this file gives it the way to run one step (with this process's progress bars and
+//! stop flag) and the command line of each (`cli::steps`), and prints the paper-style tables.
 
-use crate::cli::{Cli, GlobalArgs, print_json, print_rows};
-use clap::{Args, Parser};
+use crate::cli::{GlobalArgs, print_json, print_rows};
+use clap::Args;
 use coldforge::demo::{self, Facts, Options, report, shell_line};
+use coldforge::pipeline::Step;
 use coldforge::synth;
 use std::path::PathBuf;
 
@@ -36,27 +37,16 @@ pub struct DemoArgs {
     pub fresh: bool,
 }
 
-/// Runs one coldforge command in this process, parsed exactly as the command line would be.
-pub(crate) fn run_command(args: &[String], global: &GlobalArgs) -> coldforge::Result<()> {
-    let mut argv = vec!["coldforge".to_string()];
-    // With --json, stdout holds only the JSON: the commands' own summaries would break it.
-    if global.quiet || global.json {
-        argv.push("--quiet".into());
-    }
-    argv.extend(args.iter().cloned());
-    let cli = Cli::try_parse_from(&argv).map_err(|e| {
-        coldforge::Error::invalid(format!(
-            "the demo built a bad command: {}: {e}",
-            shell_line(args)
-        ))
-    })?;
-    super::run(&cli).map_err(|e| coldforge::Error::invalid(crate::error_message(&e)))?;
-    // A signal stopped the command early (train saved a checkpoint and returned): the stage is not
-    // done, so the pipeline stops here instead of going on with a half-trained network.
+/// Runs one step of a pipeline in this process, with the progress bars and the stop flag every
+/// command has: a signal stops a long step (materialize, train) at its next safe point, and the pipeline
+/// after the step in hand, saying to rerun.
+pub(crate) fn run_step(step: &Step, global: &GlobalArgs) -> coldforge::Result<()> {
+    let stop = crate::cli::stop_on_signal();
+    let line = shell_line(&crate::cli::steps::command_line(step));
+    step.run(&global.bars(), &stop)?;
     if crate::cli::stop_requested() {
-        return Err(coldforge::Error::invalid(format!(
-            "interrupted during `{}`; rerun the same command to go on (finished stages are kept)",
-            shell_line(args)
+        return Err(coldforge::Error::interrupted(format!(
+            "interrupted during `{line}`; rerun the same command to go on (finished stages are kept)"
         )));
     }
     Ok(())
@@ -73,7 +63,8 @@ pub fn run(args: &DemoArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     };
     let facts = demo::run(
         &options,
-        &mut |command| run_command(command, global),
+        &mut |step| run_step(step, global),
+        &crate::cli::steps::command_line,
         &|line| global.say(line),
     )?;
     if global.json {
@@ -124,7 +115,8 @@ fn print_summary(f: &Facts) {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use crate::cli::Cli;
+    use clap::Parser;
 
     #[test]
     fn the_demo_command_parses() {

@@ -60,7 +60,8 @@ pub fn run(args: &ExperimentArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     };
     let report = experiment::run(
         &options,
-        &mut |command| super::demo::run_command(command, global),
+        &mut |step| super::demo::run_step(step, global),
+        &crate::cli::steps::command_line,
         &|line| global.say(line),
     )?;
     if global.json {

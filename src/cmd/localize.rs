@@ -60,7 +60,7 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             let (h, w) = parse_size(&args.size)?;
             let calib = Calibration::load(path)?.resized(h, w);
             if let Some(warning) = calib.low_confidence_warning(path) {
-                eprintln!("warning: {warning}");
+                eprintln!("warning: {}", crate::cli::phrased(&warning));
             }
             Some(Arc::new(FrameUnwrapper::new(calib, Filter::Bilinear)))
         }
@@ -78,7 +78,7 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     };
     let report = run::run(&options, &global.bars())?;
     for warning in &report.warnings {
-        eprintln!("warning: {warning}");
+        eprintln!("warning: {}", crate::cli::phrased(warning));
     }
     if global.json {
         return print_json(&report);

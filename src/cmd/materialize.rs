@@ -4,8 +4,8 @@ use crate::cli::args::{CodecArg, ContainerArg, parse_worker_from};
 use crate::cli::{GlobalArgs, print_json};
 use anyhow::{Context, bail};
 use clap::Args;
-use coldforge::dataset::{self, Config, Settings};
-use coldforge::plan::Plan;
+use coldforge::dataset;
+use coldforge::dataset::write::{Request, materialize_request};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -76,6 +76,33 @@ struct Summary<'a> {
     shards: usize,
 }
 
+/// The shard folder the arguments ask for (not `--merge`).
+pub(crate) fn request(args: &MaterializeArgs) -> anyhow::Result<Request> {
+    let (Some(plan), Some(set)) = (&args.plan, &args.set) else {
+        bail!("give --plan and --set (or --merge)")
+    };
+    let worker = args
+        .worker
+        .as_deref()
+        .map(|w| parse_worker_from(w, |name| std::env::var(name).ok()))
+        .transpose()?
+        .unwrap_or((0, 1));
+    Ok(Request {
+        plan: plan.clone(),
+        set: set.clone(),
+        calib: args.calib.clone(),
+        out: args.out.clone(),
+        name: args.name.clone(),
+        seed: args.seed,
+        codec: args.codec.into(),
+        quality: args.quality,
+        shard_size: args.shard_size,
+        zstd_level: args.zstd_level,
+        container: args.container.into(),
+        worker,
+    })
+}
+
 /// Runs `materialize`.
 pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let started = Instant::now();
@@ -99,40 +126,14 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         ));
         return Ok(());
     }
-    let (Some(plan_arg), Some(set)) = (&args.plan, &args.set) else {
-        bail!("give --plan and --set (or --merge)")
-    };
-    let plan = Plan::resolve(plan_arg)?;
-    let settings = Settings {
-        name: args.name.clone(),
-        seed: args.seed,
-        codec: args.codec.into(),
-        quality: args.quality,
-        shard_size: args.shard_size,
-        zstd_level: args.zstd_level,
-        container: args.container.into(),
-        k_b: coldforge::sets::kb::recorded(set)?.map(|kb| kb.metres),
-        unwrap: dataset::sources::unwrapping(set, args.calib.as_deref())?,
-    };
-    settings.check()?;
-    let worker = args
-        .worker
-        .as_deref()
-        .map(|w| parse_worker_from(w, |name| std::env::var(name).ok()))
-        .transpose()?
-        .unwrap_or((0, 1));
-    let bars = global.bars();
-    if let Some(path) = &args.calib {
-        let calib = coldforge::omni::Calibration::load(path)?;
-        if let Some(warning) = calib.low_confidence_warning(path) {
-            eprintln!("warning: {warning}");
-        }
-    }
-    let sources = dataset::load_sources(set, args.calib.as_deref(), &bars)?;
-    let config = Config::new(plan, &sources, &settings)?;
+    let request = request(args)?;
     // Ctrl-C or SIGTERM: the shard in hand is finished, then the run stops (exit 1) and says to rerun.
     let stop = crate::cli::stop_on_signal();
-    let report = dataset::materialize(&args.out, &config, &sources, worker, &bars, &stop)?;
+    let done = materialize_request(&request, &global.bars(), &stop)?;
+    for warning in &done.warnings {
+        eprintln!("warning: {}", crate::cli::phrased(warning));
+    }
+    let (report, config) = (done.report, done.config);
     for shard in &report.repaired {
         eprintln!("warning: {shard}: written again");
     }
@@ -158,7 +159,7 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     }
     global.say(&format!(
         "{} sources × {} variants = {} samples in {} shards: {} shard(s) written, {} kept, in {elapsed:.1} s ({rate:.0} images/s){}",
-        sources.len(),
+        done.sources,
         config.plan.variants(),
         config.total(),
         config.shards(),

@@ -323,7 +323,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
 }
 
 /// A new run's options, from the arguments.
-fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
+pub(crate) fn options(args: &TrainArgs) -> anyhow::Result<TrainOptions> {
     let (h, w) = parse_size(&args.input)?;
     Ok(TrainOptions {
         data: args

@@ -61,7 +61,7 @@ pub fn run(args: &UnwrapArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let mut calib = Calibration::load(&args.calib)?;
     if let Some(warning) = calib.low_confidence_warning(&args.calib) {
-        eprintln!("warning: {warning}");
+        eprintln!("warning: {}", crate::cli::phrased(&warning));
     }
     if let Some(size) = &args.size {
         let (h, w) = parse_size(size)?;

@@ -589,7 +589,7 @@ impl KeyTable {
         };
         match wrong {
             Some(why) => Err(Error::invalid(format!(
-                "--out {}: {why}; this folder's samples are .{codec} files: name it .{codec}",
+                "⟨out⟩ {}: {why}; this folder's samples are .{codec} files: name it .{codec}",
                 out.display()
             ))),
             None => Ok(()),

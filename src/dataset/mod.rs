@@ -179,11 +179,11 @@ impl Settings {
     /// A shard size of 0, a name that is not a key.
     pub fn check(&self) -> crate::Result<()> {
         if self.shard_size == 0 {
-            return Err(crate::Error::invalid("--shard-size must be at least 1"));
+            return Err(crate::Error::invalid("⟨shard_size⟩ must be at least 1"));
         }
         if !crate::manifest::is_valid_key(&self.name) {
             return Err(crate::Error::invalid(format!(
-                "--name `{}`: use only a-z, 0-9, `_` and `-`",
+                "⟨name⟩ `{}`: use only a-z, 0-9, `_` and `-`",
                 self.name
             )));
         }

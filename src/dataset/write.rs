@@ -82,7 +82,7 @@ fn claim(out: &Path, config: &Config) -> Result<Config> {
         }
         if &old != config {
             return Err(Error::invalid(format!(
-                "{} holds another dataset: its materialize.json differs from this run's in {}; use another --out, finish it with the build and arguments that began it, or remove it",
+                "{} holds another dataset: its materialize.json differs from this run's in {}; use another ⟨out⟩, finish it with the build and arguments that began it, or remove it",
                 out.display(),
                 old.differences(config).join("; ")
             )));
@@ -105,8 +105,7 @@ pub fn regenerate(config: &Config, source: &Source, v: usize) -> Result<Vec<u8>>
     let (w, h) = image.dimensions();
     let recipe = config
         .plan
-        .recipe(config.seed, &source.frame.key, v, w, h)
-        .map_err(Error::invalid)?;
+        .recipe(config.seed, &source.frame.key, v, w, h)?;
     encode_variant(config, &recipe, &image)
 }
 
@@ -143,10 +142,7 @@ fn make_sample(
     let variants = config.plan.variants();
     let (src, v) = (&sources[i as usize / variants], i as usize % variants);
     let (w, h) = image.dimensions();
-    let recipe = config
-        .plan
-        .recipe(config.seed, &src.frame.key, v, w, h)
-        .map_err(Error::invalid)?;
+    let recipe = config.plan.recipe(config.seed, &src.frame.key, v, w, h)?;
     let data = encode_variant(config, &recipe, image)?;
     let key = sample_key(&src.frame.key, v);
     let meta = SampleMeta {
@@ -174,6 +170,117 @@ fn make_sample(
         config.zstd(),
     )?;
     Ok((key, frame))
+}
+
+/// A shard folder to write, as `coldforge materialize` is asked for one: the plan (a preset name or a
+/// file), the source manifest (panoramas, or frames with `calib`) and the format settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Request {
+    /// The plan: `paper`, `small` or a plan file.
+    pub plan: String,
+    /// The source manifest.
+    pub set: PathBuf,
+    /// The calibration that unwraps a frames manifest's images on the fly.
+    pub calib: Option<PathBuf>,
+    /// The shard folder.
+    pub out: PathBuf,
+    /// Shard name prefix.
+    pub name: String,
+    /// Plan seed.
+    pub seed: u64,
+    /// Image codec.
+    pub codec: shard::Codec,
+    /// JPEG quality.
+    pub quality: u8,
+    /// Samples per shard.
+    pub shard_size: usize,
+    /// zstd level of the sample frames.
+    pub zstd_level: i32,
+    /// Shard container.
+    pub container: shard::Container,
+    /// This worker's shards: (K, N), worker K of N.
+    pub worker: (usize, usize),
+}
+
+impl Request {
+    /// `plan` over `set` into `out` with `materialize`'s defaults: shards `train-NNNNNN`, plan seed 1,
+    /// JPEG quality 95 in `tar.zst`, 4,096 samples a shard, zstd level 3, one worker.
+    pub fn new(plan: &str, set: PathBuf, out: PathBuf) -> Request {
+        Request {
+            plan: plan.to_string(),
+            set,
+            calib: None,
+            out,
+            name: "train".into(),
+            seed: 1,
+            codec: shard::Codec::Jpg,
+            quality: 95,
+            shard_size: 4096,
+            zstd_level: 3,
+            container: shard::Container::TarZst,
+            worker: (0, 1),
+        }
+    }
+}
+
+/// What [`materialize_request`] did.
+#[derive(Debug)]
+pub struct Materialized {
+    /// The run's report.
+    pub report: Report,
+    /// The folder's config.
+    pub config: Config,
+    /// Source images.
+    pub sources: usize,
+    /// Warnings to show (a calibration of low confidence).
+    pub warnings: Vec<String>,
+}
+
+/// Writes the shard folder `request` asks for: the plan resolved, the building's K_b and the
+/// unwrapping recorded, the settings checked, the sources listed, then [`materialize`].
+///
+/// # Errors
+/// An unknown plan, bad settings, unreadable sources or calibration, and the errors of [`materialize`].
+pub fn materialize_request(
+    request: &Request,
+    progress: &dyn Progress,
+    stop: &AtomicBool,
+) -> Result<Materialized> {
+    let plan = crate::plan::Plan::resolve(&request.plan)?;
+    let set = &request.set;
+    let settings = super::Settings {
+        name: request.name.clone(),
+        seed: request.seed,
+        codec: request.codec,
+        quality: request.quality,
+        shard_size: request.shard_size,
+        zstd_level: request.zstd_level,
+        container: request.container,
+        k_b: crate::sets::kb::recorded(set)?.map(|kb| kb.metres),
+        unwrap: super::sources::unwrapping(set, request.calib.as_deref())?,
+    };
+    settings.check()?;
+    let mut warnings = Vec::new();
+    if let Some(path) = &request.calib {
+        let calib = crate::omni::Calibration::load(path)?;
+        warnings.extend(calib.low_confidence_warning(path));
+    }
+    let sources = super::load_sources(set, request.calib.as_deref(), progress)?;
+    let config = Config::new(plan, &sources, &settings)?;
+    let report = materialize(
+        &request.out,
+        &config,
+        &sources,
+        request.worker,
+        progress,
+        stop,
+    )?;
+    Ok(Materialized {
+        report,
+        config,
+        sources: sources.len(),
+        warnings,
+    })
 }
 
 /// Writes the shards of `worker` (k, n) — all of them for (0, 1) — skipping complete ones, and, when every
@@ -485,7 +592,7 @@ pub fn write_index(out: &Path, config: &Config) -> Result<Index> {
                 &side,
                 None,
                 format!(
-                    "shard {shard} was written with another materialize.json than this folder's (another build, library version or argument): folders joined for --merge must come from one build and one command; remove {shard} and its sidecar, and rerun its worker here"
+                    "shard {shard} was written with another materialize.json than this folder's (another build, library version or argument): folders joined for ⟨merge⟩ must come from one build and one command; remove {shard} and its sidecar, and rerun its worker here"
                 ),
             ));
         }

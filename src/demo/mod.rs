@@ -1,7 +1,8 @@
-//! The demo: the whole pipeline on a small synthetic building, every stage an ordinary coldforge command
-//! (so the commands the report lists are exactly the ones that ran), then `report.html` and
-//! `commands.sh`. The library holds the stages, their reuse and the report; the binary gives the way to
-//! run one command ([`CommandRunner`]), since parsing a command line is the binary's.
+//! The demo: the whole pipeline on a small synthetic building, every stage a list of typed steps
+//! ([`crate::pipeline::Step`]), then `report.html` and `commands.sh`. The library holds the stages,
+//! their reuse and the report; the caller gives the way to run a step and the command line that does
+//! the same (the binary's, since command lines are the binary's), which the report and commands.sh
+//! list.
 
 pub mod report;
 
@@ -15,8 +16,9 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub use crate::stages::{CommandRunner, StageLog, shell_line};
-use crate::stages::{Runner, Stage, p, strings};
+use crate::pipeline::Step;
+pub use crate::stages::{Describe, StageLog, StepRunner, shell_line};
+use crate::stages::{Runner, Stage};
 
 /// The demo's settings (`coldforge demo --help` says what each does).
 #[derive(Debug, Clone)]
@@ -69,51 +71,48 @@ fn at(o: &Options, rel: &str) -> PathBuf {
     o.out.join(rel)
 }
 
-fn synth_stage(o: &Options) -> Stage {
+fn synth_stage(o: &Options) -> Stage<Step> {
     Stage {
         name: "synth".into(),
         what: format!("rendering a synthetic COLD building at scale {}", o.scale),
         marker: at(o, "building/synth.json"),
         clean: vec![],
-        commands: vec![strings(&[
-            "synth",
-            "--out",
-            &p(&at(o, "building")),
-            "--scale",
-            &o.scale.to_string(),
-            "--seed",
-            &o.seed.to_string(),
-            "--force",
-        ])],
+        steps: vec![Step::Synth {
+            out: at(o, "building"),
+            scale: o.scale,
+            seed: o.seed,
+        }],
     }
 }
 
-fn effects_stage(o: &Options, first_map_key: &str) -> Stage {
+fn effects_stage(o: &Options, first_map_key: &str) -> Stage<Step> {
     Stage {
         name: "effects".into(),
         what: "a contact sheet of every augmentation on one map panorama".into(),
         marker: at(o, "effects-sheet.png"),
         clean: vec![],
-        commands: vec![strings(&[
-            "preview",
-            &p(&at(o, &format!("panoramas/map/{first_map_key}.png"))),
-            "--out",
-            &p(&at(o, "effects-sheet.png")),
-            "--seed",
-            &o.seed.to_string(),
-        ])],
+        steps: vec![Step::Preview {
+            image: at(o, &format!("panoramas/map/{first_map_key}.png")),
+            out: at(o, "effects-sheet.png"),
+            seed: o.seed,
+        }],
     }
 }
 
-/// Runs the demo: every stage through `run_command` (reusing finished ones), each step told to `say`;
-/// then writes `report.html` and `commands.sh`.
+/// Runs the demo: every stage's steps through `run_step` (reusing finished stages), each step told to
+/// `say` as `describe` writes it; then writes `report.html` and `commands.sh`.
 ///
 /// # Errors
-/// A stage's command fails; an output a later stage needs is missing or unreadable.
-pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str)) -> Result<Facts> {
+/// A stage's step fails; an output a later stage needs is missing or unreadable.
+pub fn run(
+    o: &Options,
+    run_step: &mut StepRunner<'_, Step>,
+    describe: &Describe<'_, Step>,
+    say: &dyn Fn(&str),
+) -> Result<Facts> {
     let total = Instant::now();
     crate::files::create_dir(&o.out)?;
-    let mut r = Runner::new(run_command, say, o.fresh, at(o, "demo-stages.json"));
+    let mut r = Runner::new(run_step, describe, say, o.fresh, at(o, "demo-stages.json"));
     r.stage(synth_stage(o))?;
     let options = experiment::Options {
         layout: Layout {
@@ -177,7 +176,7 @@ fn first_key(set: &Path) -> Result<String> {
     let table = crate::manifest::Table::read(set, &["key"])?;
     if table.is_empty() {
         return Err(Error::invalid(format!(
-            "{} is empty: the demo building is too small (raise --scale)",
+            "{} is empty: the demo building is too small (raise ⟨scale⟩)",
             set.display()
         )));
     }
@@ -205,6 +204,7 @@ mod tests {
 
     #[test]
     fn command_lines_quote_what_a_shell_would_split() {
+        let strings = |args: &[&str]| args.iter().map(|a| a.to_string()).collect::<Vec<_>>();
         let line = shell_line(&strings(&[
             "apply",
             "--recipe",

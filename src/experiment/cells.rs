@@ -2,10 +2,13 @@
 //! that sizes them.
 
 use super::Layout;
-use crate::stages::p;
+use crate::pairs::Task;
 use crate::train::model::{Arch, LEGACY_POOL, ModelSpec};
+use crate::train::run::Objective;
+use crate::train::setup::TrainOptions;
 use crate::{Error, Result};
 use serde::Serialize;
+use std::path::PathBuf;
 
 /// A table of the paper (and two of ours: the margin and the pooling it leaves open).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -79,11 +82,11 @@ pub enum Training {
 }
 
 impl Training {
-    fn data(self, l: &Layout) -> String {
+    fn data(self, l: &Layout) -> PathBuf {
         match self {
-            Training::Set1 => p(&l.at("panoramas/training1/panoramas.csv")),
-            Training::Set2 => p(&l.at("shards")),
-            Training::CloudyOnly => p(&l.at("panoramas/training2_source/panoramas.csv")),
+            Training::Set1 => l.at("panoramas/training1/panoramas.csv"),
+            Training::Set2 => l.at("shards"),
+            Training::CloudyOnly => l.at("panoramas/training2_source/panoramas.csv"),
         }
     }
 
@@ -123,7 +126,7 @@ impl Init {
             "rooms" => Ok(Init::Rooms),
             "places" => Ok(Init::Places),
             _ => Err(Error::invalid(format!(
-                "--init {text}: give places, rooms or scratch"
+                "⟨init⟩ {text}: give places, rooms or scratch"
             ))),
         }
     }
@@ -186,7 +189,7 @@ impl Recipe {
     pub fn check(&self) -> Result<()> {
         if self.init == Init::Places && self.place_cell.is_none() {
             return Err(Error::invalid(
-                "--init places starts each Siamese network from a place classifier, but --place-cell is none: give the squares' side with --place-cell M, or --init rooms or scratch",
+                "⟨init⟩ places starts each Siamese network from a place classifier, but ⟨place_cell⟩ is none: give the squares' side with ⟨place_cell⟩ M, or ⟨init⟩ rooms or scratch",
             ));
         }
         Ok(())
@@ -207,8 +210,8 @@ pub struct Cell {
     pub training: Training,
     /// A sentence for the stage log.
     pub what: String,
-    /// `coldforge train` arguments (without `--out`), made from the fields below.
-    pub train_args: Vec<String>,
+    /// What `train` is given (its run folder aside), made from the fields below.
+    pub train: TrainOptions,
     /// Whether it is localized.
     pub localize: bool,
     /// The network.
@@ -264,7 +267,7 @@ impl EpochPairs {
 /// several tables is trained once).
 pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<Cell> {
     let mut cells: Vec<Cell> = Vec::new();
-    let mut add = |cell: Cell| match cells.iter_mut().find(|c| c.train_args == cell.train_args) {
+    let mut add = |cell: Cell| match cells.iter_mut().find(|c| c.train == cell.train) {
         Some(same) => {
             same.rows.extend(cell.rows);
             same.localize |= cell.localize;
@@ -488,37 +491,33 @@ fn make(
         Training::Set2 => "t2",
         Training::CloudyOnly => "cloudy",
     };
-    let flags = |pairs: &[(&str, String)]| -> Vec<String> {
-        pairs
-            .iter()
-            .flat_map(|(flag, value)| [flag.to_string(), value.clone()])
-            .collect()
+    let base = TrainOptions {
+        arch: arch.to_string(),
+        input: spec.input,
+        pairs_per_epoch: Some(pairs),
+        batch,
+        lr: r.lr,
+        pool: spec.pool,
+        seed: r.seed,
+        ..TrainOptions::new(training.data(l))
     };
     if c.classify {
         // The head but its last layer; `train` adds one output per room.
         let head = head_text(&spec.head[..spec.head.len() - 1]);
         let epochs = r.classifier_epochs;
         let place = if c.place { r.place_cell } else { None };
-        let mut train_args = flags(&[
-            ("--data", training.data(l)),
-            ("--objective", "classify".into()),
-            ("--arch", arch.to_string()),
-            ("--input", size_text(spec.input)),
-            ("--pairs-per-epoch", pairs.to_string()),
-            ("--epochs", epochs.to_string()),
-            ("--batch", batch.to_string()),
-            ("--lr", r.lr.to_string()),
-            ("--pool", pool.clone()),
-            ("--head", head.clone()),
-            ("--seed", r.seed.to_string()),
-        ]);
-        // Centred inputs: from [0, 1] inputs the classifier does not leave the majority room at lr 0.01.
-        train_args.push("--imagenet".into());
+        let train = TrainOptions {
+            objective: Objective::Classify,
+            epochs: Some(epochs),
+            head: Some(head.clone()),
+            // Centred inputs: from [0, 1] inputs the classifier does not leave the majority room at
+            // lr 0.01.
+            imagenet: Some(true),
+            place_cell: place,
+            ..base
+        };
         let (kind, classes) = match place {
-            Some(m) => {
-                train_args.extend(["--place-cell".to_string(), m.to_string()]);
-                (format!("places{}m", slug(&m.to_string())), "places")
-            }
+            Some(m) => (format!("places{}m", slug(&m.to_string())), "places"),
             None => ("classify".to_string(), "rooms"),
         };
         return Cell {
@@ -534,7 +533,7 @@ fn make(
                 if place.is_some() { "place" } else { "room" },
                 training.label()
             ),
-            train_args,
+            train,
             localize: t.localizes(),
             spec,
             batch,
@@ -548,21 +547,14 @@ fn make(
     let margin = c.margin.unwrap_or(r.margin);
     let task = if c.task_room { "room" } else { "pose" };
     let head = head_text(&spec.head);
-    let mut train_args = flags(&[
-        ("--data", training.data(l)),
-        ("--arch", arch.to_string()),
-        ("--input", size_text(spec.input)),
-        ("--task", task.into()),
-        ("--same", same.to_string()),
-        ("--pairs-per-epoch", pairs.to_string()),
-        ("--epochs", epochs.to_string()),
-        ("--batch", batch.to_string()),
-        ("--lr", r.lr.to_string()),
-        ("--margin", margin.to_string()),
-        ("--pool", pool.clone()),
-        ("--head", head.clone()),
-        ("--seed", r.seed.to_string()),
-    ]);
+    let mut train = TrainOptions {
+        task: if c.task_room { Task::Room } else { Task::Pose },
+        same,
+        epochs: Some(epochs),
+        margin,
+        head: Some(head.clone()),
+        ..base
+    };
     let mut name = format!(
         "{arch}-{t_name}-{task}-s{}-e{epochs}-b{batch}-m{}-p{}-h{}",
         (same * 100.0).round(),
@@ -573,8 +565,7 @@ fn make(
     let mut start = String::new();
     if r.init.from_classifier() {
         let from = classifier(training, c, r, l, epoch);
-        train_args.push("--init".into());
-        train_args.push(p(&super::run_dir(l, &from.name)));
+        train.init = Some(super::run_dir(l, &from.name));
         let (suffix, kind) = match r.place_cell.filter(|_| r.init == Init::Places) {
             Some(m) => (format!("-initplaces{}m", slug(&m.to_string())), "place"),
             None => ("-init".to_string(), "room"),
@@ -591,7 +582,7 @@ fn make(
             training.label(),
             100.0 * same
         ),
-        train_args,
+        train,
         localize: t.localizes(),
         spec,
         batch,
@@ -682,13 +673,13 @@ pub fn fit_budget(
     let input_text = size_text(input);
     if fit == 0 {
         return Err(Error::invalid(format!(
-            "--budget {minutes} min: one epoch of every cell takes about {epoch_min:.1} min at {input_text} (after the room classifiers' {:.1} min); give a larger budget, fewer tables or --init scratch",
+            "⟨budget⟩ {minutes} min: one epoch of every cell takes about {epoch_min:.1} min at {input_text} (after the room classifiers' {:.1} min); give a larger budget, fewer tables or ⟨init⟩ scratch",
             est - epochs as f64 * epoch_min
         )));
     }
     if epochs_given && fit < epochs {
         return Err(Error::invalid(format!(
-            "--epochs {epochs} at {input_text} takes about {est:.1} min of training, more than --budget {minutes} min allows (about {fit} epochs); give fewer epochs, a larger budget, or leave --epochs out to let the budget choose"
+            "⟨epochs⟩ {epochs} at {input_text} takes about {est:.1} min of training, more than ⟨budget⟩ {minutes} min allows (about {fit} epochs); give fewer epochs, a larger budget, or leave ⟨epochs⟩ out to let the budget choose"
         )));
     }
     recipe.input = input;
@@ -799,12 +790,7 @@ mod tests {
         let siamese = &cells[0];
         let labels: Vec<&str> = siamese.rows.iter().map(|(_, l)| l.as_str()).collect();
         assert_eq!(labels, ["Siamese", "40/60", "α = 1", "pool 4x16"]);
-        assert!(
-            siamese
-                .train_args
-                .windows(2)
-                .any(|w| w == ["--pool", "4x16"])
-        );
+        assert_eq!(siamese.train.pool, Some([4, 16]));
         // An epoch is one pair per image of training set 1, at most one per sample of training set 2.
         assert_eq!(siamese.pairs_per_epoch, 800);
         assert_eq!(cells[1].training, Training::Set2);
@@ -830,20 +816,10 @@ mod tests {
             assert_eq!(start.training, siamese.training, "the same training set");
             assert_starts_from(siamese, start);
             assert!(siamese.name.ends_with("-init"));
-            assert!(
-                start
-                    .train_args
-                    .windows(2)
-                    .any(|w| w == ["--objective", "classify"])
-            );
-            assert!(
-                start
-                    .train_args
-                    .windows(2)
-                    .any(|w| w == ["--head", "500-500"])
-            );
-            assert!(start.train_args.windows(2).any(|w| w == ["--epochs", "3"]));
-            assert!(start.train_args.contains(&"--imagenet".to_string()));
+            assert_eq!(start.train.objective, Objective::Classify);
+            assert_eq!(start.train.head.as_deref(), Some("500-500"));
+            assert_eq!(start.train.epochs, Some(3));
+            assert_eq!(start.train.imagenet, Some(true));
         }
         // Training set 1's classifier is the CNN row too, localized; the others only start a network.
         assert_eq!(cells[0].rows, [(Table::Comparison, CNN_ROW.to_string())]);
@@ -854,24 +830,15 @@ mod tests {
         // From scratch, the CNN row is still trained, and no Siamese cell names --init.
         let scratch = all(&[Table::Comparison], &recipe(), &layout(), EPOCH);
         assert_eq!(scratch.len(), 4);
-        assert!(
-            scratch
-                .iter()
-                .all(|c| !c.train_args.contains(&"--init".to_string()))
-        );
+        assert!(scratch.iter().all(|c| c.train.init.is_none()));
         assert_eq!(scratch.iter().filter(|c| c.classifier).count(), 1);
     }
 
     /// `siamese` names `start`'s run folder as its `--init`.
     fn assert_starts_from(siamese: &Cell, start: &Cell) {
-        let at = siamese
-            .train_args
-            .iter()
-            .position(|a| a == "--init")
-            .unwrap();
         assert_eq!(
-            siamese.train_args[at + 1],
-            p(&super::super::run_dir(&layout(), &start.name))
+            siamese.train.init,
+            Some(super::super::run_dir(&layout(), &start.name))
         );
     }
 
@@ -892,13 +859,7 @@ mod tests {
             let (start, siamese) = (&pair[0], &pair[1]);
             assert!(start.classifier && !siamese.classifier, "{names:?}");
             assert_eq!(start.training, siamese.training);
-            assert!(
-                start
-                    .train_args
-                    .windows(2)
-                    .any(|w| w == ["--place-cell", "2.5"]),
-                "{names:?}"
-            );
+            assert!(start.train.place_cell == Some(2.5), "{names:?}");
             assert_starts_from(siamese, start);
             assert!(
                 siamese.name.ends_with("-initplaces2-5m"),
@@ -912,7 +873,7 @@ mod tests {
         let cnn = &cells[6];
         assert!(cnn.classifier && cnn.localize);
         assert_eq!(cnn.rows, [(Table::Comparison, CNN_ROW.to_string())]);
-        assert!(!cnn.train_args.contains(&"--place-cell".to_string()));
+        assert_eq!(cnn.train.place_cell, None);
         // Without squares there is no place classifier to start from.
         let refused = Recipe {
             place_cell: None,
@@ -922,7 +883,7 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(
-            refused.contains("--init places") && refused.contains("--place-cell"),
+            refused.contains("`init` places") && refused.contains("`place_cell`"),
             "{refused}"
         );
     }
@@ -941,12 +902,7 @@ mod tests {
         assert_eq!(place.training, Training::Set1);
         assert_eq!(place.rows, [(Table::Comparison, PLACE_ROW.to_string())]);
         assert!(place.name.contains("-places2-5m-"), "{}", place.name);
-        assert!(
-            place
-                .train_args
-                .windows(2)
-                .any(|w| w == ["--place-cell", "2.5"])
-        );
+        assert!(place.train.place_cell == Some(2.5));
         // The Siamese cells still start from room classifiers, which name no place cell.
         let rooms = cells
             .iter()
@@ -955,7 +911,7 @@ mod tests {
         assert_eq!(
             cells
                 .iter()
-                .filter(|c| c.train_args.contains(&"--place-cell".to_string()))
+                .filter(|c| c.train.place_cell.is_some())
                 .count(),
             1
         );

@@ -13,7 +13,8 @@ pub use cells::{Cell, Init, Recipe, Table, Training};
 pub use prepare::Layout;
 pub use report::Report;
 
-use crate::stages::{CommandRunner, Runner, Stage, p, strings};
+use crate::pipeline::Step;
+use crate::stages::{Describe, Runner, Stage, StepRunner};
 use crate::{Error, Result};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -44,9 +45,14 @@ pub struct Options {
 ///
 /// # Errors
 /// A stage fails; a budget too small for one epoch of every cell; an output cannot be read back.
-pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str)) -> Result<Report> {
+pub fn run(
+    o: &Options,
+    run_step: &mut StepRunner<'_, Step>,
+    describe: &Describe<'_, Step>,
+    say: &dyn Fn(&str),
+) -> Result<Report> {
     crate::files::create_dir(&o.layout.out)?;
-    let mut runner = Runner::new(run_command, say, o.fresh, o.layout.at("stages.json"));
+    let mut runner = Runner::new(run_step, describe, say, o.fresh, o.layout.at("stages.json"));
     run_with(o, &mut runner, say)
 }
 
@@ -54,7 +60,11 @@ pub fn run(o: &Options, run_command: &mut CommandRunner<'_>, say: &dyn Fn(&str))
 ///
 /// # Errors
 /// As [`run`].
-pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) -> Result<Report> {
+pub fn run_with(
+    o: &Options,
+    runner: &mut Runner<'_, '_, Step>,
+    say: &dyn Fn(&str),
+) -> Result<Report> {
     o.recipe.check()?;
     let started = Instant::now();
     let l = &o.layout;
@@ -96,72 +106,66 @@ pub fn run_with(o: &Options, runner: &mut Runner<'_, '_>, say: &dyn Fn(&str)) ->
 
 /// A cell's stage: train, then evaluate room discrimination on the test-4 pairs (a classifier: its
 /// room accuracy on the three test sets).
-fn cell_stage(l: &Layout, cell: &Cell) -> Stage {
+fn cell_stage(l: &Layout, cell: &Cell) -> Stage<Step> {
     let run = run_dir(l, &cell.name);
-    let mut train = strings(&["train", "--out", &p(&run)]);
-    train.extend(cell.train_args.iter().cloned());
+    let train = Step::Train {
+        out: run.clone(),
+        options: Box::new(cell.train.clone()),
+    };
     let (evaluate, marker) = if cell.classifier {
-        let mut e = strings(&["evaluate", "--model", &p(&run), "--data"]);
-        e.extend(
-            prepare::TESTS
-                .iter()
-                .map(|t| p(&l.at(&format!("panoramas/{t}/panoramas.csv")))),
-        );
-        (e, run.join("classify-eval.json"))
+        let data = prepare::TESTS
+            .iter()
+            .map(|t| l.at(&format!("panoramas/{t}/panoramas.csv")))
+            .collect();
+        (
+            Step::EvaluateClassifier {
+                model: run.clone(),
+                data,
+            },
+            run.join("classify-eval.json"),
+        )
     } else {
-        let e = strings(&[
-            "evaluate",
-            "--model",
-            &p(&run),
-            "--pairs",
-            &p(&l.at(prepare::EVAL_PAIRS)),
-            "--data",
-            &p(&l.at("panoramas/test4/panoramas.csv")),
-        ]);
-        (e, run.join("eval.json"))
+        (
+            Step::EvaluatePairs {
+                model: run.clone(),
+                pairs: l.at(prepare::EVAL_PAIRS),
+                data: l.at("panoramas/test4/panoramas.csv"),
+            },
+            run.join("eval.json"),
+        )
     };
     Stage {
         name: format!("cell {}", cell.name),
         what: cell.what.clone(),
         marker,
         clean: vec![run.clone()],
-        commands: vec![train, evaluate],
+        steps: vec![train, evaluate],
     }
 }
 
 /// One `localize` of the test sets against the map: every localization cell's model, HOG and gist.
-fn localize_stage(l: &Layout, cells: &[&Cell]) -> Stage {
-    let mut args = strings(&["localize"]);
-    for c in cells {
-        args.push("--model".into());
-        args.push(p(&run_dir(l, &c.name)));
-    }
+fn localize_stage(l: &Layout, cells: &[&Cell]) -> Stage<Step> {
     let cnn = cells.iter().any(|c| c.classifier);
-    args.extend(strings(&[
-        "--descriptor",
-        if cnn { "cnn,hog,gist" } else { "hog,gist" },
-        "--map",
-        &p(&l.at("panoramas/map/panoramas.csv")),
-        "--out",
-        &p(&l.at("localize")),
-    ]));
-    if l.building.join("synth.json").is_file() {
-        args.push("--building".into());
-        args.push(p(&l.building.join("synth.json")));
-    }
-    args.push("--test".into());
-    args.extend(
-        prepare::TESTS
+    let descriptors = if cnn { "cnn,hog,gist" } else { "hog,gist" };
+    let synth = l.building.join("synth.json");
+    let step = Step::Localize {
+        models: cells.iter().map(|c| run_dir(l, &c.name)).collect(),
+        descriptors: descriptors.split(',').map(String::from).collect(),
+        map: l.at("panoramas/map/panoramas.csv"),
+        tests: prepare::TESTS
             .iter()
-            .map(|t| p(&l.at(&format!("panoramas/{t}/panoramas.csv")))),
-    );
+            .map(|t| l.at(&format!("panoramas/{t}/panoramas.csv")))
+            .collect(),
+        building: synth.is_file().then_some(synth),
+        out: l.at("localize"),
+    };
     Stage {
         name: "localize".into(),
         what: "global localization of the cloudy, night and sunny test sets: every model, HOG and gist"
             .into(),
         marker: l.at("localize/localize.json"),
         clean: vec![l.at("localize")],
-        commands: vec![args],
+        steps: vec![step],
     }
 }
 
@@ -181,7 +185,7 @@ pub fn parse_tables(names: &[String]) -> Result<Vec<Table>> {
             .find(|t| t.name() == n)
             .ok_or_else(|| {
                 Error::invalid(format!(
-                    "--table {n}: known tables are {}, all",
+                    "⟨table⟩ {n}: known tables are {}, all",
                     Table::ALL.map(Table::name).join(", ")
                 ))
             })?;

@@ -3,7 +3,11 @@
 //! materialized into shards, and the room-discrimination test pairs (7,000 over test set 4, as the
 //! paper's).
 
-use crate::stages::{Runner, Stage, p, strings};
+use crate::dataset::write::Request;
+use crate::omni::Filter;
+use crate::pairs::Task;
+use crate::pipeline::Step;
+use crate::stages::{Runner, Stage};
 use crate::{Error, Result};
 use std::path::{Path, PathBuf};
 
@@ -67,7 +71,7 @@ pub const TESTS: [&str; 3] = ["test1_cloudy", "test2_night", "test3_sunny"];
 ///
 /// # Errors
 /// A stage fails.
-pub fn run(l: &Layout, plan: &str, runner: &mut Runner<'_, '_>) -> Result<()> {
+pub fn run(l: &Layout, plan: &str, runner: &mut Runner<'_, '_, Step>) -> Result<()> {
     runner.stage(ingest_stage(l))?;
     // The definition is an input of the sets stage: written every time (the same bytes).
     crate::files::write_atomic(&l.at("sets-definition.json"), SETS.as_bytes())?;
@@ -80,72 +84,55 @@ pub fn run(l: &Layout, plan: &str, runner: &mut Runner<'_, '_>) -> Result<()> {
     Ok(())
 }
 
-fn ingest_stage(l: &Layout) -> Stage {
+fn ingest_stage(l: &Layout) -> Stage<Step> {
     Stage {
         name: "ingest".into(),
         what: "COLD tree → frames.csv, rooms.csv, rejects.csv".into(),
         marker: l.at("manifests/rooms.csv"),
         clean: vec![l.at("manifests")],
-        commands: vec![strings(&[
-            "ingest",
-            &p(&l.building),
-            "--out",
-            &p(&l.at("manifests")),
-            "--strict",
-        ])],
+        steps: vec![Step::Ingest {
+            root: l.building.clone(),
+            out: l.at("manifests"),
+        }],
     }
 }
 
-fn sets_stage(l: &Layout) -> Stage {
+fn sets_stage(l: &Layout) -> Stage<Step> {
     Stage {
         name: "sets".into(),
         what: "the paper's training, map and test sets (+ training set 2's source)".into(),
         marker: l.at("sets/sets.json"),
         clean: vec![l.at("sets")],
-        commands: vec![strings(&[
-            "sets",
-            "--manifests",
-            &p(&l.at("manifests")),
-            "--definition",
-            &p(&l.at("sets-definition.json")),
-            "--out",
-            &p(&l.at("sets")),
-        ])],
+        steps: vec![Step::Sets {
+            manifests: l.at("manifests"),
+            definition: l.at("sets-definition.json"),
+            out: l.at("sets"),
+        }],
     }
 }
 
-fn calibrate_stage(l: &Layout) -> Stage {
+fn calibrate_stage(l: &Layout) -> Stage<Step> {
     Stage {
         name: "calibrate".into(),
         what: "estimate the mirror from 40 frames of seq2_cloudy3".into(),
         marker: l.at("calib.json"),
         clean: vec![],
-        commands: vec![strings(&[
-            "calibrate",
-            &p(&l.building.join("cold-freiburg/part_a/seq2_cloudy3")),
-            "--out",
-            &p(&l.at("calib.json")),
-            "--frames",
-            "40",
-        ])],
+        steps: vec![Step::Calibrate {
+            sequence: l.building.join("cold-freiburg/part_a/seq2_cloudy3"),
+            out: l.at("calib.json"),
+            frames: 40,
+        }],
     }
 }
 
-fn unwrap_stage(l: &Layout) -> Stage {
-    let commands = UNWRAPPED
+fn unwrap_stage(l: &Layout) -> Stage<Step> {
+    let steps = UNWRAPPED
         .iter()
-        .map(|set| {
-            strings(&[
-                "unwrap",
-                "--manifest",
-                &p(&l.at(&format!("sets/{set}.csv"))),
-                "--calib",
-                &p(&l.at("calib.json")),
-                "--out",
-                &p(&l.at(&format!("panoramas/{set}"))),
-                "--filter",
-                "area",
-            ])
+        .map(|set| Step::Unwrap {
+            manifest: l.at(&format!("sets/{set}.csv")),
+            calib: l.at("calib.json"),
+            out: l.at(&format!("panoramas/{set}")),
+            filter: Filter::Area,
         })
         .collect();
     Stage {
@@ -153,56 +140,48 @@ fn unwrap_stage(l: &Layout) -> Stage {
         what: "each set's omni frames → 128×512 panoramas (area filter)".into(),
         marker: l.at("panoramas/test4/panoramas.csv"),
         clean: vec![l.at("panoramas")],
-        commands,
+        steps,
     }
 }
 
-fn materialize_stage(l: &Layout, plan: &str) -> Stage {
+fn materialize_stage(l: &Layout, plan: &str) -> Stage<Step> {
+    let request = Request {
+        seed: l.seed,
+        name: "train".into(),
+        ..Request::new(
+            plan,
+            l.at("panoramas/training2_source/panoramas.csv"),
+            l.at("shards"),
+        )
+    };
     Stage {
         name: "materialize".into(),
         what: format!("training set 2: seq2_cloudy3 × the `{plan}` plan → shards"),
         marker: l.at("shards-verified.json"),
         clean: vec![l.at("shards"), l.at("shards-verified.json")],
-        commands: vec![
-            strings(&[
-                "materialize",
-                "--plan",
-                plan,
-                "--set",
-                &p(&l.at("panoramas/training2_source/panoramas.csv")),
-                "--out",
-                &p(&l.at("shards")),
-                "--seed",
-                &l.seed.to_string(),
-                "--name",
-                "train",
-            ]),
-            strings(&["verify", &p(&l.at("shards"))]),
+        steps: vec![
+            Step::Materialize(request),
+            Step::Verify {
+                dir: l.at("shards"),
+            },
         ],
     }
 }
 
-fn pairs_stage(l: &Layout) -> Stage {
+fn pairs_stage(l: &Layout) -> Stage<Step> {
     Stage {
         name: "pairs".into(),
         what: "room-discrimination test pairs over test set 4 (half same room)".into(),
         marker: l.at(EVAL_PAIRS),
         clean: vec![],
-        commands: vec![strings(&[
-            "pairs",
-            "--from",
-            &p(&l.at("panoramas/test4/panoramas.csv")),
-            "--task",
-            "room",
-            "--same",
-            "0.5",
-            "--count",
-            &EVAL_PAIR_COUNT.to_string(),
-            "--seed",
-            &l.seed.to_string(),
-            "--out",
-            &p(&l.at(EVAL_PAIRS)),
-        ])],
+        steps: vec![Step::Pairs {
+            from: l.at("panoramas/test4/panoramas.csv"),
+            task: Task::Room,
+            same: 0.5,
+            count: EVAL_PAIR_COUNT,
+            seed: l.seed,
+            out: l.at(EVAL_PAIRS),
+        }],
     }
 }
 

@@ -133,12 +133,13 @@ impl Report {
                 )
             };
             let losses = crate::train::run::RunDir { dir: run.clone() }.read_losses()?;
-            let mut train = vec![
-                "train".to_string(),
-                "--out".into(),
-                run.display().to_string(),
-            ];
-            train.extend(c.train_args.iter().cloned());
+            // The cell's train step as its stage wrote it (the stage's first step).
+            let stage = format!("cell {}", c.name);
+            let train = stages
+                .iter()
+                .find(|s| s.name == stage)
+                .and_then(|s| s.commands.first())
+                .ok_or_else(|| crate::Error::invalid(format!("no stage ran `{stage}`")))?;
             results.push(CellResult {
                 name: c.name.clone(),
                 training: c.training,
@@ -149,7 +150,7 @@ impl Report {
                 room,
                 room_accuracy,
                 localization: if c.localize { errors(&c.name) } else { None },
-                command: shell_line(&train),
+                command: shell_line(train),
             });
         }
         let mut tables = Vec::new();

@@ -180,7 +180,7 @@ pub fn ingest_into(
             .map(|r| format!("  {}: {}", r.file, r.reason))
             .collect();
         return Err(Error::invalid(format!(
-            "--strict: {} reject(s), the first:\n{}\nall are in {}; no frames.csv was written",
+            "⟨strict⟩: {} reject(s), the first:\n{}\nall are in {}; no frames.csv was written",
             failing.len(),
             first.join("\n"),
             out.join("rejects.csv").display()

@@ -87,7 +87,7 @@ impl Method {
             "hog" => Ok(Method::Hog),
             "gist" => Ok(Method::Gist(Box::default())),
             other => Err(Error::invalid(format!(
-                "unknown descriptor `{other}`: the baselines are hog and gist (a trained model: --model RUNDIR)"
+                "unknown descriptor `{other}`: the baselines are hog and gist (a trained model: ⟨model⟩ RUNDIR)"
             ))),
         }
     }

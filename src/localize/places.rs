@@ -55,7 +55,7 @@ impl PlaceSet {
                 return Err(Error::invalid(format!(
                     "{} lists omni frames (a `file` column, no `panorama` column): unwrap them first \
                      (`coldforge unwrap --manifest {} --calib CALIB --out DIR`, then pass DIR/panoramas.csv) \
-                     or pass --calib CALIB to unwrap them in memory",
+                     or pass ⟨calib⟩ CALIB to unwrap them in memory",
                     path.display(),
                     path.display()
                 )));

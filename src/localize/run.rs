@@ -219,7 +219,7 @@ fn methods(opts: &Options) -> Result<Vec<Method>> {
         let m = Method::model(dir, opts.device)?;
         if m.is_classifier() && !cnn {
             return Err(Error::invalid(format!(
-                "{} is a room classifier (`coldforge train --objective classify`): add --descriptor cnn to describe with its penultimate layer",
+                "{} is a room classifier (`coldforge train --objective classify`): add ⟨descriptor⟩ cnn to describe with its penultimate layer",
                 dir.display()
             )));
         }
@@ -227,7 +227,7 @@ fn methods(opts: &Options) -> Result<Vec<Method>> {
     }
     if cnn && !methods.iter().any(Method::is_classifier) {
         return Err(Error::invalid(
-            "--descriptor cnn describes with a room classifier's penultimate layer: give its run folder with --model (train one with `coldforge train --objective classify --arch alexnet`)",
+            "⟨descriptor⟩ cnn describes with a room classifier's penultimate layer: give its run folder with ⟨model⟩ (train one with `coldforge train --objective classify --arch alexnet`)",
         ));
     }
     for name in opts
@@ -258,7 +258,7 @@ fn methods(opts: &Options) -> Result<Vec<Method>> {
 pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
     if opts.models.is_empty() && opts.descriptors.is_empty() {
         return Err(Error::invalid(
-            "nothing to localize with: give --model RUNDIR and/or --descriptor hog,gist",
+            "nothing to localize with: give ⟨model⟩ RUNDIR and/or ⟨descriptor⟩ hog,gist",
         ));
     }
     let (map, tests) = read_sets(opts)?;

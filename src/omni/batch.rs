@@ -213,7 +213,7 @@ fn check_reuse(o: &Options, jobs: &[Job], wanted: &Unwrapping) -> Result<()> {
         let differences = there.unwrapping().differences(wanted);
         if !differences.is_empty() {
             return Err(Error::invalid(format!(
-                "{} holds panoramas made otherwise: {}; use another --out, or --force to rewrite them",
+                "{} holds panoramas made otherwise: {}; use another ⟨out⟩, or ⟨force⟩ to rewrite them",
                 o.out.display(),
                 differences.join("; ")
             )));
@@ -224,14 +224,14 @@ fn check_reuse(o: &Options, jobs: &[Job], wanted: &Unwrapping) -> Result<()> {
         let (w, h) = image::image_dimensions(&job.target).map_err(|e| {
             Error::image(
                 &job.target,
-                format!("cannot be read to be kept ({e}); remove it, or give --force"),
+                format!("cannot be read to be kept ({e}); remove it, or give ⟨force⟩"),
             )
         })?;
         if [h, w] != wanted.size {
             return Err(Error::image(
                 &job.target,
                 format!(
-                    "is {h}×{w}, but this run makes {}×{} panoramas: use another --out, or --force to rewrite them",
+                    "is {h}×{w}, but this run makes {}×{} panoramas: use another ⟨out⟩, or ⟨force⟩ to rewrite them",
                     wanted.size[0], wanted.size[1]
                 ),
             ));

@@ -254,7 +254,7 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
     let refuse = |why: String| {
         if given.is_empty() {
             Error::invalid(format!(
-                "these images do not show a catadioptric mirror ({why}); give the calibration by hand (--cx, --cy, --r-inner, --r-outer)"
+                "these images do not show a catadioptric mirror ({why}); give the calibration by hand (⟨cx⟩, ⟨cy⟩, ⟨r_inner⟩, ⟨r_outer⟩)"
             ))
         } else {
             Error::invalid(format!(
@@ -345,7 +345,7 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
                 None => {
                     return Err(refuse(format!(
                         "no rim that a fifth of the rays from ({:.0}, {:.0}) agree on; if the mirror's rim \
-                         lies outside the frame, give --r-outer and the centre is found from the camera's \
+                         lies outside the frame, give ⟨r_outer⟩ and the centre is found from the camera's \
                          reflection",
                         m[CX], m[CY]
                     )));
@@ -368,7 +368,7 @@ pub fn estimate(frames: &[GrayImage], hints: &Hints) -> Result<Estimate> {
             let c = (m[CX], m[CY]);
             let Some(r) = rims::inner_radius(&g, c, m[RO]) else {
                 return Err(refuse(
-                    "no dark camera reflection at the centre: give --r-inner".into(),
+                    "no dark camera reflection at the centre: give ⟨r_inner⟩".into(),
                 ));
             };
             inner = rims::keep_inliers(&rims::inner_points(&rays, c, r), c, r);

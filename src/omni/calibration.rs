@@ -129,7 +129,7 @@ impl Calibration {
             format!(
                 "{}: this calibration was accepted at confidence {c:.2} (below {:.2}); check its panoramas \
                  (a contact sheet of a few) before using them, or calibrate again with the values you know \
-                 (--cx --cy --r-inner --r-outer)",
+                 (⟨cx⟩ ⟨cy⟩ ⟨r_inner⟩ ⟨r_outer⟩)",
                 path.display(),
                 super::calibrate::MIN_CONFIDENCE
             )

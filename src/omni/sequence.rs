@@ -37,6 +37,21 @@ pub struct Options {
     pub accept_low_confidence: bool,
 }
 
+impl Options {
+    /// Calibrate `frames` frames of `dir` at the panorama size 128 × 512, column 0 at 0°, estimating
+    /// every value, with masks, refusing a low confidence (`coldforge calibrate`'s defaults).
+    pub fn new(dir: PathBuf, frames: usize) -> Options {
+        Options {
+            dir,
+            frames,
+            height: 128,
+            width: 512,
+            masks: true,
+            ..Options::default()
+        }
+    }
+}
+
 /// Frames needed to tell the robot's body (static) from the scene (moving).
 pub const MASK_MIN_FRAMES: usize = 8;
 
@@ -88,7 +103,7 @@ pub fn omni_images(dir: &Path) -> Result<Vec<PathBuf>> {
 /// [`calibrate::MIN_CONFIDENCE`] (unless accepted), given values that make the calibration unusable.
 pub fn calibrate_sequence(o: &Options) -> Result<SequenceCalibration> {
     if o.frames == 0 {
-        return Err(Error::invalid("--frames must be at least 1"));
+        return Err(Error::invalid("⟨frames⟩ must be at least 1"));
     }
     let files = omni_images(&o.dir)?;
     let n = o.frames.min(files.len());
@@ -124,8 +139,8 @@ pub fn calibrate_sequence(o: &Options) -> Result<SequenceCalibration> {
         if !o.accept_low_confidence {
             return Err(Error::invalid(format!(
                 "cannot calibrate {}: {why}. Check that the frames show the whole mirror, sharp and not \
-                 overexposed; give the values you know (--cx --cy --r-inner --r-outer: the rest is estimated \
-                 around them); or pass --accept-low-confidence to write it anyway (the file records the \
+                 overexposed; give the values you know (⟨cx⟩ ⟨cy⟩ ⟨r_inner⟩ ⟨r_outer⟩: the rest is estimated \
+                 around them); or pass ⟨accept_low_confidence⟩ to write it anyway (the file records the \
                  confidence and `unwrap` warns)",
                 o.dir.display()
             )));

@@ -426,7 +426,7 @@ impl PairSampler {
                 let own = room_in_b[r].map_or(0, |i| second.room_range(i).len());
                 if own == second.len() {
                     return Err(Error::invalid(format!(
-                        "{} has no image outside room {room}, so a different-room pair for the {} images of {room} in {} cannot be drawn; use --same 1 or a set with more rooms",
+                        "{} has no image outside room {room}, so a different-room pair for the {} images of {room} in {} cannot be drawn; use ⟨same⟩ 1 or a set with more rooms",
                         second.origin,
                         a.room_range(r).len(),
                         a.origin
@@ -466,7 +466,7 @@ impl PairSampler {
                 let d = crate::geom::max_distance(&pts);
                 if d > config.k_b * (1.0 + 1e-12) {
                     return Err(Error::invalid(format!(
-                        "K_b = {} m is smaller than a distance within room {room} ({d:.3} m), so a pose label would be above 1; give a larger --kb (the building's largest distance between two frames)",
+                        "K_b = {} m is smaller than a distance within room {room} ({d:.3} m), so a pose label would be above 1; give a larger ⟨kb⟩ (the building's largest distance between two frames)",
                         config.k_b
                     )));
                 }

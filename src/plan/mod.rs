@@ -107,19 +107,21 @@ fn draw_value(
     width: u32,
     height: u32,
     pick: &mut Pick<'_>,
-) -> std::result::Result<String, String> {
+) -> Result<String> {
     let t = token.trim();
     if t == "any" {
         return match key {
             "cx" => Ok(pick.int(0, i64::from(width.max(1)) - 1).to_string()),
             "cy" => Ok(pick.int(0, i64::from(height.max(1)) - 1).to_string()),
-            _ => Err(format!("`any` is only for cx and cy, not `{key}`")),
+            _ => Err(Error::invalid(format!(
+                "`any` is only for cx and cy, not `{key}`"
+            ))),
         };
     }
     if t.contains('|') {
         let options: Vec<&str> = t.split('|').map(str::trim).collect();
         if options.iter().any(|o| o.is_empty()) {
-            return Err(format!("`{t}`: an empty choice"));
+            return Err(Error::invalid(format!("`{t}`: an empty choice")));
         }
         // One of the options, itself drawn: `0.5..0.8|1.2..1.5` is a mixture of two ranges.
         let chosen = options[pick.option(options.len())];
@@ -129,9 +131,9 @@ fn draw_value(
         let (lo, hi) = (lo.trim().parse::<i64>(), hi.trim().parse::<i64>());
         return match (lo, hi) {
             (Ok(lo), Ok(hi)) if lo <= hi => Ok(pick.int(lo, hi).to_string()),
-            _ => Err(format!(
+            _ => Err(Error::invalid(format!(
                 "`{t}`: expected whole numbers lo..=hi with lo ≤ hi"
-            )),
+            ))),
         };
     }
     if let Some((lo, hi)) = t.split_once("..") {
@@ -140,7 +142,9 @@ fn draw_value(
             (Ok(lo), Ok(hi)) if lo < hi && lo.is_finite() && hi.is_finite() => {
                 Ok(round3(pick.real(lo, hi)).to_string())
             }
-            _ => Err(format!("`{t}`: expected numbers lo..hi with lo < hi")),
+            _ => Err(Error::invalid(format!(
+                "`{t}`: expected numbers lo..hi with lo < hi"
+            ))),
         };
     }
     Ok(t.to_string())
@@ -150,12 +154,7 @@ fn draw_value(
 ///
 /// # Errors
 /// A bad distribution, or a drawn recipe that does not parse (pointing at the template).
-pub fn draw(
-    template: &str,
-    width: u32,
-    height: u32,
-    rng: &mut seed::Rng,
-) -> std::result::Result<Recipe, String> {
+pub fn draw(template: &str, width: u32, height: u32, rng: &mut seed::Rng) -> Result<Recipe> {
     draw_with(template, width, height, &mut Pick::Random(rng))
 }
 
@@ -165,7 +164,7 @@ pub fn draw(
 ///
 /// # Errors
 /// The first corner that does not give a valid recipe.
-pub fn check_template(template: &str, width: u32, height: u32) -> std::result::Result<(), String> {
+pub fn check_template(template: &str, width: u32, height: u32) -> Result<()> {
     let options = template.matches('|').count() + 1;
     for at in [Corner::Low, Corner::High, Corner::Inside] {
         for option in 0..options {
@@ -175,12 +174,7 @@ pub fn check_template(template: &str, width: u32, height: u32) -> std::result::R
     Ok(())
 }
 
-fn draw_with(
-    template: &str,
-    width: u32,
-    height: u32,
-    pick: &mut Pick<'_>,
-) -> std::result::Result<Recipe, String> {
+fn draw_with(template: &str, width: u32, height: u32, pick: &mut Pick<'_>) -> Result<Recipe> {
     let mut effects = Vec::new();
     for part in template.split(';') {
         let item = part.trim();
@@ -195,9 +189,9 @@ fn draw_with(
         let args = match item[open + 1..].strip_suffix(')') {
             Some(args) if !args.contains(['(', ')']) => args,
             _ => {
-                return Err(format!(
+                return Err(Error::invalid(format!(
                     "`{item}`: expected NAME(ARGS) with one closing parenthesis at the end"
-                ));
+                )));
             }
         };
         let name = &item[..open];
@@ -220,7 +214,7 @@ fn draw_with(
         effects.push(format!("{}({})", name.trim(), drawn.join(", ")));
     }
     Recipe::parse(&effects.join("; "))
-        .map_err(|e: RecipeError| format!("drawn recipe is invalid: {}", e.message))
+        .map_err(|e: RecipeError| Error::invalid(format!("drawn recipe is invalid: {}", e.message)))
 }
 
 impl Plan {
@@ -252,10 +246,13 @@ impl Plan {
         v: usize,
         width: u32,
         height: u32,
-    ) -> std::result::Result<Recipe, String> {
-        let template = self
-            .template(v)
-            .ok_or_else(|| format!("variant {v} is beyond the plan's {}", self.variants()))?;
+    ) -> Result<Recipe> {
+        let template = self.template(v).ok_or_else(|| {
+            Error::invalid(format!(
+                "variant {v} is beyond the plan's {}",
+                self.variants()
+            ))
+        })?;
         let mut rng = seed::rng(seed::derive(seed_value, key, v as u64));
         draw(template, width, height, &mut rng)
     }
@@ -276,7 +273,8 @@ impl Plan {
     pub fn parse(text: &str, path: &std::path::Path) -> Result<Plan> {
         let plan: Plan = serde_json::from_str(text)
             .map_err(|e| Error::format(path, Some(e.line() as u64), format!("not a plan: {e}")))?;
-        plan.check().map_err(|m| Error::format(path, None, m))?;
+        plan.check()
+            .map_err(|m| Error::format(path, None, m.to_string()))?;
         Ok(plan)
     }
 
@@ -285,7 +283,7 @@ impl Plan {
     ///
     /// # Errors
     /// What is wrong, naming the group.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    pub fn check(&self) -> Result<()> {
         let total = self
             .groups
             .iter()
@@ -293,18 +291,20 @@ impl Plan {
             .filter(|&n| n <= MAX_VARIANTS);
         match total {
             Some(0) => {
-                return Err("the plan gives no variants (every count is 0, or no groups)".into());
+                return Err(Error::invalid(
+                    "the plan gives no variants (every count is 0, or no groups)",
+                ));
             }
             None => {
-                return Err(format!(
+                return Err(Error::invalid(format!(
                     "the counts add up to more than {MAX_VARIANTS} variants per image (the paper's plan has 352)"
-                ));
+                )));
             }
             Some(_) => {}
         }
         for (i, g) in self.groups.iter().enumerate() {
             check_template(&g.recipe, 512, 128)
-                .map_err(|e| format!("group {} `{}`: {e}", i + 1, g.recipe))?;
+                .map_err(|e| Error::invalid(format!("group {} `{}`: {e}", i + 1, g.recipe)))?;
         }
         Ok(())
     }
@@ -509,12 +509,12 @@ mod tests {
             "light(shape=circle, cx=any, cy=any, size=15..=40, peak=100|1ue|160, sign=-1)",
             3,
         );
-        assert!(bad.check().unwrap_err().contains("1ue"));
+        assert!(bad.check().unwrap_err().to_string().contains("1ue"));
         // A range whose high end is out of bounds.
         assert!(plan("brightness(1..=900)", 1).check().is_err());
         // A missing or doubled closing parenthesis, as `apply --recipe` refuses it.
         for text in ["rotate(10..350", "rotate(10..350))", "rotate(1(0)"] {
-            let e = plan(text, 1).check().unwrap_err();
+            let e = plan(text, 1).check().unwrap_err().to_string();
             assert!(e.contains("closing parenthesis"), "{text}: {e}");
         }
         assert!(plan("rotate(10..350)", 1).check().is_ok());
@@ -523,7 +523,12 @@ mod tests {
             "light(shape=circle, cx=any, cy=any, size=15..540, peak=160, sign=-1)",
             1,
         );
-        assert!(real.check().unwrap_err().contains("whole number"));
+        assert!(
+            real.check()
+                .unwrap_err()
+                .to_string()
+                .contains("whole number")
+        );
         assert!(
             plan(
                 "light(shape=circle, cx=any, cy=any, size=16..17, peak=160, sign=-1)",
@@ -545,6 +550,7 @@ mod tests {
             plan("blur", usize::MAX)
                 .check()
                 .unwrap_err()
+                .to_string()
                 .contains("more than")
         );
         let two = Plan {
@@ -577,22 +583,26 @@ mod tests {
         assert!(
             draw("brightness(75..=35)", 8, 8, &mut rng)
                 .unwrap_err()
+                .to_string()
                 .contains("lo ≤ hi")
         );
         assert!(
             draw("rotate(any)", 8, 8, &mut rng)
                 .unwrap_err()
+                .to_string()
                 .contains("only for cx and cy")
         );
         assert!(
             draw("brightness(1..=900)", 8, 8, &mut rng).is_err()
                 || draw("brightness(300..=900)", 8, 8, &mut rng)
                     .unwrap_err()
+                    .to_string()
                     .contains("invalid")
         );
         assert!(
             draw("blurr", 8, 8, &mut rng)
                 .unwrap_err()
+                .to_string()
                 .contains("unknown effect")
         );
         let empty = Plan {
@@ -600,6 +610,12 @@ mod tests {
             description: String::new(),
             groups: vec![],
         };
-        assert!(empty.check().unwrap_err().contains("no variants"));
+        assert!(
+            empty
+                .check()
+                .unwrap_err()
+                .to_string()
+                .contains("no variants")
+        );
     }
 }

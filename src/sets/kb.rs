@@ -41,7 +41,7 @@ pub fn recorded(data: &Path) -> Result<Option<KB>> {
                 None => Err(Error::format(
                     &path,
                     None,
-                    "`k_b` is not a positive number (expected the output of `coldforge sets` or `coldforge unwrap`); give --kb",
+                    "`k_b` is not a positive number (expected the output of `coldforge sets` or `coldforge unwrap`); give ⟨kb⟩",
                 )),
             },
         };
@@ -49,14 +49,14 @@ pub fn recorded(data: &Path) -> Result<Option<KB>> {
     Ok(None)
 }
 
-/// K_b: `given` (`--kb`), else `recorded` (the building's, read by [`recorded`] or from a shard
+/// K_b: `given` (origin "given"), else `recorded` (the building's, read by [`recorded`] or from a shard
 /// folder), else `fallback` — the largest distance between two images at hand, which is the building's
 /// only when they span it (the origin says so).
 pub fn resolve(given: Option<f64>, recorded: Option<KB>, fallback: impl FnOnce() -> f64) -> KB {
     if let Some(metres) = given {
         return KB {
             metres,
-            origin: "--kb".into(),
+            origin: "given".into(),
         };
     }
     if let Some(kb) = recorded {
@@ -64,7 +64,7 @@ pub fn resolve(given: Option<f64>, recorded: Option<KB>, fallback: impl FnOnce()
     }
     KB {
         metres: fallback(),
-        origin: "the largest distance between two images at hand (no sets.json, unwrap.json or materialize.json records the building's); give --kb for the building's".into(),
+        origin: "the largest distance between two images at hand (no sets.json, unwrap.json or materialize.json records the building's, so give the building's K_b)".into(),
     }
 }
 
@@ -98,11 +98,11 @@ mod tests {
             resolve(Some(3.0), &sets.join("a.csv"), || 1.0)
                 .unwrap()
                 .origin,
-            "--kb"
+            "given"
         );
         let none = resolve(None, &dir.path().join("x.csv"), || 4.0).unwrap();
         assert_eq!(none.metres, 4.0);
-        assert!(none.origin.contains("give --kb"));
+        assert!(none.origin.contains("give the building's K_b"));
         std::fs::write(pano.join("unwrap.json"), r#"{"k_b": null}"#).unwrap();
         assert_eq!(
             resolve(None, &pano.join("panoramas.csv"), || 2.0)
@@ -114,6 +114,6 @@ mod tests {
         let e = resolve(None, &sets.join("a.csv"), || 1.0)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("sets.json") && e.contains("--kb"), "{e}");
+        assert!(e.contains("sets.json") && e.contains("`kb`"), "{e}");
     }
 }

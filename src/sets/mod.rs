@@ -152,7 +152,7 @@ impl Definition {
         match name {
             "paper" => Definition::parse(PAPER, Path::new("<preset paper>")),
             other => Err(Error::invalid(format!(
-                "unknown preset `{other}`; the built-in preset is `paper` (or give --definition FILE)"
+                "unknown preset `{other}`; the built-in preset is `paper` (or give ⟨definition⟩ FILE)"
             ))),
         }
     }

@@ -156,12 +156,12 @@ struct Job<'a> {
 pub fn synthesize(opts: &SynthOptions, progress: &dyn Progress) -> Result<SynthTruth> {
     if !(opts.scale.is_finite() && opts.scale > 0.0) && opts.frames.is_none() {
         return Err(Error::invalid(format!(
-            "--scale must be a positive number, not {}",
+            "⟨scale⟩ must be a positive number, not {}",
             opts.scale
         )));
     }
     if opts.frames == Some(0) {
-        return Err(Error::invalid("--frames must be at least 1"));
+        return Err(Error::invalid("⟨frames⟩ must be at least 1"));
     }
     let (width, height) = IMAGE_SIZE;
     let mirror = opts
@@ -310,7 +310,7 @@ fn prepare_output(opts: &SynthOptions, root: &Path) -> Result<()> {
     }
     if !opts.force {
         return Err(Error::invalid(format!(
-            "{} already holds a building ({}); pass --force to replace it, or choose another --out",
+            "{} already holds a building ({}); pass ⟨force⟩ to replace it, or choose another ⟨out⟩",
             opts.out.display(),
             existing[0].display()
         )));

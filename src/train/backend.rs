@@ -65,7 +65,7 @@ impl Compute {
         Err(Error::unsupported(
             None,
             format!(
-                "--device {}: this coldforge was built without it; rebuild with `cargo build --release --features {}` (or use --device cpu)",
+                "⟨device⟩ {}: this coldforge was built without it; rebuild with `cargo build --release --features {}` (or use ⟨device⟩ cpu)",
                 self.name(),
                 self.name()
             ),
@@ -157,7 +157,7 @@ mod gpu {
         match found {
             Ok(devices) if !devices.is_empty() => Ok(Device::cuda(0)),
             _ => Err(Error::invalid(
-                "--device cuda: no CUDA GPU found (is the NVIDIA driver installed and a GPU visible? `nvidia-smi` lists them)",
+                "⟨device⟩ cuda: no CUDA GPU found (is the NVIDIA driver installed and a GPU visible? `nvidia-smi` lists them)",
             )),
         }
     }
@@ -179,7 +179,7 @@ mod gpu {
                 Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice))
             }
             _ => Err(Error::invalid(
-                "--device wgpu: no graphics adapter found (install the GPU's Vulkan driver; for a software one, Debian's mesa-vulkan-drivers)",
+                "⟨device⟩ wgpu: no graphics adapter found (install the GPU's Vulkan driver; for a software one, Debian's mesa-vulkan-drivers)",
             )),
         }
     }

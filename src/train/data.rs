@@ -179,9 +179,7 @@ impl Images {
                         .get(source)
                         .ok_or_else(|| unknown(key, "the panorama manifest"))?,
                 )?;
-                let recipe = plan
-                    .recipe(*seed, source, v, img.width(), img.height())
-                    .map_err(Error::invalid)?;
+                let recipe = plan.recipe(*seed, source, v, img.width(), img.height())?;
                 Ok(recipe.apply(&img))
             }
         }
@@ -416,7 +414,7 @@ fn keep_good<T>(
             Err((key, e)) if input.skip_bad => k.skipped.push((key, e.to_string())),
             Err((_, e)) => {
                 return Err(e.hint(
-                    "to leave damaged samples out of training instead, give --skip-bad-samples",
+                    "to leave damaged samples out of training instead, give ⟨skip_bad_samples⟩",
                 ));
             }
         }

@@ -81,7 +81,7 @@ pub fn architecture_path(model: &Path) -> PathBuf {
 pub fn export(run: &Path, epoch: Option<usize>, out: &Path) -> Result<Exported> {
     if out.extension().is_none_or(|e| e != "safetensors") {
         return Err(Error::invalid(format!(
-            "--out {}: name the file NAME.safetensors (the architecture goes beside it as NAME.json)",
+            "⟨out⟩ {}: name the file NAME.safetensors (the architecture goes beside it as NAME.json)",
             out.display()
         )));
     }

@@ -136,7 +136,7 @@ pub fn parse_size(text: &str) -> Result<f64> {
     match number.parse::<f64>() {
         Ok(n) if n > 0.0 && n.is_finite() && scale.is_finite() => Ok(n * scale),
         _ => Err(Error::invalid(format!(
-            "--max-memory {text}: give a size such as 8GiB, 512MiB or 16G"
+            "⟨max_memory⟩ {text}: give a size such as 8GiB, 512MiB or 16G"
         ))),
     }
 }
@@ -156,17 +156,17 @@ pub fn check(
 ) -> Result<Estimate> {
     let estimate = Estimate::of(spec, images)?;
     let (limit, what) = match (limit, device) {
-        (Some(l), _) => (Some(l), "--max-memory"),
+        (Some(l), _) => (Some(l), "⟨max_memory⟩"),
         (None, Compute::Cpu) => (available(), "available"),
         (None, _) => (None, "available"),
     };
     if let Some(limit) = limit.filter(|&l| estimate.bytes > l) {
         let [h, w] = spec.input;
         let lower = if estimate.activations >= estimate.parameters {
-            "lower --input or --batch, or pick a smaller --arch"
+            "lower ⟨input⟩ or ⟨batch⟩, or pick a smaller ⟨arch⟩"
         } else {
             // Without a pool the head's first layer grows with the input.
-            "give --pool (e.g. 4x16) or lower --input, or give a smaller --head"
+            "give ⟨pool⟩ (e.g. 4x16) or lower ⟨input⟩, or give a smaller ⟨head⟩"
         };
         return Err(Error::invalid(format!(
             "a training step of {} at {h}x{w} with batch {batch} needs {}, more than the {} {what}: {lower}{}",
@@ -174,7 +174,7 @@ pub fn check(
             estimate.describe(),
             size(limit),
             if what == "available" {
-                " (or set --max-memory if you know the estimate is wrong)"
+                " (or set ⟨max_memory⟩ if you know the estimate is wrong)"
             } else {
                 ""
             }
@@ -238,7 +238,7 @@ mod tests {
             err.contains("simple1 at 100000x100000 with batch 16"),
             "{err}"
         );
-        assert!(err.contains("more than the 24.0 GiB --max-memory"), "{err}");
+        assert!(err.contains("more than the 24.0 GiB `max_memory`"), "{err}");
         let small = spec(Arch::Simple1, 32, 128, Some([4, 16]));
         assert!(check(&small, 32, 16, Some(24.0 * GIB), Compute::Cpu).is_ok());
         // Unpooled Simple 1 at 128 × 512: its first head layer (262,144 × 500 weights) dominates.
@@ -246,7 +246,7 @@ mod tests {
         let err = check(&wide, 2, 1, Some(GIB), Compute::Cpu)
             .unwrap_err()
             .to_string();
-        assert!(err.contains("--pool"), "{err}");
+        assert!(err.contains("`pool`"), "{err}");
     }
 
     #[test]

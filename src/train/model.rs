@@ -217,7 +217,7 @@ impl Arch {
     pub fn feature_size(self, h: usize, w: usize) -> Result<[usize; 2]> {
         let too_small = |what: &str| {
             Error::invalid(format!(
-                "input {h}x{w} is too small for {}: the feature map vanishes at {what}; use a larger --input",
+                "input {h}x{w} is too small for {}: the feature map vanishes at {what}; use a larger ⟨input⟩",
                 self.name()
             ))
         };
@@ -498,7 +498,7 @@ impl ModelSpec {
         }
         if self.pool.is_some_and(|p| p.contains(&0)) {
             return Err(Error::invalid(
-                "--pool: give cells like 4x16 (each at least 1), or none",
+                "⟨pool⟩: give cells like 4x16 (each at least 1), or none",
             ));
         }
         self.arch

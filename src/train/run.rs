@@ -565,7 +565,7 @@ impl RunDir {
             return Err(Error::file_not_found(
                 &self.dir,
                 format!(
-                    "{} is not a run folder: give the --out folder of `coldforge train`",
+                    "{} is not a run folder: give the ⟨out⟩ folder of `coldforge train`",
                     self.dir.display()
                 ),
             ));

@@ -11,7 +11,7 @@ use crate::{Error, Result};
 use std::path::PathBuf;
 
 /// What a new run trains, on what, and how (`coldforge train --help` says what each does).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TrainOptions {
     /// A shard folder or a panorama manifest.
     pub data: PathBuf,
@@ -71,6 +71,41 @@ pub struct TrainOptions {
 }
 
 impl TrainOptions {
+    /// A Siamese simple2 network on `data` with `coldforge train`'s defaults: the room task, half
+    /// same-room pairs, pairs per epoch = images, 5 epochs, batch 16, SGD at a constant 0.001 with
+    /// momentum 0.9, margin 1, input 128 × 512, no pool, head 500-500-5, seed 1, on the CPU.
+    pub fn new(data: PathBuf) -> TrainOptions {
+        TrainOptions {
+            data,
+            plan: None,
+            plan_seed: 1,
+            task: Task::Room,
+            same: 0.5,
+            kb: None,
+            pairs_per_epoch: None,
+            arch: "simple2".into(),
+            objective: Objective::Siamese,
+            head: None,
+            epochs: None,
+            batch: 16,
+            lr: 0.001,
+            lr_schedule: super::schedule::LrSchedule::Constant,
+            momentum: 0.9,
+            margin: 1.0,
+            input: [128, 512],
+            seed: 1,
+            imagenet: None,
+            pool: None,
+            pretrained: None,
+            init: None,
+            skip_bad_samples: false,
+            keep_checkpoints: None,
+            place_cell: None,
+            max_memory: None,
+            device: Compute::Cpu,
+        }
+    }
+
     /// Where the training images come from.
     pub fn data_spec(&self) -> DataSpec {
         DataSpec {
@@ -107,15 +142,15 @@ impl TrainConfig {
         };
         model.validate()?;
         if o.batch == 0 {
-            return Err(Error::invalid("--batch 0: a step needs at least one pair"));
+            return Err(Error::invalid("⟨batch⟩ 0: a step needs at least one pair"));
         }
         let positive = |v: f64| v.is_finite() && v > 0.0;
         if !(positive(o.lr) && positive(o.margin)) {
-            return Err(Error::invalid("--lr and --margin must be positive numbers"));
+            return Err(Error::invalid("⟨lr⟩ and ⟨margin⟩ must be positive numbers"));
         }
         if o.pretrained.is_some() && !model.arch.has_torchvision_features() {
             return Err(Error::invalid(format!(
-                "--pretrained: {} has no torchvision feature layout; use alexnet, a vgg or densenet",
+                "⟨pretrained⟩: {} has no torchvision feature layout; use alexnet, a vgg or densenet",
                 model.arch.name()
             )));
         }
@@ -123,7 +158,7 @@ impl TrainConfig {
             Some(dir) => {
                 if o.pretrained.is_some() {
                     return Err(Error::invalid(
-                        "--init and --pretrained both set where the weights start: give one",
+                        "⟨init⟩ and ⟨pretrained⟩ both set where the weights start: give one",
                     ));
                 }
                 Some(init_from(dir, &model)?)
@@ -179,7 +214,7 @@ fn init_from(dir: &std::path::Path, model: &ModelSpec) -> Result<(PathBuf, Train
         return Err(Error::file_not_found(
             from.config(),
             format!(
-                "--init {}: not a run folder (no config.json); give the --out folder of a finished `coldforge train`",
+                "⟨init⟩ {}: not a run folder (no config.json); give the ⟨out⟩ folder of a finished `coldforge train`",
                 dir.display()
             ),
         ));
@@ -189,7 +224,7 @@ fn init_from(dir: &std::path::Path, model: &ModelSpec) -> Result<(PathBuf, Train
         return Err(Error::file_not_found(
             from.model(),
             format!(
-                "--init {}: no trained weights yet ({} is missing)",
+                "⟨init⟩ {}: no trained weights yet ({} is missing)",
                 dir.display(),
                 from.model().display()
             ),
@@ -205,7 +240,7 @@ fn init_from(dir: &std::path::Path, model: &ModelSpec) -> Result<(PathBuf, Train
         || !same_head
     {
         return Err(Error::invalid(format!(
-            "--init {}: it trained {} at {}x{}, pool {}, head {}; this run is {} at {}x{}, pool {}, head {}: the extractor, input, pool and every head layer but the last must match",
+            "⟨init⟩ {}: it trained {} at {}x{}, pool {}, head {}; this run is {} at {}x{}, pool {}, head {}: the extractor, input, pool and every head layer but the last must match",
             dir.display(),
             theirs.arch.name(),
             theirs.input[0],
@@ -248,7 +283,7 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
     options.device.require_built()?;
     if rundir.config().exists() {
         return Err(Error::invalid(format!(
-            "{} already holds a run (config.json); continue it with --resume, or give another --out",
+            "{} already holds a run (config.json); continue it with ⟨resume⟩, or give another ⟨out⟩",
             rundir.dir.display()
         )));
     }
@@ -257,7 +292,7 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
         None => pool,
         Some(_) if options.objective != Objective::Classify => {
             return Err(Error::invalid(
-                "--place-cell is for a classifier (--objective classify): a Siamese run's pairs are labelled by room and distance",
+                "⟨place_cell⟩ is for a classifier (⟨objective⟩ classify): a Siamese run's pairs are labelled by room and distance",
             ));
         }
         Some(cell) => places(&pool, cell)?,
@@ -280,7 +315,7 @@ pub fn start(rundir: &RunDir, options: &TrainOptions) -> Result<Session> {
 fn places(pool: &Pool, cell: f64) -> Result<Pool> {
     if !(cell.is_finite() && cell > 0.0) {
         return Err(Error::invalid(format!(
-            "--place-cell {cell}: give the side of a place in metres, a positive number (e.g. 2)"
+            "⟨place_cell⟩ {cell}: give the side of a place in metres, a positive number (e.g. 2)"
         )));
     }
     let rows = pool
@@ -316,7 +351,7 @@ pub fn resume(
     device.require_built()?;
     let mut config = rundir.read_config().map_err(|e| {
         e.context(format!(
-            "--resume: {} holds no run to continue",
+            "⟨resume⟩: {} holds no run to continue",
             rundir.dir.display()
         ))
     })?;
