@@ -147,28 +147,28 @@ impl From<LrScheduleArg> for LrSchedule {
 pub fn size_value(text: &str) -> Result<String, String> {
     parse_size(text)
         .map(|_| text.to_string())
-        .map_err(|e| e.to_string())
+        .map_err(crate::cli::message)
 }
 
 /// clap's check of a `--pool` value (`none` or `HxW`).
 pub fn pool_value(text: &str) -> Result<String, String> {
     parse_pool(text)
         .map(|_| text.to_string())
-        .map_err(|e| e.to_string())
+        .map_err(crate::cli::message)
 }
 
 /// clap's check of a `--head` value (layer sizes joined by `-`).
 pub fn head_value(text: &str) -> Result<String, String> {
     coldforge::train::model::parse_head(text)
         .map(|_| text.to_string())
-        .map_err(|e| e.to_string())
+        .map_err(crate::cli::message)
 }
 
 /// clap's check of a memory size (`8GiB`, `512M`, bytes).
 pub fn memory_value(text: &str) -> Result<String, String> {
     coldforge::train::memory::parse_size(text)
         .map(|_| text.to_string())
-        .map_err(|e| e.to_string())
+        .map_err(crate::cli::message)
 }
 
 /// clap's check of a `--worker` value's form (`K/N`, `slurm`, `k8s/N`); the environment a scheduler's
@@ -184,7 +184,7 @@ pub fn worker_value(text: &str) -> Result<String, String> {
             )),
         }
     } else {
-        parse_worker(text).map(|_| ()).map_err(|e| e.to_string())
+        parse_worker(text).map(|_| ()).map_err(crate::cli::message)
     };
     form.map(|()| text.to_string())
 }
@@ -192,7 +192,7 @@ pub fn worker_value(text: &str) -> Result<String, String> {
 /// clap's check of a comma-separated list of `HxW` sizes.
 pub fn sizes_value(text: &str) -> Result<String, String> {
     for part in text.split(',') {
-        parse_size(part.trim()).map_err(|e| e.to_string())?;
+        parse_size(part.trim()).map_err(crate::cli::message)?;
     }
     Ok(text.to_string())
 }

@@ -93,6 +93,11 @@ pub fn phrased(text: &str) -> String {
     coldforge::error::phrase_settings(text, &flag)
 }
 
+/// A library or command error's message as the command line prints it ([`error_message`]).
+pub fn message(e: impl Into<anyhow::Error>) -> String {
+    error_message(&e.into())
+}
+
 /// An error's message as the command line prints it: the chain of what was being done, each
 /// library error with its settings written as flags.
 pub fn error_message(err: &anyhow::Error) -> String {

@@ -355,10 +355,10 @@ fn train_one(
 ) -> Step {
     let (arch, input) = one.split_once('@').unwrap_or((one, ""));
     let measured = parse_size(input)
-        .map_err(|e| format!("{e:#}"))
+        .map_err(crate::cli::message)
         .and_then(|(h, w)| {
             bench::train::step(arch, h as usize, w as usize, batch, steps, pool, device)
-                .map_err(|e| e.to_string())
+                .map_err(crate::cli::message)
         });
     measured.unwrap_or_else(|error| Step::Failed {
         arch: arch.to_string(),
