@@ -1,17 +1,30 @@
 //! The format tags: each file coldforge writes for a program to read back names its format and version
-//! in a `format` field (a cache file on its first line). Readers check the tag, so a folder written by
-//! another format version is refused with a clear error instead of being misread. docs/formats.md lists
-//! them.
+//! in a `format` field (a cache file on its first line). A tag's version is bumped whenever its layout
+//! changes (a field added, removed or changed in meaning). Readers check the tag: the current version,
+//! and the older versions a reader keeps on purpose (each named here, with what its absent fields
+//! mean, and tested); any other tag is refused with a clear error instead of being misread.
+//! docs/formats.md lists them.
 
 use crate::{Error, Result};
 use std::path::Path;
 
-/// A shard folder's `index.json` and `materialize.json`.
-pub const SHARDS: &str = "coldforge-shards/1";
-/// A training run's `config.json`.
-pub const TRAIN: &str = "coldforge-train/1";
-/// `localize.json`.
-pub const LOCALIZE: &str = "coldforge-localize/1";
+/// A shard folder's `index.json`, `index.keys` and `materialize.json`: /2 records the unwrapping of
+/// omni frames (`unwrap`).
+pub const SHARDS: &str = "coldforge-shards/2";
+/// Shard folders written before: read on purpose, as recording no unwrapping (`unwrap` absent: their
+/// panoramas' calibration unknown). /1's first layout, every key in index.json, is refused by its
+/// structure with "rebuild the index" (`dataset::read`).
+pub const SHARDS_OLDER: &[&str] = &["coldforge-shards/1"];
+/// A training run's `config.json`: /2 records `keep_checkpoints`, and its `state.json` may hold an
+/// interrupted epoch (`partial`).
+pub const TRAIN: &str = "coldforge-train/2";
+/// Run folders written before: read on purpose (every checkpoint kept; no interrupted epoch;
+/// older fields absent take the defaults `TrainConfig` documents), and resumed as they are.
+pub const TRAIN_OLDER: &[&str] = &["coldforge-train/1"];
+/// `localize.json`: /2 adds `warnings`.
+pub const LOCALIZE: &str = "coldforge-localize/2";
+/// Reports written before: read on purpose (no warnings).
+pub const LOCALIZE_OLDER: &[&str] = &["coldforge-localize/1"];
 /// `classify-eval.json`.
 pub const CLASSIFY_EVAL: &str = "coldforge-classify-eval/1";
 /// A synthetic building's `synth.json`.
@@ -42,6 +55,18 @@ pub fn check(path: &Path, found: &str, expected: &str) -> Result<()> {
     ))
 }
 
+/// Checks the tag `found` in `path` against the current version `expected` and the older versions
+/// `older` its reader keeps on purpose.
+///
+/// # Errors
+/// Another tag, as [`check`].
+pub fn check_readable(path: &Path, found: &str, expected: &str, older: &[&str]) -> Result<()> {
+    if older.contains(&found) {
+        return Ok(());
+    }
+    check(path, found, expected)
+}
+
 /// Reads a number that may be written as `null` (serde_json writes NaN, e.g. the mean of no queries, as
 /// `null`) back as NaN.
 ///
@@ -59,16 +84,26 @@ mod tests {
     #[test]
     fn another_version_is_refused_naming_both_tags_and_the_file() {
         assert!(check(Path::new("a/index.json"), SHARDS, SHARDS).is_ok());
-        let e = check(Path::new("a/index.json"), "coldforge-shards/2", SHARDS)
+        let e = check(Path::new("a/index.json"), "coldforge-shards/3", SHARDS)
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("a/index.json: "), "{e}");
         assert!(
             e.contains(
-                "format `coldforge-shards/2`, but this coldforge reads `coldforge-shards/1`"
+                "format `coldforge-shards/3`, but this coldforge reads `coldforge-shards/2`"
             ),
             "{e}"
         );
+    }
+
+    #[test]
+    fn an_older_version_is_read_only_where_its_reader_keeps_it() {
+        let p = Path::new("a/index.json");
+        assert!(check_readable(p, "coldforge-shards/1", SHARDS, SHARDS_OLDER).is_ok());
+        assert!(check_readable(p, "coldforge-shards/1", SHARDS, &[]).is_err());
+        assert!(check_readable(p, "coldforge-train/1", TRAIN, TRAIN_OLDER).is_ok());
+        assert!(check_readable(p, "coldforge-localize/1", LOCALIZE, LOCALIZE_OLDER).is_ok());
+        assert!(check_readable(p, "coldforge-shards/0", SHARDS, SHARDS_OLDER).is_err());
     }
 
     #[test]

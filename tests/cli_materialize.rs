@@ -434,10 +434,10 @@ fn a_folder_of_another_format_version_is_refused_by_name() {
     materialize(&wd, "s", &[]);
     let index = wd.join("s/index.json");
     let text = std::fs::read_to_string(&index).unwrap();
-    assert_contains!(text, "\"format\":\"coldforge-shards/1\"");
+    assert_contains!(text, "\"format\":\"coldforge-shards/2\"");
     std::fs::write(
         &index,
-        text.replace("coldforge-shards/1", "coldforge-shards/9"),
+        text.replace("coldforge-shards/2", "coldforge-shards/9"),
     )
     .unwrap();
     // The key table records the folder's format too (the same tag, in its header).
@@ -445,7 +445,7 @@ fn a_folder_of_another_format_version_is_refused_by_name() {
     let mut table = std::fs::read(&keys).unwrap();
     let at = table
         .windows(18)
-        .position(|w| w == b"coldforge-shards/1")
+        .position(|w| w == b"coldforge-shards/2")
         .expect("the table's header holds the format tag");
     table[at + 17] = b'9';
     std::fs::write(&keys, table).unwrap();
@@ -456,7 +456,7 @@ fn a_folder_of_another_format_version_is_refused_by_name() {
         let e = wd.fails(&args);
         assert_contains!(
             e,
-            "format `coldforge-shards/9`, but this coldforge reads `coldforge-shards/1`"
+            "format `coldforge-shards/9`, but this coldforge reads `coldforge-shards/2`"
         );
         assert_contains!(e, file);
     }

@@ -499,7 +499,7 @@ fn damage(wd: &Workdir) -> (Vec<String>, Vec<String>) {
     let last = bytes.len() - 6;
     bytes[last] ^= 0x01;
     std::fs::write(shard(4), bytes).unwrap();
-    // index.keys (docs/shards.md): a 56-byte header for the format `coldforge-shards/1` and the name
+    // index.keys (docs/shards.md): a 56-byte header for the format `coldforge-shards/2` and the name
     // `train`, then 24-byte records of hash (u64), shard (u32), length (u32), offset (u64), little-endian.
     let table_path = dir.join("index.keys");
     let mut table = std::fs::read(&table_path).unwrap();

@@ -102,7 +102,16 @@ def test_each_error_kind_is_its_exception(building, tmp_path):
     # A folder whose index another format version wrote: UnsupportedError (a ValueError).
     other = copy_folder(building, "z", tmp_path)
     index = other / "index.json"
-    index.write_text(index.read_text().replace("coldforge-shards/1", "coldforge-shards/0"))
+    index.write_text(index.read_text().replace("coldforge-shards/2", "coldforge-shards/0"))
     with pytest.raises(coldforge.UnsupportedError, match="coldforge-shards/0"):
         coldforge.Shards(other)
     assert issubclass(coldforge.UnsupportedError, ValueError)
+    # A folder an older coldforge wrote (coldforge-shards/1: no unwrapping recorded) is still read, on
+    # purpose (src/formats.rs, SHARDS_OLDER).
+    older = copy_folder(building, "n", tmp_path)
+    for name in ("index.json", "materialize.json", "index.keys"):
+        f = older / name
+        f.write_bytes(f.read_bytes().replace(b"coldforge-shards/2", b"coldforge-shards/1"))
+    shards = coldforge.Shards(older)
+    image, _ = shards[shards.keys()[0]]
+    assert image.shape[2] == 3

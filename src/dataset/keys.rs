@@ -77,7 +77,7 @@ pub struct Header {
     pub container: Container,
     /// The image codec.
     pub codec: Codec,
-    /// The folder's format tag, as `index.json` records it (`coldforge-shards/1`).
+    /// The folder's format tag, as `index.json` records it (`coldforge-shards/2`).
     pub format: String,
     /// The shard name prefix.
     pub name: String,
@@ -398,7 +398,12 @@ impl KeyTable {
         };
         let (header, start) = Header::parse(&head).map_err(damaged)?;
         // A folder of another format version is refused by name, as its index.json would be.
-        crate::formats::check(&path, &header.format, super::FORMAT)?;
+        crate::formats::check_readable(
+            &path,
+            &header.format,
+            super::FORMAT,
+            crate::formats::SHARDS_OLDER,
+        )?;
         let want = header
             .records
             .checked_mul(RECORD_BYTES as u64)

@@ -2,6 +2,7 @@
 //! itself) and `materialize.json`. One sample is read by key through the key table ([`super::keys`]).
 
 use super::{Config, FORMAT, Index};
+use crate::formats::SHARDS_OLDER;
 use crate::{Error, Result};
 use std::path::Path;
 
@@ -52,7 +53,7 @@ pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
             Error::unsupported(Some(path), format!("not a shard index: {e}{older}"))
         }
     })?;
-    crate::formats::check(path, &index.config.format, FORMAT)?;
+    crate::formats::check_readable(path, &index.config.format, FORMAT, SHARDS_OLDER)?;
     index.check().map_err(|m| {
         Error::damaged(
             path,
@@ -113,6 +114,6 @@ impl Index {
 pub fn read_config(dir: &Path) -> Result<Config> {
     let path = dir.join("materialize.json");
     let config: Config = crate::files::read_json(&path)?;
-    crate::formats::check(&path, &config.format, FORMAT)?;
+    crate::formats::check_readable(&path, &config.format, FORMAT, SHARDS_OLDER)?;
     Ok(config)
 }

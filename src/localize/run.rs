@@ -127,7 +127,12 @@ impl Report {
     /// An unreadable file, not this format.
     pub fn read(path: &Path) -> Result<Report> {
         let report: Report = crate::files::read_json(path)?;
-        crate::formats::check(path, &report.format, FORMAT)?;
+        crate::formats::check_readable(
+            path,
+            &report.format,
+            FORMAT,
+            crate::formats::LOCALIZE_OLDER,
+        )?;
         Ok(report)
     }
 }

@@ -552,7 +552,12 @@ impl RunDir {
     pub fn read_config(&self) -> Result<TrainConfig> {
         let path = self.config();
         let config: TrainConfig = crate::files::read_json(&path)?;
-        crate::formats::check(&path, &config.format, crate::formats::TRAIN)?;
+        crate::formats::check_readable(
+            &path,
+            &config.format,
+            crate::formats::TRAIN,
+            crate::formats::TRAIN_OLDER,
+        )?;
         Ok(config)
     }
 
