@@ -72,8 +72,18 @@ fn progress_is_plain_lines_in_a_log_and_quiet_silences_it() {
         last.contains(": 240/240 (100.0 %)") && last.contains("done in"),
         "{last}"
     );
-    // The default interval (30 s) outlasts this run: nothing.
-    assert!(!run(&[], "b").contains("synth:"));
+    // At the default interval (30 s) a line comes only every 30 s and at the end of a task that has
+    // printed one: a run shorter than 30 s prints none, a longer one (a slow machine) at most one per
+    // 30 s and the last.
+    let started = std::time::Instant::now();
+    let log = run(&[], "b");
+    let seconds = started.elapsed().as_secs_f64();
+    let lines = log.lines().filter(|l| l.starts_with("synth")).count();
+    if seconds < 30.0 {
+        assert_eq!(lines, 0, "{log}");
+    } else {
+        assert!(lines <= (seconds / 30.0) as usize + 1, "{seconds} s: {log}");
+    }
     assert!(!run(&["--quiet", "--progress-every", "0.001"], "c").contains("synth:"));
 }
 

@@ -20,6 +20,33 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// A command the benchmark times as a child process of its own (its wall time and peak memory): the
+/// caller, which knows the command line, makes the process.
+#[derive(Debug, Clone, Copy)]
+pub enum Child<'a> {
+    /// `coldforge get`: sample `key` of the folder `dir` into the file `out`, quietly.
+    Get {
+        /// The shard folder.
+        dir: &'a Path,
+        /// The key.
+        key: &'a str,
+        /// The file written.
+        out: &'a Path,
+    },
+    /// `coldforge pairs`: `count` pairs over the folder `from` into the pair list `out`, quietly.
+    Pairs {
+        /// The shard folder.
+        from: &'a Path,
+        /// Pairs.
+        count: usize,
+        /// The pair list.
+        out: &'a Path,
+    },
+}
+
+/// Makes the process of a [`Child`].
+pub type Launch<'a> = dyn Fn(&Child<'_>) -> std::process::Command + 'a;
+
 /// What to measure.
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -31,11 +58,12 @@ pub struct Options {
     pub absent: usize,
     /// Runs of `coldforge get` per cache state.
     pub get_runs: usize,
-    /// The `coldforge` binary to run `get` with (None: no child runs).
-    pub exe: Option<PathBuf>,
+    /// Whether the commands are run as child processes (the caller gives them: see [`run`]).
+    pub children: bool,
     /// Where to write the folder (None: a temporary folder in `scratch`, removed afterwards).
     pub out: Option<PathBuf>,
-    /// Pairs drawn by `coldforge pairs --from` over the simulated folder (0: not run; needs `exe`).
+    /// Pairs drawn by `coldforge pairs --from` over the simulated folder (0: not run; needs
+    /// `children`).
     pub pairs: usize,
 }
 
@@ -276,7 +304,12 @@ fn records(
 /// # Errors
 /// Fewer records than real samples, no real sample; a write failure; a lookup that fails or finds the
 /// wrong sample (a bug); a `get` child that fails.
-pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Report> {
+pub fn run(
+    o: &Options,
+    scratch: &Path,
+    progress: &dyn Progress,
+    launch: Option<&Launch<'_>>,
+) -> Result<Report> {
     if o.real == 0 || o.records < o.real as u64 {
         return Err(Error::invalid(format!(
             "bench index: ⟨records⟩ ({}) must be at least the real samples ({}), which must be at least 1",
@@ -360,7 +393,7 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
     let read_max_us = reads.iter().copied().fold(0.0, f64::max);
 
     let (mut get_warm_ms, mut get_evicted_ms, mut get_peak_rss_mib) = (None, None, None);
-    if let Some(exe) = o.exe.as_ref().filter(|_| o.get_runs > 0) {
+    if let Some(launch) = launch.filter(|_| o.children && o.get_runs > 0) {
         let out = dir.join("got.jpg");
         let shard = dir.join(header.shard_name(0));
         let get = |key: &str, cold: bool| -> Result<(f64, f64)> {
@@ -368,14 +401,11 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
                 evict(&table_path)?;
                 evict(&shard)?;
             }
-            let mut command = std::process::Command::new(exe);
-            command
-                .args(["-q", "get"])
-                .arg(&dir)
-                .arg(key)
-                .arg("--out")
-                .arg(&out);
-            measured(command)
+            measured(launch(&Child::Get {
+                dir: &dir,
+                key,
+                out: &out,
+            }))
         };
         let runs = o.get_runs;
         let keys: Vec<&str> = (0..runs).map(|i| real[i % real.len()].0.as_str()).collect();
@@ -389,20 +419,19 @@ pub fn run(o: &Options, scratch: &Path, progress: &dyn Progress) -> Result<Repor
         get_warm_ms = Some(median(warm.iter().map(|&(ms, _)| ms).collect()));
         get_evicted_ms = Some(median(evicted.iter().map(|&(ms, _)| ms).collect()));
     }
-    let pairs = match &o.exe {
-        Some(exe) if o.pairs > 0 => {
+    let pairs = match launch {
+        Some(launch) if o.children && o.pairs > 0 => {
             let variants = crate::plan::Plan::paper().variants();
             let sources = (o.records as usize).div_ceil(variants);
             progress.start("writing index.json and sources.csv", 1);
             let samples = write_pair_inputs(&dir, sources)?;
             progress.finish();
-            let mut command = std::process::Command::new(exe);
-            command
-                .args(["-q", "pairs", "--from"])
-                .arg(&dir)
-                .args(["--count", &o.pairs.to_string(), "--out"])
-                .arg(dir.join("pairs.csv"));
-            let (wall_ms, peak_rss_mib) = measured(command)?;
+            let out = dir.join("pairs.csv");
+            let (wall_ms, peak_rss_mib) = measured(launch(&Child::Pairs {
+                from: &dir,
+                count: o.pairs,
+                out: &out,
+            }))?;
             Some(PairsRun {
                 sources,
                 samples,
@@ -443,12 +472,13 @@ mod tests {
                 real: 3,
                 absent: 50,
                 get_runs: 0,
-                exe: None,
+                children: false,
                 out: None,
                 pairs: 0,
             },
             scratch.path(),
             &crate::progress::Silent,
+            None,
         )
         .unwrap();
         let header = 8 + 8 + 4 + 1 + 1 + 2 + 18 + 2 + "bench".len() as u64;

@@ -484,13 +484,30 @@ fn knn_bench(b: &KnnBench, global: &GlobalArgs) -> anyhow::Result<()> {
 }
 
 fn index_bench(b: &IndexBench, global: &GlobalArgs) -> anyhow::Result<()> {
-    let exe = if b.get_runs > 0 || b.pairs > 0 {
-        Some(
-            std::env::current_exe()
-                .context("cannot find the coldforge binary to run `get` with")?,
-        )
-    } else {
-        None
+    let children = b.get_runs > 0 || b.pairs > 0;
+    let exe =
+        std::env::current_exe().context("cannot find the coldforge binary to run `get` with")?;
+    // The benchmark's child processes, as a user would type them.
+    let launch = |child: &bench::index::Child<'_>| {
+        let mut command = std::process::Command::new(&exe);
+        match *child {
+            bench::index::Child::Get { dir, key, out } => {
+                command
+                    .args(["-q", "get"])
+                    .arg(dir)
+                    .arg(key)
+                    .arg("--out")
+                    .arg(out);
+            }
+            bench::index::Child::Pairs { from, count, out } => {
+                command
+                    .args(["-q", "pairs", "--from"])
+                    .arg(from)
+                    .args(["--count", &count.to_string(), "--out"])
+                    .arg(out);
+            }
+        }
+        command
     };
     let r = bench::index::run(
         &bench::index::Options {
@@ -498,12 +515,13 @@ fn index_bench(b: &IndexBench, global: &GlobalArgs) -> anyhow::Result<()> {
             real: b.real,
             absent: b.absent,
             get_runs: b.get_runs,
-            exe,
+            children,
             out: b.out.clone(),
             pairs: b.pairs,
         },
         Path::new("."),
         &global.bars(),
+        Some(&launch),
     )?;
     if global.json {
         return print_json(&r);
