@@ -344,9 +344,9 @@ pub struct RecipeArgs {
 
 impl RecipeArgs {
     /// The library's recipe, with `seed`.
-    pub fn recipe(&self, seed: u64) -> anyhow::Result<coldforge::experiment::Recipe> {
+    pub fn recipe(&self, seed: u64) -> anyhow::Result<coldforge::experiment::Protocol> {
         let (h, w) = parse_size(self.input.as_deref().unwrap_or("32x128"))?;
-        let recipe = coldforge::experiment::Recipe {
+        let recipe = coldforge::experiment::Protocol {
             arch: coldforge::train::model::Arch::parse(&self.arch)?,
             input: [h as usize, w as usize],
             epochs: self.epochs.unwrap_or(5),

@@ -317,7 +317,7 @@ mod tests {
                 set1_images: 170,
                 set2_samples: 672,
             };
-            let tables = coldforge::experiment::Table::ALL;
+            let tables = coldforge::experiment::PaperTable::ALL;
             all.extend(coldforge::experiment::cells::all(
                 &tables,
                 &recipe,

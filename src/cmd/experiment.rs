@@ -75,7 +75,7 @@ pub fn run(args: &ExperimentArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         for t in &report.tables {
             println!("\n{}", t.table.name());
             print_rows(&report.table_rows(t));
-            if t.table == experiment::Table::Comparison {
+            if t.table == experiment::PaperTable::Comparison {
                 for line in report.standing() {
                     println!("{line}");
                 }

@@ -7,7 +7,7 @@
 pub mod report;
 
 use crate::evaluate::PairEval;
-use crate::experiment::{self, Layout, Recipe, Table};
+use crate::experiment::{self, Layout, Protocol, PaperTable};
 use crate::localize::run::Report as LocalizeReport;
 use crate::sets::Summary as SetsSummary;
 use crate::train::run::{RunDir, TrainConfig};
@@ -30,7 +30,7 @@ pub struct Options {
     /// Seed of the building and of every later stage.
     pub seed: u64,
     /// How the comparison table's networks train.
-    pub recipe: Recipe,
+    pub recipe: Protocol,
     /// Start over instead of reusing finished stages.
     pub fresh: bool,
 }
@@ -120,7 +120,7 @@ pub fn run(
             building: at(o, "building"),
             seed: o.seed,
         },
-        tables: vec![Table::Comparison],
+        tables: vec![PaperTable::Comparison],
         recipe: o.recipe.clone(),
         budget_minutes: None,
         epochs_given: true,

@@ -13,7 +13,7 @@ use std::path::PathBuf;
 /// A table of the paper (and two of ours: the margin and the pooling it leaves open).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Table {
+pub enum PaperTable {
     /// The paper's comparison: Siamese on training set 1, Siamese + augmentation (training set 2), HOG,
     /// gist; and the same network on cloudy images without augmentation.
     Comparison,
@@ -33,30 +33,30 @@ pub enum Table {
     Pool,
 }
 
-impl Table {
+impl PaperTable {
     /// Every table, in the order `all` runs them.
-    pub const ALL: [Table; 8] = [
-        Table::Comparison,
-        Table::Ratios,
-        Table::Augmentation,
-        Table::Architectures,
-        Table::Batch,
-        Table::Heads,
-        Table::Margin,
-        Table::Pool,
+    pub const ALL: [PaperTable; 8] = [
+        PaperTable::Comparison,
+        PaperTable::Ratios,
+        PaperTable::Augmentation,
+        PaperTable::Architectures,
+        PaperTable::Batch,
+        PaperTable::Heads,
+        PaperTable::Margin,
+        PaperTable::Pool,
     ];
 
     /// Its name on the command line.
     pub fn name(self) -> &'static str {
         match self {
-            Table::Comparison => "comparison",
-            Table::Ratios => "ratios",
-            Table::Augmentation => "augmentation",
-            Table::Architectures => "architectures",
-            Table::Batch => "batch",
-            Table::Heads => "heads",
-            Table::Margin => "margin",
-            Table::Pool => "pool",
+            PaperTable::Comparison => "comparison",
+            PaperTable::Ratios => "ratios",
+            PaperTable::Augmentation => "augmentation",
+            PaperTable::Architectures => "architectures",
+            PaperTable::Batch => "batch",
+            PaperTable::Heads => "heads",
+            PaperTable::Margin => "margin",
+            PaperTable::Pool => "pool",
         }
     }
 
@@ -64,7 +64,7 @@ impl Table {
     pub fn localizes(self) -> bool {
         matches!(
             self,
-            Table::Comparison | Table::Ratios | Table::Augmentation | Table::Margin | Table::Pool
+            PaperTable::Comparison | PaperTable::Ratios | PaperTable::Augmentation | PaperTable::Margin | PaperTable::Pool
         )
     }
 }
@@ -148,7 +148,7 @@ impl Init {
 
 /// How every cell trains; each cell changes one or two of these.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Recipe {
+pub struct Protocol {
     /// Architecture of the localization cells.
     pub arch: Arch,
     /// Input height and width.
@@ -181,7 +181,7 @@ pub struct Recipe {
     pub seed: u64,
 }
 
-impl Recipe {
+impl Protocol {
     /// Refuses settings that contradict each other.
     ///
     /// # Errors
@@ -205,7 +205,7 @@ pub struct Cell {
     /// Its run folder's name (`runs/NAME`; also its method name in localize.json).
     pub name: String,
     /// The tables (and row labels) it fills.
-    pub rows: Vec<(Table, String)>,
+    pub rows: Vec<(PaperTable, String)>,
     /// What it trains on.
     pub training: Training,
     /// A sentence for the stage log.
@@ -230,7 +230,7 @@ pub struct Cell {
 #[derive(Debug, Clone, Default)]
 pub struct Change {
     classify: bool,
-    /// A classifier of places (squares of [`Recipe::place_cell`]), not rooms.
+    /// A classifier of places (squares of [`Protocol::place_cell`]), not rooms.
     place: bool,
     arch: Option<Arch>,
     task_room: bool,
@@ -265,7 +265,7 @@ impl EpochPairs {
 
 /// Every cell of `tables` whose network fits the input, cells with the same arguments merged (a row of
 /// several tables is trained once).
-pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<Cell> {
+pub fn all(tables: &[PaperTable], r: &Protocol, l: &Layout, epoch: EpochPairs) -> Vec<Cell> {
     let mut cells: Vec<Cell> = Vec::new();
     let mut add = |cell: Cell| match cells.iter_mut().find(|c| c.train == cell.train) {
         Some(same) => {
@@ -296,7 +296,7 @@ pub fn all(tables: &[Table], r: &Recipe, l: &Layout, epoch: EpochPairs) -> Vec<C
 /// The classifier of `training` that a Siamese cell with change `c` starts from (a place classifier
 /// with [`Init::Places`], else a room classifier: then also the comparison's CNN row): the same
 /// extractor, input and pool, the head but its last layer.
-fn classifier(training: Training, c: &Change, r: &Recipe, l: &Layout, epoch: EpochPairs) -> Cell {
+fn classifier(training: Training, c: &Change, r: &Protocol, l: &Layout, epoch: EpochPairs) -> Cell {
     let place = r.init == Init::Places;
     let change = Change {
         classify: true,
@@ -308,7 +308,7 @@ fn classifier(training: Training, c: &Change, r: &Recipe, l: &Layout, epoch: Epo
         ..Change::default()
     };
     let row = if place { PLACE_ROW } else { CNN_ROW };
-    make(Table::Comparison, row, training, &change, r, l, epoch)
+    make(PaperTable::Comparison, row, training, &change, r, l, epoch)
 }
 
 /// The comparison's row of a room classifier's descriptor (the paper's AlexNet of Cebollada et al. 2022).
@@ -319,10 +319,10 @@ pub const CNN_ROW: &str = "CNN (room classifier)";
 pub const PLACE_ROW: &str = "CNN (place classifier)";
 
 /// The paper's rows of table `t`, as changes to the recipe.
-pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
+pub fn rows(t: PaperTable, r: &Protocol) -> Vec<(String, Training, Change)> {
     let pct = |s: f64| format!("{:.0}/{:.0}", 100.0 * s, 100.0 * (1.0 - s));
     match t {
-        Table::Comparison => {
+        PaperTable::Comparison => {
             let mut rows = vec![
                 ("Siamese".into(), Training::Set1, Change::default()),
                 (
@@ -357,7 +357,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
             }
             rows
         }
-        Table::Ratios => [0.8, 0.5, 0.4, 0.3, 0.2]
+        PaperTable::Ratios => [0.8, 0.5, 0.4, 0.3, 0.2]
             .into_iter()
             .map(|s| {
                 (
@@ -370,7 +370,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Augmentation => vec![
+        PaperTable::Augmentation => vec![
             (
                 "1 epoch, 50/50".into(),
                 Training::Set2,
@@ -394,7 +394,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 Change::default(),
             ),
         ],
-        Table::Architectures => Arch::ALL
+        PaperTable::Architectures => Arch::ALL
             .into_iter()
             .map(|a| {
                 (
@@ -409,7 +409,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Batch => [16, 256]
+        PaperTable::Batch => [16, 256]
             .into_iter()
             .map(|b| {
                 (
@@ -424,7 +424,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Heads => [vec![500, 500, 5], vec![500, 100, 10], vec![1000, 1000, 10]]
+        PaperTable::Heads => [vec![500, 500, 5], vec![500, 100, 10], vec![1000, 1000, 10]]
             .into_iter()
             .map(|h| {
                 (
@@ -439,7 +439,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Margin => [1.0, 2.0]
+        PaperTable::Margin => [1.0, 2.0]
             .into_iter()
             .map(|m| {
                 (
@@ -452,7 +452,7 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
                 )
             })
             .collect(),
-        Table::Pool => [None, Some(LEGACY_POOL)]
+        PaperTable::Pool => [None, Some(LEGACY_POOL)]
             .into_iter()
             .map(|pool| {
                 (
@@ -469,11 +469,11 @@ pub fn rows(t: Table, r: &Recipe) -> Vec<(String, Training, Change)> {
 }
 
 fn make(
-    t: Table,
+    t: PaperTable,
     label: &str,
     training: Training,
     c: &Change,
-    r: &Recipe,
+    r: &Protocol,
     l: &Layout,
     epoch: EpochPairs,
 ) -> Cell {
@@ -629,8 +629,8 @@ pub struct Sizing {
 /// # Errors
 /// A budget too small for one epoch of every cell at the smallest input, or for the epochs given.
 pub fn fit_budget(
-    recipe: &mut Recipe,
-    tables: &[Table],
+    recipe: &mut Protocol,
+    tables: &[PaperTable],
     l: &Layout,
     epoch: EpochPairs,
     minutes: f64,
@@ -743,8 +743,8 @@ fn epoch_seconds(cells: &[Cell]) -> Result<(f64, f64, Steps)> {
 mod tests {
     use super::*;
 
-    fn recipe() -> Recipe {
-        Recipe {
+    fn recipe() -> Protocol {
+        Protocol {
             arch: Arch::Simple1,
             input: [32, 128],
             epochs: 4,
@@ -777,7 +777,7 @@ mod tests {
 
     #[test]
     fn rows_with_the_same_arguments_share_one_cell() {
-        let tables = [Table::Comparison, Table::Ratios, Table::Margin, Table::Pool];
+        let tables = [PaperTable::Comparison, PaperTable::Ratios, PaperTable::Margin, PaperTable::Pool];
         let cells = all(&tables, &recipe(), &layout(), EPOCH);
         // Comparison 3 + its CNN + ratios 4 others + α = 2 + pool none: the 40/60, α = 1 and 4 × 16 rows
         // are the comparison's Siamese cell.
@@ -802,12 +802,12 @@ mod tests {
 
     #[test]
     fn a_classifier_start_trains_first_on_the_same_set_and_is_the_cnn_row() {
-        let r = Recipe {
+        let r = Protocol {
             init: Init::Rooms,
             pool: None,
             ..recipe()
         };
-        let cells = all(&[Table::Comparison], &r, &layout(), EPOCH);
+        let cells = all(&[PaperTable::Comparison], &r, &layout(), EPOCH);
         let names: Vec<&str> = cells.iter().map(|c| c.name.as_str()).collect();
         assert_eq!(cells.len(), 6, "{names:?}");
         for pair in cells.chunks(2) {
@@ -822,13 +822,13 @@ mod tests {
             assert_eq!(start.train.imagenet, Some(true));
         }
         // Training set 1's classifier is the CNN row too, localized; the others only start a network.
-        assert_eq!(cells[0].rows, [(Table::Comparison, CNN_ROW.to_string())]);
+        assert_eq!(cells[0].rows, [(PaperTable::Comparison, CNN_ROW.to_string())]);
         assert!(cells[0].localize);
         assert!(cells[2].rows.is_empty() && !cells[2].localize);
         assert_eq!(cells[2].training, Training::Set2);
         assert_eq!(cells[4].training, Training::CloudyOnly);
         // From scratch, the CNN row is still trained, and no Siamese cell names --init.
-        let scratch = all(&[Table::Comparison], &recipe(), &layout(), EPOCH);
+        let scratch = all(&[PaperTable::Comparison], &recipe(), &layout(), EPOCH);
         assert_eq!(scratch.len(), 4);
         assert!(scratch.iter().all(|c| c.train.init.is_none()));
         assert_eq!(scratch.iter().filter(|c| c.classifier).count(), 1);
@@ -845,13 +845,13 @@ mod tests {
     #[test]
     fn a_places_start_is_each_training_sets_place_classifier_and_training_set_1s_is_the_place_row()
     {
-        let r = Recipe {
+        let r = Protocol {
             init: Init::Places,
             place_cell: Some(2.5),
             pool: None,
             ..recipe()
         };
-        let cells = all(&[Table::Comparison], &r, &layout(), EPOCH);
+        let cells = all(&[PaperTable::Comparison], &r, &layout(), EPOCH);
         let names: Vec<&str> = cells.iter().map(|c| c.name.as_str()).collect();
         // Per training set a place classifier then its Siamese network; then the room classifier (CNN row).
         assert_eq!(cells.len(), 7, "{names:?}");
@@ -868,14 +868,14 @@ mod tests {
             );
         }
         // Training set 1's start is the place row (trained once); the CNN row is its room classifier.
-        assert_eq!(cells[0].rows, [(Table::Comparison, PLACE_ROW.to_string())]);
+        assert_eq!(cells[0].rows, [(PaperTable::Comparison, PLACE_ROW.to_string())]);
         assert!(cells[0].localize && cells[2].rows.is_empty() && !cells[2].localize);
         let cnn = &cells[6];
         assert!(cnn.classifier && cnn.localize);
-        assert_eq!(cnn.rows, [(Table::Comparison, CNN_ROW.to_string())]);
+        assert_eq!(cnn.rows, [(PaperTable::Comparison, CNN_ROW.to_string())]);
         assert_eq!(cnn.train.place_cell, None);
         // Without squares there is no place classifier to start from.
-        let refused = Recipe {
+        let refused = Protocol {
             place_cell: None,
             ..r
         }
@@ -890,17 +890,17 @@ mod tests {
 
     #[test]
     fn a_place_cell_adds_the_place_classifier_row_of_training_set_1() {
-        let r = Recipe {
+        let r = Protocol {
             init: Init::Rooms,
             place_cell: Some(2.5),
             ..recipe()
         };
-        let cells = all(&[Table::Comparison], &r, &layout(), EPOCH);
+        let cells = all(&[PaperTable::Comparison], &r, &layout(), EPOCH);
         assert_eq!(cells.len(), 7);
         let place = cells.last().unwrap();
         assert!(place.classifier && place.localize);
         assert_eq!(place.training, Training::Set1);
-        assert_eq!(place.rows, [(Table::Comparison, PLACE_ROW.to_string())]);
+        assert_eq!(place.rows, [(PaperTable::Comparison, PLACE_ROW.to_string())]);
         assert!(place.name.contains("-places2-5m-"), "{}", place.name);
         assert!(place.train.place_cell == Some(2.5));
         // The Siamese cells still start from room classifiers, which name no place cell.
@@ -919,7 +919,7 @@ mod tests {
 
     #[test]
     fn networks_the_input_is_too_small_for_are_left_out() {
-        let cells = all(&[Table::Architectures], &recipe(), &layout(), EPOCH);
+        let cells = all(&[PaperTable::Architectures], &recipe(), &layout(), EPOCH);
         let archs: Vec<Arch> = cells.iter().map(|c| c.spec.arch).collect();
         // AlexNet's map vanishes below about 63 pixels high; every other extractor takes 32 × 128.
         assert!(!archs.contains(&Arch::Alexnet));

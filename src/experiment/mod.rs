@@ -9,7 +9,7 @@ pub mod paper;
 pub mod prepare;
 pub mod report;
 
-pub use cells::{Cell, Init, Recipe, Table, Training};
+pub use cells::{Cell, Init, Protocol, PaperTable, Training};
 pub use prepare::Layout;
 pub use report::Report;
 
@@ -25,9 +25,9 @@ pub struct Options {
     /// Where the building is and where everything goes.
     pub layout: Layout,
     /// The tables to run.
-    pub tables: Vec<Table>,
+    pub tables: Vec<PaperTable>,
     /// How every cell trains (cells change one or two settings of it).
-    pub recipe: Recipe,
+    pub recipe: Protocol,
     /// Minutes the whole experiment may take: sizes epochs (and the input, when not given).
     pub budget_minutes: Option<f64>,
     /// Whether `recipe.epochs` was given (a budget does not override it).
@@ -173,20 +173,20 @@ fn localize_stage(l: &Layout, cells: &[&Cell]) -> Stage<Step> {
 ///
 /// # Errors
 /// An unknown name.
-pub fn parse_tables(names: &[String]) -> Result<Vec<Table>> {
+pub fn parse_tables(names: &[String]) -> Result<Vec<PaperTable>> {
     let mut out = Vec::new();
     for n in names {
         if n == "all" {
-            out.extend(Table::ALL);
+            out.extend(PaperTable::ALL);
             continue;
         }
-        let t = Table::ALL
+        let t = PaperTable::ALL
             .into_iter()
             .find(|t| t.name() == n)
             .ok_or_else(|| {
                 Error::invalid(format!(
                     "⟨table⟩ {n}: known tables are {}, all",
-                    Table::ALL.map(Table::name).join(", ")
+                    PaperTable::ALL.map(PaperTable::name).join(", ")
                 ))
             })?;
         out.push(t);

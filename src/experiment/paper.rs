@@ -1,13 +1,13 @@
 //! The paper's own figures (Cabrera et al., COLD-Freiburg part A), quoted beside ours as a reference
 //! column. They are COLD results; ours are the synthetic building's: compare the pattern, not the values.
 
-use super::Table;
+use super::PaperTable;
 
 /// The paper's mean localization error (m), cloudy / night / sunny, for row `index` (labelled `label`) of
 /// a localization table.
-pub fn localization(table: Table, index: usize, label: &str) -> Option<[f64; 3]> {
+pub fn localization(table: PaperTable, index: usize, label: &str) -> Option<[f64; 3]> {
     let rows: &[(&str, [f64; 3])] = match table {
-        Table::Comparison => &[
+        PaperTable::Comparison => &[
             ("Siamese", [0.1481, 0.4547, 0.6508]),
             ("Siamese + augmentation", [0.0325, 0.2573, 0.9913]),
             ("hog", [0.1634, 0.4509, 0.8198]),
@@ -16,7 +16,7 @@ pub fn localization(table: Table, index: usize, label: &str) -> Option<[f64; 3]>
             (super::cells::CNN_ROW, [0.0509, 0.2880, 0.3894]),
         ],
         // VGG16, training set 1, 500-500-5, batch 16, 30 epochs.
-        Table::Ratios => &[
+        PaperTable::Ratios => &[
             ("80/20", [0.1826, 0.5600, 0.8023]),
             ("50/50", [0.1747, 0.4837, 0.8383]),
             ("40/60", [0.1481, 0.4547, 0.6508]),
@@ -24,7 +24,7 @@ pub fn localization(table: Table, index: usize, label: &str) -> Option<[f64; 3]>
             ("20/80", [0.1521, 0.4917, 0.6642]),
         ],
         // Training set 2: 1 epoch 50/50, 11 and 21 epochs 40/60 (ours: 1, half and all the epochs).
-        Table::Augmentation => {
+        PaperTable::Augmentation => {
             return [
                 [0.0630, 0.4682, 1.1880],
                 [0.0418, 0.3176, 1.0050],
@@ -39,10 +39,10 @@ pub fn localization(table: Table, index: usize, label: &str) -> Option<[f64; 3]>
 }
 
 /// The paper's room discrimination (%): global (balanced), same room, different room, for a row label.
-pub fn room(table: Table, label: &str) -> Option<[f64; 3]> {
+pub fn room(table: PaperTable, label: &str) -> Option<[f64; 3]> {
     let rows: &[(&str, [f64; 3])] = match table {
         // Batch 256, 5 epochs, 50/50, head 500-500-5.
-        Table::Architectures => &[
+        PaperTable::Architectures => &[
             ("simple1", [84.59, 98.16, 71.03]),
             ("simple2", [86.45, 98.87, 74.06]),
             ("alexnet", [86.10, 98.78, 73.41]),
@@ -57,12 +57,12 @@ pub fn room(table: Table, label: &str) -> Option<[f64; 3]> {
             ("vgg19_bn", [86.58, 95.52, 77.64]),
         ],
         // VGG16, 5/95: batch 256 (9 epochs) and batch 16 (7 epochs).
-        Table::Batch => &[
+        PaperTable::Batch => &[
             ("batch 256, 5/95", [94.94, 96.48, 93.39]),
             ("batch 16, 5/95", [95.50, 98.26, 92.74]),
         ],
         // VGG16, batch 16, 10/90, 7 epochs.
-        Table::Heads => &[("1000-1000-10", [96.16, 98.90, 93.41])],
+        PaperTable::Heads => &[("1000-1000-10", [96.16, 98.90, 93.41])],
         _ => &[],
     };
     rows.iter().find(|(l, _)| *l == label).map(|(_, v)| *v)

@@ -2,7 +2,7 @@
 //! paper's tables, ours beside the paper's figures) and `report.html` (the tables, each cell's loss curve,
 //! the error CDF of each method).
 
-use super::cells::{Cell, Recipe, Sizing, Table, Training};
+use super::cells::{Cell, Protocol, Sizing, PaperTable, Training};
 use super::{Options, paper};
 use crate::Result;
 use crate::evaluate::PairEval;
@@ -32,7 +32,7 @@ pub struct Row {
 #[derive(Debug, Clone, Serialize)]
 pub struct TableReport {
     /// Which.
-    pub table: Table,
+    pub table: PaperTable,
     /// `localization` (mean error, m) or `room` (accuracy at the 0.5 threshold, %).
     pub figures: &'static str,
     /// Its rows.
@@ -78,7 +78,7 @@ pub struct Report {
     /// Images per set.
     pub sets: Vec<(String, usize)>,
     /// How every cell trained.
-    pub recipe: Recipe,
+    pub recipe: Protocol,
     /// How the budget sized it, when one was given.
     pub sizing: Option<Sizing>,
     /// The tables.
@@ -100,7 +100,7 @@ impl Report {
     /// A cell's eval.json or metrics, or localize.json, cannot be read.
     pub fn gather(
         o: &Options,
-        recipe: &Recipe,
+        recipe: &Protocol,
         sizing: Option<Sizing>,
         cells: &[Cell],
         started: Instant,
@@ -187,7 +187,7 @@ impl Report {
                     paper,
                 });
             }
-            if t == Table::Comparison {
+            if t == PaperTable::Comparison {
                 for b in ["hog", "gist"] {
                     rows.push(Row {
                         label: b.into(),
@@ -334,7 +334,7 @@ impl Report {
     /// Where each learned row of the comparison table stands against HOG and gist, condition by
     /// condition: one sentence per row, saying plainly where it is not ahead (empty without that table).
     pub fn standing(&self) -> Vec<String> {
-        let Some(t) = self.tables.iter().find(|t| t.table == Table::Comparison) else {
+        let Some(t) = self.tables.iter().find(|t| t.table == PaperTable::Comparison) else {
             return Vec::new();
         };
         let baseline = |name: &str| t.rows.iter().find(|r| r.label == name).and_then(|r| r.ours);
@@ -413,7 +413,7 @@ impl Report {
             for row in self.table_rows(t) {
                 s.push_str(&format!("| {} |\n", row.join(" | ")));
             }
-            if t.table == Table::Comparison {
+            if t.table == PaperTable::Comparison {
                 s.push('\n');
                 for line in self.standing() {
                     s.push_str(&format!("- {line}\n"));
@@ -457,7 +457,7 @@ impl Report {
                 h.push_str("</tr>\n");
             }
             h.push_str("</table>\n");
-            if t.table == Table::Comparison {
+            if t.table == PaperTable::Comparison {
                 for line in self.standing() {
                     h.push_str(&format!("<p>{}</p>\n", esc(&line)));
                 }
@@ -511,7 +511,7 @@ mod tests {
             building: "b".into(),
             synthetic: true,
             sets: Vec::new(),
-            recipe: Recipe {
+            recipe: Protocol {
                 arch: crate::train::model::Arch::Simple1,
                 input: [32, 128],
                 epochs: 1,
@@ -529,7 +529,7 @@ mod tests {
             },
             sizing: None,
             tables: vec![TableReport {
-                table: Table::Comparison,
+                table: PaperTable::Comparison,
                 figures: "localization",
                 rows: vec![
                     row("Siamese", [1.0, 5.0, 2.0]),
