@@ -7,7 +7,7 @@
 pub mod report;
 
 use crate::evaluate::PairEval;
-use crate::experiment::{self, Layout, Protocol, PaperTable};
+use crate::experiment::{self, Layout, PaperTable, Protocol};
 use crate::localize::run::Report as LocalizeReport;
 use crate::sets::Summary as SetsSummary;
 use crate::train::run::{RunDir, TrainConfig};

@@ -4,12 +4,13 @@
 //! experiment resumes. Then `experiment.json`, `tables.md` and `report.html` hold the paper's tables with
 //! our figures beside the paper's own ([`paper`]).
 
+pub mod budget;
 pub mod cells;
 pub mod paper;
 pub mod prepare;
 pub mod report;
 
-pub use cells::{Cell, Init, Protocol, PaperTable, Training};
+pub use cells::{Cell, Init, PaperTable, Protocol, Training};
 pub use prepare::Layout;
 pub use report::Report;
 
@@ -79,7 +80,7 @@ pub fn run_with(
     };
     let mut recipe = o.recipe.clone();
     let sizing = match o.budget_minutes {
-        Some(minutes) => Some(cells::fit_budget(
+        Some(minutes) => Some(budget::fit_budget(
             &mut recipe,
             &o.tables,
             l,

@@ -2,7 +2,8 @@
 //! paper's tables, ours beside the paper's figures) and `report.html` (the tables, each cell's loss curve,
 //! the error CDF of each method).
 
-use super::cells::{Cell, Protocol, Sizing, PaperTable, Training};
+use super::budget::Sizing;
+use super::cells::{Cell, PaperTable, Protocol, Training};
 use super::{Options, paper};
 use crate::Result;
 use crate::evaluate::PairEval;
@@ -334,7 +335,11 @@ impl Report {
     /// Where each learned row of the comparison table stands against HOG and gist, condition by
     /// condition: one sentence per row, saying plainly where it is not ahead (empty without that table).
     pub fn standing(&self) -> Vec<String> {
-        let Some(t) = self.tables.iter().find(|t| t.table == PaperTable::Comparison) else {
+        let Some(t) = self
+            .tables
+            .iter()
+            .find(|t| t.table == PaperTable::Comparison)
+        else {
             return Vec::new();
         };
         let baseline = |name: &str| t.rows.iter().find(|r| r.label == name).and_then(|r| r.ours);
