@@ -138,11 +138,14 @@ pub const PREVIEW_COLUMNS: u32 = 3;
 
 impl Step {
     /// Runs the step, reporting through `progress`; long steps (materialize, train) stop at their next
-    /// safe point once `stop` is set, and the step then fails as interrupted.
+    /// safe point once `stop` is set, and the step then fails as interrupted. What the step warns of (as
+    /// its command would: a sequence without frames, a calibration of low confidence, a shard written
+    /// again, a localization's overlaps) comes back for the caller to show.
     ///
     /// # Errors
     /// The library call's errors; a verify that finds a problem; a stop before the step finished.
-    pub fn run(&self, progress: &dyn Progress, stop: &AtomicBool) -> Result<()> {
+    pub fn run(&self, progress: &dyn Progress, stop: &AtomicBool) -> Result<Vec<String>> {
+        let mut warnings = Vec::new();
         match self {
             Step::Synth { out, scale, seed } => {
                 let options = crate::synth::SynthOptions {
@@ -156,7 +159,9 @@ impl Step {
                 crate::synth::synthesize(&options, progress)?;
             }
             Step::Ingest { root, out } => {
-                crate::ingest::ingest_into(std::slice::from_ref(root), out, true, progress)?;
+                let result =
+                    crate::ingest::ingest_into(std::slice::from_ref(root), out, true, progress)?;
+                warnings.extend(result.warnings(out));
             }
             Step::Sets {
                 manifests,
@@ -174,6 +179,7 @@ impl Step {
                 let options = crate::omni::sequence::Options::new(sequence.clone(), *frames);
                 let result = crate::omni::sequence::calibrate_sequence(&options)?;
                 result.calibration.save(out)?;
+                warnings.extend(result.notes);
             }
             Step::Unwrap {
                 manifest,
@@ -181,9 +187,11 @@ impl Step {
                 out,
                 filter,
             } => {
+                let calibration = crate::omni::Calibration::load(calib)?;
+                warnings.extend(calibration.low_confidence_warning(calib));
                 let options = crate::omni::batch::Options {
                     inputs: crate::omni::batch::Inputs::Manifest(manifest.clone()),
-                    calib: crate::omni::Calibration::load(calib)?,
+                    calib: calibration,
                     calib_path: calib.clone(),
                     filter: *filter,
                     apply_masks: false,
@@ -194,6 +202,7 @@ impl Step {
             }
             Step::Materialize(request) => {
                 let done = crate::dataset::write::materialize_request(request, progress, stop)?;
+                warnings.extend(done.warnings);
                 if done.report.interrupted {
                     return Err(Error::interrupted(format!(
                         "interrupted: the shards of {} are not all written",
@@ -302,7 +311,7 @@ impl Step {
                     out: out.clone(),
                     device: crate::train::backend::Compute::Cpu,
                 };
-                crate::localize::run::run(&options, progress)?;
+                warnings.extend(crate::localize::run::run(&options, progress)?.warnings);
             }
             Step::Preview { image, out, seed } => {
                 let img = image::open(image)
@@ -314,6 +323,6 @@ impl Step {
                 crate::image_io::save_by_extension(&sheet, out)?;
             }
         }
-        Ok(())
+        Ok(warnings)
     }
 }

@@ -47,14 +47,8 @@ pub fn report(
 ) -> anyhow::Result<()> {
     let image_rejects = result.rejects.iter().filter(|r| r.is_image_file).count();
     // A sequence that gave no frame is said loudly (on stderr, whatever the output form).
-    for s in result.sequences.iter().filter(|s| s.frames == 0) {
-        eprintln!(
-            "warning: {} at {}: 0 frames ({} file(s) rejected; see {})",
-            s.seq,
-            s.dir,
-            s.rejected,
-            args.out.join("rejects.csv").display()
-        );
+    for warning in result.warnings(&args.out) {
+        eprintln!("warning: {warning}");
     }
     if global.json {
         return crate::cli::print_json(&serde_json::json!({

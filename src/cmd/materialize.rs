@@ -134,9 +134,6 @@ pub fn run(args: &MaterializeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         eprintln!("warning: {}", crate::cli::phrased(warning));
     }
     let (report, config) = (done.report, done.config);
-    for shard in &report.repaired {
-        eprintln!("warning: {shard}: written again");
-    }
     if report.interrupted {
         anyhow::bail!(
             "interrupted: {} shard(s) written now, {} kept; the other shards of {} are not written yet: rerun the same command to resume (complete shards are kept)",

@@ -232,7 +232,7 @@ pub struct Materialized {
     pub config: Config,
     /// Source images.
     pub sources: usize,
-    /// Warnings to show (a calibration of low confidence).
+    /// Warnings to show: a calibration of low confidence, each kept shard that was written again.
     pub warnings: Vec<String>,
 }
 
@@ -275,6 +275,12 @@ pub fn materialize_request(
         progress,
         stop,
     )?;
+    warnings.extend(
+        report
+            .repaired
+            .iter()
+            .map(|s| format!("{s}: written again")),
+    );
     Ok(Materialized {
         report,
         config,

@@ -65,6 +65,25 @@ pub struct Ingest {
     pub sequences: Vec<SequenceSummary>,
 }
 
+impl Ingest {
+    /// What to warn of: each sequence that gave no frame (its rejects are in `out`'s rejects.csv).
+    pub fn warnings(&self, out: &Path) -> Vec<String> {
+        self.sequences
+            .iter()
+            .filter(|s| s.frames == 0)
+            .map(|s| {
+                format!(
+                    "{} at {}: 0 frames ({} file(s) rejected; see {})",
+                    s.seq,
+                    s.dir,
+                    s.rejected,
+                    out.join("rejects.csv").display()
+                )
+            })
+            .collect()
+    }
+}
+
 /// The short lab and part names used in keys (`fr-a-…`).
 pub fn key_prefix(lab: &str, part: &str) -> String {
     let lab = match lab {
@@ -601,6 +620,30 @@ pub fn room_rows(frames: &[FrameRecord]) -> Vec<[String; 12]> {
 mod tests {
     use super::*;
     use crate::cold::Condition;
+
+    #[test]
+    fn a_sequence_without_frames_is_warned_of_naming_its_rejects() {
+        let summary = |seq: &str, frames| SequenceSummary {
+            lab: "cold-freiburg".into(),
+            part: "part_a".into(),
+            seq: seq.into(),
+            dir: format!("b/{seq}"),
+            frames,
+            rejected: 3,
+            rooms: BTreeMap::new(),
+        };
+        let result = Ingest {
+            frames: Vec::new(),
+            rejects: Vec::new(),
+            files_found: 3,
+            sequences: vec![summary("seq2_cloudy3", 5), summary("seq2_night1", 0)],
+        };
+        let warnings = result.warnings(Path::new("m"));
+        assert_eq!(
+            warnings,
+            ["seq2_night1 at b/seq2_night1: 0 frames (3 file(s) rejected; see m/rejects.csv)"]
+        );
+    }
 
     #[test]
     fn keys_follow_the_format() {
