@@ -314,13 +314,7 @@ impl Step {
                 warnings.extend(crate::localize::run::run(&options, progress)?.warnings);
             }
             Step::Preview { image, out, seed } => {
-                let img = image::open(image)
-                    .map_err(|e| Error::image(image, format!("cannot read: {e}")))?
-                    .to_rgb8();
-                let recipes =
-                    crate::augment::preview::preview_recipes(img.width(), img.height(), *seed);
-                let sheet = crate::augment::preview::contact_sheet(&img, &recipes, PREVIEW_COLUMNS);
-                crate::image_io::save_by_extension(&sheet, out)?;
+                crate::augment::preview::write_sheet(image, out, *seed, PREVIEW_COLUMNS)?;
             }
         }
         Ok(warnings)

@@ -69,6 +69,37 @@ pub fn preview_recipes(width: u32, height: u32, seed_value: u64) -> Vec<Recipe> 
     recipes
 }
 
+/// What [`write_sheet`] made: the tiles' recipes and the image's size.
+#[derive(Debug, Clone)]
+pub struct Sheet {
+    /// Each tile's recipe.
+    pub recipes: Vec<Recipe>,
+    /// The image's width and height.
+    pub size: (u32, u32),
+}
+
+/// The sheet of the image `input` under `seed`, `columns` tiles a row, written to `out` (`coldforge
+/// preview`, the demo's effects stage).
+///
+/// # Errors
+/// An image that cannot be read; an output that cannot be written (or has no image extension).
+pub fn write_sheet(
+    input: &std::path::Path,
+    out: &std::path::Path,
+    seed: u64,
+    columns: u32,
+) -> crate::Result<Sheet> {
+    let img = image::open(input)
+        .map_err(|e| crate::Error::image(input, format!("cannot read: {e}")))?
+        .to_rgb8();
+    let recipes = preview_recipes(img.width(), img.height(), seed);
+    crate::image_io::save_by_extension(&contact_sheet(&img, &recipes, columns), out)?;
+    Ok(Sheet {
+        recipes,
+        size: img.dimensions(),
+    })
+}
+
 /// The sheet: tiles of `columns` per row, each the image after a recipe with its text below.
 pub fn contact_sheet(image: &RgbImage, recipes: &[Recipe], columns: u32) -> RgbImage {
     let (w, h) = image.dimensions();

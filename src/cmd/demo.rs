@@ -42,13 +42,13 @@ pub struct DemoArgs {
 /// after the step in hand, saying to rerun.
 pub(crate) fn run_step(step: &Step, global: &GlobalArgs) -> coldforge::Result<()> {
     let stop = crate::cli::stop_on_signal();
-    let line = shell_line(&crate::cli::steps::command_line(step));
     for warning in step.run(&global.bars(), &stop)? {
         eprintln!("warning: {}", crate::cli::phrased(&warning));
     }
     if crate::cli::stop_requested() {
         return Err(coldforge::Error::interrupted(format!(
-            "interrupted during `{line}`; rerun the same command to go on (finished stages are kept)"
+            "interrupted during `{}`; rerun the same command to go on (finished stages are kept)",
+            shell_line(&crate::cli::steps::command_line(step))
         )));
     }
     Ok(())

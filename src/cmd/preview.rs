@@ -1,7 +1,6 @@
 //! `coldforge preview`: a labelled contact sheet of every effect on one image.
 
 use crate::cli::GlobalArgs;
-use anyhow::Context;
 use clap::Args;
 use coldforge::augment::preview;
 use std::path::PathBuf;
@@ -31,12 +30,9 @@ pub struct PreviewArgs {
 
 /// Runs `preview`.
 pub fn run(args: &PreviewArgs, global: &GlobalArgs) -> anyhow::Result<()> {
-    let img = image::open(&args.input)
-        .with_context(|| format!("cannot read the image {}", args.input.display()))?
-        .to_rgb8();
-    let recipes = preview::preview_recipes(img.width(), img.height(), args.seed);
-    let sheet = preview::contact_sheet(&img, &recipes, args.columns);
-    coldforge::image_io::save_by_extension(&sheet, &args.out)?;
+    let sheet = preview::write_sheet(&args.input, &args.out, args.seed, args.columns)?;
+    let recipes = &sheet.recipes;
+    let (w, h) = sheet.size;
     if global.json {
         return crate::cli::print_json(&serde_json::json!({
             "out": args.out, "seed": args.seed, "tiles": recipes.iter().map(|r| r.to_string()).collect::<Vec<_>>(),
@@ -44,10 +40,8 @@ pub fn run(args: &PreviewArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     }
     if !global.quiet {
         println!(
-            "{} tiles ({}×{} each) → {}",
+            "{} tiles ({w}×{h} each) → {}",
             recipes.len(),
-            img.width(),
-            img.height(),
             args.out.display()
         );
     }

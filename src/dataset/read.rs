@@ -39,18 +39,16 @@ pub fn parse_index(text: &str, path: &Path) -> Result<Index> {
         // layout is told by its structure (the JSON parses and has the field), not by the error's text.
         let older = serde_json::from_str::<serde_json::Value>(text)
             .is_ok_and(|v| v.get("samples").is_some_and(|s| s.is_array() || s.is_object()));
-        let older = if older {
-            format!(
-                "; it was written by an older coldforge (every key in index.json): rebuild the index with `coldforge materialize --merge --out {}`",
-                path.parent().unwrap_or(Path::new(".")).display()
+        if older {
+            Error::unsupported(
+                Some(path),
+                format!(
+                    "not a shard index: {e}; it was written by an older coldforge (every key in index.json): rebuild the index with `coldforge materialize --merge --out {}`",
+                    path.parent().unwrap_or(Path::new(".")).display()
+                ),
             )
         } else {
-            String::new()
-        };
-        if older.is_empty() {
             Error::format(path, Some(e.line() as u64), format!("not a shard index: {e}"))
-        } else {
-            Error::unsupported(Some(path), format!("not a shard index: {e}{older}"))
         }
     })?;
     crate::formats::check_readable(path, &index.config.format, FORMAT, SHARDS_OLDER)?;
