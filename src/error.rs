@@ -116,6 +116,61 @@ pub enum Error {
     },
 }
 
+/// Why some bytes, a field or a setting are wrong, from a check that does not know where they came
+/// from (a frame's decoder, a header's parser, an effect's bounds): its caller places it on the file,
+/// row or key ([`Reason::damaged`], [`Reason::invalid`], or a message of its own) — so the check stays
+/// reusable over bytes in memory, and no reason reaches a user without its place.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Reason(String);
+
+impl Reason {
+    /// The reason as text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// The reason as damaged data in `path`.
+    pub fn damaged(self, path: impl AsRef<Path>) -> Error {
+        Error::damaged(path, self.0)
+    }
+
+    /// The reason as invalid input, after `place` (the file and row, the field or the setting).
+    pub fn invalid(self, place: impl fmt::Display) -> Error {
+        Error::invalid(format!("{place}: {}", self.0))
+    }
+}
+
+impl fmt::Display for Reason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::ops::Deref for Reason {
+    type Target = str;
+    fn deref(&self) -> &str {
+        &self.0
+    }
+}
+
+impl From<String> for Reason {
+    fn from(reason: String) -> Self {
+        Reason(reason)
+    }
+}
+
+impl From<&str> for Reason {
+    fn from(reason: &str) -> Self {
+        Reason(reason.to_string())
+    }
+}
+
+impl From<Reason> for String {
+    fn from(reason: Reason) -> Self {
+        reason.0
+    }
+}
+
 /// A panic's message, from its payload (`panic!` with a literal gives a `&str`, with arguments a
 /// `String`); None for another payload.
 pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> Option<&str> {

@@ -234,16 +234,15 @@ impl Step {
                 out,
             } => {
                 let pool = crate::pairs::Pool::open(from)?;
-                let (k_b, _) = crate::pairs::list::resolve_k_b(None, from, &pool, None)?;
-                let config = crate::pairs::PairConfig {
+                let request = crate::pairs::list::PairRequest {
                     task: *task,
                     same: *same,
-                    k_b,
-                    count: *count,
+                    kb: None,
+                    count: Some(*count),
                     seed: *seed,
                     allow_self: false,
                 };
-                let sampler = crate::pairs::PairSampler::new(pool, None, config)?;
+                let sampler = request.sampler(from, pool, None)?.sampler;
                 crate::pairs::list::write_pair_list(&sampler, 1, out, progress)?;
             }
             Step::Train { out, options } => {

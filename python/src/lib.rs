@@ -6,7 +6,7 @@
 
 use coldforge::augment;
 use coldforge::dataset::{self, KeyTable};
-use coldforge::pairs::{self, PairConfig, Pool, Task};
+use coldforge::pairs::{self, Pool, Task};
 use coldforge::plan;
 use coldforge::train::data::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
 use pyo3::buffer::PyBuffer;
@@ -551,20 +551,18 @@ impl PairSampler {
         };
         let first = pool(&source)?;
         let second = with_.as_deref().map(pool).transpose()?;
-        let (k_b, k_b_from) =
-            pairs::list::resolve_k_b(kb, &source, &first, second.as_ref()).map_err(py_err)?;
-        let config = PairConfig {
+        let request = pairs::list::PairRequest {
             task,
             same,
-            k_b,
-            count: count.unwrap_or(first.len()),
+            kb,
+            count,
             seed,
             allow_self,
         };
-        let sampler = pairs::PairSampler::new(first, second, config).map_err(py_err)?;
+        let drawn = request.sampler(&source, first, second).map_err(py_err)?;
         Ok(PairSampler {
-            sampler: std::sync::Arc::new(sampler),
-            k_b_from,
+            sampler: std::sync::Arc::new(drawn.sampler),
+            k_b_from: drawn.k_b_from,
         })
     }
 

@@ -157,16 +157,16 @@ fn apply_effects<'a>(effects: &[Effect], image: &'a RgbImage) -> Cow<'a, RgbImag
 }
 
 /// Checks an effect's parameters against their ranges (the reason, for the caller to place).
-fn validate(e: &Effect) -> Result<(), String> {
+fn validate(e: &Effect) -> std::result::Result<(), crate::error::Reason> {
     match *e {
         Effect::Brightness { c } if !(-255..=255).contains(&c) => {
-            Err(format!("c = {c} is outside −255..=255"))
+            Err(format!("c = {c} is outside −255..=255").into())
         }
         Effect::Contrast { c } if !(c.is_finite() && c > 0.0) => {
-            Err(format!("c = {c} must be a positive number"))
+            Err(format!("c = {c} must be a positive number").into())
         }
         Effect::Saturation { c } if !(c.is_finite() && c >= 0.0) => {
-            Err(format!("c = {c} must be a number ≥ 0"))
+            Err(format!("c = {c} must be a number ≥ 0").into())
         }
         Effect::Rotate { deg } if !deg.is_finite() => Err("deg must be a finite number".into()),
         Effect::Light(l) => {
@@ -178,20 +178,24 @@ fn validate(e: &Effect) -> Result<(), String> {
 
 /// Checks a light's size, peak and sign (for the text and the JSON form alike); a failure names the
 /// parameter, so the text parser can point at it.
-fn check_light(size: i64, peak: i64, sign: i64) -> Result<(), (&'static str, String)> {
+fn check_light(
+    size: i64,
+    peak: i64,
+    sign: i64,
+) -> Result<(), (&'static str, crate::error::Reason)> {
     if size < 1 {
         return Err(("size", "size must be at least 1 pixel".into()));
     }
     if !(5..=255).contains(&peak) {
         return Err((
             "peak",
-            format!("peak must be within 5..=255 (it fades to 5 at the edge), not {peak}"),
+            format!("peak must be within 5..=255 (it fades to 5 at the edge), not {peak}").into(),
         ));
     }
     if sign != 1 && sign != -1 {
         return Err((
             "sign",
-            format!("sign must be +1 (light) or -1 (shadow), not {sign}"),
+            format!("sign must be +1 (light) or -1 (shadow), not {sign}").into(),
         ));
     }
     Ok(())

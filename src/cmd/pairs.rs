@@ -3,7 +3,7 @@
 use crate::cli::GlobalArgs;
 use crate::cli::args::TaskArg;
 use clap::Args;
-use coldforge::pairs::{PairConfig, PairSampler, Pool, Task, list};
+use coldforge::pairs::{Pool, Task, list};
 use std::path::PathBuf;
 
 /// Sample labelled pairs of images. The first image of a pair is uniform over the set; the second is from
@@ -54,16 +54,16 @@ pub struct PairsArgs {
 pub fn run(args: &PairsArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     let first = Pool::open(&args.from)?;
     let second = args.with.as_deref().map(Pool::open).transpose()?;
-    let (k_b, k_b_from) = list::resolve_k_b(args.kb, &args.from, &first, second.as_ref())?;
-    let config = PairConfig {
+    let request = list::PairRequest {
         task: args.task.into(),
         same: args.same,
-        k_b,
-        count: args.count.unwrap_or(first.len()),
+        kb: args.kb,
+        count: args.count,
         seed: args.seed,
         allow_self: args.allow_self,
     };
-    let sampler = PairSampler::new(first, second, config)?;
+    let list::Drawn { sampler, k_b_from } = request.sampler(&args.from, first, second)?;
+    let k_b = sampler.config().k_b;
     let count = sampler.config().count;
     let summaries = list::write_pair_list(&sampler, args.epochs, &args.out, &global.bars())?;
     let expected = sampler.expected_same_share();

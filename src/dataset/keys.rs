@@ -120,7 +120,7 @@ impl Header {
 
     /// Parses a header from the start of a table (`bytes` holds at least its first 64 KiB, or all of
     /// it); returns it and where the records start.
-    fn parse(bytes: &[u8]) -> std::result::Result<(Header, u64), String> {
+    fn parse(bytes: &[u8]) -> std::result::Result<(Header, u64), crate::error::Reason> {
         if bytes.len() < 24 || &bytes[..8] != MAGIC {
             return Err("not a coldforge key table (no CFKEYS01 at its start)".into());
         }
@@ -129,13 +129,13 @@ impl Header {
         let container = match bytes[20] {
             0 => Container::TarZst,
             1 => Container::Tar,
-            c => return Err(format!("unknown container code {c}")),
+            c => return Err(format!("unknown container code {c}").into()),
         };
         let codec = match bytes[21] {
             0 => Codec::Jpg,
             1 => Codec::Png,
             2 => Codec::Npy,
-            c => return Err(format!("unknown codec code {c}")),
+            c => return Err(format!("unknown codec code {c}").into()),
         };
         // A u16 length, then that many bytes of UTF-8; returns the text and where the next field starts.
         let text_at = |at: usize| -> Option<(String, usize)> {
@@ -387,7 +387,7 @@ impl KeyTable {
         let mut head = vec![0u8; size.min(1 << 16) as usize];
         file.read_exact_at(&mut head, 0)
             .map_err(|e| Error::io(&path, e))?;
-        let damaged = |m: String| {
+        let damaged = |m: crate::error::Reason| {
             Error::damaged(
                 &path,
                 format!(
@@ -409,10 +409,13 @@ impl KeyTable {
             .checked_mul(RECORD_BYTES as u64)
             .and_then(|r| r.checked_add(start));
         if want != Some(size) {
-            return Err(damaged(format!(
-                "{size} bytes, but its header promises {} records",
-                header.records
-            )));
+            return Err(damaged(
+                format!(
+                    "{size} bytes, but its header promises {} records",
+                    header.records
+                )
+                .into(),
+            ));
         }
         Ok(KeyTable {
             dir: dir.to_path_buf(),
@@ -553,7 +556,7 @@ impl KeyTable {
                         ),
                     ));
                 }
-                Err(m) => last = Some((path, m)),
+                Err(m) => last = Some((path, m.into())),
             }
         }
         let (path, m) = last.expect("at least one candidate");

@@ -67,7 +67,7 @@ impl Index {
     ///
     /// # Errors
     /// The first contradiction, naming the shard or key.
-    pub fn check(&self) -> std::result::Result<(), String> {
+    pub fn check(&self) -> std::result::Result<(), crate::error::Reason> {
         if self.config.shard_size == 0 {
             return Err("config.shard_size is 0".into());
         }
@@ -76,14 +76,16 @@ impl Index {
                 "`total` is {}, but its config makes {} samples",
                 self.total,
                 self.config.total()
-            ));
+            )
+            .into());
         }
         if self.shards.len() != self.config.shards() {
             return Err(format!(
                 "it lists {} shards, but its config makes {}",
                 self.shards.len(),
                 self.config.shards()
-            ));
+            )
+            .into());
         }
         for (s, info) in self.shards.iter().enumerate() {
             if info.name != self.config.shard_name(s) {
@@ -91,7 +93,8 @@ impl Index {
                     "shard #{s} is named {}, expected {}",
                     info.name,
                     self.config.shard_name(s)
-                ));
+                )
+                .into());
             }
         }
         let listed: usize = self.shards.iter().map(|i| i.samples).sum();
@@ -99,7 +102,8 @@ impl Index {
             return Err(format!(
                 "its shards hold {listed} samples in all, but `total` is {}",
                 self.total
-            ));
+            )
+            .into());
         }
         Ok(())
     }

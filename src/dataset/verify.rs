@@ -155,7 +155,7 @@ pub fn verify_until(
                     found.push(p(Some(key), m));
                 }
                 if let Err(e) = check_sample(index, &bytes, key, *o, *l) {
-                    found.push(p(Some(key), e));
+                    found.push(p(Some(key), e.into()));
                 }
             }
             (found, fingerprint)
@@ -316,7 +316,7 @@ fn check_sample(
     key: &str,
     offset: u64,
     length: u64,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), crate::error::Reason> {
     let sample = shard::read_sample_from(
         std::io::Cursor::new(bytes),
         index.config.container,
@@ -328,7 +328,8 @@ fn check_sample(
         return Err(format!(
             "the index points at member {}, not {want}: index and shard do not match",
             sample.image_name
-        ));
+        )
+        .into());
     }
     index
         .config
@@ -338,14 +339,15 @@ fn check_sample(
     let meta: SampleMeta = serde_json::from_slice(&sample.json)
         .map_err(|e| format!("metadata does not match its schema: {e}"))?;
     if meta.key != key {
-        return Err(format!("metadata names key {}", meta.key));
+        return Err(format!("metadata names key {}", meta.key).into());
     }
     let want = index.config.class_of(&meta.room);
     if sample.class != want {
         return Err(format!(
             "its .cls member is {:?}, but room {} is class {want:?} of index.json",
             sample.class, meta.room
-        ));
+        )
+        .into());
     }
     Ok(())
 }

@@ -123,7 +123,7 @@ fn is_junk(name: &str) -> bool {
 ///
 /// # Errors
 /// A reason, for the rejects list.
-pub fn check_jpeg(path: &Path) -> std::result::Result<(u32, u32), String> {
+pub fn check_jpeg(path: &Path) -> std::result::Result<(u32, u32), crate::error::Reason> {
     let len = std::fs::metadata(path)
         .map_err(|e| format!("cannot read: {e}"))?
         .len();
@@ -254,7 +254,7 @@ pub fn ingest(roots: &[PathBuf], manifest_dir: &Path, progress: &dyn Progress) -
 
     // Headers, in parallel.
     progress.start("ingest", candidates.len() as u64);
-    let headers: Vec<std::result::Result<(u32, u32), String>> = candidates
+    let headers: Vec<std::result::Result<(u32, u32), crate::error::Reason>> = candidates
         .par_iter()
         .map(|c| {
             let r = check_jpeg(&c.path);
@@ -455,19 +455,23 @@ fn read_places(seq: &FoundSequence, rejects: &mut Rejects) -> (PathBuf, Option<p
 }
 
 /// The room label places.lst gives a frame, or why there is none.
-fn label_of(places: Option<&places::Places>, name: &str) -> std::result::Result<String, String> {
+fn label_of(
+    places: Option<&places::Places>,
+    name: &str,
+) -> std::result::Result<String, crate::error::Reason> {
     let Some(p) = places else {
-        return Err("no usable localization/places.lst, so no room label".to_string());
+        return Err("no usable localization/places.lst, so no room label".into());
     };
     match (p.labels.get(name), p.conflicting.get(name)) {
         (Some((label, _)), _) => Ok(label.clone()),
         (None, Some(lines)) => Err(format!(
             "places.lst gives it different labels on lines {lines:?}; fix the file"
-        )),
+        )
+        .into()),
         (None, None) => Err(
             match p.problems.iter().find(|x| x.file.as_deref() == Some(name)) {
-                Some(x) => format!("its places.lst line is unusable (line {})", x.line),
-                None => "not listed in localization/places.lst, so no room label".to_string(),
+                Some(x) => format!("its places.lst line is unusable (line {})", x.line).into(),
+                None => "not listed in localization/places.lst, so no room label".into(),
             },
         ),
     }
@@ -479,7 +483,7 @@ fn sequence_frames(
     seq: &FoundSequence,
     names: &[String],
     candidates: &[Candidate],
-    headers: &[std::result::Result<(u32, u32), String>],
+    headers: &[std::result::Result<(u32, u32), crate::error::Reason>],
     frames: &mut Vec<FrameRecord>,
     rejects: &mut Rejects,
 ) -> SequenceSummary {
@@ -525,7 +529,7 @@ fn sequence_frames(
         {
             Ok(found) => found,
             Err(reason) => {
-                rejects.push(&c.path, reason, true);
+                rejects.push(&c.path, reason.into(), true);
                 summary.rejected += 1;
                 continue;
             }

@@ -296,7 +296,7 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
         .map_err(|e| e.context(format!("calibration {}", o.calib_path.display())))?;
 
     progress.start("unwrap", jobs.len() as u64);
-    let outcomes: Vec<std::result::Result<bool, String>> = jobs
+    let outcomes: Vec<std::result::Result<bool, crate::error::Reason>> = jobs
         .par_iter()
         .map(|job| {
             let r = unwrap_one(job, &unwrapper, o);
@@ -306,7 +306,7 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
         .collect();
     progress.finish();
 
-    let failures: Vec<(usize, &String)> = outcomes
+    let failures: Vec<(usize, &crate::error::Reason)> = outcomes
         .iter()
         .enumerate()
         .filter_map(|(i, r)| r.as_ref().err().map(|e| (i, e)))
@@ -351,7 +351,7 @@ fn write_panorama_manifest(
     out: &Path,
     rows: &[FrameRecord],
     extra: &[Vec<String>],
-    outcomes: &[std::result::Result<bool, String>],
+    outcomes: &[std::result::Result<bool, crate::error::Reason>],
 ) -> Result<()> {
     let ok: Vec<usize> = (0..rows.len()).filter(|&i| outcomes[i].is_ok()).collect();
     let kept: Vec<FrameRecord> = ok.iter().map(|&i| rows[i].clone()).collect();
@@ -401,7 +401,7 @@ fn unwrap_one(
     job: &Job,
     unwrapper: &FrameUnwrapper,
     o: &Options,
-) -> std::result::Result<bool, String> {
+) -> std::result::Result<bool, crate::error::Reason> {
     if !o.force && job.target.exists() {
         return Ok(false);
     }

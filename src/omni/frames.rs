@@ -13,7 +13,7 @@ use std::sync::OnceLock;
 pub struct FrameUnwrapper {
     calib: Calibration,
     filter: Filter,
-    map: OnceLock<std::result::Result<UnwrapMap, String>>,
+    map: OnceLock<std::result::Result<UnwrapMap, crate::error::Reason>>,
 }
 
 impl FrameUnwrapper {
@@ -47,7 +47,8 @@ impl FrameUnwrapper {
     /// the frame).
     pub fn map_for(&self, width: u32, height: u32, path: &Path) -> Result<&UnwrapMap> {
         let map = self.map.get_or_init(|| {
-            UnwrapMap::new(&self.calib, width, height, self.filter).map_err(|e| e.to_string())
+            UnwrapMap::new(&self.calib, width, height, self.filter)
+                .map_err(|e| e.to_string().into())
         });
         let map = map.as_ref().map_err(|e| {
             Error::image(

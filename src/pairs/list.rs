@@ -59,6 +59,56 @@ pub fn write_pair_list(
         .collect())
 }
 
+/// What a pair list asks for, with the defaults `coldforge pairs`, the pipeline and the Python
+/// `PairSampler` share: K_b the building's unless given ([`resolve_k_b`]), one pair per image of the
+/// first pool unless a count is given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairRequest {
+    /// Room or pose labels.
+    pub task: super::Task,
+    /// Share of pairs whose second image is from the first image's room.
+    pub same: f64,
+    /// K_b (m), or None for the building's recorded one.
+    pub kb: Option<f64>,
+    /// Pairs per epoch, or None for the first pool's images.
+    pub count: Option<usize>,
+    /// The seed.
+    pub seed: u64,
+    /// Whether an image may be paired with itself.
+    pub allow_self: bool,
+}
+
+/// A sampler and where its K_b came from.
+pub struct Drawn {
+    /// The sampler.
+    pub sampler: PairSampler,
+    /// Where K_b came from ("given", "from …/sets.json", "the largest distance …").
+    pub k_b_from: String,
+}
+
+impl PairRequest {
+    /// The sampler of this request over `first` (opened from `from`, whose recorded K_b it reads) and,
+    /// for second images drawn elsewhere, `second`.
+    ///
+    /// # Errors
+    /// A recorded K_b that cannot be read; a setting [`PairSampler::new`] refuses.
+    pub fn sampler(&self, from: &Path, first: Pool, second: Option<Pool>) -> Result<Drawn> {
+        let (k_b, k_b_from) = resolve_k_b(self.kb, from, &first, second.as_ref())?;
+        let config = super::PairConfig {
+            task: self.task,
+            same: self.same,
+            k_b,
+            count: self.count.unwrap_or(first.len()),
+            seed: self.seed,
+            allow_self: self.allow_self,
+        };
+        Ok(Drawn {
+            sampler: PairSampler::new(first, second, config)?,
+            k_b_from,
+        })
+    }
+}
+
 /// K_b and where it came from: `given`, else the building's recorded for `from` (a sets.json or
 /// unwrap.json beside it, a shard folder's materialize.json: [`crate::sets::kb`]), else the largest distance
 /// between two images of the pools.

@@ -69,7 +69,10 @@ impl Codec {
     ///
     /// # Errors
     /// Bytes that are not a valid image of the codec.
-    pub fn decode(self, bytes: &[u8]) -> std::result::Result<image::RgbImage, String> {
+    pub fn decode(
+        self,
+        bytes: &[u8],
+    ) -> std::result::Result<image::RgbImage, crate::error::Reason> {
         match self {
             Codec::Jpg | Codec::Png => {
                 let format = if self == Codec::Jpg {
@@ -79,7 +82,7 @@ impl Codec {
                 };
                 image::load_from_memory_with_format(bytes, format)
                     .map(|i| i.to_rgb8())
-                    .map_err(|e| e.to_string())
+                    .map_err(|e| e.to_string().into())
             }
             Codec::Npy => from_npy(bytes),
         }
@@ -106,7 +109,7 @@ pub fn npy(img: &image::RgbImage) -> Vec<u8> {
     out
 }
 
-pub(super) fn from_npy(bytes: &[u8]) -> std::result::Result<image::RgbImage, String> {
+pub(super) fn from_npy(bytes: &[u8]) -> std::result::Result<image::RgbImage, crate::error::Reason> {
     if bytes.len() < 10 || &bytes[..8] != b"\x93NUMPY\x01\x00" {
         return Err("not a .npy 1.0 file".into());
     }
@@ -124,12 +127,12 @@ pub(super) fn from_npy(bytes: &[u8]) -> std::result::Result<image::RgbImage, Str
         .map(|s| s.trim().parse().map_err(|_| "bad shape"))
         .collect::<std::result::Result<_, _>>()?;
     let [h, w, 3] = dims[..] else {
-        return Err(format!("shape ({shape}) is not (H, W, 3)"));
+        return Err(format!("shape ({shape}) is not (H, W, 3)").into());
     };
     if !header.contains("'|u1'") {
         return Err("dtype is not uint8".into());
     }
     let data = &bytes[10 + hlen..];
     image::RgbImage::from_raw(w, h, data.to_vec())
-        .ok_or_else(|| format!("{} data bytes for shape ({h}, {w}, 3)", data.len()))
+        .ok_or_else(|| format!("{} data bytes for shape ({h}, {w}, 3)", data.len()).into())
 }

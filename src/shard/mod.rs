@@ -56,7 +56,10 @@ impl Container {
     }
 
     /// The tar bytes of one stored sample (bounded: a frame may not claim more than a sample holds).
-    fn open(self, frame: &[u8]) -> std::result::Result<std::borrow::Cow<'_, [u8]>, String> {
+    fn open(
+        self,
+        frame: &[u8],
+    ) -> std::result::Result<std::borrow::Cow<'_, [u8]>, crate::error::Reason> {
         match self {
             Container::TarZst => decompress_bounded(frame).map(std::borrow::Cow::Owned),
             Container::Tar => Ok(std::borrow::Cow::Borrowed(frame)),

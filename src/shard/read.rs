@@ -9,7 +9,9 @@ use std::path::Path;
 /// or hostile frame claiming more is refused instead of filling memory.
 pub const MAX_SAMPLE_BYTES: u64 = 256 << 20;
 
-pub(super) fn decompress_bounded(frame: &[u8]) -> std::result::Result<Vec<u8>, String> {
+pub(super) fn decompress_bounded(
+    frame: &[u8],
+) -> std::result::Result<Vec<u8>, crate::error::Reason> {
     let failed = |e: std::io::Error| format!("the frame does not decompress: {e}");
     let decoder = zstd::Decoder::new(frame).map_err(failed)?;
     let mut out = Vec::new();
@@ -18,9 +20,7 @@ pub(super) fn decompress_bounded(frame: &[u8]) -> std::result::Result<Vec<u8>, S
         .read_to_end(&mut out)
         .map_err(failed)?;
     if out.len() as u64 > MAX_SAMPLE_BYTES {
-        return Err(format!(
-            "the frame decompresses to more than {MAX_SAMPLE_BYTES} bytes"
-        ));
+        return Err(format!("the frame decompresses to more than {MAX_SAMPLE_BYTES} bytes").into());
     }
     Ok(out)
 }
@@ -49,7 +49,7 @@ pub fn read_sample(
     container: Container,
     offset: u64,
     length: u64,
-) -> std::result::Result<SampleBytes, String> {
+) -> std::result::Result<SampleBytes, crate::error::Reason> {
     let f = std::fs::File::open(shard).map_err(|e| format!("cannot open: {e}"))?;
     read_sample_from(f, container, offset, length)
 }
@@ -63,19 +63,19 @@ pub fn read_sample_from(
     container: Container,
     offset: u64,
     length: u64,
-) -> std::result::Result<SampleBytes, String> {
+) -> std::result::Result<SampleBytes, crate::error::Reason> {
     let size = input
         .seek(SeekFrom::End(0))
         .map_err(|e| format!("cannot seek: {e}"))?;
     if offset.checked_add(length).is_none_or(|end| end > size) {
         return Err(format!(
             "the index puts the sample at bytes {offset}+{length}, past the end ({size} bytes): the shard is truncated or replaced"
-        ));
+        ).into());
     }
     if length > MAX_SAMPLE_BYTES {
         return Err(format!(
             "the index gives the sample {length} bytes, more than a sample may hold ({MAX_SAMPLE_BYTES})"
-        ));
+        ).into());
     }
     input
         .seek(SeekFrom::Start(offset))
@@ -92,7 +92,10 @@ pub fn read_sample_from(
 /// # Errors
 /// A frame that does not decompress (a flipped byte fails its checksum), decompresses to more than a
 /// sample may hold, or whose members are not `KEY.<ext>` then `KEY.json` (then `KEY.cls`, a number).
-pub fn split_frame(frame: &[u8], container: Container) -> std::result::Result<SampleBytes, String> {
+pub fn split_frame(
+    frame: &[u8],
+    container: Container,
+) -> std::result::Result<SampleBytes, crate::error::Reason> {
     let tar = container.open(frame)?;
     let mut archive = tar::Archive::new(&tar[..]);
     let mut members = Vec::new();
@@ -116,9 +119,9 @@ pub fn split_frame(frame: &[u8], container: Container) -> std::result::Result<Sa
     };
     let stem = image_name.split_once('.').map_or("", |(k, _)| k);
     if stem.is_empty() || json_name != format!("{stem}.json") {
-        return Err(format!(
-            "members {image_name}, {json_name} are not KEY.<ext> then KEY.json"
-        ));
+        return Err(
+            format!("members {image_name}, {json_name} are not KEY.<ext> then KEY.json").into(),
+        );
     }
     let class = match members.next() {
         None => None,
@@ -128,10 +131,10 @@ pub fn split_frame(frame: &[u8], container: Container) -> std::result::Result<Sa
                 .and_then(|t| t.parse::<u32>().ok())
                 .ok_or_else(|| format!("member {name} is not a class number"))?,
         ),
-        Some((name, _)) => return Err(format!("unexpected member {name} after {json_name}")),
+        Some((name, _)) => return Err(format!("unexpected member {name} after {json_name}").into()),
     };
     if let Some((name, _)) = members.next() {
-        return Err(format!("unexpected member {name}: a sample has at most 3"));
+        return Err(format!("unexpected member {name}: a sample has at most 3").into());
     }
     Ok(SampleBytes {
         image_name,
