@@ -5,10 +5,10 @@
 use crate::localize::places::PlaceSet;
 use crate::manifest::Table;
 use crate::progress::Progress;
+use crate::train::arch::Arch;
 use crate::train::backend::Compute;
 use crate::train::data::Images;
 use crate::train::eval::{self, Layer, RoomEval, descriptors_of};
-use crate::train::model::Arch;
 use crate::train::run::{RunDir, TrainConfig};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};

@@ -3,7 +3,9 @@
 
 use crate::util::{Workdir, python, run_python};
 use burn::store::{ModuleSnapshot, bridge};
-use coldforge::train::model::{Arch, Branch, ModelSpec};
+use coldforge::train::arch::Arch;
+use coldforge::train::model::Branch;
+use coldforge::train::spec::ModelSpec;
 use std::collections::HashMap;
 
 /// The script's `value(t, i)`, as the f32 it writes.

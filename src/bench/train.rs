@@ -3,8 +3,9 @@
 //! configuration in a process of its own (so the peak memory is its own) and collects their [`Step`]s.
 
 use crate::Result;
+use crate::train::arch::Arch;
 use crate::train::backend::Compute;
-use crate::train::model::{Arch, ModelSpec};
+use crate::train::spec::ModelSpec;
 use serde::{Deserialize, Serialize};
 
 /// One configuration's step, or why it could not run.

@@ -159,7 +159,7 @@ pub fn pool_value(text: &str) -> Result<String, String> {
 
 /// clap's check of a `--head` value (layer sizes joined by `-`).
 pub fn head_value(text: &str) -> Result<String, String> {
-    coldforge::train::model::parse_head(text)
+    coldforge::train::spec::parse_head(text)
         .map(|_| text.to_string())
         .map_err(crate::cli::message)
 }
@@ -347,7 +347,7 @@ impl RecipeArgs {
     pub fn recipe(&self, seed: u64) -> anyhow::Result<coldforge::experiment::Protocol> {
         let (h, w) = parse_size(self.input.as_deref().unwrap_or("32x128"))?;
         let recipe = coldforge::experiment::Protocol {
-            arch: coldforge::train::model::Arch::parse(&self.arch)?,
+            arch: coldforge::train::arch::Arch::parse(&self.arch)?,
             input: [h as usize, w as usize],
             epochs: self.epochs.unwrap_or(5),
             pairs_per_epoch: self.pairs_per_epoch,
@@ -356,7 +356,7 @@ impl RecipeArgs {
             same: self.same,
             margin: self.margin,
             pool: parse_pool(&self.pool)?,
-            head: coldforge::train::model::parse_head(&self.head)?,
+            head: coldforge::train::spec::parse_head(&self.head)?,
             init: coldforge::experiment::Init::parse(&self.init)?,
             classifier_epochs: match self.classifier_epochs {
                 0 => anyhow::bail!("--classifier-epochs 0: a classifier trains at least one epoch"),

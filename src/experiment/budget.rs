@@ -3,7 +3,7 @@
 
 use super::Layout;
 use super::cells::{Cell, EpochPairs, PaperTable, Protocol, all};
-use crate::train::model::{head_text, pool_text, size_text};
+use crate::train::spec::{head_text, pool_text, size_text};
 use crate::{Error, Result};
 use serde::Serialize;
 

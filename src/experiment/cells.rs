@@ -3,9 +3,10 @@
 
 use super::Layout;
 use crate::pairs::Task;
-use crate::train::model::{Arch, LEGACY_POOL, ModelSpec};
+use crate::train::arch::Arch;
 use crate::train::run::Objective;
 use crate::train::setup::TrainOptions;
+use crate::train::spec::{LEGACY_POOL, ModelSpec};
 use crate::{Error, Result};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -201,7 +202,7 @@ impl Protocol {
 }
 
 // The command line's texts of a size, a pool and a head (the model's, used by `train` too).
-pub use crate::train::model::{head_text, pool_text, size_text};
+pub use crate::train::spec::{head_text, pool_text, size_text};
 
 /// One cell: a run folder, the table rows it fills, and what it trains.
 #[derive(Debug, Clone)]

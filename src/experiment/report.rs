@@ -517,7 +517,7 @@ mod tests {
             synthetic: true,
             sets: Vec::new(),
             recipe: Protocol {
-                arch: crate::train::model::Arch::Simple1,
+                arch: crate::train::arch::Arch::Simple1,
                 input: [32, 128],
                 epochs: 1,
                 pairs_per_epoch: None,

@@ -5,7 +5,8 @@
 //! architecture — the extractor's op sequence, the pool, the head, the input size and normalisation —
 //! so that `coldforge.load_torch` (docs/python.md) rebuilds the same function in PyTorch.
 
-use super::model::{Arch, Branch};
+use super::arch::Arch;
+use super::model::Branch;
 use super::run::{Objective, RunDir, load_model_into};
 use crate::{Error, Result};
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};

@@ -15,7 +15,8 @@
 //! their input in blocks of a few hundred KiB (vendor/burn-flex/PATCHED.md) rather than whole.
 
 use super::backend::Compute;
-use super::model::{Footprint, ModelSpec};
+use super::footprint::Footprint;
+use super::spec::ModelSpec;
 use crate::{Error, Result};
 
 /// The process before the network: the binary, the thread pool, the allocator's arenas (bytes).
@@ -186,7 +187,7 @@ pub fn check(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::model::Arch;
+    use crate::train::arch::Arch;
 
     fn spec(arch: Arch, h: usize, w: usize, pool: Option<[usize; 2]>) -> ModelSpec {
         ModelSpec {

@@ -4,11 +4,13 @@
 //! evaluation (`eval`), one timed step (`timing`), torchvision weights (`pretrained`), and the one place the backend is chosen
 //! (`backend`).
 
+pub mod arch;
 pub mod backend;
 pub mod commit;
 pub mod data;
 pub mod eval;
 pub mod export;
+pub mod footprint;
 pub mod loss;
 pub mod memory;
 pub mod model;
@@ -16,4 +18,5 @@ pub mod pretrained;
 pub mod run;
 pub mod schedule;
 pub mod setup;
+pub mod spec;
 pub mod timing;

@@ -4,7 +4,9 @@
 //! connected layers with ReLU between. Both images of a pair go through the same
 //! module, so the branches share their weights by construction.
 
-use crate::{Error, Result};
+use super::arch::{Arch, Op, densenet};
+use super::spec::ModelSpec;
+use crate::Result;
 use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId, RunningState};
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::{BatchNorm, BatchNormConfig, Linear, LinearConfig, PaddingConfig2d};
@@ -12,260 +14,6 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 use burn::tensor::module::{adaptive_avg_pool2d, avg_pool2d, max_pool2d};
 use burn::tensor::ops::{AvgPoolOptions, MaxPoolOptions};
-use serde::{Deserialize, Serialize};
-
-/// The adaptive pool of run folders written before `--pool` existed (their config.json has no `pool`).
-pub const LEGACY_POOL: [usize; 2] = [4, 16];
-
-fn legacy_pool() -> Option<[usize; 2]> {
-    Some(LEGACY_POOL)
-}
-
-/// A feature extractor of the paper's table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Arch {
-    /// Three 3 × 3 convolutions with 3, 8 and 16 channels, then a max pool.
-    Simple1,
-    /// Three 3 × 3 convolutions with 3, 16 and 32 channels, then a max pool.
-    Simple2,
-    /// torchvision's AlexNet features.
-    Alexnet,
-    /// VGG configuration A.
-    Vgg11,
-    /// VGG configuration B.
-    Vgg13,
-    /// VGG configuration D.
-    Vgg16,
-    /// VGG configuration E.
-    Vgg19,
-    /// VGG11 with batch norm after each convolution.
-    Vgg11Bn,
-    /// VGG13 with batch norm.
-    Vgg13Bn,
-    /// VGG16 with batch norm.
-    Vgg16Bn,
-    /// VGG19 with batch norm.
-    Vgg19Bn,
-    /// DenseNet-121 features (blocks of 6, 12, 24, 16 layers, growth 32): the paper's "DenseNet".
-    Densenet,
-}
-
-impl Arch {
-    /// Every architecture, in the paper's order.
-    pub const ALL: [Arch; 12] = [
-        Arch::Simple1,
-        Arch::Simple2,
-        Arch::Alexnet,
-        Arch::Vgg11,
-        Arch::Vgg13,
-        Arch::Vgg16,
-        Arch::Vgg19,
-        Arch::Vgg11Bn,
-        Arch::Vgg13Bn,
-        Arch::Vgg16Bn,
-        Arch::Vgg19Bn,
-        Arch::Densenet,
-    ];
-
-    /// The name on the command line and in config.json.
-    pub fn name(self) -> &'static str {
-        match self {
-            Arch::Simple1 => "simple1",
-            Arch::Simple2 => "simple2",
-            Arch::Alexnet => "alexnet",
-            Arch::Vgg11 => "vgg11",
-            Arch::Vgg13 => "vgg13",
-            Arch::Vgg16 => "vgg16",
-            Arch::Vgg19 => "vgg19",
-            Arch::Vgg11Bn => "vgg11_bn",
-            Arch::Vgg13Bn => "vgg13_bn",
-            Arch::Vgg16Bn => "vgg16_bn",
-            Arch::Vgg19Bn => "vgg19_bn",
-            Arch::Densenet => "densenet",
-        }
-    }
-
-    /// Parses a name of [`Arch::name`].
-    ///
-    /// # Errors
-    /// An unknown name (listing the known ones).
-    pub fn parse(text: &str) -> Result<Arch> {
-        Arch::ALL
-            .into_iter()
-            .find(|a| a.name() == text)
-            .ok_or_else(|| {
-                Error::invalid(format!(
-                    "unknown architecture `{text}` (known: {})",
-                    Arch::ALL.map(Arch::name).join(", ")
-                ))
-            })
-    }
-
-    /// Channels of the feature map the pool sees.
-    pub fn channels(self) -> usize {
-        match self {
-            Arch::Simple1 => 16,
-            Arch::Simple2 => 32,
-            Arch::Alexnet => 256,
-            Arch::Densenet => 1024,
-            _ => 512,
-        }
-    }
-
-    /// Whether torchvision-layout feature weights (`features.*`) can be loaded into it: AlexNet, the VGGs
-    /// and DenseNet-121 (the simple networks are the paper's own).
-    pub fn has_torchvision_features(self) -> bool {
-        !matches!(self, Arch::Simple1 | Arch::Simple2)
-    }
-
-    /// The extractor as an exported model's architecture file gives it (docs/python.md): for the
-    /// sequential architectures their op sequence — `conv` (out, k, s, p; with a bias), `norm` (batch
-    /// norm), `relu`, `maxpool` (k, s) — with parameters numbered in order; None for DenseNet-121, which
-    /// the file names instead.
-    pub fn export_ops(self) -> Option<Vec<serde_json::Value>> {
-        if self == Arch::Densenet {
-            return None;
-        }
-        let ops = self.ops().into_iter().map(|op| match op {
-            Op::Conv { out, k, s, p } => {
-                serde_json::json!({"op": "conv", "out": out, "k": k, "s": s, "p": p})
-            }
-            Op::Norm => serde_json::json!({"op": "norm"}),
-            Op::Relu => serde_json::json!({"op": "relu"}),
-            Op::MaxPool { k, s } => serde_json::json!({"op": "maxpool", "k": k, "s": s}),
-        });
-        Some(ops.collect())
-    }
-
-    /// The layer sequence of the sequential architectures (all but DenseNet).
-    fn ops(self) -> Vec<Op> {
-        let conv = |out, k, s, p| Op::Conv { out, k, s, p };
-        match self {
-            Arch::Simple1 | Arch::Simple2 => {
-                let c = if self == Arch::Simple1 {
-                    [3, 8, 16]
-                } else {
-                    [3, 16, 32]
-                };
-                let mut ops: Vec<Op> = c
-                    .iter()
-                    .flat_map(|&o| [conv(o, 3, 1, 1), Op::Relu])
-                    .collect();
-                ops.push(Op::MaxPool { k: 2, s: 2 });
-                ops
-            }
-            Arch::Alexnet => vec![
-                conv(64, 11, 4, 2),
-                Op::Relu,
-                Op::MaxPool { k: 3, s: 2 },
-                conv(192, 5, 1, 2),
-                Op::Relu,
-                Op::MaxPool { k: 3, s: 2 },
-                conv(384, 3, 1, 1),
-                Op::Relu,
-                conv(256, 3, 1, 1),
-                Op::Relu,
-                conv(256, 3, 1, 1),
-                Op::Relu,
-                Op::MaxPool { k: 3, s: 2 },
-            ],
-            Arch::Densenet => Vec::new(),
-            vgg => {
-                // torchvision's VGG configurations: channels, 0 = max pool.
-                let cfg: &[usize] = match vgg {
-                    Arch::Vgg11 | Arch::Vgg11Bn => {
-                        &[64, 0, 128, 0, 256, 256, 0, 512, 512, 0, 512, 512, 0]
-                    }
-                    Arch::Vgg13 | Arch::Vgg13Bn => &[
-                        64, 64, 0, 128, 128, 0, 256, 256, 0, 512, 512, 0, 512, 512, 0,
-                    ],
-                    Arch::Vgg16 | Arch::Vgg16Bn => &[
-                        64, 64, 0, 128, 128, 0, 256, 256, 256, 0, 512, 512, 512, 0, 512, 512, 512,
-                        0,
-                    ],
-                    _ => &[
-                        64, 64, 0, 128, 128, 0, 256, 256, 256, 256, 0, 512, 512, 512, 512, 0, 512,
-                        512, 512, 512, 0,
-                    ],
-                };
-                let bn = matches!(
-                    vgg,
-                    Arch::Vgg11Bn | Arch::Vgg13Bn | Arch::Vgg16Bn | Arch::Vgg19Bn
-                );
-                let mut ops = Vec::new();
-                for &c in cfg {
-                    if c == 0 {
-                        ops.push(Op::MaxPool { k: 2, s: 2 });
-                    } else {
-                        ops.push(conv(c, 3, 1, 1));
-                        if bn {
-                            ops.push(Op::Norm);
-                        }
-                        ops.push(Op::Relu);
-                    }
-                }
-                ops
-            }
-        }
-    }
-
-    /// The feature map's size for an input of `h × w`, or an error naming the layer where it vanishes.
-    ///
-    /// # Errors
-    /// An input too small for the architecture.
-    pub fn feature_size(self, h: usize, w: usize) -> Result<[usize; 2]> {
-        let too_small = |what: &str| {
-            Error::invalid(format!(
-                "input {h}x{w} is too small for {}: the feature map vanishes at {what}; use a larger ⟨input⟩",
-                self.name()
-            ))
-        };
-        let mut size = [h, w];
-        let mut step = |k: usize, s: usize, p: usize, what: &str| -> Result<()> {
-            for n in &mut size {
-                if *n + 2 * p < k {
-                    return Err(too_small(what));
-                }
-                *n = (*n + 2 * p - k) / s + 1;
-            }
-            Ok(())
-        };
-        if self == Arch::Densenet {
-            step(7, 2, 3, "conv0")?;
-            step(3, 2, 1, "pool0")?;
-            for t in 1..=3 {
-                step(2, 2, 0, &format!("transition{t}"))?;
-            }
-            return Ok(size);
-        }
-        for (i, op) in self.ops().iter().enumerate() {
-            match *op {
-                Op::Conv { k, s, p, .. } => step(k, s, p, &format!("layer {i} (conv {k}x{k})"))?,
-                Op::MaxPool { k, s } => step(k, s, 0, &format!("layer {i} (max pool {k}x{k})"))?,
-                Op::Relu | Op::Norm => {}
-            }
-        }
-        Ok(size)
-    }
-}
-
-/// One step of a sequential feature extractor.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Op {
-    Conv {
-        out: usize,
-        k: usize,
-        s: usize,
-        p: usize,
-    },
-    Norm,
-    Relu,
-    MaxPool {
-        k: usize,
-        s: usize,
-    },
-}
 
 /// burn draws parameter ids at random, and they are written into model and optimizer files: numbering
 /// them in construction order makes the same run give the same bytes. Parameters count from 0; the batch
@@ -380,9 +128,6 @@ pub struct DenseNet {
 }
 
 impl DenseNet {
-    const GROWTH: usize = 32;
-    const BLOCKS: [usize; 4] = [6, 12, 24, 16];
-
     fn new(device: &Device, ids: &mut u64) -> DenseNet {
         let conv = |i: usize, o: usize, k: usize, p: usize| {
             Conv2dConfig::new([i, o], [k, k])
@@ -391,21 +136,23 @@ impl DenseNet {
                 .init(device)
         };
         let mut bn = |c| batch_norm(c, device, ids);
-        let mut channels = 64;
+        let stem = densenet::STEM_CONV;
+        let mut channels = densenet::STEM_CHANNELS;
+        let (g, wide) = (densenet::GROWTH, densenet::BOTTLENECK * densenet::GROWTH);
         let (mut blocks, mut transitions) = (Vec::new(), Vec::new());
-        for (b, &n) in Self::BLOCKS.iter().enumerate() {
+        for (b, &n) in densenet::BLOCKS.iter().enumerate() {
             let mut layers = Vec::new();
             for _ in 0..n {
                 layers.push(DenseLayer {
                     norm1: bn(channels),
-                    conv1: conv(channels, 4 * Self::GROWTH, 1, 0),
-                    norm2: bn(4 * Self::GROWTH),
-                    conv2: conv(4 * Self::GROWTH, Self::GROWTH, 3, 1),
+                    conv1: conv(channels, wide, 1, 0),
+                    norm2: bn(wide),
+                    conv2: conv(wide, g, 3, 1),
                 });
-                channels += Self::GROWTH;
+                channels += g;
             }
             blocks.push(layers);
-            if b + 1 < Self::BLOCKS.len() {
+            if b + 1 < densenet::BLOCKS.len() {
                 transitions.push(Transition {
                     norm: bn(channels),
                     conv: conv(channels, channels / 2, 1, 0),
@@ -414,12 +161,12 @@ impl DenseNet {
             }
         }
         DenseNet {
-            conv0: Conv2dConfig::new([3, 64], [7, 7])
-                .with_stride([2, 2])
-                .with_padding(PaddingConfig2d::Explicit(3, 3, 3, 3))
+            conv0: Conv2dConfig::new([3, densenet::STEM_CHANNELS], [stem.k, stem.k])
+                .with_stride([stem.s, stem.s])
+                .with_padding(PaddingConfig2d::Explicit(stem.p, stem.p, stem.p, stem.p))
                 .with_bias(false)
                 .init(device),
-            norm0: bn(64),
+            norm0: bn(densenet::STEM_CHANNELS),
             blocks,
             transitions,
             norm5: bn(channels),
@@ -428,11 +175,12 @@ impl DenseNet {
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = relu(self.norm0.forward(self.conv0.forward(x)));
+        let pool = densenet::STEM_POOL;
         let mut x = max_pool2d(
             x,
-            MaxPoolOptions::new([3, 3])
-                .with_stride([2, 2])
-                .with_padding([1, 1]),
+            MaxPoolOptions::new([pool.k, pool.k])
+                .with_stride([pool.s, pool.s])
+                .with_padding([pool.p, pool.p]),
         );
         for (b, layers) in self.blocks.iter().enumerate() {
             for l in layers {
@@ -442,7 +190,8 @@ impl DenseNet {
             }
             if let Some(t) = self.transitions.get(b) {
                 let y = t.conv.forward(relu(t.norm.forward(x)));
-                x = avg_pool2d(y, AvgPoolOptions::new([2, 2]));
+                let t = densenet::TRANSITION_POOL;
+                x = avg_pool2d(y, AvgPoolOptions::new([t.k, t.k]).with_stride([t.s, t.s]));
             }
         }
         // torchvision ends the features with norm5; its classifier applies the ReLU.
@@ -465,205 +214,6 @@ impl Backbone {
             (None, None) => unreachable!("a backbone has one extractor"),
         }
     }
-}
-
-/// What a model is: everything needed to rebuild it (config.json holds it).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelSpec {
-    /// The feature extractor.
-    pub arch: Arch,
-    /// The head's layer sizes, e.g. [500, 500, 5]; the last is the descriptor's size.
-    pub head: Vec<usize>,
-    /// Input height and width.
-    pub input: [usize; 2],
-    /// The adaptive average pool between the extractor and the head, height × width cells per channel;
-    /// None: the head sees the last convolutional layer as it is (the paper's reading). Absent in older
-    /// configs, which pooled to 4 × 16.
-    #[serde(default = "legacy_pool")]
-    pub pool: Option<[usize; 2]>,
-}
-
-impl ModelSpec {
-    /// Checks the head and that the input survives the extractor.
-    ///
-    /// # Errors
-    /// An empty head, a zero layer, an input too small.
-    pub fn validate(&self) -> Result<()> {
-        if self.head.is_empty() || self.head.contains(&0) {
-            return Err(Error::invalid(format!(
-                "head {:?}: give layer sizes like 500-500-5 (each at least 1)",
-                self.head
-            )));
-        }
-        if self.pool.is_some_and(|p| p.contains(&0)) {
-            return Err(Error::invalid(
-                "⟨pool⟩: give cells like 4x16 (each at least 1), or none",
-            ));
-        }
-        self.arch
-            .feature_size(self.input[0], self.input[1])
-            .map(|_| ())
-    }
-
-    /// The head's input size: channels × the pooled (or unpooled) feature map.
-    ///
-    /// # Errors
-    /// An input too small for the extractor.
-    pub fn flattened(&self) -> Result<usize> {
-        let [h, w] = match self.pool {
-            Some(p) => p,
-            None => self.arch.feature_size(self.input[0], self.input[1])?,
-        };
-        Ok(self.arch.channels() * h * w)
-    }
-
-    /// The descriptor's size (the head's last layer).
-    pub fn descriptor_size(&self) -> usize {
-        *self.head.last().expect("a validated head is not empty")
-    }
-}
-
-/// What a network holds, in f32 values: the numbers [`super::memory`] sizes a training step by.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Footprint {
-    /// Trainable weights and biases (each also gets a gradient and an SGD momentum).
-    pub parameters: u64,
-    /// Per image: the input and the outputs of every convolution, norm, pool, concatenation and head
-    /// layer — what the forward pass keeps for the backward pass.
-    pub kept: u64,
-    /// Per image: the outputs of the ReLUs.
-    pub relu: u64,
-    /// Per image: the largest convolution's unfolded input (input channels × k² × output pixels), the
-    /// workspace a convolution as a matrix product needs.
-    pub workspace: u64,
-}
-
-impl ModelSpec {
-    /// The network's [`Footprint`], from its layer shapes.
-    ///
-    /// # Errors
-    /// An input too small for the extractor.
-    pub fn footprint(&self) -> Result<Footprint> {
-        let [h, w] = self.input;
-        let mut f = Footprint {
-            kept: (3 * h * w) as u64,
-            ..Footprint::default()
-        };
-        let out = |k: usize, s: usize, p: usize, n: usize| (n + 2 * p).saturating_sub(k) / s + 1;
-        // A k × k convolution of `shape` to `o` channels (no bias); returns its output shape.
-        let conv =
-            |f: &mut Footprint, shape: [usize; 3], o: usize, k: usize, s: usize, p: usize| {
-                let next = [o, out(k, s, p, shape[1]), out(k, s, p, shape[2])];
-                f.parameters += (shape[0] * o * k * k) as u64;
-                f.kept += elements(next);
-                f.workspace = f
-                    .workspace
-                    .max((shape[0] * k * k) as u64 * elements(next) / o as u64);
-                next
-            };
-        let norm = |f: &mut Footprint, shape: [usize; 3]| {
-            f.parameters += 2 * shape[0] as u64;
-            f.kept += elements(shape);
-        };
-        if self.arch == Arch::Densenet {
-            let g = DenseNet::GROWTH;
-            // conv0 (7 × 7, stride 2) + norm0 + ReLU, then a 3 × 3 max pool of stride 2.
-            let mut shape = conv(&mut f, [3, h, w], 64, 7, 2, 3);
-            norm(&mut f, shape);
-            f.relu += elements(shape);
-            shape = [64, out(3, 2, 1, shape[1]), out(3, 2, 1, shape[2])];
-            f.kept += elements(shape);
-            for (b, &n) in DenseNet::BLOCKS.iter().enumerate() {
-                for _ in 0..n {
-                    // norm1 + ReLU; conv1 to 4g; norm2 + ReLU; conv2 to g; the concatenation.
-                    norm(&mut f, shape);
-                    f.relu += elements(shape);
-                    let y = conv(&mut f, shape, 4 * g, 1, 1, 0);
-                    norm(&mut f, y);
-                    f.relu += elements(y);
-                    conv(&mut f, y, g, 3, 1, 1);
-                    shape[0] += g;
-                    f.kept += elements(shape);
-                }
-                if b + 1 < DenseNet::BLOCKS.len() {
-                    // norm + ReLU, a 1 × 1 conv to c / 2, a 2 × 2 average pool.
-                    norm(&mut f, shape);
-                    f.relu += elements(shape);
-                    let y = conv(&mut f, shape, shape[0] / 2, 1, 1, 0);
-                    shape = [y[0], y[1] / 2, y[2] / 2];
-                    f.kept += elements(shape);
-                }
-            }
-            norm(&mut f, shape);
-            f.relu += elements(shape);
-        } else {
-            let mut shape = [3usize, h, w];
-            for op in self.arch.ops() {
-                match op {
-                    Op::Conv { out: o, k, s, p } => {
-                        shape = conv(&mut f, shape, o, k, s, p);
-                        f.parameters += o as u64; // the bias
-                    }
-                    Op::Norm => norm(&mut f, shape),
-                    Op::Relu => f.relu += elements(shape),
-                    Op::MaxPool { k, s } => {
-                        shape = [shape[0], out(k, s, 0, shape[1]), out(k, s, 0, shape[2])];
-                        f.kept += elements(shape);
-                    }
-                }
-            }
-        }
-        let mut inputs = self.flattened()?;
-        if self.pool.is_some() {
-            f.kept += inputs as u64;
-        }
-        for &n in &self.head {
-            f.parameters += (inputs * n + n) as u64;
-            f.kept += n as u64;
-            f.relu += n as u64;
-            inputs = n;
-        }
-        Ok(f)
-    }
-}
-
-fn elements(shape: [usize; 3]) -> u64 {
-    shape.iter().map(|&n| n as u64).product()
-}
-
-/// `HxW`, as the command line writes a size.
-pub fn size_text([h, w]: [usize; 2]) -> String {
-    format!("{h}x{w}")
-}
-
-/// `--pool`'s text: `none` or `HxW`.
-pub fn pool_text(pool: Option<[usize; 2]>) -> String {
-    pool.map_or_else(|| "none".into(), size_text)
-}
-
-/// `--head`'s text: sizes joined by `-`.
-pub fn head_text(head: &[usize]) -> String {
-    head.iter()
-        .map(usize::to_string)
-        .collect::<Vec<_>>()
-        .join("-")
-}
-
-/// Parses a head like `500-500-5`.
-///
-/// # Errors
-/// Text that is not sizes separated by `-`.
-pub fn parse_head(text: &str) -> Result<Vec<usize>> {
-    let sizes: Option<Vec<usize>> = text
-        .split('-')
-        .map(|s| s.trim().parse().ok().filter(|&n| n > 0))
-        .collect();
-    sizes.filter(|s| !s.is_empty()).ok_or_else(|| {
-        Error::invalid(format!(
-            "head `{text}`: expected layer sizes separated by `-`, e.g. 500-500-5, 500-100-10, 1000-1000-10, 4096-4096-1000"
-        ))
-    })
 }
 
 /// One branch of the Siamese network (both images go through it).
@@ -790,6 +340,7 @@ impl Branch {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::spec::LEGACY_POOL;
 
     struct Ids(Vec<u64>);
     impl burn::module::ModuleVisitor for Ids {
@@ -857,25 +408,6 @@ mod tests {
                 );
             }
         }
-    }
-
-    #[test]
-    fn feature_sizes_follow_the_layers_and_refuse_inputs_too_small() {
-        assert_eq!(Arch::Vgg16.feature_size(128, 512).unwrap(), [4, 16]);
-        assert_eq!(Arch::Simple2.feature_size(32, 128).unwrap(), [16, 64]);
-        // torchvision's AlexNet on 128×512: 31×127 → 15×63 → 7×31 → 3×15.
-        assert_eq!(Arch::Alexnet.feature_size(128, 512).unwrap(), [3, 15]);
-        assert_eq!(Arch::Densenet.feature_size(128, 512).unwrap(), [4, 16]);
-        let e = Arch::Alexnet.feature_size(32, 128).unwrap_err().to_string();
-        assert!(e.contains("too small for alexnet"), "{e}");
-        assert!(parse_head("500-x").is_err());
-        assert_eq!(parse_head("1000-1000-10").unwrap(), [1000, 1000, 10]);
-        assert!(
-            Arch::parse("vgg17")
-                .unwrap_err()
-                .to_string()
-                .contains("vgg16_bn")
-        );
     }
 
     #[test]

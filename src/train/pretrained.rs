@@ -9,7 +9,8 @@
 //! Batch-norm names map onto burn's (weight → gamma, bias → beta). The classifier (`classifier.*`) is not
 //! used: the head is the paper's, trained from scratch.
 
-use super::model::{Arch, Branch};
+use super::arch::Arch;
+use super::model::Branch;
 use crate::{Error, Result};
 use burn::store::{ModuleSnapshot, PyTorchToBurnAdapter, PytorchStore, SafetensorsStore};
 use std::path::Path;

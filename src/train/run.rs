@@ -6,7 +6,8 @@ use super::backend::Compute;
 use super::commit::Commit;
 use super::data::{Batch, Images, InputSpec, Loader};
 use super::loss::contrastive;
-use super::model::{Branch, ModelSpec};
+use super::model::Branch;
+use super::spec::ModelSpec;
 use crate::pairs::{PairConfig, PairSampler, Pool, Task};
 use crate::{Error, Result};
 use burn::nn::loss::CrossEntropyLossConfig;
@@ -317,7 +318,7 @@ impl Trainer {
     ///
     /// # Errors
     /// As [`super::pretrained::load`].
-    pub fn load_pretrained(&mut self, arch: super::model::Arch, file: &Path) -> Result<String> {
+    pub fn load_pretrained(&mut self, arch: super::arch::Arch, file: &Path) -> Result<String> {
         let mut m = self
             .model
             .take()
@@ -884,7 +885,7 @@ fn with_rows<const N: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::model::Arch;
+    use crate::train::arch::Arch;
 
     fn spec(head: &[usize]) -> ModelSpec {
         ModelSpec {

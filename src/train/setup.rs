@@ -2,10 +2,11 @@
 //! a resumed run's from its folder; then the data, the pair sampler and the trainer, ready for
 //! [`super::run::train`].
 
+use super::arch::Arch;
 use super::backend::Compute;
 use super::data::Images;
-use super::model::{Arch, ModelSpec, head_text, parse_head, pool_text};
 use super::run::{self, DataSpec, Objective, RunDir, RunState, TrainConfig, Trainer};
+use super::spec::{ModelSpec, head_text, parse_head, pool_text};
 use crate::pairs::{PairSampler, Pool, Task};
 use crate::{Error, Result};
 use std::path::PathBuf;

@@ -3,8 +3,8 @@
 
 use super::backend::Compute;
 use super::data::{Batch, InputSpec};
-use super::model::ModelSpec;
 use super::run::Trainer;
+use super::spec::ModelSpec;
 use crate::Result;
 
 /// A timed training step.
