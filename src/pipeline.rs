@@ -246,7 +246,7 @@ impl Step {
                 crate::pairs::list::write_pair_list(&sampler, 1, out, progress)?;
             }
             Step::Train { out, options } => {
-                let rundir = crate::train::run::RunDir { dir: out.clone() };
+                let rundir = crate::train::rundir::RunDir { dir: out.clone() };
                 let session = crate::train::setup::start(&rundir, options)?;
                 let steps = session
                     .config
@@ -273,7 +273,7 @@ impl Step {
                 }
             }
             Step::EvaluatePairs { model, pairs, data } => {
-                let rundir = crate::train::run::RunDir { dir: model.clone() };
+                let rundir = crate::train::rundir::RunDir { dir: model.clone() };
                 crate::evaluate::evaluate_pairs(
                     &rundir,
                     pairs,
@@ -284,7 +284,7 @@ impl Step {
                 )?;
             }
             Step::EvaluateClassifier { model, data } => {
-                let rundir = crate::train::run::RunDir { dir: model.clone() };
+                let rundir = crate::train::rundir::RunDir { dir: model.clone() };
                 crate::evaluate::evaluate_classifier(
                     &rundir,
                     data,

@@ -23,7 +23,8 @@ fn saved(wd: &Workdir, run: &str, arch: Arch, input: [usize; 2]) -> HashMap<Stri
         pool: None,
     };
     let mut model = Branch::new(&spec, &device).unwrap();
-    coldforge::train::run::load_model_into(&mut model, &wd.join(run).join("model.bpk")).unwrap();
+    coldforge::train::weights::load_model_into(&mut model, &wd.join(run).join("model.bpk"))
+        .unwrap();
     model
         .collect(None, None, true)
         .iter()

@@ -6,7 +6,7 @@ use coldforge::omni::Filter;
 use coldforge::pairs::Task;
 use coldforge::shard::{Codec, Container};
 use coldforge::train::backend::Compute;
-use coldforge::train::run::Objective;
+use coldforge::train::config::Objective;
 use coldforge::train::schedule::LrSchedule;
 
 /// The `--codec` values.

@@ -7,7 +7,7 @@ use coldforge::dataset::write::Request;
 use coldforge::omni::Filter;
 use coldforge::pipeline::Step;
 use coldforge::shard::{Codec, Container};
-use coldforge::train::run::Objective;
+use coldforge::train::config::Objective;
 use coldforge::train::setup::TrainOptions;
 use coldforge::train::spec::{pool_text, size_text};
 use std::path::Path;

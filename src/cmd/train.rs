@@ -9,8 +9,10 @@ use clap::Args;
 use coldforge::evaluate::{self, ClassifyEval, Count};
 use coldforge::progress::Progress as _;
 use coldforge::train::backend::Compute;
+use coldforge::train::config::Objective;
 use coldforge::train::eval::RoomEval;
-use coldforge::train::run::{self, Ended, Objective, RunDir};
+use coldforge::train::run::{self, Ended};
+use coldforge::train::rundir::{RunDir, RunState};
 use coldforge::train::setup::{self, TrainOptions};
 use std::path::{Path, PathBuf};
 
@@ -255,7 +257,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     }
     let losses = rundir.read_losses()?;
     // What --json prints: the run's state, its losses and (when asked) its evaluation.
-    let summary = |state: run::RunState, finished: bool, evaluation: Option<serde_json::Value>| {
+    let summary = |state: RunState, finished: bool, evaluation: Option<serde_json::Value>| {
         print_json(&serde_json::json!({
             "out": &args.out,
             "finished": finished,
@@ -281,7 +283,7 @@ pub fn run(args: &TrainArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         "run: {} (model.bpk, metrics.csv, loss.png)",
         args.out.display()
     ));
-    let done = run::RunState {
+    let done = RunState {
         epochs_done: config.epochs,
         ..Default::default()
     };

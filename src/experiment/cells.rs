@@ -4,7 +4,7 @@
 use super::Layout;
 use crate::pairs::Task;
 use crate::train::arch::Arch;
-use crate::train::run::Objective;
+use crate::train::config::Objective;
 use crate::train::setup::TrainOptions;
 use crate::train::spec::{LEGACY_POOL, ModelSpec};
 use crate::{Error, Result};

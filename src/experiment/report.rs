@@ -133,7 +133,7 @@ impl Report {
                     None,
                 )
             };
-            let losses = crate::train::run::RunDir { dir: run.clone() }.read_losses()?;
+            let losses = crate::train::rundir::RunDir { dir: run.clone() }.read_losses()?;
             // The cell's train step as its stage wrote it (the stage's first step).
             let stage = format!("cell {}", c.name);
             let train = stages

@@ -6,8 +6,10 @@
 //! so that `coldforge.load_torch` (docs/python.md) rebuilds the same function in PyTorch.
 
 use super::arch::Arch;
+use super::config::Objective;
 use super::model::Branch;
-use super::run::{Objective, RunDir, load_model_into};
+use super::rundir::RunDir;
+use super::weights::load_model_into;
 use crate::{Error, Result};
 use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
 use serde::{Deserialize, Serialize};

@@ -7,6 +7,7 @@
 pub mod arch;
 pub mod backend;
 pub mod commit;
+pub mod config;
 pub mod data;
 pub mod eval;
 pub mod export;
@@ -16,7 +17,10 @@ pub mod memory;
 pub mod model;
 pub mod pretrained;
 pub mod run;
+pub mod rundir;
 pub mod schedule;
 pub mod setup;
 pub mod spec;
 pub mod timing;
+pub mod trainer;
+pub mod weights;

@@ -3,8 +3,8 @@
 
 use super::backend::Compute;
 use super::data::{Batch, InputSpec};
-use super::run::Trainer;
 use super::spec::ModelSpec;
+use super::trainer::Trainer;
 use crate::Result;
 
 /// A timed training step.

@@ -1,0 +1,281 @@
+//! The model and its optimizer, and one training step: both images forward, the contrastive (or
+//! cross-entropy) loss, backward, SGD with momentum.
+
+use super::backend::Compute;
+use super::config::Objective;
+use super::data::{Batch, InputSpec};
+use super::loss::contrastive;
+use super::model::Branch;
+use super::spec::ModelSpec;
+use super::weights::{load_all_but_last_layer, load_model_into, save_model};
+use crate::{Error, Result};
+use burn::nn::loss::CrossEntropyLossConfig;
+use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig, momentum::MomentumConfig};
+use burn::prelude::*;
+use std::path::Path;
+
+/// The model and its optimizer, and one training step.
+pub struct Trainer {
+    model: Option<Branch>,
+    optim: ModuleOptimizer,
+    device: Device,
+    lr: f64,
+    margin: f64,
+    objective: Objective,
+}
+
+impl Trainer {
+    /// A fresh model (weights drawn from `seed`) and its SGD optimizer, training on `compute`.
+    ///
+    /// # Errors
+    /// An invalid model spec, a device this build or machine does not have.
+    pub fn new(
+        spec: &ModelSpec,
+        lr: f64,
+        momentum: f64,
+        margin: f64,
+        seed: u64,
+        compute: Compute,
+    ) -> Result<Trainer> {
+        let device = compute.training()?;
+        // The weights are drawn on the CPU whatever the device, so a seed gives the same starting
+        // weights everywhere (a GPU's generator draws other numbers); then they move to the device.
+        let cpu = super::backend::training();
+        cpu.seed(seed);
+        device.seed(seed);
+        let model = Branch::new(spec, &cpu)?.drawn();
+        let model = if compute == Compute::Cpu {
+            model
+        } else {
+            model.fork(&device)
+        };
+        let optim = SgdConfig::new()
+            .with_momentum(Some(
+                MomentumConfig::new()
+                    .with_momentum(momentum)
+                    .with_dampening(0.0),
+            ))
+            .init();
+        Ok(Trainer {
+            model: Some(model),
+            optim,
+            device,
+            lr,
+            margin,
+            objective: Objective::Siamese,
+        })
+    }
+
+    /// The same trainer for `objective` (a classifier's batches hold one image each, labelled by room).
+    pub fn with_objective(mut self, objective: Objective) -> Trainer {
+        self.objective = objective;
+        self
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Branch {
+        self.model
+            .as_ref()
+            .expect("the model is present between steps")
+    }
+
+    /// Sets the learning rate of the next steps.
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
+    }
+
+    /// One step on a batch; returns the batch's mean loss.
+    pub fn step(&mut self, batch: &Batch, input: InputSpec) -> f32 {
+        let shape = [batch.len, 3, input.h, input.w];
+        let a = Tensor::<4>::from_data(TensorData::new(batch.a.clone(), shape), &self.device);
+        if self.objective == Objective::Classify {
+            let rooms: Vec<i64> = batch.labels.iter().map(|&l| l as i64).collect();
+            let targets =
+                Tensor::<1, Int>::from_data(TensorData::new(rooms, [batch.len]), &self.device);
+            let model = self
+                .model
+                .take()
+                .expect("the model is present between steps");
+            let loss = CrossEntropyLossConfig::new()
+                .init(&self.device)
+                .forward(model.forward(a), targets);
+            let value = loss.clone().into_scalar::<f32>();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            self.model = Some(self.optim.step(self.lr, model, grads));
+            return value;
+        }
+        let b = Tensor::<4>::from_data(TensorData::new(batch.b.clone(), shape), &self.device);
+        let y = Tensor::<1>::from_data(
+            TensorData::new(batch.labels.clone(), [batch.len]),
+            &self.device,
+        );
+        let model = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let (da, db) = model.forward_pair(a, b);
+        let loss = contrastive(da, db, y, self.margin);
+        let value = loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        self.model = Some(self.optim.step(self.lr, model, grads));
+        value
+    }
+
+    /// The device the steps run on.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    /// Waits until the device has finished every operation queued so far. A GPU runs a step's backward
+    /// pass and weight update after `step` has returned (only the loss is read back); a timing that
+    /// stops at `step` would leave them out. On the CPU the work is done when `step` returns.
+    ///
+    /// # Errors
+    /// An operation the device failed to execute.
+    pub fn sync(&self) -> Result<()> {
+        self.device
+            .sync()
+            .map_err(|e| Error::invalid(format!("the {:?} device failed: {e:?}", self.device)))
+    }
+
+    /// Saves the weights and the optimizer state.
+    ///
+    /// # Errors
+    /// A write failure.
+    pub fn save(&self, model: &Path, optim: &Path) -> Result<()> {
+        save_model(self.model(), model)?;
+        self.optim.to_record().save(optim).map_err(|e| {
+            Error::format(
+                optim,
+                None,
+                format!("cannot save the optimizer state: {e:?}"),
+            )
+        })
+    }
+
+    /// Loads weights and optimizer state saved by [`Trainer::save`].
+    ///
+    /// # Errors
+    /// A missing or mismatched file.
+    pub fn load(&mut self, model: &Path, optim: &Path) -> Result<()> {
+        let mut m = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let loaded = load_model_into(&mut m, model);
+        self.model = Some(m);
+        loaded?;
+        let record = burn::optim::OptimizerRecord::load(optim).map_err(|e| {
+            Error::format(
+                optim,
+                None,
+                format!("cannot read the optimizer state: {e:?}"),
+            )
+        })?;
+        let optim = std::mem::replace(&mut self.optim, SgdConfig::new().init());
+        self.optim = optim.load_record(record);
+        Ok(())
+    }
+
+    /// Loads torchvision-layout feature weights into the model (see [`super::pretrained`]).
+    ///
+    /// # Errors
+    /// As [`super::pretrained::load`].
+    pub fn load_pretrained(&mut self, arch: super::arch::Arch, file: &Path) -> Result<String> {
+        let mut m = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let r = super::pretrained::load(&mut m, arch, file);
+        self.model = Some(m);
+        r
+    }
+
+    /// Loads another run's weights (`model.bpk`) into the model: the extractor and every head layer but
+    /// the last, which keeps its fresh weights; returns what was loaded.
+    ///
+    /// # Errors
+    /// A missing file or one whose tensors do not fit (naming the file).
+    pub fn load_init(&mut self, weights: &Path) -> Result<String> {
+        let mut m = self
+            .model
+            .take()
+            .expect("the model is present between steps");
+        let r = load_all_but_last_layer(&mut m, weights);
+        self.model = Some(m);
+        r
+    }
+
+    /// The model without autodiff, for descriptors.
+    pub fn inference_model(&self) -> Branch {
+        self.model().valid()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::arch::Arch;
+
+    fn spec(head: &[usize]) -> ModelSpec {
+        ModelSpec {
+            arch: Arch::Simple1,
+            head: head.to_vec(),
+            input: [8, 32],
+            pool: Some([2, 4]),
+        }
+    }
+
+    fn to_vec(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_to_vec().unwrap()
+    }
+
+    #[test]
+    fn an_init_run_gives_its_extractor_and_head_but_the_last_layer() {
+        let dir = tempfile::tempdir().unwrap();
+        let weights = dir.path().join("model.bpk");
+        // A "classifier" with 3 outputs, and a fresh Siamese branch of another seed with 5.
+        let from = Trainer::new(&spec(&[6, 3]), 0.01, 0.9, 1.0, 7, Compute::Cpu).unwrap();
+        save_model(from.model(), &weights).unwrap();
+        let mut to = Trainer::new(&spec(&[6, 5]), 0.01, 0.9, 1.0, 8, Compute::Cpu).unwrap();
+        let device = super::super::backend::inference();
+        let x = Tensor::<4>::from_data(
+            TensorData::new(
+                (0..2 * 3 * 8 * 32)
+                    .map(|i| (i % 17) as f32 / 17.0)
+                    .collect::<Vec<f32>>(),
+                [2, 3, 8, 32],
+            ),
+            &device,
+        );
+        let before = to_vec(to.inference_model().penultimate(x.clone()));
+        let fresh_last = to_vec(to.inference_model().forward(x.clone()));
+        let report = to.load_init(&weights).unwrap();
+        assert!(report.contains("the last layer drawn afresh"), "{report}");
+        let want = to_vec(from.inference_model().penultimate(x.clone()));
+        let got = to_vec(to.inference_model().penultimate(x.clone()));
+        assert_eq!(
+            got, want,
+            "the extractor and the first head layer are the init run's"
+        );
+        assert_ne!(
+            before, want,
+            "the seeds differ, so the check is not vacuous"
+        );
+        // The last layer kept its fresh weights: the output differs from before only through the
+        // layers below it, so it is not the old output either.
+        let out = to_vec(to.inference_model().forward(x));
+        assert_eq!(out.len(), 2 * 5);
+        assert_ne!(out, fresh_last);
+        // Weights of another extractor are refused, naming the file.
+        let other = ModelSpec {
+            arch: Arch::Simple2,
+            ..spec(&[6, 3])
+        };
+        let simple2 = Trainer::new(&other, 0.01, 0.9, 1.0, 7, Compute::Cpu).unwrap();
+        let wrong = dir.path().join("simple2.bpk");
+        save_model(simple2.model(), &wrong).unwrap();
+        let e = to.load_init(&wrong).unwrap_err().to_string();
+        assert!(e.contains("simple2.bpk"), "{e}");
+    }
+}
