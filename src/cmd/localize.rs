@@ -5,7 +5,7 @@ use crate::cli::args::{DeviceArg, parse_size};
 use crate::cli::{GlobalArgs, print_json};
 use clap::Args;
 use coldforge::localize::metrics::Summary;
-use coldforge::localize::run::{self, Options, Report};
+use coldforge::localize::run::{self, LocalizeReport, Options};
 use coldforge::omni::{Calibration, Filter, FrameUnwrapper};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -89,7 +89,7 @@ pub fn run(args: &LocalizeArgs, global: &GlobalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_report(report: &Report, out: &Path) {
+fn print_report(report: &LocalizeReport, out: &Path) {
     let m = |v: f64| format!("{v:.4} m");
     let pct = |v: f64| format!("{:.1} %", 100.0 * v);
     println!(

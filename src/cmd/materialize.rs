@@ -70,7 +70,7 @@ pub struct MaterializeArgs {
 struct Summary<'a> {
     images_per_second: f64,
     out: &'a Path,
-    report: dataset::Report,
+    report: dataset::MaterializeReport,
     samples: usize,
     seconds: f64,
     shards: usize,

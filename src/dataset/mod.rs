@@ -21,7 +21,7 @@ pub use keys::{KEYS_FILE, KeyTable};
 pub use read::{parse_index, read_config, read_index};
 pub use sources::load_sources;
 pub use verify::{Problem, verify, verify_until};
-pub use write::{KEEP_SOURCES_BYTES, Report, materialize, regenerate, write_index};
+pub use write::{KEEP_SOURCES_BYTES, MaterializeReport, materialize, regenerate, write_index};
 
 use crate::manifest::FrameRecord;
 use crate::plan::Plan;

@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What a run did.
 #[derive(Debug, Clone, Serialize)]
-pub struct Report {
+pub struct MaterializeReport {
     /// Shards written now.
     pub written: usize,
     /// Shards found complete and kept (their sidecar's config, size and SHA-256 checked).
@@ -227,7 +227,7 @@ impl Request {
 #[derive(Debug)]
 pub struct Materialized {
     /// The run's report.
-    pub report: Report,
+    pub report: MaterializeReport,
     /// The folder's config.
     pub config: Config,
     /// Source images.
@@ -291,7 +291,7 @@ pub fn materialize_request(
 
 /// Writes the shards of `worker` (k, n) — all of them for (0, 1) — skipping complete ones, and, when every
 /// shard is there, `index.json`. Once `stop` is set (a signal), the shard in hand is finished and the run
-/// returns early ([`Report::interrupted`]).
+/// returns early ([`MaterializeReport::interrupted`]).
 ///
 /// # Errors
 /// Another dataset in `out`, a source or encoder failure, a write failure (naming the file).
@@ -302,7 +302,7 @@ pub fn materialize(
     worker: (usize, usize),
     progress: &dyn Progress,
     stop: &AtomicBool,
-) -> Result<Report> {
+) -> Result<MaterializeReport> {
     materialize_keeping(
         out,
         config,
@@ -323,7 +323,7 @@ fn materialize_keeping(
     progress: &dyn Progress,
     stop: &AtomicBool,
     keep_bytes: u64,
-) -> Result<Report> {
+) -> Result<MaterializeReport> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     // The folder's own config: this one, or an older folder's with its order.
     let config = &claim(out, config)?;
@@ -342,7 +342,7 @@ fn materialize_keeping(
         "materialize",
         (mine.len() * config.shard_size).min(config.total()) as u64,
     );
-    let mut report = Report {
+    let mut report = MaterializeReport {
         written: 0,
         kept: 0,
         repaired: Vec::new(),
@@ -723,7 +723,11 @@ mod tests {
     }
 
     /// [`materialize`] as the only worker, silently, never stopped.
-    fn materialize_alone(out: &Path, config: &Config, sources: &[Source]) -> Result<Report> {
+    fn materialize_alone(
+        out: &Path,
+        config: &Config,
+        sources: &[Source],
+    ) -> Result<MaterializeReport> {
         materialize(
             out,
             config,

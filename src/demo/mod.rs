@@ -8,7 +8,7 @@ pub mod report;
 
 use crate::evaluate::PairEval;
 use crate::experiment::{self, Layout, PaperTable, Protocol};
-use crate::localize::run::Report as LocalizeReport;
+use crate::localize::run::LocalizeReport;
 use crate::sets::Summary as SetsSummary;
 use crate::train::config::TrainConfig;
 use crate::train::rundir::RunDir;
@@ -42,7 +42,7 @@ pub struct Facts {
     /// The Siamese network on training set 1: its eval.json.
     pub eval: PairEval,
     /// The comparison table (experiment.json of the demo folder).
-    pub experiment: experiment::Report,
+    pub experiment: experiment::ExperimentReport,
     /// localize/localize.json.
     pub localize: LocalizeReport,
     /// The demo folder.

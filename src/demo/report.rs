@@ -4,7 +4,7 @@
 
 use super::{Facts, shell_line};
 use crate::localize::metrics::Summary;
-use crate::localize::run::{Report as LocalizeReport, file_part};
+use crate::localize::run::{LocalizeReport, file_part};
 use crate::sets::Summary as SetsSummary;
 use std::fmt::Write as _;
 use std::path::Path;

@@ -12,7 +12,7 @@ pub mod report;
 
 pub use cells::{Cell, Init, PaperTable, Protocol, Training};
 pub use prepare::Layout;
-pub use report::Report;
+pub use report::ExperimentReport;
 
 use crate::pipeline::Step;
 use crate::stages::{Describe, Runner, Stage, StepRunner};
@@ -51,7 +51,7 @@ pub fn run(
     run_step: &mut StepRunner<'_, Step>,
     describe: &Describe<'_, Step>,
     say: &dyn Fn(&str),
-) -> Result<Report> {
+) -> Result<ExperimentReport> {
     crate::files::create_dir(&o.layout.out)?;
     let mut runner = Runner::new(run_step, describe, say, o.fresh, o.layout.at("stages.json"));
     run_with(o, &mut runner, say)
@@ -65,7 +65,7 @@ pub fn run_with(
     o: &Options,
     runner: &mut Runner<'_, '_, Step>,
     say: &dyn Fn(&str),
-) -> Result<Report> {
+) -> Result<ExperimentReport> {
     o.recipe.check()?;
     let started = Instant::now();
     let l = &o.layout;
@@ -100,7 +100,8 @@ pub fn run_with(
     }
     let localized: Vec<&Cell> = cells.iter().filter(|c| c.localize).collect();
     runner.stage(localize_stage(l, &localized))?;
-    let report = report::Report::gather(o, &recipe, sizing, &cells, started, runner.log.clone())?;
+    let report =
+        report::ExperimentReport::gather(o, &recipe, sizing, &cells, started, runner.log.clone())?;
     report.write(&l.out)?;
     Ok(report)
 }

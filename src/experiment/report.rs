@@ -7,7 +7,7 @@ use super::cells::{Cell, PaperTable, Protocol, Training};
 use super::{Options, paper};
 use crate::Result;
 use crate::evaluate::PairEval;
-use crate::localize::run::Report as LocalizeReport;
+use crate::localize::run::LocalizeReport;
 use crate::stages::{StageLog, shell_line};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -68,7 +68,7 @@ pub struct CellResult {
 
 /// experiment.json.
 #[derive(Debug, Clone, Serialize)]
-pub struct Report {
+pub struct ExperimentReport {
     /// Format tag.
     pub format: &'static str,
     /// The building.
@@ -94,7 +94,7 @@ pub struct Report {
 
 const CONDITIONS: [&str; 3] = ["cloudy", "night", "sunny"];
 
-impl Report {
+impl ExperimentReport {
     /// Reads every cell's results back and lays out the tables.
     ///
     /// # Errors
@@ -106,7 +106,7 @@ impl Report {
         cells: &[Cell],
         started: Instant,
         stages: Vec<StageLog>,
-    ) -> Result<Report> {
+    ) -> Result<ExperimentReport> {
         let l = &o.layout;
         let localize = LocalizeReport::read(&l.at("localize/localize.json"))?;
         let errors = |method: &str| -> Option<[f64; 3]> {
@@ -210,7 +210,7 @@ impl Report {
             });
         }
         let sets: crate::sets::Summary = crate::files::read_json(&l.at("sets/sets.json"))?;
-        Ok(Report {
+        Ok(ExperimentReport {
             format: crate::formats::EXPERIMENT,
             building: l.building.clone(),
             synthetic: l.building.join("synth.json").is_file(),
@@ -511,7 +511,7 @@ mod tests {
 
     #[test]
     fn the_standing_names_every_condition_a_network_is_not_ahead_in() {
-        let report = Report {
+        let report = ExperimentReport {
             format: crate::formats::EXPERIMENT,
             building: "b".into(),
             synthetic: true,

@@ -1,6 +1,6 @@
 //! The localization pipeline behind `coldforge localize`: read the map and test sets, describe them with
 //! every method (trained models and baselines), localize each query, and write `localize.json`,
-//! `queries.csv` and the pictures. The report is typed ([`Report`]), so that the command prints it and the
+//! `queries.csv` and the pictures. The report is typed ([`LocalizeReport`]), so that the command prints it and the
 //! demo's report reads it by field.
 
 use super::describe::{Method, Origin};
@@ -101,7 +101,7 @@ pub struct MethodReport {
 
 /// `localize.json` (`schemas/localize.schema.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Report {
+pub struct LocalizeReport {
     /// [`FORMAT`].
     pub format: String,
     /// The visual map.
@@ -120,13 +120,13 @@ pub struct Report {
     pub warnings: Vec<String>,
 }
 
-impl Report {
+impl LocalizeReport {
     /// Reads a `localize.json`, checking its format tag.
     ///
     /// # Errors
     /// An unreadable file, not this format.
-    pub fn read(path: &Path) -> Result<Report> {
-        let report: Report = crate::files::read_json(path)?;
+    pub fn read(path: &Path) -> Result<LocalizeReport> {
+        let report: LocalizeReport = crate::files::read_json(path)?;
         crate::formats::check_readable(
             path,
             &report.format,
@@ -260,7 +260,7 @@ fn methods(opts: &Options) -> Result<Vec<Method>> {
 /// # Errors
 /// Nothing to localize with; a bad or empty set; a test room the map lacks; two sets or methods of one
 /// name; an image that cannot be loaded; a write failure.
-pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
+pub fn run(opts: &Options, progress: &dyn Progress) -> Result<LocalizeReport> {
     if opts.models.is_empty() && opts.descriptors.is_empty() {
         return Err(Error::invalid(
             "nothing to localize with: give ⟨model⟩ RUNDIR and/or ⟨descriptor⟩ hog,gist",
@@ -319,7 +319,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
         )?;
     }
     crate::manifest::write_csv(&opts.out.join("queries.csv"), &QUERY_COLUMNS, rows)?;
-    let report = Report {
+    let report = LocalizeReport {
         format: FORMAT.into(),
         map: info(&map),
         tests: tests.iter().map(info).collect(),
@@ -335,7 +335,7 @@ pub fn run(opts: &Options, progress: &dyn Progress) -> Result<Report> {
 /// A rerun into a folder with other methods: the pictures of the methods the last run's localize.json
 /// names and this run does not are removed, so the folder's pictures are its report's.
 fn remove_stale_pictures(out: &Path, methods: &[Method]) -> Result<()> {
-    let Ok(old) = Report::read(&out.join("localize.json")) else {
+    let Ok(old) = LocalizeReport::read(&out.join("localize.json")) else {
         return Ok(());
     };
     for m in old.methods {

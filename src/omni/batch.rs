@@ -43,7 +43,7 @@ pub struct Options {
 
 /// What a run did.
 #[derive(Debug, Clone, Serialize)]
-pub struct Report {
+pub struct UnwrapReport {
     /// Panoramas written now.
     pub written: usize,
     /// Panoramas already there (kept).
@@ -246,7 +246,7 @@ fn check_reuse(o: &Options, jobs: &[Job], wanted: &Unwrapping) -> Result<()> {
 /// # Errors
 /// No images, an unreadable manifest or first image, a calibration that does not fit the images, a write
 /// failure of a manifest.
-pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
+pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<UnwrapReport> {
     crate::files::create_dir(&o.out)?;
     let (frames, jobs) = match &o.inputs {
         Inputs::Manifest(csv) => {
@@ -335,7 +335,7 @@ pub fn unwrap_all(o: &Options, progress: &dyn Progress) -> Result<Report> {
                 }),
         )?;
     }
-    Ok(Report {
+    Ok(UnwrapReport {
         written: jobs.len() - skipped - failures.len(),
         skipped,
         failed: failures.len(),
