@@ -144,13 +144,8 @@ impl Trainer {
     /// A write failure.
     pub fn save(&self, model: &Path, optim: &Path) -> Result<()> {
         save_model(self.model(), model)?;
-        self.optim.to_record().save(optim).map_err(|e| {
-            Error::format(
-                optim,
-                None,
-                format!("cannot save the optimizer state: {e:?}"),
-            )
-        })
+        let bytes = in_name_order(self.optim.to_record(), optim)?;
+        crate::files::write_atomic(optim, &bytes)
     }
 
     /// Loads weights and optimizer state saved by [`Trainer::save`].
@@ -210,6 +205,43 @@ impl Trainer {
     pub fn inference_model(&self) -> Branch {
         self.model().valid()
     }
+}
+
+/// The optimizer state's burnpack bytes with its tensors in name order. burn-optim lists them in its
+/// hash map's order, which changes from one process to the next; in name order the same run gives the
+/// same bytes (the reader finds tensors by name, so the order means nothing else).
+fn in_name_order(record: burn::optim::OptimizerRecord, path: &Path) -> Result<Vec<u8>> {
+    let cannot =
+        |e: String| Error::format(path, None, format!("cannot save the optimizer state: {e}"));
+    let bytes = record.into_bytes().map_err(|e| cannot(format!("{e:?}")))?;
+    let reader = burn_pack::Reader::from_bytes(bytes).map_err(|e| cannot(e.to_string()))?;
+    let (scalars, metadata) = (reader.scalars().clone(), reader.metadata().clone());
+    let mut tensors = reader
+        .into_tensors()
+        .and_then(|all| {
+            all.into_iter()
+                .map(burn_pack::Tensor::into_parts)
+                .collect::<std::result::Result<Vec<_>, _>>()
+        })
+        .map_err(|e| cannot(e.to_string()))?;
+    tensors.sort_by(|a, b| a.0.cmp(&b.0));
+    let tensors = tensors
+        .into_iter()
+        .map(|(name, dtype, shape, id, bytes)| {
+            burn_pack::Tensor::new(name, dtype, shape, id, bytes)
+        })
+        .collect();
+    let mut writer = burn_pack::Writer::new(tensors);
+    for (key, value) in &scalars {
+        writer = writer.with_scalar(key, *value);
+    }
+    for (key, value) in &metadata {
+        writer = writer.with_metadata(key, value);
+    }
+    Ok(writer
+        .into_bytes()
+        .map_err(|e| cannot(e.to_string()))?
+        .to_vec())
 }
 
 #[cfg(test)]
@@ -277,5 +309,69 @@ mod tests {
         save_model(simple2.model(), &wrong).unwrap();
         let e = to.load_init(&wrong).unwrap_err().to_string();
         assert!(e.contains("simple2.bpk"), "{e}");
+    }
+
+    #[test]
+    fn an_optimizer_state_is_saved_in_name_order_whatever_order_it_is_held_in() {
+        let n = 2;
+        let pixels = |k: usize| -> Vec<f32> {
+            (0..n * 3 * 8 * 32)
+                .map(|i| ((i * k) % 13) as f32 / 13.0)
+                .collect()
+        };
+        let batch = Batch {
+            a: pixels(3),
+            b: pixels(5),
+            labels: vec![0.0, 1.0],
+            len: n,
+            skipped: Vec::new(),
+        };
+        let input = InputSpec {
+            h: 8,
+            w: 32,
+            imagenet: false,
+            skip_bad: false,
+        };
+        let mut t = Trainer::new(&spec(&[6, 3]), 0.01, 0.9, 1.0, 7, Compute::Cpu).unwrap();
+        t.step(&batch, input);
+        // The same state laid out in two orders, as burn-optim's hash map may hold it.
+        let bytes = t.optim.to_record().into_bytes().unwrap();
+        let reader = burn_pack::Reader::from_bytes(bytes).unwrap();
+        let scalars = reader.scalars().clone();
+        let metadata = reader.metadata().clone();
+        let parts: Vec<_> = reader
+            .into_tensors()
+            .unwrap()
+            .into_iter()
+            .map(|t| t.into_parts().unwrap())
+            .collect();
+        assert!(parts.len() > 2, "momentum for every parameter");
+        let laid_out = |reverse: bool| {
+            let mut parts = parts.clone();
+            if reverse {
+                parts.reverse();
+            }
+            let tensors = parts
+                .into_iter()
+                .map(|(name, dtype, shape, id, bytes)| {
+                    burn_pack::Tensor::new(name, dtype, shape, id, bytes)
+                })
+                .collect();
+            let mut w = burn_pack::Writer::new(tensors);
+            for (k, v) in &scalars {
+                w = w.with_scalar(k, *v);
+            }
+            for (k, v) in &metadata {
+                w = w.with_metadata(k, v);
+            }
+            w.into_bytes().unwrap()
+        };
+        let (forward, backward) = (laid_out(false), laid_out(true));
+        assert_ne!(forward[..], backward[..], "the two layouts differ");
+        let saved = |bytes| {
+            let record = burn::optim::OptimizerRecord::from_bytes(bytes).unwrap();
+            in_name_order(record, Path::new("optim.bpk")).unwrap()
+        };
+        assert_eq!(saved(forward), saved(backward));
     }
 }
