@@ -121,9 +121,12 @@ pub fn export(run: &Path, epoch: Option<usize>, out: &Path) -> Result<Exported> 
         .metadata("format", crate::formats::EXPORT)
         .metadata("arch", arch.name());
     // On an error the temporary goes with `file`.
-    branch
-        .save_into(&mut store)
-        .map_err(|e| Error::invalid(format!("cannot write {}: {e}", out.display())))?;
+    branch.save_into(&mut store).map_err(|e| {
+        Error::io(
+            out,
+            std::io::Error::other(format!("cannot write the weights: {e}")),
+        )
+    })?;
     let tensors = read_header(&tmp)?;
     file.commit()?;
     let values = tensors
