@@ -2,13 +2,13 @@
 //! room classifier's accuracy per test set, lighting condition and room against the majority-room share
 //! (`classify-eval.json`). Both return typed reports that the command prints and the demo reads.
 
+use crate::loader::Images;
 use crate::localize::places::PlaceSet;
 use crate::manifest::Table;
 use crate::progress::Progress;
 use crate::train::arch::Arch;
 use crate::train::backend::Compute;
 use crate::train::config::TrainConfig;
-use crate::train::data::Images;
 use crate::train::eval::{self, Layer, RoomEval, descriptors_of};
 use crate::train::rundir::RunDir;
 use crate::{Error, Result};

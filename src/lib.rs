@@ -22,6 +22,7 @@ pub mod geom;
 pub mod image_io;
 pub mod ingest;
 pub mod jpeg;
+pub mod loader;
 pub mod localize;
 pub mod manifest;
 pub mod omni;

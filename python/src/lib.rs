@@ -6,9 +6,9 @@
 
 use coldforge::augment;
 use coldforge::dataset::{self, KeyTable};
+use coldforge::loader::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
 use coldforge::pairs::{self, Pool, Task};
 use coldforge::plan;
-use coldforge::train::data::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
 use pyo3::buffer::PyBuffer;
 use pyo3::exceptions::{
     PyFileNotFoundError, PyInterruptedError, PyKeyError, PyOSError, PyTypeError, PyValueError,

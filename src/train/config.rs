@@ -1,9 +1,9 @@
 //! What a run trains, on what, and how (`TrainConfig`, recorded in config.json): the data, the
 //! objective, the model, the schedule.
 
-use super::data::{Images, InputSpec};
 use super::spec::ModelSpec;
 use crate::Result;
+use crate::loader::{Images, InputSpec};
 use crate::pairs::{Pool, Task};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;

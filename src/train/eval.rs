@@ -3,9 +3,9 @@
 //! pairs, balanced ((same + different) / 2: the paper's "global accuracy" in every row of its tables) and
 //! pooled over all pairs; the thresholds that maximise each of the last two; and ROC AUC.
 
-use super::data::{Images, InputSpec, to_input};
 use super::model::Branch;
 use crate::Result;
+use crate::loader::{Images, InputSpec, to_input};
 use crate::progress::Progress;
 use burn::prelude::*;
 use image::RgbImage;

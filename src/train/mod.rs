@@ -8,7 +8,6 @@ pub mod arch;
 pub mod backend;
 pub mod commit;
 pub mod config;
-pub mod data;
 pub mod eval;
 pub mod export;
 pub mod footprint;

@@ -4,10 +4,12 @@
 
 use super::commit::Commit;
 use super::config::{Objective, TrainConfig};
-use super::data::{Images, Loader};
 use super::rundir::{RunDir, RunState};
 use super::trainer::Trainer;
 use super::weights::save_model;
+use crate::loader::{
+    Batches, Dtype, ImageBatches, Images, PairBatches, Part, Ring, epoch_pairs, image_order,
+};
 use crate::pairs::{PairConfig, PairSampler, Pool};
 use crate::{Error, Result};
 use serde::Serialize;
@@ -96,31 +98,32 @@ pub fn train(
         let epoch = state.epochs_done;
         let started = Instant::now();
         let skip = state.steps_done * config.batch;
-        let mut loader = match config.objective {
-            Objective::Siamese => Loader::start(
+        let batches: Box<dyn Batches> = match config.objective {
+            Objective::Siamese => Box::new(PairBatches::new(
                 Arc::clone(&sampler),
                 Arc::clone(&images),
-                epoch as u64,
-                skip,
+                epoch_pairs(&sampler, epoch as u64, Part::whole(config.batch), skip),
                 config.batch,
                 config.input(),
-                3,
-            ),
-            Objective::Classify => Loader::start_images(
-                Arc::clone(&sampler),
-                Arc::clone(&images),
-                super::data::image_order(
+                Dtype::F32,
+            )),
+            Objective::Classify => {
+                let order = image_order(
                     sampler.first().len(),
                     config.pairs_per_epoch,
                     config.seed,
                     epoch as u64,
-                ),
-                skip,
-                config.batch,
-                config.input(),
-                3,
-            ),
+                );
+                Box::new(ImageBatches::new(
+                    Arc::clone(&sampler),
+                    Arc::clone(&images),
+                    order.get(skip..).unwrap_or(&[]).to_vec(),
+                    config.batch,
+                    config.input(),
+                ))
+            }
         };
+        let mut loader = Ring::start(batches, loader_threads(), 3);
         // The epoch's sums so far: a resumed epoch continues those of its first part.
         let mut sums = state.partial.unwrap_or_default();
         let mut steps = 0usize;
@@ -166,8 +169,9 @@ pub fn train(
                 break;
             }
         }
-        sums.waited += loader.waited.as_secs_f64();
-        sums.idle += loader.finish()?.as_secs_f64();
+        sums.waited += loader.waited().as_secs_f64();
+        sums.idle += loader.idle().as_secs_f64();
+        drop(loader);
         sums.seconds += started.elapsed().as_secs_f64();
         if !interrupted && state.steps_done + steps != steps_per_epoch {
             // The loader ended early without an error of its own: never an epoch marked done short.
@@ -293,4 +297,10 @@ fn with_rows<const N: usize>(
     }
     w.into_inner()
         .map_err(|e| Error::format(path, None, e.to_string()))
+}
+
+/// The loader's worker threads: one per core (each makes whole batches; the model's step runs between
+/// them on burn's own threads).
+fn loader_threads() -> usize {
+    std::thread::available_parallelism().map_or(2, std::num::NonZero::get)
 }

@@ -5,11 +5,11 @@
 use super::arch::Arch;
 use super::backend::Compute;
 use super::config::{DataSpec, Objective, TrainConfig};
-use super::data::Images;
 use super::run;
 use super::rundir::{RunDir, RunState};
 use super::spec::{ModelSpec, head_text, parse_head, pool_text};
 use super::trainer::Trainer;
+use crate::loader::Images;
 use crate::pairs::{PairSampler, Pool, Task};
 use crate::{Error, Result};
 use std::path::PathBuf;

@@ -2,10 +2,10 @@
 //! random inputs. `coldforge bench train` reports it; `coldforge experiment --budget` sizes its runs by it.
 
 use super::backend::Compute;
-use super::data::{Batch, InputSpec};
 use super::spec::ModelSpec;
 use super::trainer::Trainer;
 use crate::Result;
+use crate::loader::{Batch, InputSpec};
 
 /// A timed training step.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,8 +48,8 @@ pub fn time_step(
             .collect::<Vec<f32>>()
     };
     let data = Batch {
-        a: pixels(),
-        b: pixels(),
+        a: crate::loader::Pixels::F32(pixels()),
+        b: crate::loader::Pixels::F32(pixels()),
         labels: (0..batch).map(|i| (i % 2) as f32).collect(),
         len: batch,
         skipped: Vec::new(),

@@ -3,11 +3,11 @@
 
 use super::backend::Compute;
 use super::config::Objective;
-use super::data::{Batch, InputSpec};
 use super::loss::contrastive;
 use super::model::Branch;
 use super::spec::ModelSpec;
 use super::weights::{load_all_but_last_layer, load_model_into, save_model};
+use crate::loader::{Batch, InputSpec};
 use crate::{Error, Result};
 use burn::nn::loss::CrossEntropyLossConfig;
 use burn::optim::{GradientsParams, ModuleOptimizer, SgdConfig, momentum::MomentumConfig};
@@ -87,7 +87,16 @@ impl Trainer {
     /// One step on a batch; returns the batch's mean loss.
     pub fn step(&mut self, batch: &Batch, input: InputSpec) -> f32 {
         let shape = [batch.len, 3, input.h, input.w];
-        let a = Tensor::<4>::from_data(TensorData::new(batch.a.clone(), shape), &self.device);
+        let floats = |pixels: Option<&[f32]>| {
+            pixels
+                .expect("the trainer's loader makes float batches")
+                .to_vec()
+        };
+        let per = input.per_image();
+        let a = Tensor::<4>::from_data(
+            TensorData::new(floats(batch.a_f32(per)), shape),
+            &self.device,
+        );
         if self.objective == Objective::Classify {
             let rooms: Vec<i64> = batch.labels.iter().map(|&l| l as i64).collect();
             let targets =
@@ -104,7 +113,10 @@ impl Trainer {
             self.model = Some(self.optim.step(self.lr, model, grads));
             return value;
         }
-        let b = Tensor::<4>::from_data(TensorData::new(batch.b.clone(), shape), &self.device);
+        let b = Tensor::<4>::from_data(
+            TensorData::new(floats(batch.b_f32(per)), shape),
+            &self.device,
+        );
         let y = Tensor::<1>::from_data(
             TensorData::new(batch.labels.clone(), [batch.len]),
             &self.device,
@@ -320,8 +332,8 @@ mod tests {
                 .collect()
         };
         let batch = Batch {
-            a: pixels(3),
-            b: pixels(5),
+            a: crate::loader::Pixels::F32(pixels(3)),
+            b: crate::loader::Pixels::F32(pixels(5)),
             labels: vec![0.0, 1.0],
             len: n,
             skipped: Vec::new(),
