@@ -28,6 +28,7 @@ __all__ = [
     "Shards",
     "PairSampler",
     "PairDataset",
+    "PairLoader",
     "Recipe",
     "Plan",
     "Images",
@@ -421,3 +422,137 @@ class PairDataset:
             f"coldforge.PairDataset({self.source!r}, task={self._sampler_args['task']!r}, "
             f"epoch={self.epoch}, size={self.size}, pairs={self._len})"
         )
+
+
+class PairLoader:
+    """Batches of labelled pairs made by coldforge's own threads — the loader `coldforge train` runs —
+    and handed to the training loop without a copy: no DataLoader, no worker processes.
+
+        loader = coldforge.PairLoader("shards", task="pose", batch_size=16, size=(128, 512), dtype="uint8")
+        for epoch in range(epochs):
+            loader.set_epoch(epoch)
+            for a, b, label in loader:   # N x 3 x H x W (torch tensors with as_tensor=True), N float32
+                ...
+
+    The same pairs and labels, in the same order, as `PairSampler(...).epoch(epoch)` and `PairDataset`
+    with the same arguments (with `rank` / `world_size`: every `world_size`-th pair from the `rank`-th,
+    the ranks' parts disjoint and together the epoch). A batch is the same whatever `threads` and
+    `prefetch` are. The arrays lie in the loader's memory: a batch's buffer is reused once every array
+    over it is gone, and one kept longer (appended to a list, say) keeps its buffer, the loader making
+    another. An error in a loader thread (a damaged shard, a missing file) is raised at the batch it
+    belongs to. Leaving the loop, `del`, an exception or Ctrl-C stops the threads (docs/python.md).
+    """
+
+    def __init__(
+        self,
+        source: "str | _os.PathLike[str]",
+        task: str = "room",
+        same: float = 0.5,
+        seed: int = 0,
+        epoch: int = 0,
+        batch_size: int = 16,
+        size: Tuple[int, int] = (128, 512),
+        dtype: str = "float32",
+        imagenet: bool = False,
+        plan: Optional[str] = None,
+        plan_seed: int = 1,
+        kb: Optional[float] = None,
+        count: Optional[int] = None,
+        rank: int = 0,
+        world_size: int = 1,
+        drop_last: bool = False,
+        threads: Optional[int] = None,
+        prefetch: int = 2,
+        as_tensor: bool = True,
+        skip_bad_samples: bool = False,
+    ) -> None:
+        self.source = _os.fspath(source)
+        self.size = (_positive("size[0]", size[0]), _positive("size[1]", size[1]))
+        self.batch_size = _positive("batch_size", batch_size)
+        self.dtype = dtype
+        self.as_tensor = as_tensor
+        #: With `skip_bad_samples`, the (key, error) of each image left out so far.
+        self.skipped: List[Tuple[str, str]] = []
+        self._native = _native.PairLoader(
+            self.source,
+            task,
+            _share("same", same),
+            _nonnegative("seed", seed),
+            _nonnegative("epoch", epoch),
+            self.batch_size,
+            self.size,
+            dtype,
+            bool(imagenet),
+            plan,
+            _nonnegative("plan_seed", plan_seed),
+            kb,
+            None if count is None else _positive("count", count),
+            _nonnegative("rank", rank),
+            _positive("world_size", world_size),
+            bool(drop_last),
+            None if threads is None else _positive("threads", threads),
+            _positive("prefetch", prefetch),
+            bool(skip_bad_samples),
+        )
+        self._torch = None
+        if as_tensor:
+            import torch
+
+            self._torch = torch
+
+    def set_epoch(self, epoch: int) -> None:
+        """Moves to epoch `epoch`: the next iteration gives its pairs."""
+        self._native.set_epoch(_nonnegative("epoch", epoch))
+
+    @property
+    def epoch(self) -> int:
+        """The current epoch."""
+        return self._native.epoch
+
+    @property
+    def k_b(self) -> float:
+        """The sampler's K_b (metres)."""
+        return self._native.k_b
+
+    def __len__(self) -> int:
+        """Batches of an epoch for this rank."""
+        return len(self._native)
+
+    def pairs(self) -> List[Tuple[str, str, float]]:
+        """(a_key, b_key, label) of this rank's pairs of the current epoch, in batch order."""
+        return self._native.pairs()
+
+    def buffers(self) -> int:
+        """Batch buffers the running epoch has made: the prefetch depth plus those still held."""
+        return self._native.buffers()
+
+    def __iter__(self) -> Iterator[tuple]:
+        native = self._native
+        native.start()
+        h, w = self.size
+        dtype = _np.uint8 if self.dtype == "uint8" else _np.float32
+        try:
+            while True:
+                made = native.next_batch()
+                if made is None:
+                    return
+                a, b, labels, n, skipped = made
+                if skipped:
+                    import warnings
+
+                    self.skipped.extend(skipped)
+                    for key, error in skipped:
+                        warnings.warn(f"coldforge: left out of the batch (skip_bad_samples): {key}: {error}", stacklevel=2)
+                a = _np.frombuffer(a, dtype=dtype).reshape(n, 3, h, w)
+                b = _np.frombuffer(b, dtype=dtype).reshape(n, 3, h, w)
+                labels = _np.frombuffer(labels, dtype=_np.float32)
+                if self._torch is not None:
+                    t = self._torch.from_numpy
+                    a, b, labels = t(a), t(b), t(labels)
+                yield a, b, labels
+        finally:
+            # A loop left early, an exception in it, or the generator collected: the threads stop.
+            native.stop()
+
+    def __repr__(self) -> str:
+        return f"coldforge.PairLoader({self.source!r}, epoch={self.epoch}, batch_size={self.batch_size}, batches={len(self)})"

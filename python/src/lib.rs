@@ -6,7 +6,7 @@
 
 use coldforge::augment;
 use coldforge::dataset::{self, KeyTable};
-use coldforge::loader::{Images as LibImages, to_input, to_input_into, to_input_u8_into};
+use coldforge::loader::{self, Images as LibImages, to_input, to_input_into, to_input_u8_into};
 use coldforge::pairs::{self, Pool, Task};
 use coldforge::plan;
 use pyo3::buffer::PyBuffer;
@@ -639,6 +639,317 @@ impl PairSampler {
     }
 }
 
+/// A batch's memory, lent to Python: NumPy arrays read it in place, and the loader reuses it once
+/// every array over it is gone.
+#[pyclass(module = "coldforge._native", frozen)]
+struct BatchMemory {
+    batch: std::sync::Arc<LentBatch>,
+    /// 0: first images, 1: second images, 2: labels.
+    part: u8,
+    /// Bytes of one image.
+    per: usize,
+}
+
+/// A lent batch that Python may write into through its arrays (it is theirs alone until they go).
+struct LentBatch(std::cell::UnsafeCell<loader::Lent>);
+
+// SAFETY: the batch is touched only through the raw pointers Python's arrays hold, after the loader
+// handed it over; Rust reads nothing of it until the last `BatchMemory` drops it.
+unsafe impl Sync for LentBatch {}
+unsafe impl Send for LentBatch {}
+
+impl BatchMemory {
+    /// The part's bytes in use: (pointer, length).
+    fn span(&self) -> (*mut u8, usize) {
+        // SAFETY: see `LentBatch`.
+        let batch = unsafe { &mut *self.batch.0.get() };
+        let len = batch.len;
+        let labels = batch.labels.len();
+        let (whole, used): (&mut [u8], usize) = match self.part {
+            0 => (batch.a.as_bytes_mut(), len * self.per),
+            1 => (batch.b.as_bytes_mut(), len * self.per),
+            _ => (bytemuck::cast_slice_mut(&mut batch.labels[..]), labels * 4),
+        };
+        (whole.as_mut_ptr(), used.min(whole.len()))
+    }
+}
+
+#[pymethods]
+impl BatchMemory {
+    unsafe fn __getbuffer__(
+        slf: Bound<'_, Self>,
+        view: *mut pyo3::ffi::Py_buffer,
+        flags: std::os::raw::c_int,
+    ) -> PyResult<()> {
+        let (ptr, len) = slf.get().span();
+        // SAFETY: `view` is CPython's; the memory lives as long as `slf`, which the view references.
+        let filled = unsafe {
+            pyo3::ffi::PyBuffer_FillInfo(
+                view,
+                slf.as_ptr(),
+                ptr.cast(),
+                len as pyo3::ffi::Py_ssize_t,
+                0,
+                flags,
+            )
+        };
+        if filled == -1 {
+            return Err(PyErr::fetch(slf.py()));
+        }
+        Ok(())
+    }
+
+    unsafe fn __releasebuffer__(&self, _view: *mut pyo3::ffi::Py_buffer) {}
+}
+
+/// Batches of labelled pairs made by the library's threads (the trainer's own loader), handed to
+/// Python without a copy. `coldforge.PairLoader` wraps it.
+#[pyclass(module = "coldforge._native")]
+struct PairLoader {
+    sampler: std::sync::Arc<pairs::PairSampler>,
+    images: std::sync::Arc<(LibImages, Option<LibImages>)>,
+    k_b_from: String,
+    epoch: u64,
+    input: loader::InputSpec,
+    dtype: loader::Dtype,
+    part: loader::Part,
+    threads: usize,
+    prefetch: usize,
+    /// The running epoch's ring.
+    ring: Option<loader::Ring<loader::PairBatches>>,
+}
+
+#[pymethods]
+impl PairLoader {
+    #[new]
+    #[pyo3(signature = (source, task, same, seed, epoch, batch_size, size, dtype, imagenet, plan, plan_seed, kb, count, rank, world_size, drop_last, threads, prefetch, skip_bad_samples))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        source: PathBuf,
+        task: &str,
+        same: f64,
+        seed: u64,
+        epoch: u64,
+        batch_size: usize,
+        size: (usize, usize),
+        dtype: &str,
+        imagenet: bool,
+        plan: Option<&str>,
+        plan_seed: u64,
+        kb: Option<f64>,
+        count: Option<usize>,
+        rank: usize,
+        world_size: usize,
+        drop_last: bool,
+        threads: Option<usize>,
+        prefetch: usize,
+        skip_bad_samples: bool,
+    ) -> PyResult<Self> {
+        let task = match task {
+            "room" => Task::Room,
+            "pose" => Task::Pose,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "task `{other}`: use \"room\" or \"pose\""
+                )));
+            }
+        };
+        let dtype = match dtype {
+            "float32" => loader::Dtype::F32,
+            "uint8" if imagenet => {
+                return Err(PyValueError::new_err(
+                    "imagenet=True normalises to floats: give dtype='float32' with it",
+                ));
+            }
+            "uint8" => loader::Dtype::U8,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "dtype {other:?}: give 'float32' or 'uint8'"
+                )));
+            }
+        };
+        let (h, w) = check_size(size)?;
+        let part = loader::Part {
+            rank,
+            world_size,
+            batch: batch_size,
+            drop_last,
+        };
+        part.check().map_err(py_err)?;
+        if prefetch == 0 || threads == Some(0) {
+            return Err(PyValueError::new_err(
+                "threads and prefetch: give at least 1 (threads=None: one per core)",
+            ));
+        }
+        let (images, pool) = open_images(&source, plan, plan_seed)?;
+        let request = pairs::list::PairRequest {
+            task,
+            same,
+            kb,
+            count,
+            seed,
+            allow_self: false,
+        };
+        let drawn = py
+            .detach(|| request.sampler(&source, pool, None))
+            .map_err(py_err)?;
+        Ok(PairLoader {
+            sampler: std::sync::Arc::new(drawn.sampler),
+            images: std::sync::Arc::new((images, None)),
+            k_b_from: drawn.k_b_from,
+            epoch,
+            input: loader::InputSpec {
+                h,
+                w,
+                imagenet,
+                skip_bad: skip_bad_samples,
+            },
+            dtype,
+            part,
+            threads: threads.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(2, std::num::NonZero::get)
+            }),
+            prefetch,
+            ring: None,
+        })
+    }
+
+    /// Batches of the current epoch for this rank.
+    fn __len__(&self) -> usize {
+        let count = self.sampler.config().count;
+        let world = self.part.world_size;
+        let mine = if self.part.drop_last {
+            count / world / self.part.batch * self.part.batch
+        } else {
+            count / world + usize::from(self.part.rank < count % world)
+        };
+        if self.part.drop_last {
+            mine / self.part.batch
+        } else {
+            mine.div_ceil(self.part.batch)
+        }
+    }
+
+    /// Moves to epoch `epoch` (the next iteration draws its pairs); stops a running one.
+    fn set_epoch(&mut self, epoch: u64) {
+        self.ring = None;
+        self.epoch = epoch;
+    }
+
+    #[getter]
+    fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    #[getter]
+    fn k_b(&self) -> f64 {
+        self.sampler.config().k_b
+    }
+
+    #[getter]
+    fn k_b_from(&self) -> String {
+        self.k_b_from.clone()
+    }
+
+    /// Starts the current epoch's batches (stopping any that ran).
+    fn start(&mut self, py: Python<'_>) {
+        self.ring = None;
+        let (sampler, images) = (
+            std::sync::Arc::clone(&self.sampler),
+            std::sync::Arc::clone(&self.images),
+        );
+        let (epoch, part, input, dtype) = (self.epoch, self.part, self.input, self.dtype);
+        let (threads, ahead) = (self.threads, self.prefetch);
+        self.ring = Some(py.detach(move || {
+            let pairs = loader::epoch_pairs(&sampler, epoch, part, 0);
+            let batches =
+                loader::PairBatches::new(sampler, images, pairs, part.batch, input, dtype);
+            loader::Ring::start(batches, threads, ahead)
+        }));
+    }
+
+    /// Stops the running epoch's threads (they finish the batch each is making) and frees its buffers
+    /// but those Python still holds.
+    fn stop(&mut self, py: Python<'_>) {
+        let ring = self.ring.take();
+        py.detach(move || drop(ring));
+    }
+
+    /// The next batch of the running epoch: (first images, second images, labels, skipped) as
+    /// memory objects over the batch (with its row count), or None at the end. Ctrl-C interrupts the
+    /// wait within a tenth of a second.
+    #[allow(clippy::type_complexity)]
+    fn next_batch(
+        &mut self,
+        py: Python<'_>,
+    ) -> PyResult<
+        Option<(
+            BatchMemory,
+            BatchMemory,
+            BatchMemory,
+            usize,
+            Vec<(String, String)>,
+        )>,
+    > {
+        loop {
+            let Some(ring) = self.ring.as_mut() else {
+                return Ok(None);
+            };
+            let next = py.detach(|| ring.next_batch_within(std::time::Duration::from_millis(100)));
+            match next {
+                loader::Next::Batch(Ok(lent)) => {
+                    let (len, skipped) = (lent.len, lent.skipped.clone());
+                    let batch = std::sync::Arc::new(LentBatch(std::cell::UnsafeCell::new(lent)));
+                    let width = if self.dtype == loader::Dtype::U8 {
+                        1
+                    } else {
+                        4
+                    };
+                    let per = self.input.per_image() * width;
+                    let memory = |part| BatchMemory {
+                        batch: std::sync::Arc::clone(&batch),
+                        part,
+                        per,
+                    };
+                    return Ok(Some((memory(0), memory(1), memory(2), len, skipped)));
+                }
+                loader::Next::Batch(Err(e)) => {
+                    self.stop(py);
+                    return Err(py_err(e));
+                }
+                loader::Next::End => {
+                    self.stop(py);
+                    return Ok(None);
+                }
+                loader::Next::NotYet => {
+                    if let Err(interrupted) = py.check_signals() {
+                        self.stop(py);
+                        return Err(interrupted);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Buffers the running epoch's ring has made (the prefetch depth plus those Python holds, at most).
+    fn buffers(&self) -> usize {
+        self.ring.as_ref().map_or(0, loader::Ring::buffers)
+    }
+
+    /// The keys and labels of the current epoch's pairs for this rank, in batch order.
+    fn pairs(&self, py: Python<'_>) -> Vec<(String, String, f64)> {
+        let (sampler, epoch, part) = (std::sync::Arc::clone(&self.sampler), self.epoch, self.part);
+        py.detach(move || {
+            let (a, b) = (sampler.first(), sampler.second());
+            loader::epoch_pairs(&sampler, epoch, part, 0)
+                .iter()
+                .map(|p| (a.key(p.a).into_owned(), b.key(p.b).into_owned(), p.label))
+                .collect()
+        })
+    }
+}
+
 /// A recipe of effects (`"brightness(-50); rotate(115)"`), applied bit-exactly as `coldforge apply`
 /// applies it.
 #[pyclass(module = "coldforge._native", frozen)]
@@ -824,6 +1135,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Shards>()?;
     m.add_class::<Images>()?;
     m.add_class::<PairSampler>()?;
+    m.add_class::<PairLoader>()?;
+    m.add_class::<BatchMemory>()?;
     m.add_class::<Recipe>()?;
     m.add_class::<Plan>()?;
     m.add("DamagedDataError", m.py().get_type::<DamagedDataError>())?;

@@ -18,4 +18,4 @@ pub use batch::{
 };
 pub use images::Images;
 pub use input::{to_input, to_input_into, to_input_u8_into};
-pub use ring::{Batches, Lent, Ring};
+pub use ring::{Batches, Lent, Next, Ring};

@@ -94,6 +94,24 @@ impl std::ops::Deref for Lent {
     }
 }
 
+impl std::ops::DerefMut for Lent {
+    fn deref_mut(&mut self) -> &mut Batch {
+        self.batch
+            .as_mut()
+            .expect("a lent batch holds its buffer until dropped")
+    }
+}
+
+/// What [`Ring::next_batch_within`] found.
+pub enum Next {
+    /// The next batch (or its error).
+    Batch(Result<Lent>),
+    /// Every batch was handed out (or one failed).
+    End,
+    /// The next batch was not ready within the wait.
+    NotYet,
+}
+
 impl Drop for Lent {
     fn drop(&mut self) {
         if let Some(batch) = self.batch.take() {
@@ -159,30 +177,49 @@ impl<B: Batches> Ring<B> {
     /// The batch's own error (an image that cannot be loaded), or its worker's failure; after an
     /// error the ring makes nothing more.
     pub fn next_batch(&mut self) -> Option<Result<Lent>> {
+        loop {
+            match self.next_batch_within(Duration::from_secs(3600)) {
+                Next::Batch(made) => return Some(made),
+                Next::End => return None,
+                Next::NotYet => {}
+            }
+        }
+    }
+
+    /// [`Ring::next_batch`], waiting at most `wait` for it (a caller that must look up now and then:
+    /// Python, for Ctrl-C).
+    pub fn next_batch_within(&mut self, wait: Duration) -> Next {
         if self.failed {
-            return None;
+            return Next::End;
         }
         let t = Instant::now();
         let mut state = self.shared.lock();
         if state.delivered >= self.shared.batches.count() {
-            return None;
+            return Next::End;
         }
         let index = state.delivered;
         let made = loop {
             if let Some(made) = state.ready.remove(&index) {
                 break made;
             }
+            let left = wait.saturating_sub(t.elapsed());
+            if left.is_zero() {
+                drop(state);
+                self.waited += t.elapsed();
+                return Next::NotYet;
+            }
             state = self
                 .shared
                 .made
-                .wait(state)
-                .unwrap_or_else(|poisoned| poisoned.into_inner());
+                .wait_timeout(state, left)
+                .unwrap_or_else(|poisoned| poisoned.into_inner())
+                .0;
         };
         state.delivered += 1;
         drop(state);
         self.shared.taken.notify_all();
         self.waited += t.elapsed();
-        Some(match made {
+        Next::Batch(match made {
             Ok(batch) => Ok(Lent {
                 batch: Some(batch),
                 pool: Arc::clone(&self.shared) as Arc<dyn Pool>,
@@ -389,7 +426,10 @@ mod tests {
             }
             let e = ring.next_batch().unwrap().err().expect("batch 7 fails");
             assert!(e.to_string().contains(what), "{e}");
-            assert!(ring.next_batch().is_none(), "nothing after the failed batch");
+            assert!(
+                ring.next_batch().is_none(),
+                "nothing after the failed batch"
+            );
         }
     }
 
