@@ -80,6 +80,20 @@ pub fn to_input_u8_into(img: &RgbImage, h: usize, w: usize, out: &mut [u8]) {
     // Every weight set sums to 1, so the average lies in 0..=255 up to rounding (at the image's own
     // size it is the pixel itself). `(v + 0.5) as u8` is round-half-up, saturating at both ends:
     // `round().clamp(0, 255)` for these values, without a libm call per value.
+    if (w, h) == (img.width() as usize, img.height() as usize) {
+        // The pixels themselves, planed without a trip through floats (a third of the time).
+        assert_eq!(
+            out.len(),
+            3 * h * w,
+            "the output holds 3 × {h} × {w} values"
+        );
+        let (r, rest) = out.split_at_mut(h * w);
+        let (g, b) = rest.split_at_mut(h * w);
+        for (((px, r), g), b) in img.as_raw().chunks_exact(3).zip(r).zip(g).zip(b) {
+            (*r, *g, *b) = (px[0], px[1], px[2]);
+        }
+        return;
+    }
     area_average(img, h, w, out, |_, v| (v + 0.5) as u8);
 }
 
@@ -242,7 +256,7 @@ mod tests {
         // At the image's own size: the pixels themselves, as CHW planes.
         let mut same = vec![0u8; 3 * 40 * 128];
         to_input_u8_into(&img, 40, 128, &mut same);
-        for (x, y) in [(0, 0), (5, 0), (127, 39), (64, 17)] {
+        for (x, y) in (0..128).flat_map(|x| (0..40).map(move |y| (x, y))) {
             for c in 0..3 {
                 assert_eq!(
                     same[(c * 40 + y) * 128 + x],
