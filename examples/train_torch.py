@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""The paper's Simple 2 Siamese network trained in PyTorch from a coldforge shard folder, through
-coldforge.PairDataset (docs/python.md).
+"""The paper's Simple 2 Siamese network trained in PyTorch from a coldforge shard folder, fed by
+coldforge.PairLoader (batches made by the library's own threads, docs/python.md).
 
 Simple 2 as coldforge builds it (docs/train.md): three 3x3 convolutions with 3, 16 and 32 filters, each
 followed by ReLU, one 2x2 max pool, the last feature map flattened (no pooling: the paper's reading), then
@@ -54,7 +54,7 @@ def main():
     p.add_argument("--pairs", type=int, default=None, help="pairs per epoch (default: the images)")
     p.add_argument("--batch", type=int, default=16)
     p.add_argument("--lr", type=float, default=0.01)
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2, help="the loader's threads")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", default=None, help="save the trained branch's state_dict here")
@@ -63,16 +63,14 @@ def main():
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
 
-    ds = coldforge.PairDataset(a.shards, task=a.task, same=a.same, seed=a.seed, count=a.pairs,
-                               size=(h, w), as_tensor=True)
+    loader = coldforge.PairLoader(a.shards, task=a.task, same=a.same, seed=a.seed, count=a.pairs,
+                                  size=(h, w), batch_size=a.batch, threads=a.workers)
     model = simple2(h, w)
     opt = torch.optim.SGD(model.parameters(), lr=a.lr, momentum=0.9)
-    print(f"train_torch: Simple 2 at {h}x{w}, {a.task} task, {len(ds)} pairs/epoch x {a.epochs} epochs, "
-          f"batch {a.batch}, {a.workers} workers, from {a.shards}")
+    print(f"train_torch: Simple 2 at {h}x{w}, {a.task} task, {len(loader)} batches of {a.batch} a epoch x "
+          f"{a.epochs} epochs, {a.workers} loader threads, from {a.shards}")
     for epoch in range(a.epochs):
-        ds.set_epoch(epoch)
-        loader = torch.utils.data.DataLoader(ds, batch_size=a.batch, shuffle=True, num_workers=a.workers,
-                                             generator=torch.Generator().manual_seed(a.seed + epoch))
+        loader.set_epoch(epoch)
         started, total, n = time.perf_counter(), 0.0, 0
         for xa, xb, y in loader:
             both = model(torch.cat([xa, xb]))
