@@ -56,6 +56,51 @@ class PairSampler:
     ) -> Tuple[npt.NDArray[np.uint64], npt.NDArray[np.uint64], npt.NDArray[np.float64]]: ...
     def keys(self, which: int = 0) -> list[str]: ...
 
+class BatchMemory:
+    """One part of a batch (first images, second images or labels) in the loader's memory: read it with
+    `numpy.frombuffer`; the loader reuses the buffer once every array over it is gone."""
+    def __buffer__(self, flags: int) -> memoryview: ...
+
+class PairLoader:
+    """The trainer's batch loader over a source; `coldforge.PairLoader` wraps it (all arguments given)."""
+    def __init__(
+        self,
+        source: str | PathLike[str],
+        task: str,
+        same: float,
+        seed: int,
+        epoch: int,
+        batch_size: int,
+        size: Tuple[int, int],
+        dtype: str,
+        imagenet: bool,
+        plan: Optional[str],
+        plan_seed: int,
+        kb: Optional[float],
+        count: Optional[int],
+        rank: int,
+        world_size: int,
+        drop_last: bool,
+        threads: Optional[int],
+        prefetch: int,
+        skip_bad_samples: bool,
+    ) -> None: ...
+    def __len__(self) -> int: ...
+    def set_epoch(self, epoch: int) -> None: ...
+    @property
+    def epoch(self) -> int: ...
+    @property
+    def k_b(self) -> float: ...
+    @property
+    def k_b_from(self) -> str: ...
+    def start(self) -> None: ...
+    def stop(self) -> None: ...
+    def next_batch(
+        self,
+    ) -> Optional[Tuple[BatchMemory, BatchMemory, BatchMemory, int, list[Tuple[str, str]]]]: ...
+    def buffers(self) -> int: ...
+    def pairs(self) -> list[Tuple[str, str, float]]: ...
+
 class Recipe:
     """A recipe of effects, applied bit-exactly as `coldforge apply` applies it."""
     def __init__(self, text: str) -> None: ...
