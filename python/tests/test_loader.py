@@ -134,3 +134,27 @@ def test_tensors_share_the_loaders_memory(building):
     for a, b, label in loader:
         assert isinstance(a, torch.Tensor) and a.dtype == torch.float32 and a.shape == (4, 3, 16, 64)
         assert label.dtype == torch.float32 and label.shape == (4,)
+
+
+def test_ctrl_c_while_waiting_for_a_batch_stops_within_a_second(building, tmp_path):
+    from test_dataset import interrupt
+
+    plan = tmp_path / "many.json"
+    plan.write_text('{"name": "many", "groups": [{"recipe": "blur; brightness(-50..=50)", "count": 2000}]}')
+    manifest = str(building / "p" / "panoramas.csv")
+    script = (
+        "import coldforge, os\n"
+        "before = len(os.listdir('/proc/self/task'))\n"
+        f"loader = coldforge.PairLoader({manifest!r}, plan={str(plan)!r}, size=(32, 128), batch_size=20000,\n"
+        "                              count=200000, threads=1, as_tensor=False)\n"
+        "print('ready', flush=True)\n"
+        "try:\n"
+        "    for batch in loader:\n"
+        "        print('a batch', flush=True)\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', len(os.listdir('/proc/self/task')) - before, flush=True)\n"
+    )
+    out, answered = interrupt(script)
+    assert out.startswith("interrupted"), out
+    assert answered < 1.0, answered
+    assert int(out.split()[1]) == 0, f"the loader's threads are gone: {out}"

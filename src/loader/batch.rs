@@ -8,6 +8,7 @@ use crate::pairs::{Pair, PairSampler, Pool};
 use crate::{Error, Result};
 use std::collections::HashMap;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 /// The element type of a batch's images.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -169,6 +170,14 @@ fn not_skipped(e: Error) -> Error {
     e.hint("to leave damaged samples out of training instead, give ⟨skip_bad_samples⟩")
 }
 
+/// An interruption once the ring's consumer has gone (the batch is left unfinished: nobody reads it).
+fn abandoned(abandon: &AtomicBool) -> Result<()> {
+    if abandon.load(std::sync::atomic::Ordering::Relaxed) {
+        return Err(Error::interrupted("the loader was stopped"));
+    }
+    Ok(())
+}
+
 /// Which side of a batch an image went into.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Side {
@@ -222,7 +231,7 @@ impl Batches for PairBatches {
         Batch::new(self.size, self.input.per_image(), self.dtype, true)
     }
 
-    fn fill(&self, index: usize, out: &mut Batch) -> Result<()> {
+    fn fill(&self, index: usize, out: &mut Batch, abandon: &AtomicBool) -> Result<()> {
         out.clear();
         let pairs = &self.pairs[index * self.size..((index + 1) * self.size).min(self.pairs.len())];
         let (first, second) = (&self.images.0, self.images.1.as_ref());
@@ -231,6 +240,7 @@ impl Batches for PairBatches {
         // source both sides share keys; with two, a key names a different image on each side.
         let mut seen: HashMap<(bool, String), (Side, usize)> = HashMap::new();
         for pair in pairs {
+            abandoned(abandon)?;
             let row = out.len;
             let mut place = |side: Side, key: String| -> std::result::Result<(), (String, Error)> {
                 let source = if side == Side::B && second.is_some() {
@@ -408,10 +418,11 @@ impl Batches for ImageBatches {
         Batch::new(self.size, self.input.per_image(), Dtype::F32, false)
     }
 
-    fn fill(&self, index: usize, out: &mut Batch) -> Result<()> {
+    fn fill(&self, index: usize, out: &mut Batch, abandon: &AtomicBool) -> Result<()> {
         out.clear();
         let items = &self.order[index * self.size..((index + 1) * self.size).min(self.order.len())];
         for &item in items {
+            abandoned(abandon)?;
             let key = self.pool().key(item);
             match self.images.0.load(&key) {
                 Ok(img) => {
@@ -436,7 +447,7 @@ impl Batches for Box<dyn Batches> {
     fn buffer(&self) -> Batch {
         (**self).buffer()
     }
-    fn fill(&self, index: usize, out: &mut Batch) -> Result<()> {
-        (**self).fill(index, out)
+    fn fill(&self, index: usize, out: &mut Batch, abandon: &AtomicBool) -> Result<()> {
+        (**self).fill(index, out, abandon)
     }
 }

@@ -24,11 +24,12 @@ pub trait Batches: Send + Sync + 'static {
     /// An empty buffer the size of a full batch.
     fn buffer(&self) -> Batch;
     /// Fills `out` with batch `index` (`out` may hold an earlier batch's values: every value it
-    /// reports in `out.len` rows is written).
+    /// reports in `out.len` rows is written), leaving it unfinished once `abandon` is set (the
+    /// consumer has gone: nobody reads it).
     ///
     /// # Errors
-    /// An image of the batch that cannot be loaded.
-    fn fill(&self, index: usize, out: &mut Batch) -> Result<()>;
+    /// An image of the batch that cannot be loaded; `abandon` set.
+    fn fill(&self, index: usize, out: &mut Batch, abandon: &AtomicBool) -> Result<()>;
 }
 
 /// The state workers and the consumer share.
@@ -55,7 +56,10 @@ struct Shared<B> {
     made: Condvar,
     /// Signalled when the consumer takes a batch, or on stop.
     taken: Condvar,
+    /// No batch is claimed after it is set (a batch failed, or the consumer stopped the ring).
     stop: AtomicBool,
+    /// The consumer has stopped the ring: a batch being made is left unfinished.
+    abandon: AtomicBool,
 }
 
 impl<B> Shared<B> {
@@ -148,6 +152,7 @@ impl<B: Batches> Ring<B> {
             made: Condvar::new(),
             taken: Condvar::new(),
             stop: AtomicBool::new(false),
+            abandon: AtomicBool::new(false),
         });
         let workers = (0..threads.max(1))
             .map(|n| {
@@ -248,8 +253,9 @@ impl<B: Batches> Ring<B> {
         self.shared.lock().buffers
     }
 
-    /// Stops the workers (each finishes the batch it is making) and waits for them.
+    /// Stops the workers (each leaves the batch it is making between two images) and waits for them.
     pub fn stop(&mut self) {
+        self.shared.abandon.store(true, Ordering::Relaxed);
         self.shared.stop.store(true, Ordering::Relaxed);
         {
             // Under the lock, so that no worker misses the wake-up between its check and its wait.
@@ -298,7 +304,7 @@ fn work<B: Batches>(shared: &Shared<B>) {
             (index, buffer)
         };
         let made = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            shared.batches.fill(index, &mut buffer)
+            shared.batches.fill(index, &mut buffer, &shared.abandon)
         }))
         .unwrap_or_else(|panic| {
             let message = crate::error::panic_message(panic.as_ref()).unwrap_or("no message");
@@ -336,7 +342,7 @@ mod tests {
         fn buffer(&self) -> Batch {
             Batch::new(4, 2, Dtype::F32, false)
         }
-        fn fill(&self, index: usize, out: &mut Batch) -> Result<()> {
+        fn fill(&self, index: usize, out: &mut Batch, _abandon: &AtomicBool) -> Result<()> {
             if Some(index) == self.fail {
                 return Err(Error::invalid(format!("batch {index} is damaged")));
             }
@@ -431,6 +437,40 @@ mod tests {
                 "nothing after the failed batch"
             );
         }
+    }
+
+    /// Batches of ten seconds each, made in steps that look at `abandon`.
+    struct Slow;
+
+    impl Batches for Slow {
+        fn count(&self) -> usize {
+            4
+        }
+        fn buffer(&self) -> Batch {
+            Batch::new(1, 1, Dtype::F32, false)
+        }
+        fn fill(&self, _index: usize, _out: &mut Batch, abandon: &AtomicBool) -> Result<()> {
+            for _ in 0..10_000 {
+                if abandon.load(Ordering::Relaxed) {
+                    return Err(Error::interrupted("abandoned"));
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_ring_stopped_leaves_a_long_batch_unfinished() {
+        let ring = Ring::start(Slow, 2, 2);
+        std::thread::sleep(Duration::from_millis(50));
+        let started = Instant::now();
+        drop(ring);
+        assert!(
+            started.elapsed() < Duration::from_millis(500),
+            "{:?}",
+            started.elapsed()
+        );
     }
 
     #[test]
