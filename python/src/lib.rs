@@ -860,7 +860,8 @@ impl PairLoader {
             std::sync::Arc::clone(&self.images),
         );
         let (epoch, part, input, dtype) = (self.epoch, self.part, self.input, self.dtype);
-        let (threads, ahead) = (self.threads, self.prefetch);
+        // Every thread may be making a batch while `prefetch` made ones wait for the loop.
+        let (threads, ahead) = (self.threads, self.prefetch + self.threads);
         self.ring = Some(py.detach(move || {
             let pairs = loader::epoch_pairs(&sampler, epoch, part, 0);
             let batches =

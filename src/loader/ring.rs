@@ -136,7 +136,8 @@ pub struct Ring<B: Batches> {
 
 impl<B: Batches> Ring<B> {
     /// Starts `threads` workers (at least one) making `batches`, at most `ahead` (at least one)
-    /// batches ahead of the consumer.
+    /// batches ahead of the consumer, made or being made: give at least `threads` for every worker to
+    /// be busy, and more for made batches to wait.
     pub fn start(batches: B, threads: usize, ahead: usize) -> Ring<B> {
         let shared = Arc::new(Shared {
             batches,

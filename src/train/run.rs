@@ -123,7 +123,9 @@ pub fn train(
                 ))
             }
         };
-        let mut loader = Ring::start(batches, loader_threads(), 3);
+        // Every thread may be making a batch while three made ones wait for the step.
+        let threads = loader_threads();
+        let mut loader = Ring::start(batches, threads, threads + 3);
         // The epoch's sums so far: a resumed epoch continues those of its first part.
         let mut sums = state.partial.unwrap_or_default();
         let mut steps = 0usize;
