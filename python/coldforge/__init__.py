@@ -441,6 +441,9 @@ class PairLoader:
     over it is gone, and one kept longer (appended to a list, say) keeps its buffer, the loader making
     another. An error in a loader thread (a damaged shard, a missing file) is raised at the batch it
     belongs to. Leaving the loop, `del`, an exception or Ctrl-C stops the threads (docs/python.md).
+    With `cache="decoded"`, decoded images are kept across epochs up to `cache_bytes` of pixels (an
+    image not kept is decoded again, with the same pixels): later epochs of a set that fits run at
+    memory speed.
     """
 
     def __init__(
@@ -465,6 +468,8 @@ class PairLoader:
         prefetch: int = 2,
         as_tensor: bool = True,
         skip_bad_samples: bool = False,
+        cache: Optional[str] = None,
+        cache_bytes: int = 4 << 30,
     ) -> None:
         self.source = _os.fspath(source)
         self.size = (_positive("size[0]", size[0]), _positive("size[1]", size[1]))
@@ -493,6 +498,8 @@ class PairLoader:
             None if threads is None else _positive("threads", threads),
             _positive("prefetch", prefetch),
             bool(skip_bad_samples),
+            cache,
+            _nonnegative("cache_bytes", cache_bytes),
         )
         self._torch = None
         if as_tensor:
@@ -526,6 +533,10 @@ class PairLoader:
         """Batch buffers the running epoch has made: the prefetch depth plus those still held."""
         return self._native.buffers()
 
+    def cached(self) -> Tuple[int, int]:
+        """(images, bytes) the decoded cache keeps (`cache="decoded"`); (0, 0) without one."""
+        return self._native.cached()
+
     def __iter__(self) -> Iterator[tuple]:
         native = self._native
         native.start()
@@ -550,6 +561,8 @@ class PairLoader:
                     t = self._torch.from_numpy
                     a, b, labels = t(a), t(b), t(labels)
                 yield a, b, labels
+                # Only the loop holds the batch now: its buffer goes back as soon as the loop lets go.
+                del made, a, b, labels
         finally:
             # A loop left early, an exception in it, or the generator collected: the threads stop.
             native.stop()

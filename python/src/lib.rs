@@ -717,12 +717,14 @@ struct PairLoader {
     prefetch: usize,
     /// The running epoch's ring.
     ring: Option<loader::Ring<loader::PairBatches>>,
+    /// Decoded images kept across epochs (`cache="decoded"`).
+    cache: Option<std::sync::Arc<loader::DecodedCache>>,
 }
 
 #[pymethods]
 impl PairLoader {
     #[new]
-    #[pyo3(signature = (source, task, same, seed, epoch, batch_size, size, dtype, imagenet, plan, plan_seed, kb, count, rank, world_size, drop_last, threads, prefetch, skip_bad_samples))]
+    #[pyo3(signature = (source, task, same, seed, epoch, batch_size, size, dtype, imagenet, plan, plan_seed, kb, count, rank, world_size, drop_last, threads, prefetch, skip_bad_samples, cache, cache_bytes))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -745,7 +747,18 @@ impl PairLoader {
         threads: Option<usize>,
         prefetch: usize,
         skip_bad_samples: bool,
+        cache: Option<&str>,
+        cache_bytes: u64,
     ) -> PyResult<Self> {
+        let cache = match cache {
+            None => None,
+            Some("decoded") => Some(std::sync::Arc::new(loader::DecodedCache::new(cache_bytes))),
+            Some(other) => {
+                return Err(PyValueError::new_err(format!(
+                    "cache {other:?}: give None or \"decoded\""
+                )));
+            }
+        };
         let task = match task {
             "room" => Task::Room,
             "pose" => Task::Pose,
@@ -812,6 +825,7 @@ impl PairLoader {
             }),
             prefetch,
             ring: None,
+            cache,
         })
     }
 
@@ -862,10 +876,15 @@ impl PairLoader {
         let (epoch, part, input, dtype) = (self.epoch, self.part, self.input, self.dtype);
         // Every thread may be making a batch while `prefetch` made ones wait for the loop.
         let (threads, ahead) = (self.threads, self.prefetch + self.threads);
+        let cache = self.cache.clone();
         self.ring = Some(py.detach(move || {
             let pairs = loader::epoch_pairs(&sampler, epoch, part, 0);
             let batches =
                 loader::PairBatches::new(sampler, images, pairs, part.batch, input, dtype);
+            let batches = match cache {
+                Some(cache) => batches.with_cache(cache),
+                None => batches,
+            };
             loader::Ring::start(batches, threads, ahead)
         }));
     }
@@ -931,6 +950,13 @@ impl PairLoader {
                 }
             }
         }
+    }
+
+    /// (images, bytes) the decoded cache holds; (0, 0) without one.
+    fn cached(&self) -> (usize, u64) {
+        self.cache
+            .as_ref()
+            .map_or((0, 0), |c| (c.images(), c.bytes()))
     }
 
     /// Buffers the running epoch's ring has made (the prefetch depth plus those Python holds, at most).

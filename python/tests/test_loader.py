@@ -158,3 +158,26 @@ def test_ctrl_c_while_waiting_for_a_batch_stops_within_a_second(building, tmp_pa
     assert out.startswith("interrupted"), out
     assert answered < 1.0, answered
     assert int(out.split()[1]) == 0, f"the loader's threads are gone: {out}"
+
+
+def test_a_decoded_cache_changes_no_batch_whatever_its_budget(building):
+    kw = dict(task="pose", seed=4, count=60, size=(16, 64), batch_size=8, as_tensor=False, threads=2)
+    plain = coldforge.PairLoader(building / "z", **kw)
+    whole = coldforge.PairLoader(building / "z", cache="decoded", **kw)
+    tight = coldforge.PairLoader(building / "z", cache="decoded", cache_bytes=3 * 32 * 128 * 3, **kw)
+    for epoch in range(3):
+        for loader in (plain, whole, tight):
+            loader.set_epoch(epoch)
+        want = batches(plain)
+        for loader in (whole, tight):
+            got = batches(loader)
+            assert len(got) == len(want)
+            for x, y in zip(got, want):
+                for u, v in zip(x, y):
+                    np.testing.assert_array_equal(u, v)
+    images, size = whole.cached()
+    assert images > 10 and size == images * 32 * 128 * 3
+    assert tight.cached() == (3, 3 * 32 * 128 * 3), "kept while it fits, never more"
+    assert plain.cached() == (0, 0)
+    with pytest.raises(ValueError, match="cache"):
+        coldforge.PairLoader(building / "z", cache="pixels", **kw)

@@ -185,6 +185,62 @@ enum Side {
     B,
 }
 
+/// Decoded images kept across epochs up to a byte budget (`cache="decoded"` in Python): an image is
+/// kept the first time it is decoded while it fits, and never evicted; one not kept is decoded again
+/// each time, as without a cache. The pixels are the same either way, so batches do not depend on it.
+pub struct DecodedCache {
+    budget: u64,
+    kept: std::sync::Mutex<Kept>,
+}
+
+/// The images a [`DecodedCache`] keeps (by side and key) and their bytes.
+type Kept = (HashMap<(bool, String), Arc<image::RgbImage>>, u64);
+
+impl DecodedCache {
+    /// A cache of at most `budget` bytes of pixels.
+    pub fn new(budget: u64) -> DecodedCache {
+        DecodedCache {
+            budget,
+            kept: std::sync::Mutex::new((HashMap::new(), 0)),
+        }
+    }
+
+    /// Bytes of pixels kept.
+    pub fn bytes(&self) -> u64 {
+        self.lock().1
+    }
+
+    /// Images kept.
+    pub fn images(&self) -> usize {
+        self.lock().0.len()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Kept> {
+        self.kept
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// The image `id` names: kept, or loaded by `load` (and kept while it fits).
+    fn get_or_load(
+        &self,
+        id: &(bool, String),
+        load: impl FnOnce() -> Result<image::RgbImage>,
+    ) -> Result<Arc<image::RgbImage>> {
+        if let Some(img) = self.lock().0.get(id) {
+            return Ok(Arc::clone(img));
+        }
+        let img = Arc::new(load()?);
+        let size = img.as_raw().len() as u64;
+        let mut kept = self.lock();
+        if kept.1 + size <= self.budget && !kept.0.contains_key(id) {
+            kept.0.insert(id.clone(), Arc::clone(&img));
+            kept.1 += size;
+        }
+        Ok(img)
+    }
+}
+
 /// The batches of a list of pairs, `size` pairs each (the last may be shorter).
 pub struct PairBatches {
     sampler: Arc<PairSampler>,
@@ -193,6 +249,7 @@ pub struct PairBatches {
     size: usize,
     input: InputSpec,
     dtype: Dtype,
+    cache: Option<Arc<DecodedCache>>,
 }
 
 impl PairBatches {
@@ -213,7 +270,14 @@ impl PairBatches {
             size: size.max(1),
             input,
             dtype,
+            cache: None,
         }
+    }
+
+    /// The same batches, with decoded images kept in `cache` (shared across epochs).
+    pub fn with_cache(mut self, cache: Arc<DecodedCache>) -> PairBatches {
+        self.cache = Some(cache);
+        self
     }
 
     /// The pairs, in order.
@@ -266,7 +330,11 @@ impl Batches for PairBatches {
                     dst.copy_row_from(src, from_row, row, per);
                     return Ok(());
                 }
-                let img = source.1.load(&id.1).map_err(|e| (id.1.clone(), e))?;
+                let img = match &self.cache {
+                    Some(cache) => cache.get_or_load(&id, || source.1.load(&id.1)),
+                    None => source.1.load(&id.1).map(Arc::new),
+                }
+                .map_err(|e| (id.1.clone(), e))?;
                 let pixels = if side == Side::A {
                     &mut out.a
                 } else {

@@ -14,7 +14,8 @@ pub mod input;
 pub mod ring;
 
 pub use batch::{
-    Batch, Dtype, ImageBatches, InputSpec, PairBatches, Part, Pixels, epoch_pairs, image_order,
+    Batch, DecodedCache, Dtype, ImageBatches, InputSpec, PairBatches, Part, Pixels, epoch_pairs,
+    image_order,
 };
 pub use images::Images;
 pub use input::{to_input, to_input_into, to_input_u8_into};
