@@ -502,6 +502,17 @@ fn open_images(source: &Path, plan: Option<&str>, plan_seed: u64) -> PyResult<(L
     LibImages::open(source, plan, plan_seed).map_err(py_err)
 }
 
+/// A task's name as the library's task, or a ValueError naming both.
+fn parse_task(task: &str) -> PyResult<Task> {
+    match task {
+        "room" => Ok(Task::Room),
+        "pose" => Ok(Task::Pose),
+        other => Err(PyValueError::new_err(format!(
+            "task `{other}`: use \"room\" or \"pose\""
+        ))),
+    }
+}
+
 fn load_plan(name: &str) -> PyResult<plan::Plan> {
     plan::Plan::resolve(name).map_err(py_err)
 }
@@ -534,15 +545,7 @@ impl PairSampler {
         plan: Option<&str>,
         plan_seed: u64,
     ) -> PyResult<Self> {
-        let task = match task {
-            "room" => Task::Room,
-            "pose" => Task::Pose,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "task `{other}`: use \"room\" or \"pose\""
-                )));
-            }
-        };
+        let task = parse_task(task)?;
         let pool = |p: &Path| -> PyResult<Pool> {
             match plan {
                 Some(name) => Ok(open_images(p, Some(name), plan_seed)?.1),
@@ -759,15 +762,7 @@ impl PairLoader {
                 )));
             }
         };
-        let task = match task {
-            "room" => Task::Room,
-            "pose" => Task::Pose,
-            other => {
-                return Err(PyValueError::new_err(format!(
-                    "task `{other}`: use \"room\" or \"pose\""
-                )));
-            }
-        };
+        let task = parse_task(task)?;
         let dtype = match dtype {
             "float32" => loader::Dtype::F32,
             "uint8" if imagenet => {
@@ -831,18 +826,7 @@ impl PairLoader {
 
     /// Batches of the current epoch for this rank.
     fn __len__(&self) -> usize {
-        let count = self.sampler.config().count;
-        let world = self.part.world_size;
-        let mine = if self.part.drop_last {
-            count / world / self.part.batch * self.part.batch
-        } else {
-            count / world + usize::from(self.part.rank < count % world)
-        };
-        if self.part.drop_last {
-            mine / self.part.batch
-        } else {
-            mine.div_ceil(self.part.batch)
-        }
+        self.part.batches(self.sampler.config().count)
     }
 
     /// Moves to epoch `epoch` (the next iteration draws its pairs); stops a running one.

@@ -18,6 +18,19 @@ PLAN = """{"name": "mini", "groups": [
 ]}"""
 
 
+def damaged_copy(shards, to):
+    """A copy of the shard folder `shards` at `to` with bytes of its second shard flipped throughout."""
+    import shutil
+
+    shutil.copytree(shards, to)
+    shard = to / "train-000001.tar.zst"
+    raw = bytearray(shard.read_bytes())
+    for i in range(700, len(raw) - 700, 997):
+        raw[i] ^= 0x5A
+    shard.write_bytes(bytes(raw))
+    return to
+
+
 def cf(*args, cwd):
     """Runs the coldforge binary in `cwd`; returns its stdout, failing the test with its stderr."""
     if not BIN.is_file():

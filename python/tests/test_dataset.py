@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import coldforge
+from conftest import damaged_copy
 
 torch = pytest.importorskip("torch")
 
@@ -146,16 +147,9 @@ def test_set_epoch_reaches_persistent_workers(building, context):
 
 
 def test_skip_bad_samples_leaves_damaged_pairs_out_as_the_cli_does(building, tmp_path):
-    import shutil
     import warnings
 
-    bad = tmp_path / "bad"
-    shutil.copytree(building / "z", bad)
-    shard = bad / "train-000001.tar.zst"
-    raw = bytearray(shard.read_bytes())
-    for i in range(700, len(raw) - 700, 997):
-        raw[i] ^= 0x5A
-    shard.write_bytes(bytes(raw))
+    bad = damaged_copy(building / "z", tmp_path / "bad")
     kw = dict(task="room", seed=5, count=48, size=(16, 64))
     strict = coldforge.PairDataset(bad, **kw)
     with pytest.raises(ValueError):

@@ -4,12 +4,12 @@ and threads that stop when the loop is left."""
 
 import gc
 import os
-import shutil
 
 import numpy as np
 import pytest
 
 import coldforge
+from conftest import damaged_copy
 
 
 def batches(loader):
@@ -105,13 +105,7 @@ def test_the_threads_stop_when_the_loop_is_left_and_buffers_are_reused(building)
 
 
 def test_an_error_comes_at_its_batch_with_the_librarys_message(building, tmp_path):
-    bad = tmp_path / "bad"
-    shutil.copytree(building / "z", bad)
-    shard = bad / "train-000001.tar.zst"
-    raw = bytearray(shard.read_bytes())
-    for i in range(700, len(raw) - 700, 997):
-        raw[i] ^= 0x5A
-    shard.write_bytes(bytes(raw))
+    bad = damaged_copy(building / "z", tmp_path / "bad")
     kw = dict(task="room", seed=5, count=48, size=(16, 64), batch_size=8, as_tensor=False)
     good = batches(coldforge.PairLoader(building / "z", **kw))
     seen = 0

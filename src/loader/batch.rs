@@ -372,18 +372,13 @@ impl Batches for PairBatches {
 /// together the epoch. With `drop_last`, each rank's part is cut to the same whole number of batches of
 /// `batch` (what distributed training needs: every rank takes the same number of steps).
 pub fn epoch_pairs(sampler: &PairSampler, epoch: u64, part: Part, skip: usize) -> Vec<Pair> {
-    let world = part.world_size.max(1);
     let mut pairs: Vec<Pair> = sampler
         .epoch(epoch)
         .skip(part.rank)
-        .step_by(world)
+        .step_by(part.world_size.max(1))
         .skip(skip)
         .collect();
-    if part.drop_last {
-        let everyone = sampler.config().count / world;
-        let whole = everyone / part.batch.max(1) * part.batch.max(1);
-        pairs.truncate(whole.saturating_sub(skip));
-    }
+    pairs.truncate(part.pairs(sampler.config().count).saturating_sub(skip));
     pairs
 }
 
@@ -409,6 +404,22 @@ impl Part {
             batch,
             drop_last: false,
         }
+    }
+
+    /// This rank's pairs of an epoch of `count`: every `world_size`-th from the `rank`-th, cut with
+    /// `drop_last` to the whole batches every rank gets.
+    pub fn pairs(&self, count: usize) -> usize {
+        let (world, batch) = (self.world_size.max(1), self.batch.max(1));
+        if self.drop_last {
+            count / world / batch * batch
+        } else {
+            count / world + usize::from(self.rank < count % world)
+        }
+    }
+
+    /// This rank's batches of an epoch of `count` pairs.
+    pub fn batches(&self, count: usize) -> usize {
+        self.pairs(count).div_ceil(self.batch.max(1))
     }
 
     /// Checks the rank against the world size.

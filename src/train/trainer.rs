@@ -237,6 +237,26 @@ fn in_name_order(record: burn::optim::OptimizerRecord, path: &Path) -> Result<Ve
         })
         .map_err(|e| cannot(e.to_string()))?;
     tensors.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(pack(tensors, &scalars, &metadata)
+        .map_err(|e| cannot(e.to_string()))?
+        .to_vec())
+}
+
+/// A burnpack tensor's parts: name, element type, shape, parameter id, bytes.
+type TensorParts = (
+    String,
+    burn_pack::DType,
+    burn_pack::Shape,
+    Option<u64>,
+    burn_pack::Bytes,
+);
+
+/// Burnpack bytes of `tensors`, laid out in their order, with `scalars` and `metadata`.
+fn pack(
+    tensors: Vec<TensorParts>,
+    scalars: &std::collections::BTreeMap<String, burn_pack::Scalar>,
+    metadata: &std::collections::BTreeMap<String, String>,
+) -> std::result::Result<burn_pack::Bytes, burn_pack::Error> {
     let tensors = tensors
         .into_iter()
         .map(|(name, dtype, shape, id, bytes)| {
@@ -244,16 +264,13 @@ fn in_name_order(record: burn::optim::OptimizerRecord, path: &Path) -> Result<Ve
         })
         .collect();
     let mut writer = burn_pack::Writer::new(tensors);
-    for (key, value) in &scalars {
+    for (key, value) in scalars {
         writer = writer.with_scalar(key, *value);
     }
-    for (key, value) in &metadata {
+    for (key, value) in metadata {
         writer = writer.with_metadata(key, value);
     }
-    Ok(writer
-        .into_bytes()
-        .map_err(|e| cannot(e.to_string()))?
-        .to_vec())
+    writer.into_bytes()
 }
 
 #[cfg(test)]
@@ -363,20 +380,7 @@ mod tests {
             if reverse {
                 parts.reverse();
             }
-            let tensors = parts
-                .into_iter()
-                .map(|(name, dtype, shape, id, bytes)| {
-                    burn_pack::Tensor::new(name, dtype, shape, id, bytes)
-                })
-                .collect();
-            let mut w = burn_pack::Writer::new(tensors);
-            for (k, v) in &scalars {
-                w = w.with_scalar(k, *v);
-            }
-            for (k, v) in &metadata {
-                w = w.with_metadata(k, v);
-            }
-            w.into_bytes().unwrap()
+            pack(parts, &scalars, &metadata).unwrap()
         };
         let (forward, backward) = (laid_out(false), laid_out(true));
         assert_ne!(forward[..], backward[..], "the two layouts differ");
