@@ -1,9 +1,55 @@
-//! Encoding and saving images: every JPEG coldforge writes is encoded here; and the column turn of a
-//! panorama (`roll`) that the encoders and the rotate effect share.
+//! Reading, encoding and saving images: every JPEG coldforge reads is decoded here and every one it
+//! writes is encoded here; and the column turn of a panorama (`roll`) that the encoders and the rotate
+//! effect share.
 
 use crate::{Error, Result};
 use image::RgbImage;
 use std::path::Path;
+
+/// Decodes a JPEG's bytes to RGB with libjpeg-turbo's pixels ([`crate::jpeg::decode_rgb`]: what PIL,
+/// OpenCV and torchvision give for the same bytes). The kinds that decoder does not read (progressive,
+/// arithmetic-coded, CMYK, 12-bit) go through the image crate, whose pixels may differ from
+/// libjpeg-turbo's by a few levels; no shard sample is of those kinds.
+///
+/// # Errors
+/// Bytes that are not a whole, valid JPEG, with what is wrong.
+pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, crate::error::Reason> {
+    match crate::jpeg::decode_rgb(bytes) {
+        Ok(d) => Ok(RgbImage::from_raw(d.width as u32, d.height as u32, d.rgb)
+            .expect("the decoder gives width × height × 3 bytes")),
+        Err(crate::jpeg::Failure::Damaged(reason)) => Err(reason.into()),
+        Err(crate::jpeg::Failure::Unsupported(_)) => {
+            image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
+                .map(|i| i.to_rgb8())
+                .map_err(|e| e.to_string().into())
+        }
+    }
+}
+
+/// Reads an image file as RGB, its format told by its contents: JPEG through [`decode_jpeg`], the
+/// others (PNG, …) through the image crate.
+///
+/// # Errors
+/// A file that cannot be read or decoded, with the reason (the caller names the file).
+pub fn open_rgb(path: &Path) -> std::result::Result<RgbImage, crate::error::Reason> {
+    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    decode_image(&bytes)
+}
+
+/// Decodes an image file's bytes as RGB, as [`open_rgb`] does.
+///
+/// # Errors
+/// Bytes that do not decode, with the reason.
+pub fn decode_image(bytes: &[u8]) -> std::result::Result<RgbImage, crate::error::Reason> {
+    let decoded = if bytes.starts_with(&[0xFF, 0xD8]) {
+        decode_jpeg(bytes)
+    } else {
+        image::load_from_memory(bytes)
+            .map(|i| i.to_rgb8())
+            .map_err(|e| e.to_string().into())
+    };
+    decoded.map_err(|e| format!("cannot decode: {e}").into())
+}
 
 /// Encodes an RGB image as a baseline JPEG (4:2:0, like COLD's camera) with the jpeg-encoder crate,
 /// whatever the build's features: the synthetic building's frames are the same bytes on every build, and

@@ -198,3 +198,23 @@ fn bench_effects_times_every_effect() {
     assert_schema_valid("bench-effects.schema.json", &out);
     assert_eq!(image::open(wd.join("fx/pano.png")).unwrap().width(), 512);
 }
+
+#[test]
+fn bench_decode_compares_the_decoders_under_its_schema() {
+    let wd = Workdir::new();
+    let out: serde_json::Value = serde_json::from_str(&wd.ok(&[
+        "--json",
+        "bench",
+        "decode",
+        "--samples",
+        "4",
+        "--runs",
+        "1",
+    ]))
+    .unwrap();
+    assert_schema_valid("bench-decode.schema.json", &out);
+    let items = out["items"].as_array().unwrap();
+    assert_eq!(items[0]["decoder"], "coldforge");
+    assert_eq!(items[0]["identical_samples"], 4);
+    assert_eq!(items[0]["max_difference"], 0);
+}

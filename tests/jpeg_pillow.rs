@@ -3,6 +3,7 @@
 //! libjpeg's edge padding and dummy blocks) and quality.
 
 use crate::util::*;
+use std::path::Path;
 
 /// A deterministic test picture: gradients, hard edges and noise, so every coefficient range occurs.
 fn picture(w: usize, h: usize, seed: u64) -> Vec<u8> {
@@ -61,4 +62,72 @@ fn the_encoder_writes_libjpeg_turbos_bytes_at_every_size_and_quality() {
             first
         );
     }
+}
+
+#[test]
+fn the_decoder_gives_libjpeg_turbos_pixels_for_every_kind_pillow_writes() {
+    let Some(python) = python() else { return };
+    let wd = Workdir::new();
+    let sizes = [
+        (1, 1),
+        (2, 7),
+        (3, 3),
+        (17, 9),
+        (64, 48),
+        (128, 512),
+        (250, 13),
+    ];
+    for (i, &(w, h)) in sizes.iter().enumerate() {
+        let rgb = picture(w, h, 31 + i as u64);
+        std::fs::write(wd.path().join(format!("{w}_{h}_{i}.rgb")), &rgb).unwrap();
+        let own = coldforge::jpeg::encode_rgb(&rgb, w, h, 95).unwrap();
+        std::fs::write(wd.path().join(format!("{w}_{h}_{i}-coldforge.jpg")), own).unwrap();
+    }
+    let said = run_python(
+        &python,
+        "tests/jpeg_pillow.py",
+        &[Path::new("decode"), wd.path()],
+    );
+    let mut compared = 0;
+    for entry in std::fs::read_dir(wd.path()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "jpg") {
+            continue;
+        }
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let bytes = std::fs::read(&path).unwrap();
+        let theirs = std::fs::read(wd.path().join(format!("{name}.rgb"))).unwrap();
+        match coldforge::jpeg::decode_rgb(&bytes) {
+            Ok(ours) => {
+                assert!(
+                    !name.contains("progressive"),
+                    "{name}: decoded a progressive file itself"
+                );
+                let first = ours.rgb.iter().zip(&theirs).position(|(a, b)| a != b);
+                assert!(
+                    first.is_none() && ours.rgb.len() == theirs.len(),
+                    "{name}: pixels differ from Pillow's ({}) first at byte {first:?}",
+                    said.trim()
+                );
+                compared += 1;
+            }
+            Err(coldforge::jpeg::Failure::Unsupported(_)) if name.contains("progressive") => {
+                // Those go through the image crate, within a few levels of libjpeg-turbo.
+                let img = coldforge::image_io::decode_jpeg(&bytes).unwrap();
+                let worst = img
+                    .as_raw()
+                    .iter()
+                    .zip(&theirs)
+                    .map(|(a, b)| a.abs_diff(*b))
+                    .max();
+                assert!(
+                    worst.unwrap() <= 16,
+                    "{name}: {worst:?} levels from Pillow's"
+                );
+            }
+            Err(e) => panic!("{name}: {e:?}"),
+        }
+    }
+    // Per size: 9 qualities and layouts, optimized, restart, grey and coldforge's own.
+    assert_eq!(compared, sizes.len() * 13);
 }

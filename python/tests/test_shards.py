@@ -36,11 +36,18 @@ def test_bytes_and_metadata_equal_coldforge_get(building, folder):
         assert meta["key"] == key and key in shards
         want = np.load(out) if ext == "npy" else np.asarray(Image.open(out).convert("RGB"))
         assert image.dtype == np.uint8 and image.shape == (32, 128, 3)
-        if ext == "jpg":
-            # Two JPEG decoders (the library's and PIL's libjpeg) upsample chroma differently.
-            assert np.abs(image.astype(int) - want.astype(int)).max() <= 4
-        else:
-            np.testing.assert_array_equal(image, want)
+        np.testing.assert_array_equal(image, want)
+
+
+def test_jpeg_samples_decode_to_pil_s_pixels(building):
+    # The library's decoder gives libjpeg-turbo's pixels (PIL's, OpenCV's, torchvision's), so a model
+    # sees in training what it sees when used: every sample, bit for bit.
+    shards = coldforge.Shards(building / "z")
+    assert shards.config["codec"] == "jpg"
+    for key in shards.keys():
+        image, _ = shards[key]
+        want = np.asarray(Image.open(io.BytesIO(shards.raw(key))).convert("RGB"))
+        np.testing.assert_array_equal(image, want, err_msg=key)
 
 
 def test_both_containers_hold_the_same_images(building):

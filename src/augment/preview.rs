@@ -89,9 +89,7 @@ pub fn write_sheet(
     seed: u64,
     columns: u32,
 ) -> crate::Result<Sheet> {
-    let img = image::open(input)
-        .map_err(|e| crate::Error::image(input, format!("cannot read: {e}")))?
-        .to_rgb8();
+    let img = crate::image_io::open_rgb(input).map_err(|e| crate::Error::image(input, e))?;
     let recipes = preview_recipes(img.width(), img.height(), seed);
     crate::image_io::save_by_extension(&contact_sheet(&img, &recipes, columns), out)?;
     Ok(Sheet {

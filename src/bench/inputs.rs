@@ -56,9 +56,7 @@ pub fn builtin_frame() -> Result<(Vec<u8>, Calibration)> {
 pub fn panorama(image: Option<&Path>) -> Result<(image::RgbImage, String)> {
     Ok(match image {
         Some(p) => (
-            image::open(p)
-                .map_err(|e| Error::image(p, format!("cannot read: {e}")))?
-                .to_rgb8(),
+            crate::image_io::open_rgb(p).map_err(|e| Error::image(p, e))?,
             p.display().to_string(),
         ),
         None => {

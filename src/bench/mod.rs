@@ -3,6 +3,7 @@
 //! helper (medians of repeated runs, on the calling thread) and the process's peak memory; `inputs` holds
 //! the built-in inputs (a synthetic frame, a panorama, a pool of the paper's size).
 
+pub mod decode;
 pub mod effects;
 pub mod index;
 pub mod inputs;

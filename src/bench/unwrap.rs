@@ -60,9 +60,9 @@ pub fn run(o: &Options) -> Result<Report> {
             let calib = match &o.calib {
                 Some(c) => Calibration::load(c)?,
                 None => {
-                    let grey = image::load_from_memory(&bytes)
-                        .map_err(|e| Error::image(path, format!("cannot decode: {e}")))?
-                        .to_luma8();
+                    let rgb =
+                        crate::image_io::decode_image(&bytes).map_err(|e| Error::image(path, e))?;
+                    let grey = image::DynamicImage::ImageRgb8(rgb).to_luma8();
                     let est = calibrate::estimate(&[grey], &calibrate::Hints::default())?;
                     if est.confidence < calibrate::MIN_CONFIDENCE {
                         return Err(Error::invalid(format!(
@@ -87,9 +87,7 @@ pub fn run(o: &Options) -> Result<Report> {
             (bytes, calib, "built-in synthetic frame".to_string())
         }
     };
-    let decode = || {
-        image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).map(|i| i.to_rgb8())
-    };
+    let decode = || crate::image_io::decode_jpeg(&jpeg);
     let src = decode()
         .map_err(|e| Error::image(&source, format!("cannot decode the source JPEG: {e}")))?;
     let (w, h) = src.dimensions();

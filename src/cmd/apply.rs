@@ -55,9 +55,8 @@ pub fn run(args: &ApplyArgs, global: &GlobalArgs) -> anyhow::Result<()> {
             .into());
         }
     };
-    let img = image::open(&args.input)
-        .with_context(|| format!("cannot read the image {}", args.input.display()))?
-        .to_rgb8();
+    let img = coldforge::image_io::open_rgb(&args.input)
+        .map_err(|e| anyhow::anyhow!("cannot read the image {}: {e}", args.input.display()))?;
     let out = recipe.apply(&img);
     coldforge::image_io::save_by_extension(&out, &args.output)?;
     if global.json {

@@ -55,6 +55,13 @@ pub enum BenchWhat {
         after_help = "Examples:\n  coldforge bench knn\n  coldforge bench knn --dim 10 --json"
     )]
     Knn(KnnBench),
+    /// JPEG decoding on one thread, side by side on the same bytes: coldforge's decoder (libjpeg-turbo's
+    /// pixels), the image crate's (zune-jpeg) and, in the `turbojpeg` build, libjpeg-turbo itself, each
+    /// compared with coldforge's pixel by pixel.
+    #[command(
+        after_help = "Examples:\n  coldforge bench decode                              # the built-in panorama, turned, at quality 95\n  coldforge bench decode --data shards/ --samples 500 --json\n  python3 bench/jpeg_decode.py                        # against PIL (libjpeg-turbo) on the same bytes"
+    )]
+    Decode(DecodeBench),
     /// Finding one sample among 100 M: a key table of that many records beside one real shard, looked up
     /// in this process and by `coldforge get` in a process of its own (wall time and peak memory, files
     /// in the page cache and evicted from it).
@@ -86,6 +93,21 @@ pub struct IndexBench {
     /// (0: not run).
     #[arg(long, default_value_t = 1_000_000, value_name = "N")]
     pub pairs: usize,
+}
+
+/// Options of `bench decode`.
+#[derive(Debug, Args)]
+pub struct DecodeBench {
+    /// A shard folder of JPEG samples (default: the built-in panorama, turned a different number of
+    /// columns for each sample).
+    #[arg(long, value_name = "DIR")]
+    pub data: Option<PathBuf>,
+    /// Samples, spread evenly over the folder's keys.
+    #[arg(long, default_value_t = 200, value_name = "N")]
+    pub samples: usize,
+    /// Timed runs over all the samples.
+    #[arg(long, default_value_t = 5, value_name = "N")]
+    pub runs: usize,
 }
 
 /// Options of `bench knn`.
@@ -221,6 +243,7 @@ pub fn run(args: &BenchArgs, global: &GlobalArgs) -> anyhow::Result<()> {
         BenchWhat::Pairs(b) => pairs_bench(b, global),
         BenchWhat::Train(b) => train_bench(b, global),
         BenchWhat::Knn(b) => knn_bench(b, global),
+        BenchWhat::Decode(b) => decode_bench(b, global),
         BenchWhat::Index(b) => index_bench(b, global),
     }
 }
@@ -458,6 +481,35 @@ fn train_bench(b: &TrainBench, global: &GlobalArgs) -> anyhow::Result<()> {
             },
             items,
         });
+    }
+    Ok(())
+}
+
+fn decode_bench(b: &DecodeBench, global: &GlobalArgs) -> anyhow::Result<()> {
+    let r = bench::decode::run(&bench::decode::Options {
+        data: b.data.clone(),
+        samples: b.samples,
+        runs: b.runs,
+    })?;
+    if global.json {
+        return print_json(&r);
+    }
+    let s = &r.settings;
+    println!(
+        "bench decode: {} ({} samples of {}×{}, {:.0} bytes on average), one thread",
+        s.source, s.samples, s.size[0], s.size[1], s.mean_bytes
+    );
+    for i in &r.items {
+        println!(
+            "  {:<32} {:>8.1} µs/image  {:>7.0} images/s  ({:.2}× coldforge's time)   {} of {} samples identical to coldforge's, at most {} levels off",
+            i.decoder,
+            i.us_per_image,
+            i.images_per_s,
+            i.time_vs_coldforge,
+            i.identical_samples,
+            s.samples,
+            i.max_difference
+        );
     }
     Ok(())
 }

@@ -78,16 +78,11 @@ impl Source {
     pub fn load(&self) -> crate::Result<std::sync::Arc<image::RgbImage>> {
         Ok(match &self.image {
             SourceImage::Decoded(img) => img.clone(),
-            SourceImage::Panorama(path) => std::sync::Arc::new(
-                image::open(path)
-                    .map_err(|e| {
-                        crate::Error::image(
-                            path,
-                            format!("cannot read source (key {}): {e}", self.frame.key),
-                        )
-                    })?
-                    .to_rgb8(),
-            ),
+            SourceImage::Panorama(path) => {
+                std::sync::Arc::new(crate::image_io::open_rgb(path).map_err(|e| {
+                    crate::Error::image(path, format!("source (key {}): {e}", self.frame.key))
+                })?)
+            }
             SourceImage::Omni { path, unwrapper } => std::sync::Arc::new(unwrapper.open(path)?),
         })
     }

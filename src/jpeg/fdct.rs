@@ -10,20 +10,10 @@
 
 use super::tables::ZIGZAG_BITS;
 
-const CONST_BITS: i32 = 13;
-const PASS1_BITS: i32 = 2;
-const F0_298: i32 = 2446; // FIX(0.298631336)
-const F0_390: i32 = 3196; // FIX(0.390180644)
-const F0_541: i32 = 4433; // FIX(0.541196100)
-const F0_765: i32 = 6270; // FIX(0.765366865)
-const F0_899: i32 = 7373; // FIX(0.899976223)
-const F1_175: i32 = 9633; // FIX(1.175875602)
-const F1_501: i32 = 12299; // FIX(1.501321110)
-const F1_847: i32 = 15137; // FIX(1.847759065)
-const F1_961: i32 = 16069; // FIX(1.961570560)
-const F2_053: i32 = 16819; // FIX(2.053119869)
-const F2_562: i32 = 20995; // FIX(2.562915447)
-const F3_072: i32 = 25172; // FIX(3.072711026)
+use super::tables::{
+    CONST_BITS, F0_298, F0_390, F0_541, F0_765, F0_899, F1_175, F1_501, F1_847, F1_961, F2_053,
+    F2_562, F3_072, PASS1_BITS,
+};
 
 /// Division by a quantizer's divisor `d` (eight times its step) as a multiply and shift that gives
 /// exactly `(a + d/2) / d` for every magnitude `a` below 2^16 (a test checks all of them): the

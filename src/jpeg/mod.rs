@@ -3,7 +3,11 @@
 //! the same RGB image and quality it writes the bytes libjpeg-turbo writes through Pillow (a test
 //! compares them). Its vector paths compute the portable path's integers, so the bytes do not depend on
 //! the CPU (`COLDFORGE_PORTABLE=1` forces the portable path; a test compares them too).
+//!
+//! Its decoder ([`decode_rgb`]) is libjpeg-turbo's in the same way: the pixels libjpeg-turbo gives at
+//! its defaults (PIL's, OpenCV's, torchvision's) for the same bytes.
 
+mod decode;
 mod entropy;
 mod fdct;
 mod planes;
@@ -14,6 +18,8 @@ use entropy::{AcCodes, BitWriter, HuffmanCodes};
 use fdct::{Block, Quantizer};
 use std::sync::OnceLock;
 use tables::{HuffmanSpec, ZIGZAG};
+
+pub use decode::{Decoded, Failure, decode_rgb};
 
 /// What [`crate::image_io::jpeg_encoder_name`] records for this encoder: its name, the version of the
 /// format it writes (bump it whenever any byte it writes changes), its chroma layout.

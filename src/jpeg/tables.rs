@@ -134,6 +134,23 @@ pub(super) const AC_CHROMA: HuffmanSpec = HuffmanSpec {
     ],
 };
 
+/// libjpeg's accurate integer DCT ("islow", forward and inverse): its constants' fraction bits, the
+/// extra bits kept between its passes and its constants, `FIX(x)` = round(x · 2^13).
+pub(super) const CONST_BITS: i32 = 13;
+pub(super) const PASS1_BITS: i32 = 2;
+pub(super) const F0_298: i32 = 2446; // FIX(0.298631336)
+pub(super) const F0_390: i32 = 3196; // FIX(0.390180644)
+pub(super) const F0_541: i32 = 4433; // FIX(0.541196100)
+pub(super) const F0_765: i32 = 6270; // FIX(0.765366865)
+pub(super) const F0_899: i32 = 7373; // FIX(0.899976223)
+pub(super) const F1_175: i32 = 9633; // FIX(1.175875602)
+pub(super) const F1_501: i32 = 12299; // FIX(1.501321110)
+pub(super) const F1_847: i32 = 15137; // FIX(1.847759065)
+pub(super) const F1_961: i32 = 16069; // FIX(1.961570560)
+pub(super) const F2_053: i32 = 16819; // FIX(2.053119869)
+pub(super) const F2_562: i32 = 20995; // FIX(2.562915447)
+pub(super) const F3_072: i32 = 25172; // FIX(3.072711026)
+
 #[cfg(test)]
 mod tests {
     use super::*;

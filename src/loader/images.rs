@@ -146,9 +146,8 @@ impl Images {
     /// An unknown key, an unreadable or corrupt image (naming the file and key).
     pub fn load(&self, key: &str) -> Result<RgbImage> {
         let open = |path: &Path| -> Result<RgbImage> {
-            Ok(image::open(path)
-                .map_err(|e| Error::image(path, format!("key {key}: {e}")))?
-                .to_rgb8())
+            crate::image_io::open_rgb(path)
+                .map_err(|e| Error::image(path, format!("key {key}: {e}")))
         };
         match self {
             Images::Files(files) => open(

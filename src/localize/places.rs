@@ -154,9 +154,8 @@ impl PlaceSet {
     /// An unreadable or corrupt image (naming the file and key).
     pub fn load(&self, i: usize) -> Result<RgbImage> {
         let path = &self.files[i];
-        let img = image::open(path)
-            .map_err(|e| Error::image(path, format!("key {}: {e}", self.places[i].key)))?
-            .to_rgb8();
+        let img = crate::image_io::open_rgb(path)
+            .map_err(|e| Error::image(path, format!("key {}: {e}", self.places[i].key)))?;
         match &self.unwrapping {
             Some(u) => u.unwrap(&img, path),
             None => Ok(img),

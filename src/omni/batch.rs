@@ -405,9 +405,7 @@ fn unwrap_one(
     if !o.force && job.target.exists() {
         return Ok(false);
     }
-    let src = image::open(&job.source)
-        .map_err(|e| format!("cannot decode: {e}"))?
-        .to_rgb8();
+    let src = crate::image_io::open_rgb(&job.source)?;
     // The map was built for the first image (`unwrap_all`), so the only failure left is another size.
     let map = unwrapper
         .map_for(src.width(), src.height(), &job.source)

@@ -91,9 +91,7 @@ impl FrameUnwrapper {
     /// # Errors
     /// An unreadable or undecodable file, or as [`FrameUnwrapper::map_for`].
     pub fn open(&self, path: &Path) -> Result<RgbImage> {
-        let omni = image::open(path)
-            .map_err(|e| Error::image(path, format!("cannot decode: {e}")))?
-            .to_rgb8();
+        let omni = crate::image_io::open_rgb(path).map_err(|e| Error::image(path, e))?;
         self.unwrap(&omni, path)
     }
 }

@@ -111,9 +111,9 @@ pub fn calibrate_sequence(o: &Options) -> Result<SequenceCalibration> {
     let frames: Vec<image::GrayImage> = picked
         .par_iter()
         .map(|p| {
-            image::open(p)
-                .map(|i| i.to_luma8())
-                .map_err(|e| Error::image(p, format!("cannot decode: {e}")))
+            crate::image_io::open_rgb(p)
+                .map(|i| image::DynamicImage::ImageRgb8(i).to_luma8())
+                .map_err(|e| Error::image(p, e))
         })
         .collect::<Result<_>>()?;
     let hints = calibrate::Hints {

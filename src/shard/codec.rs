@@ -74,16 +74,10 @@ impl Codec {
         bytes: &[u8],
     ) -> std::result::Result<image::RgbImage, crate::error::Reason> {
         match self {
-            Codec::Jpg | Codec::Png => {
-                let format = if self == Codec::Jpg {
-                    image::ImageFormat::Jpeg
-                } else {
-                    image::ImageFormat::Png
-                };
-                image::load_from_memory_with_format(bytes, format)
-                    .map(|i| i.to_rgb8())
-                    .map_err(|e| e.to_string().into())
-            }
+            Codec::Jpg => crate::image_io::decode_jpeg(bytes),
+            Codec::Png => image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
+                .map(|i| i.to_rgb8())
+                .map_err(|e| e.to_string().into()),
             Codec::Npy => from_npy(bytes),
         }
     }
