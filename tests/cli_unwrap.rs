@@ -439,7 +439,7 @@ fn bench_unwrap_reports_every_item_and_exports_its_inputs() {
     assert!(
         items.contains(&"unwrap, bilinear")
             && items.contains(&"unwrap, area")
-            && items.contains(&"jpeg decode (image crate)")
+            && items.contains(&"jpeg decode (coldforge)")
     );
     assert_schema_valid("bench-unwrap.schema.json", &out);
     assert!(
@@ -451,7 +451,7 @@ fn bench_unwrap_reports_every_item_and_exports_its_inputs() {
     );
     // The exported panorama is what unwrap gives for the exported image and calibration.
     let calib = Calibration::load(&wd.join("x/calib.json")).unwrap();
-    let src = image::open(wd.join("x/source.jpeg")).unwrap().to_rgb8();
+    let src = coldforge::image_io::open_rgb(&wd.join("x/source.jpeg")).unwrap();
     let pano = unwrap(
         &src,
         &UnwrapMap::new(&calib, src.width(), src.height(), Filter::Bilinear).unwrap(),

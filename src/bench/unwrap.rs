@@ -91,7 +91,7 @@ pub fn run(o: &Options) -> Result<Report> {
     let src = decode()
         .map_err(|e| Error::image(&source, format!("cannot decode the source JPEG: {e}")))?;
     let (w, h) = src.dimensions();
-    let mut items: Vec<Timing> = vec![time("jpeg decode (image crate)", o.runs, decode)];
+    let mut items: Vec<Timing> = vec![time("jpeg decode (coldforge)", o.runs, decode)];
     let build_runs = (o.runs / 30).max(3);
     items.push(time("map build, bilinear", build_runs, || {
         UnwrapMap::new(&calib, w, h, Filter::Bilinear)

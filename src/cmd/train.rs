@@ -16,8 +16,8 @@ use coldforge::train::rundir::{RunDir, RunState};
 use coldforge::train::setup::{self, TrainOptions};
 use std::path::{Path, PathBuf};
 
-/// Train the Siamese network: two branches sharing weights (a feature extractor of the paper's table, an
-/// adaptive pool to 4×16, a fully connected head), contrastive loss, SGD with momentum, on pairs drawn from a
+/// Train the Siamese network: two branches sharing weights (a feature extractor of the paper's table, by
+/// default no pool (--pool HxW adds an adaptive one), a fully connected head), contrastive loss, SGD with momentum, on pairs drawn from a
 /// shard folder or a panorama manifest (with --plan, augmented on the fly). Writes RUNDIR/config.json,
 /// metrics.csv, model.bpk, checkpoints/, loss.png; Ctrl-C or SIGTERM saves and stops (exit 0), --resume continues.
 #[derive(Debug, Args)]

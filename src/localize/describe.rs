@@ -102,7 +102,8 @@ impl Method {
         }
     }
 
-    /// Whether this is a room classifier described by its penultimate layer (`--descriptor cnn`).
+    /// Whether this is a classifier (of rooms or places) described by its penultimate layer
+    /// (`--descriptor cnn`).
     pub fn is_classifier(&self) -> bool {
         matches!(self, Method::Model { config, .. } if config.objective == Objective::Classify)
     }
@@ -112,9 +113,16 @@ impl Method {
         match self {
             Method::Model { config, run, .. } => {
                 let head: Vec<String> = config.model.head.iter().map(usize::to_string).collect();
-                let kind = match config.objective {
-                    Objective::Siamese => "Siamese",
-                    Objective::Classify => "room classifier (penultimate layer)",
+                let kind = match (config.objective, config.place_cell) {
+                    (Objective::Siamese, _) => "Siamese".to_string(),
+                    (Objective::Classify, None) => format!(
+                        "room classifier of {} rooms, described by its head's penultimate layer,",
+                        config.rooms.len()
+                    ),
+                    (Objective::Classify, Some(m)) => format!(
+                        "place classifier of {} places ({m} m squares of each room), described by its head's penultimate layer,",
+                        config.rooms.len()
+                    ),
                 };
                 format!(
                     "{kind} {}, head {}, input {}×{} ({})",
