@@ -9,6 +9,7 @@
 
 pub mod augment;
 pub mod bench;
+pub mod chart;
 pub mod cold;
 pub mod dataset;
 pub mod demo;
@@ -29,7 +30,6 @@ pub mod omni;
 pub mod pairs;
 pub mod pipeline;
 pub mod plan;
-pub mod plot;
 pub mod progress;
 pub mod report;
 pub mod seed;

@@ -1,5 +1,5 @@
 //! Plain-text tables for summaries: frames per room (rows) and per sequence or set (columns), in the
-//! layout of the paper's dataset table.
+//! layout of the paper's dataset table; and the escaping of text for the HTML reports.
 
 use std::collections::BTreeMap;
 
@@ -40,6 +40,22 @@ pub fn room_table(columns: &[(String, BTreeMap<String, usize>)], rooms: &[&str])
     out.push_str(&format!("{:<label_width$}", "total"));
     for (_, counts) in columns {
         out.push_str(&format!(" {:>width$}", counts.values().sum::<usize>()));
+    }
+    out
+}
+
+/// Escapes text for HTML.
+pub fn escape_html(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
     }
     out
 }

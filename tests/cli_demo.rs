@@ -36,6 +36,51 @@ fn validate_csv(path: &Path, schema: &str) -> usize {
     rows.len()
 }
 
+/// One text of an inline SVG chart: whether it is turned (the y axis label), and its content.
+#[derive(Debug)]
+struct ChartText {
+    rotated: bool,
+    text: String,
+}
+
+/// An inline SVG chart of the report: its document and its texts, in order.
+#[derive(Debug)]
+struct Chart {
+    svg: String,
+    texts: Vec<ChartText>,
+}
+
+/// Every inline `<svg>` of a page, with its texts (as plotters writes them: one `<text …>` element a
+/// text, its content on the lines inside).
+fn charts(html: &str) -> Vec<Chart> {
+    html.split("<svg ")
+        .skip(1)
+        .map(|svg| {
+            let svg = &svg[..svg.find("</svg>").expect("a closed svg")];
+            let texts = svg
+                .split("<text ")
+                .skip(1)
+                .map(|t| {
+                    let tag = &t[..t.find('>').unwrap()];
+                    let body = &t[t.find('>').unwrap() + 1..t.find("</text>").unwrap()];
+                    ChartText {
+                        rotated: tag.contains("rotate("),
+                        text: body
+                            .trim()
+                            .replace("&amp;", "&")
+                            .replace("&lt;", "<")
+                            .replace("&gt;", ">"),
+                    }
+                })
+                .collect();
+            Chart {
+                svg: format!("<svg {svg}</svg>"),
+                texts,
+            }
+        })
+        .collect()
+}
+
 /// Loads the page in headless chromium and returns the text of its page check, or None when no browser is
 /// installed (CI sets COLDFORGE_REQUIRE_BROWSER=1, so there a missing browser fails).
 fn page_check(page: &Path) -> Option<String> {
@@ -201,14 +246,76 @@ fn the_demo_runs_end_to_end_and_its_commands_reproduce_it() {
         .skip(1)
         .map(|s| &s[..s.find('"').unwrap()])
         .collect();
-    // The effects sheet, seven loss curves, and a building picture and an error CDF per method.
-    assert_eq!(images.len(), 1 + 7 + 2 * 7, "{images:?}");
+    // The effects sheet and a building picture per method; the charts are inline SVG.
+    assert_eq!(images.len(), 1 + 7, "{images:?}");
     for img in &images {
         assert!(d.join(img).is_file(), "{img}");
     }
+    // The loss of every run in one chart per loss, and every descriptor's error CDF per condition: each
+    // with its title, axis labels and a legend naming its lines, its text inside the picture.
+    let charts = charts(&html);
+    assert_eq!(charts.len(), 2 + 3, "{charts:?}");
+    let titles: Vec<&str> = charts.iter().map(|c| c.texts[0].text.as_str()).collect();
+    assert_eq!(
+        titles,
+        [
+            "Contrastive loss per epoch",
+            "Cross-entropy loss per epoch",
+            "Position error under cloudy light, every descriptor",
+            "Position error under night light, every descriptor",
+            "Position error under sunny light, every descriptor",
+        ]
+    );
+    let has = |c: &Chart, t: &str| c.texts.iter().any(|x| x.text == t);
+    for (i, chart) in charts.iter().enumerate() {
+        // The legend names each line by what it is and what it trained on.
+        let (x_axis, lines): (&str, Vec<&str>) = match i {
+            0 => (
+                "epoch",
+                vec![
+                    "Siamese, training set 1",
+                    "Siamese, training set 2",
+                    "Siamese, cloudy images, no augmentation",
+                ],
+            ),
+            1 => (
+                "epoch",
+                vec![
+                    "4 m place classifier, training set 1",
+                    "4 m place classifier, training set 2",
+                    "4 m place classifier, cloudy images, no augmentation",
+                    "room classifier, training set 1",
+                ],
+            ),
+            _ => (
+                "position error (m)",
+                vec![
+                    "4 m place classifier, training set 1",
+                    "Siamese, training set 1",
+                    "Siamese, training set 2",
+                    "Siamese, cloudy images, no augmentation",
+                    "room classifier, training set 1",
+                    "hog",
+                    "gist",
+                ],
+            ),
+        };
+        assert!(has(chart, x_axis), "{}: no x axis label", titles[i]);
+        assert!(
+            chart.texts.iter().any(|t| t.rotated),
+            "{}: no y axis label",
+            titles[i]
+        );
+        for line in lines {
+            assert!(has(chart, line), "{}: the legend lacks {line}", titles[i]);
+        }
+        // Every text inside the picture, laid out in the font the PNGs use.
+        let outside = coldforge::chart::texts_outside(&chart.svg).unwrap();
+        assert!(outside.is_empty(), "{}: {outside:?}", titles[i]);
+    }
     assert_contains!(html, "coldforge synth --out d/building");
     if let Some(check) = page_check(&d.join("report.html")) {
-        assert_eq!(check, "page check: 22 of 22 images shown; no errors");
+        assert_eq!(check, "page check: 8 of 8 images shown; no errors");
     }
 
     // commands.sh, run by hand in an empty folder, gives the same bytes.

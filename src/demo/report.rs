@@ -9,21 +9,7 @@ use crate::sets::Summary as SetsSummary;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Escapes text for HTML.
-pub fn escape(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&#39;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
+pub use crate::report::escape_html as escape;
 
 /// The images-per-set table: a header row, then a row per set (images, then per room).
 pub fn set_rows(sets: &SetsSummary) -> Vec<Vec<String>> {
@@ -116,7 +102,7 @@ fn figure(src: &str, caption: &str) -> String {
 const STYLE: &str = "body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;line-height:1.45;color:#222}\
 table{border-collapse:collapse;margin:0.6em 0 1.2em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
 th{background:#f3f3f3}td:first-child,th:first-child{text-align:left}img{max-width:100%;border:1px solid #ddd}\
-figure{margin:1em 0}figcaption{font-size:0.9em;color:#555}pre{background:#f6f6f6;padding:0.6em;overflow-x:auto;font-size:0.85em}\
+figure{margin:1em 0}figure.chart svg{max-width:100%;height:auto}figcaption{font-size:0.9em;color:#555}pre{background:#f6f6f6;padding:0.6em;overflow-x:auto;font-size:0.85em}\
 .note{background:#fff7e0;border-left:4px solid #e0b000;padding:0.5em 0.8em}#page-check{color:#777;font-size:0.85em}";
 
 /// Records script errors and, once the page has loaded, says whether every image shows — for a reader, and
@@ -226,19 +212,10 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
          <code>--init rooms</code> the Siamese networks start from room classifiers). The figures below the \
          table are the Siamese network of training set 1.</p>"
     );
-    for cell in &f.experiment.cells {
-        let what = if !cell.classifier {
-            "Contrastive loss per epoch"
-        } else if cell.name.contains("-places") {
-            "Cross-entropy loss per epoch (place classifier)"
-        } else {
-            "Cross-entropy loss per epoch (room classifier)"
-        };
-        h.push_str(&figure(
-            &format!("runs/{}/loss.png", cell.name),
-            &format!("{what}: {}", cell.name),
-        ));
-    }
+    h.push_str(&crate::experiment::report::loss_figures(
+        &f.experiment.cells,
+        &f.out,
+    )?);
 
     h.push_str("<h2>5. Room discrimination</h2>\n");
     let r = &f.eval.result;
@@ -306,11 +283,11 @@ pub fn write(f: &Facts, path: &Path) -> crate::Result<()> {
             &format!("localize/building-{part}.png"),
             &format!("{name}: test poses coloured by error, a grey line to each retrieved map pose (blue rings)"),
         ));
-        h.push_str(&figure(
-            &format!("localize/cdf-{part}.png"),
-            &format!("{name}: error CDF per lighting condition"),
-        ));
     }
+    h.push_str(&crate::experiment::report::error_figures(
+        &f.experiment.cells,
+        &f.out,
+    )?);
     h.push_str(
         "<p>Per-query results: <a href=\"localize/queries.csv\">localize/queries.csv</a>; every figure: \
          <a href=\"localize/localize.json\">localize/localize.json</a>.</p>\n",

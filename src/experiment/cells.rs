@@ -95,7 +95,8 @@ impl Training {
         }
     }
 
-    fn label(self) -> &'static str {
+    /// What it is, in words (a chart's legend, a table's row).
+    pub fn label(self) -> &'static str {
         match self {
             Training::Set1 => "training set 1",
             Training::Set2 => "training set 2",

@@ -9,6 +9,7 @@ use crate::Result;
 use crate::evaluate::PairEval;
 use crate::localize::run::LocalizeReport;
 use crate::stages::{StageLog, shell_line};
+use crate::train::config::Objective;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -235,7 +236,7 @@ impl ExperimentReport {
     pub fn write(&self, out: &Path) -> Result<()> {
         crate::files::write_json(&out.join("experiment.json"), self)?;
         crate::files::write_atomic(&out.join("tables.md"), self.markdown().as_bytes())?;
-        crate::files::write_atomic(&out.join("report.html"), self.html(out).as_bytes())
+        crate::files::write_atomic(&out.join("report.html"), self.html(out)?.as_bytes())
     }
 
     /// What every table states first: the building, the sizes, the budget.
@@ -436,14 +437,10 @@ impl ExperimentReport {
         s
     }
 
-    fn html(&self, out: &Path) -> String {
-        let esc = |t: &str| {
-            t.replace('&', "&amp;")
-                .replace('<', "&lt;")
-                .replace('>', "&gt;")
-        };
+    fn html(&self, out: &Path) -> Result<String> {
+        let esc = crate::report::escape_html;
         let mut h = String::from(
-            "<!doctype html><meta charset=\"utf-8\"><title>coldforge experiment</title>\n<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}table{border-collapse:collapse;margin:0.6em 0 1.2em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}td:first-child,th:first-child{text-align:left}img{max-width:100%}</style>\n<h1>coldforge experiment</h1>\n",
+            "<!doctype html><meta charset=\"utf-8\"><title>coldforge experiment</title>\n<style>body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}table{border-collapse:collapse;margin:0.6em 0 1.2em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}td:first-child,th:first-child{text-align:left}img{max-width:100%}figure.chart svg{max-width:100%;height:auto}</style>\n<h1>coldforge experiment</h1>\n",
         );
         for l in self.preamble() {
             h.push_str(&format!("<p>{}</p>\n", esc(&l)));
@@ -468,31 +465,133 @@ impl ExperimentReport {
                 }
             }
         }
-        h.push_str("<h2>Loss curves</h2>\n");
-        for c in &self.cells {
-            let png = format!("runs/{}/loss.png", c.name);
-            if out.join(&png).is_file() {
-                h.push_str(&format!(
-                    "<figure><img src=\"{png}\" alt=\"loss of {0}\"><figcaption>{0}</figcaption></figure>\n",
-                    esc(&c.name)
-                ));
-            }
-        }
-        h.push_str("<h2>Error CDFs</h2>\n");
-        if let Ok(entries) = std::fs::read_dir(out.join("localize")) {
-            let mut names: Vec<String> = entries
-                .filter_map(|e| e.ok()?.file_name().into_string().ok())
-                .filter(|n| n.starts_with("cdf-") && n.ends_with(".png"))
-                .collect();
-            names.sort();
-            for n in names {
-                h.push_str(&format!(
-                    "<figure><img src=\"localize/{n}\" alt=\"{n}\"><figcaption>{n}</figcaption></figure>\n"
-                ));
-            }
-        }
-        h
+        h.push_str("<h2>Training loss</h2>\n");
+        h.push_str(&loss_figures(&self.cells, out)?);
+        h.push_str("<h2>Localization error</h2>\n");
+        h.push_str(&error_figures(&self.cells, out)?);
+        Ok(h)
     }
+}
+
+/// A cell's name in a chart's legend: what it is and what it trained on (its run folder's name is too
+/// long to read there), the network named where the cells use several.
+fn legend(
+    cell: &CellResult,
+    config: &crate::train::config::TrainConfig,
+    several_archs: bool,
+) -> String {
+    let kind = match (cell.classifier, config.place_cell) {
+        (false, _) => "Siamese".to_string(),
+        (true, Some(m)) => format!("{m} m place classifier"),
+        (true, None) => "room classifier".to_string(),
+    };
+    let arch = if several_archs {
+        format!("{} ", config.model.arch.name())
+    } else {
+        String::new()
+    };
+    format!("{arch}{kind}, {}", cell.training.label())
+}
+
+/// Each cell's run config and legend name, in the cells' order.
+fn legends(
+    cells: &[CellResult],
+    out: &Path,
+) -> Result<Vec<(String, crate::train::config::TrainConfig)>> {
+    let configs = cells
+        .iter()
+        .map(|c| {
+            crate::train::rundir::RunDir {
+                dir: out.join("runs").join(&c.name),
+            }
+            .read_config()
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let several = configs
+        .iter()
+        .any(|c| c.model.arch != configs[0].model.arch);
+    Ok(cells
+        .iter()
+        .zip(configs)
+        .map(|(cell, config)| (legend(cell, &config, several), config))
+        .collect())
+}
+
+/// The training loss of every cell in `out/runs`, one chart per loss (the Siamese networks'
+/// contrastive, the classifiers' cross-entropy), as HTML figures.
+///
+/// # Errors
+/// A run's unreadable config.json or metrics.csv.
+pub fn loss_figures(cells: &[CellResult], out: &Path) -> Result<String> {
+    let names = legends(cells, out)?;
+    let mut h = String::new();
+    for (classifier, caption) in [
+        (
+            false,
+            "Every Siamese network of the table: the mean loss of each epoch",
+        ),
+        (
+            true,
+            "Every classifier of the table (place and room classifiers): the mean loss of each epoch",
+        ),
+    ] {
+        let runs = cells
+            .iter()
+            .zip(&names)
+            .filter(|(c, _)| c.classifier == classifier)
+            .map(|(c, (name, _))| {
+                let run = crate::train::rundir::RunDir {
+                    dir: out.join("runs").join(&c.name),
+                };
+                Ok((name.clone(), run.read_losses()?))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        if !runs.is_empty() {
+            let objective = if classifier {
+                Objective::Classify
+            } else {
+                Objective::Siamese
+            };
+            h.push_str(
+                &crate::chart::loss_chart(&runs, objective.loss_name()).html_figure(caption)?,
+            );
+        }
+    }
+    Ok(h)
+}
+
+/// Every descriptor's error CDF, one chart per lighting condition, from `out/localize/queries.csv`, as
+/// HTML figures (none when there is no localization); a cell's descriptor named as in
+/// [`loss_figures`].
+///
+/// # Errors
+/// An unreadable queries.csv or run config.
+pub fn error_figures(cells: &[CellResult], out: &Path) -> Result<String> {
+    let queries = out.join("localize/queries.csv");
+    if !queries.is_file() {
+        return Ok(String::new());
+    }
+    let names = legends(cells, out)?;
+    let named = |method: String| {
+        cells
+            .iter()
+            .zip(&names)
+            .find(|(c, _)| c.name == method)
+            .map_or(method.clone(), |(_, (name, _))| name.clone())
+    };
+    let mut h = String::new();
+    for (condition, methods) in crate::localize::run::errors_by_condition(&queries)? {
+        let methods: Vec<(String, Vec<f64>)> =
+            methods.into_iter().map(|(m, e)| (named(m), e)).collect();
+        let chart = crate::chart::error_cdf(
+            &format!("Position error under {condition} light, every descriptor"),
+            &methods,
+        );
+        h.push_str(&chart.html_figure(&format!(
+            "{condition}: the share of test images localized within each error, per descriptor"
+        ))?);
+    }
+    Ok(h)
 }
 
 #[cfg(test)]

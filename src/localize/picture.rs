@@ -5,11 +5,9 @@
 use super::metrics::QueryResult;
 use super::places::Place;
 use crate::draw::{draw_text, filled_circle, filled_polygon, hollow_circle, line};
-use crate::plot::{Labels, Series, line_chart};
 use crate::{Error, Result};
 use image::{Rgb, RgbImage};
 use serde::Deserialize;
-use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The floor plan, as far as a picture needs it.
@@ -275,47 +273,6 @@ pub fn building_map(
     img
 }
 
-/// The error CDF: one curve per group (lighting condition), x = error (m), y = share of queries.
-pub fn error_cdf(groups: &BTreeMap<String, Vec<f64>>, title: &str) -> RgbImage {
-    const COLOURS: [[u8; 3]; 6] = [
-        [31, 119, 180],
-        [255, 127, 14],
-        [44, 160, 44],
-        [214, 39, 40],
-        [148, 103, 189],
-        [140, 86, 75],
-    ];
-    let series: Vec<Series<'_>> = groups
-        .iter()
-        .enumerate()
-        .map(|(k, (name, errors))| {
-            let mut e = errors.clone();
-            e.sort_by(f64::total_cmp);
-            let n = e.len() as f64;
-            let mut points = Vec::with_capacity(2 * e.len() + 1);
-            points.push((0.0, 0.0));
-            for (i, &v) in e.iter().enumerate() {
-                // A step: the share jumps at each error.
-                points.push((v, i as f64 / n));
-                points.push((v, (i + 1) as f64 / n));
-            }
-            Series {
-                name,
-                colour: Rgb(COLOURS[k % COLOURS.len()]),
-                points,
-            }
-        })
-        .collect();
-    line_chart(
-        &series,
-        &Labels {
-            title,
-            x: "position error (m)",
-            y: "share of queries",
-        },
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -407,9 +364,5 @@ mod tests {
         assert!(count(Rgb([240, 40, 40])) > 5);
         assert!(count(Rgb([40, 200, 40])) > 5);
         assert!(count(Rgb(ROOM_FILLS[0])) > 1000);
-        let mut g = BTreeMap::new();
-        g.insert("cloudy".to_string(), vec![0.0, 0.5, 2.0]);
-        let cdf = error_cdf(&g, "cdf");
-        assert!(cdf.pixels().any(|&p| p == Rgb([31, 119, 180])));
     }
 }

@@ -42,6 +42,57 @@ pub struct Options {
     pub device: Compute,
 }
 
+/// Position errors grouped: (group, (subgroup, errors in metres)), in the order they first appear.
+pub type GroupedErrors = Vec<(String, Vec<(String, Vec<f64>)>)>;
+
+/// The position errors of queries.csv by lighting condition, and in each by method (both in the order
+/// they first appear): what the charts of every descriptor per condition plot.
+///
+/// # Errors
+/// An unreadable file, or a row without its method, condition or a numeric error (naming the row).
+pub fn errors_by_condition(path: &Path) -> Result<GroupedErrors> {
+    let mut reader = csv::Reader::from_path(path)
+        .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?;
+    let headers = reader
+        .headers()
+        .map_err(|e| Error::invalid(format!("{}: {e}", path.display())))?
+        .clone();
+    let column = |name: &str| {
+        headers
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| Error::invalid(format!("{}: no `{name}` column", path.display())))
+    };
+    let (method, condition, error) = (column("method")?, column("condition")?, column("error_m")?);
+    let mut out: GroupedErrors = Vec::new();
+    for (i, row) in reader.records().enumerate() {
+        let row =
+            row.map_err(|e| Error::invalid(format!("{} row {}: {e}", path.display(), i + 2)))?;
+        let field = |c: usize| row.get(c).unwrap_or("");
+        let e: f64 = field(error).parse().map_err(|_| {
+            Error::invalid(format!(
+                "{} row {}: error_m `{}` is not a number",
+                path.display(),
+                i + 2,
+                field(error)
+            ))
+        })?;
+        let cond = match out.iter().position(|(c, _)| c == field(condition)) {
+            Some(k) => k,
+            None => {
+                out.push((field(condition).to_string(), Vec::new()));
+                out.len() - 1
+            }
+        };
+        let methods = &mut out[cond].1;
+        match methods.iter_mut().find(|(m, _)| m == field(method)) {
+            Some((_, errors)) => errors.push(e),
+            None => methods.push((field(method).to_string(), vec![e])),
+        }
+    }
+    Ok(out)
+}
+
 /// The columns of queries.csv.
 pub const QUERY_COLUMNS: [&str; 17] = [
     "method",
@@ -494,7 +545,8 @@ fn draw(
                 .push(r.error_m);
         }
     }
-    let img = picture::error_cdf(&groups, &format!("{method}: error CDF"));
-    let path = out.join(format!("cdf-{}.png", file_part(method)));
-    crate::image_io::save_by_extension(&img, &path)
+    let groups: Vec<(String, Vec<f64>)> = groups.into_iter().collect();
+    let title = format!("{method}: error CDF per lighting condition");
+    crate::chart::error_cdf(&title, &groups)
+        .save_png(&out.join(format!("cdf-{}.png", file_part(method))))
 }

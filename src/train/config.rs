@@ -49,6 +49,16 @@ pub enum Objective {
     Classify,
 }
 
+impl Objective {
+    /// The loss it trains with, as a chart names it.
+    pub fn loss_name(self) -> &'static str {
+        match self {
+            Objective::Siamese => "Contrastive",
+            Objective::Classify => "Cross-entropy",
+        }
+    }
+}
+
 /// Everything a run depends on (config.json): rebuilds the model and replays the run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -228,14 +228,24 @@ pub fn train(
                 }
             }
         }
-        crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
+        loss_png(run, config)?;
         if stop.load(Ordering::SeqCst) && state.epochs_done < config.epochs {
             return Ok(Ended::Interrupted(state));
         }
     }
     // Drawn again from metrics.csv: a run killed after its last commit may not have drawn it.
-    crate::plot::loss_curve(&run.read_losses()?, &run.loss_plot())?;
+    loss_png(run, config)?;
     Ok(Ended::Finished)
+}
+
+/// The run's loss.png from its metrics.csv: the loss per epoch, named by its objective.
+fn loss_png(run: &RunDir, config: &TrainConfig) -> Result<()> {
+    let name = run
+        .dir
+        .file_name()
+        .map_or_else(|| "this run".into(), |n| n.to_string_lossy().into_owned());
+    crate::chart::loss_chart(&[(name, run.read_losses()?)], config.objective.loss_name())
+        .save_png(&run.loss_plot())
 }
 
 fn json_bytes<T: Serialize>(value: &T) -> Vec<u8> {
