@@ -81,7 +81,7 @@ fn a_short_run_lowers_the_loss_and_separates_rooms_better_than_untrained() {
         "ROC AUC untrained {before}, trained {after}"
     );
     let png = image::open(wd.join("run/loss.png")).unwrap();
-    assert_eq!((png.width(), png.height()), (720, 420));
+    assert_eq!((png.width(), png.height()), coldforge::chart::SIZE);
 }
 
 #[test]
